@@ -1,0 +1,33 @@
+"""Topic names and the signal each carries (INTERFACE.md): one place for both.
+
+Signals are named by their topic's last component, so ``speed`` travels on
+``/engine/speed``. Core code speaks signal names; only nodes and bags speak topics.
+"""
+
+from __future__ import annotations
+
+PUMP_POSITION = "/engine/pump_position"
+SPEED = "/engine/speed"
+INTAKE_PRESSURE = "/engine/intake_pressure"
+AIRFLOW = "/engine/airflow"
+FUEL_FLOW = "/engine/fuel_flow"
+OPACITY = "/engine/opacity"
+REFERENCE_SPEED = "/reference/speed"
+REFERENCE_OPACITY = "/reference/opacity"
+CLOCK = "/clock"
+
+#: Engine output topics in publication order (pump position is the input).
+ENGINE_OUTPUTS: tuple[str, ...] = (SPEED, INTAKE_PRESSURE, AIRFLOW, FUEL_FLOW, OPACITY)
+
+#: Topic -> signal name used by the ROS-free core (``/engine/speed`` -> ``speed``).
+SIGNAL_OF_TOPIC: dict[str, str] = {
+    PUMP_POSITION: "pump_position",
+    SPEED: "speed",
+    INTAKE_PRESSURE: "intake_pressure",
+    AIRFLOW: "airflow",
+    FUEL_FLOW: "fuel_flow",
+    OPACITY: "opacity",
+    REFERENCE_SPEED: "reference_speed",
+    REFERENCE_OPACITY: "reference_opacity",
+}
+TOPIC_OF_SIGNAL: dict[str, str] = {v: k for k, v in SIGNAL_OF_TOPIC.items()}
