@@ -1,0 +1,44 @@
+# diesel_ros: every target creates .venv when missing and installs the pinned requirements.
+# DDS stays on this host; each run locks a ROS_DOMAIN_ID of its own (diesel_ros/ros_env.py).
+
+VENV   ?= .venv
+PY     := $(VENV)/bin/python
+PYTHON ?= python3
+STAMP  := $(VENV)/.deps-installed
+
+export ROS_AUTOMATIC_DISCOVERY_RANGE := LOCALHOST
+export RMW_IMPLEMENTATION := rmw_fastrtps_cpp
+export AMENT_PREFIX_PATH := $(abspath $(VENV))
+export PYTHONUNBUFFERED := 1
+export MPLBACKEND := Agg
+
+# Runs a command on a freshly locked, localhost-only ROS domain.
+ROS := $(PY) -m diesel_ros.ros_env --
+
+.PHONY: venv install test demo bench lint clean
+
+$(STAMP): requirements.txt requirements.lock
+	test -x $(PY) || $(PYTHON) -m venv $(VENV)
+	$(PY) -m pip install --quiet --disable-pip-version-check -r requirements.txt -c requirements.lock
+	touch $(STAMP)
+
+venv: $(STAMP)
+
+# A real (non-editable) install, so data files and the ros2-run shims land in the prefix.
+install: $(STAMP)
+	$(PY) -m pip install --quiet --disable-pip-version-check --no-deps --no-build-isolation --force-reinstall .
+
+test: install
+	$(ROS) $(PY) -m pytest -q test
+
+demo: install
+	$(ROS) $(PY) -m diesel_ros demo --out runs/demo
+
+bench: install
+	$(ROS) $(PY) -m diesel_ros.bench --out docs/BENCHMARKS.md
+
+lint: $(STAMP)
+	$(PY) -m ruff check .
+
+clean:
+	rm -rf build *.egg-info runs .pytest_cache

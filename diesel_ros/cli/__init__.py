@@ -1,0 +1,41 @@
+"""The ``diesel-ros`` command: record, identify, sweep, demo, loop and bag tools.
+
+Each sub-command lives in its own module with ``register(subparsers)``; handlers return
+an exit code. Errors a user can act on print one line on stderr and exit 2.
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib
+import sys
+
+__all__ = ["main"]
+
+_COMMANDS = ("record", "identify", "sweep", "demo", "loop", "bag")
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(
+        prog="diesel-ros",
+        description="Neural modelling and control of a Diesel engine (ROS 2).",
+    )
+    sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
+    for name in _COMMANDS:
+        try:
+            module = importlib.import_module(f"diesel_ros.cli.{name}")
+        except ModuleNotFoundError as exc:
+            if exc.name and exc.name.startswith("diesel_ros.cli"):
+                continue  # a sub-command not built yet
+            raise
+        module.register(sub)
+    return parser
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = build_parser().parse_args(argv)
+    try:
+        return int(args.func(args) or 0)
+    except KeyboardInterrupt:
+        print("interrupted", file=sys.stderr)
+        return 130

@@ -1,0 +1,274 @@
+"""The neural controller of paper section 3.2: NN_U (eq. (23)) learning online by eq. (21).
+
+Timing at sample k (the nodes rely on it). The controller receives the measured R(k),
+Op(k), airflow(k) (and P(k) when the model reads it); it knows the commands it sent.
+
+(a) Learning, for the previous command T(k-1):
+    e_y = R_ref(k) - R(k)                      Psi_y = -dR(k)/dT(k-1) * dU(k-1)/dW
+    e_z = Op_ref(k+d-1) - Op_hat(k+d-1)        Psi_z = -dOp_hat(k+d-1)/dT(k-1) * dU(k-1)/dW
+    with Op_hat(k+d-1) predicted by the direct model from the last measured opacity (it
+    depends on nothing later than T(k-1), because of the delay d) and both Jacobians
+    from the direct model (eq. (19)). Then eq. (21) with eta_y = 1, eta_z = eta_Op: this
+    is the newest term of criterion (22). Errors are normalised by the network's speed
+    and opacity scales, so eta_Op weighs one opacity scale against one speed scale.
+(b) Command: T(k) = NN_U(R_ref(k+1), R(k), R(k-1), Op_ref(k+d), Op_hat(k+d-1)), eq. (23),
+    saturated to [pump_min, pump_max]; T(k) is held over [k, k+1].
+
+Saturation: dU/dW is taken as zero when the unsaturated output lies outside the pump
+range, so the learning law does not blame the weights for what the limit did (and P is
+not shrunk along directions that had no effect): the learning analogue of anti-windup.
+
+dU(k-1)/dW is the gradient computed with the command itself, at the weights W^{k-1} the
+update starts from, as eq. (21) requires; it treats the network inputs (measurements) as
+independent of W, the usual specialized-training approximation (eq. (19)).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field, replace
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from .direct_model import DirectModel
+from .errors import ControlConfigError, ControlInputError
+from .history import SignalHistory
+from .learning import LearningConfig, initial_p, update_eq21
+from .network import ControllerNetwork, NetworkConfig
+
+
+@dataclass(frozen=True)
+class ReferenceWindow:
+    """The references sample k needs: R_ref(k), R_ref(k+1), Op_ref(k+d-1), Op_ref(k+d)."""
+
+    speed: float  #: R_ref(k), rpm: the target R(k) is judged against
+    speed_next: float  #: R_ref(k+1), rpm: the target T(k) aims at
+    opacity: float  #: Op_ref(k+d-1), %: the constraint Op_hat(k+d-1) is judged against
+    opacity_next: float  #: Op_ref(k+d), %: the constraint T(k) aims at
+
+    @classmethod
+    def from_profile(cls, profile: Any, k: int, delay: int) -> ReferenceWindow:
+        """Read the window from anything with ``speed(k)`` and ``opacity(k)``."""
+        return cls(
+            float(profile.speed(k)),
+            float(profile.speed(k + 1)),
+            float(profile.opacity(k + delay - 1)),
+            float(profile.opacity(k + delay)),
+        )
+
+
+@dataclass(frozen=True)
+class ControllerConfig:
+    """Everything that defines a NeuralController apart from its learned state."""
+
+    network: NetworkConfig = field(default_factory=NetworkConfig)
+    learning: LearningConfig = field(default_factory=LearningConfig)
+    eta_op: float = 0.0  #: eta_Op of criterion (22), settable live
+    pump_min: float = 0.0  #: lower pump position limit
+    pump_max: float = 1.0  #: upper pump position limit
+    learning_enabled: bool = True
+
+    def __post_init__(self) -> None:
+        _check_eta(self.eta_op)
+        if not (0.0 <= self.pump_min < self.pump_max <= 1.0):
+            raise ControlConfigError(
+                f"need 0 <= pump_min < pump_max <= 1, got {self.pump_min}, {self.pump_max}"
+            )
+
+
+def _check_eta(eta: float) -> float:
+    if isinstance(eta, bool) or not isinstance(eta, int | float) or not math.isfinite(eta) \
+            or eta < 0:
+        raise ControlConfigError(f"eta_op must be a finite number >= 0, got {eta!r}")
+    return float(eta)
+
+
+def _finite(v: Any) -> bool:
+    try:
+        return math.isfinite(v) and not isinstance(v, bool)
+    except TypeError:
+        return False
+
+
+@dataclass(frozen=True)
+class StepDiagnostics:
+    """What one sample did; e_* are normalised (divided by the network's scales)."""
+
+    k: int  #: sample number since reset
+    command: float  #: T(k), saturated
+    command_unsaturated: float  #: network output before the pump limits
+    saturated: bool
+    updated: bool  #: whether eq. (21) changed the weights at this sample
+    speed_error_sq: float  #: e_y^2 (eta_y = 1)
+    opacity_error_sq_weighted: float  #: eta_Op e_z^2
+    speed_sensitivity: float  #: dR(k)/dT(k-1), rpm per unit T
+    opacity_predicted: float  #: Op_hat(k+d-1), %
+    opacity_sensitivity: float  #: dOp_hat(k+d-1)/dT(k-1), % per unit T
+    update_norm: float  #: ||W^k - W^{k-1}||
+    trace_p: float  #: trace(P) after the update
+    skipped_updates: int  #: non-finite updates refused since construction
+    model_faults: int  #: non-finite direct-model answers replaced since construction
+
+
+class NeuralController:
+    """NN_U, its P matrix, the direct model and the signal histories; see module doc."""
+
+    def __init__(
+        self,
+        direct_model: DirectModel,
+        config: ControllerConfig | None = None,
+        *,
+        weights: np.ndarray | None = None,
+        P: np.ndarray | None = None,
+    ):
+        self.config = config or ControllerConfig()
+        self.model = direct_model
+        self.delay = int(direct_model.delay)
+        self.net = ControllerNetwork(self.config.network, weights)
+        n = self.net.n_weights
+        if P is None:
+            self.P = initial_p(n, self.config.learning)
+        else:
+            P = np.array(P, dtype=float)
+            if P.shape != (n, n) or not np.all(np.isfinite(P)):
+                raise ControlConfigError(f"P must be a finite {n}x{n} matrix")
+            self.P = P
+        self._eta_op = self.config.eta_op
+        self.learning = self.config.learning_enabled
+        self._required = frozenset(getattr(direct_model, "required_signals", ()))
+        self._history = SignalHistory(int(direct_model.history_depth) + 2)
+        self._inv_speed = 1.0 / self.config.network.speed_scale
+        self._inv_opacity = 1.0 / self.config.network.opacity_scale
+        self.skipped_updates = 0
+        self.model_faults = 0
+        self.last_diagnostics: StepDiagnostics | None = None
+        self.reset()
+
+    # -- live settings -------------------------------------------------------------------
+    @property
+    def eta_op(self) -> float:
+        """eta_Op of criterion (22); may be changed between samples."""
+        return self._eta_op
+
+    @eta_op.setter
+    def eta_op(self, value: float) -> None:
+        self._eta_op = _check_eta(value)
+
+    @property
+    def weights(self) -> np.ndarray:
+        """A copy of the flat weight vector W."""
+        return self.net.w.copy()
+
+    def reset(self) -> None:
+        """Start a new run: forget the histories, keep the learned weights and P."""
+        self._history.clear()
+        self._k = 0
+        self._grad_prev: np.ndarray | None = None
+
+    def snapshot_config(self) -> ControllerConfig:
+        """The configuration with the live eta_Op and learning switch."""
+        return replace(self.config, eta_op=self._eta_op, learning_enabled=self.learning)
+
+    # -- one sample ----------------------------------------------------------------------
+    def step(
+        self,
+        speed: float,
+        airflow: float,
+        opacity: float,
+        refs: ReferenceWindow,
+        intake_pressure: float | None = None,
+    ) -> tuple[float, StepDiagnostics]:
+        """Learn from T(k-1), then return T(k) and the diagnostics (module docstring)."""
+        values = {"speed": speed, "airflow": airflow, "opacity": opacity,
+                  "reference speed": refs.speed, "reference speed_next": refs.speed_next,
+                  "reference opacity": refs.opacity,
+                  "reference opacity_next": refs.opacity_next}
+        if intake_pressure is not None:
+            values["intake_pressure"] = intake_pressure
+        for name, v in values.items():
+            if not _finite(v):
+                raise ControlInputError(f"{name} is not a finite number: {v!r}")
+        if intake_pressure is None and "intake_pressure" in self._required:
+            raise ControlInputError("the direct model reads intake_pressure: pass it to step()")
+
+        k, hist = self._k, self._history
+        hist.push("speed", k, speed)
+        hist.push("airflow", k, airflow)
+        hist.push("opacity", k, opacity)
+        if intake_pressure is not None:
+            hist.push("intake_pressure", k, intake_pressure)
+
+        op_hat, d_op, d_speed = float(opacity), 0.0, 0.0
+        e_y2 = e_z2w = update_norm = 0.0
+        updated = False
+        if k > 0:
+            op_hat, d_op = self.model.predict_opacity(hist)
+            if not (math.isfinite(op_hat) and math.isfinite(d_op)):
+                self.model_faults += 1
+                op_hat, d_op = float(opacity), 0.0
+            if self.learning and self._grad_prev is not None:
+                d_speed = float(self.model.speed_sensitivity(hist))
+                if not math.isfinite(d_speed):
+                    self.model_faults += 1
+                    d_speed = 0.0
+                e_y = (refs.speed - speed) * self._inv_speed
+                e_z = (refs.opacity - op_hat) * self._inv_opacity
+                g = self._grad_prev
+                psi_y = (-d_speed * self._inv_speed) * g
+                psi_z = (-d_op * self._inv_opacity) * g
+                result = update_eq21(self.net.w, self.P, e_y, psi_y, e_z, psi_z,
+                                     1.0, self._eta_op, self.config.learning)
+                e_y2, e_z2w = e_y * e_y, self._eta_op * e_z * e_z
+                if result is None:
+                    self.skipped_updates += 1
+                else:
+                    w_new, self.P = result
+                    dw = w_new - self.net.w
+                    update_norm = float(np.sqrt(dw @ dw))
+                    self.net.w[:] = w_new
+                    updated = True
+
+        speed_prev = hist.value("speed", k - 1)
+        x = (refs.speed_next, speed, speed_prev, refs.opacity_next, op_hat)
+        u_raw, grad = self.net.output_and_gradient(x)
+        cfg = self.config
+        command = min(max(u_raw, cfg.pump_min), cfg.pump_max)
+        saturated = command != u_raw
+        if saturated:
+            grad[:] = 0.0
+        self._grad_prev = grad
+        hist.push("pump_position", k, command)
+        self._k = k + 1
+        diag = StepDiagnostics(
+            k, command, u_raw, saturated, updated, e_y2, e_z2w, d_speed, op_hat, d_op,
+            update_norm, float(np.trace(self.P)), self.skipped_updates, self.model_faults,
+        )
+        self.last_diagnostics = diag
+        return command, diag
+
+    def control(self, k: int, output: Any, profile: Any) -> float:
+        """Closed-loop form: one :class:`PlantOutput` and a profile in, T(k) out.
+
+        ``k`` indexes the profile (the runner's sample number); the references are read
+        ahead as the timing convention needs (R_ref(k+1), Op_ref(k+d-1), Op_ref(k+d)).
+        """
+        refs = ReferenceWindow.from_profile(profile, k, self.delay)
+        command, _ = self.step(output.speed, output.airflow, output.opacity, refs,
+                               output.intake_pressure)
+        return command
+
+    # -- persistence -----------------------------------------------------------------
+    def save(self, directory: str | Path) -> Path:
+        """Write weights + P (safetensors) and the configuration (JSON) to ``directory``."""
+        from .persistence import save_controller
+
+        return save_controller(self, directory)
+
+    @classmethod
+    def load(cls, directory: str | Path, direct_model: DirectModel) -> NeuralController:
+        """Read a controller saved by :meth:`save`; never executes code from the files."""
+        from .persistence import load_controller
+
+        return load_controller(directory, direct_model)

@@ -1,0 +1,147 @@
+"""The controller network NN_U of eq. (23): one tanh hidden layer, a linear output.
+
+The learning law (eq. (21)) needs dU/dW at every sample, so the gradient is written out
+by hand (MEASURED.md: numpy analytic 46 us against 167 us for torch autograd) and comes
+from the same pass as the output. The weights live in one flat vector ``w`` so the law
+reads as in the paper, ``W^t = W^{t-1} - P_t (...)``; the layer matrices are views into it.
+
+Signals enter and leave in engineering units; the network itself sees normalised values
+``(x - centre) / scale`` so that P0 = p0 * I means the same for every weight.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import numpy as np
+
+from .errors import ControlConfigError
+
+#: Names of the five inputs of eq. (23), in order.
+INPUT_NAMES: tuple[str, ...] = (
+    "speed_ref_next",  # R_ref(k+1), rpm
+    "speed",  # R(k), rpm
+    "speed_prev",  # R(k-1), rpm
+    "opacity_ref_ahead",  # Op_ref(k+d), %
+    "opacity_predicted",  # Op_hat(k+d-1), %
+)
+
+
+@dataclass(frozen=True)
+class NetworkConfig:
+    """Shape, scaling and initial behaviour of NN_U.
+
+    The initial weights are drawn from ``seed`` and then the output layer is fitted by
+    least squares so that, over the normalised input box [-1.5, 1.5]^5, the network
+    approximates the simple law ``T = init_command + init_gain * (R_ref(k+1) - R(k)) /
+    speed_scale + init_feedforward * (R_ref(k+1) - speed_centre) / speed_scale``: a
+    proportional governor around a sensible pump position. A network that starts near a
+    stabilising command keeps the plant in the region where the direct model's Jacobian
+    is meaningful while the learning law takes over; random output weights would start
+    the engine on a random pump position.
+    """
+
+    hidden: int = 10  #: tanh units in the hidden layer
+    speed_centre: float = 1500.0  #: rpm subtracted from every speed input
+    speed_scale: float = 500.0  #: rpm per normalised unit
+    opacity_centre: float = 0.0  #: % subtracted from the opacity inputs
+    opacity_scale: float = 10.0  #: % per normalised unit
+    init_command: float = 0.3  #: pump position the network starts near
+    init_gain: float = 0.5  #: pump position per normalised speed error, initial law
+    init_feedforward: float = 0.2  #: pump position per normalised reference, initial law
+    init_weight_scale: float = 1.0  #: std of the hidden weights times sqrt(n_inputs)
+    seed: int = 0
+
+    def __post_init__(self) -> None:
+        if not isinstance(self.hidden, int) or self.hidden < 1:
+            raise ControlConfigError(f"hidden must be a positive int, got {self.hidden!r}")
+        for name in ("speed_scale", "opacity_scale", "init_weight_scale"):
+            value = getattr(self, name)
+            if not np.isfinite(value) or value <= 0:
+                raise ControlConfigError(f"{name} must be finite and > 0, got {value!r}")
+        for name in ("speed_centre", "opacity_centre", "init_command", "init_gain",
+                     "init_feedforward"):
+            if not np.isfinite(getattr(self, name)):
+                raise ControlConfigError(f"{name} must be finite, got {getattr(self, name)!r}")
+
+
+class ControllerNetwork:
+    """NN_U: 5 inputs -> ``hidden`` tanh units -> 1 linear output (the pump position).
+
+    ``w`` layout: W1 (hidden x 5, row-major), b1 (hidden), w2 (hidden), b2 (1); for 10
+    hidden units that is 71 weights, the size MEASURED.md timed.
+    """
+
+    n_inputs = len(INPUT_NAMES)
+
+    def __init__(self, config: NetworkConfig | None = None, w: np.ndarray | None = None):
+        self.config = config or NetworkConfig()
+        h, n = self.config.hidden, self.n_inputs
+        self.n_weights = h * n + 2 * h + 1
+        c = self.config
+        self._centre = np.array([c.speed_centre] * 3 + [c.opacity_centre] * 2)
+        self._inv_scale = 1.0 / np.array([c.speed_scale] * 3 + [c.opacity_scale] * 2)
+        self.w = np.empty(self.n_weights)
+        if w is None:
+            self._initialise()
+        else:
+            self.set_weights(w)
+        self._grad = np.empty(self.n_weights)
+
+    # -- weights ---------------------------------------------------------------------
+    def _views(self, w: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        h, n = self.config.hidden, self.n_inputs
+        i1, i2, i3 = h * n, h * n + h, h * n + 2 * h
+        return w[:i1].reshape(h, n), w[i1:i2], w[i2:i3], w[i3:]
+
+    def set_weights(self, w: np.ndarray) -> None:
+        """Copy ``w`` into the network (shape and finiteness checked)."""
+        w = np.asarray(w, dtype=float)
+        if w.shape != (self.n_weights,):
+            raise ControlConfigError(f"expected {self.n_weights} weights, got shape {w.shape}")
+        if not np.all(np.isfinite(w)):
+            raise ControlConfigError("controller weights must be finite")
+        self.w[:] = w
+
+    def _initialise(self) -> None:
+        c = self.config
+        rng = np.random.default_rng(c.seed)
+        W1, b1, w2, b2 = self._views(self.w)
+        W1[:] = rng.normal(0.0, c.init_weight_scale / np.sqrt(self.n_inputs), W1.shape)
+        b1[:] = rng.normal(0.0, 0.5, b1.shape)
+        # Fit the output layer to the initial law on samples of the normalised input box.
+        x = rng.uniform(-1.5, 1.5, (400, self.n_inputs))
+        target = c.init_command + c.init_gain * (x[:, 0] - x[:, 1]) + c.init_feedforward * x[:, 0]
+        feats = np.hstack([np.tanh(x @ W1.T + b1), np.ones((len(x), 1))])
+        ridge = 1e-3 * np.eye(feats.shape[1])
+        sol = np.linalg.solve(feats.T @ feats + ridge, feats.T @ target)
+        w2[:] = sol[:-1]
+        b2[:] = sol[-1]
+
+    # -- evaluation ------------------------------------------------------------------
+    def normalise(self, inputs: Sequence[float] | np.ndarray) -> np.ndarray:
+        """Engineering-unit inputs (order of :data:`INPUT_NAMES`) -> network inputs."""
+        return (np.asarray(inputs, dtype=float) - self._centre) * self._inv_scale
+
+    def output(self, inputs: Sequence[float] | np.ndarray) -> float:
+        """Unsaturated network output for engineering-unit ``inputs``."""
+        W1, b1, w2, b2 = self._views(self.w)
+        x = self.normalise(inputs)
+        return float(w2 @ np.tanh(W1 @ x + b1) + b2[0])
+
+    def output_and_gradient(self, inputs: Sequence[float] | np.ndarray) -> tuple[float, np.ndarray]:
+        """Unsaturated output U and dU/dw (a fresh array, layout of ``w``).
+
+        dU/dW1 = (w2 * (1 - h^2)) x^T, dU/db1 = w2 * (1 - h^2), dU/dw2 = h, dU/db2 = 1.
+        """
+        W1, b1, w2, b2 = self._views(self.w)
+        x = self.normalise(inputs)
+        hid = np.tanh(W1 @ x + b1)
+        g = self._grad
+        gW1, gb1, gw2, gb2 = self._views(g)
+        gb1[:] = w2 * (1.0 - hid * hid)
+        np.outer(gb1, x, out=gW1)
+        gw2[:] = hid
+        gb2[0] = 1.0
+        return float(w2 @ hid + b2[0]), g.copy()

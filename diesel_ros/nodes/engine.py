@@ -1,0 +1,117 @@
+"""``engine`` node: the plant (virtual engine or identified neural model) on ROS topics.
+
+Publishes /clock and the /engine/* outputs of each sample, takes /engine/pump_position.
+``mode:=lockstep`` advances one sample per command (deterministic, as fast as messages
+flow); ``mode:=realtime`` advances on a wall-clock timer at 1/Ts holding the last command.
+"""
+
+from __future__ import annotations
+
+import sys
+import time
+
+from rclpy.clock import Clock, ClockType
+from rclpy.node import Node
+from rosgraph_msgs.msg import Clock as ClockMsg
+from std_msgs.msg import Float64
+
+from diesel_ros import topics
+from diesel_ros.engine import EngineConfig, EngineError, PlantOutput
+from diesel_ros.nodes import _common as c
+from diesel_ros.nodes.plant_factory import build_plant
+
+
+class EngineNode(Node):
+    """Owns sample time: sample k is published with /clock = k*Ts, then its outputs."""
+
+    def __init__(self, **kwargs: object) -> None:
+        super().__init__("engine", **c.node_kwargs(kwargs))
+        self.mode = c.declare_str(self, "mode", "lockstep", "how samples advance",
+                                  ("lockstep", "realtime"))
+        plant_kind = c.declare_str(self, "plant", "physics", "plant behind the topics",
+                                   ("physics", "neural"))
+        model = c.declare_str(self, "model", "", "model directory for plant:=neural")
+        self.max_samples = c.declare_int(self, "max_samples", 0, 0, 10**9,
+                                         "stop advancing after this many samples (0: never)")
+        republish = c.declare_float(self, "republish_period", 1.0, 0.01, 60.0,
+                                    "lockstep: wall seconds between re-sends of sample 0")
+        self.plant = build_plant(plant_kind, model, c.declare_dataclass(self, EngineConfig))
+        ts = self.plant.sample_time
+
+        self.out_pubs = {t: self.create_publisher(Float64, t, c.SAMPLE_QOS)
+                         for t in topics.ENGINE_OUTPUTS}
+        self.clock_pub = self.create_publisher(ClockMsg, topics.CLOCK, c.CLOCK_QOS)
+        self.create_subscription(Float64, topics.PUMP_POSITION, self.on_command, c.SAMPLE_QOS)
+        self.guard = c.CommandGuard(self, "pump_position", 0.0, 1.0)
+        self.k = 0
+        self.command = self.plant_initial_command()
+        self.overruns = 0
+        self.started = False
+        steady = Clock(clock_type=ClockType.STEADY_TIME)
+        self.output = self.plant.reset()
+        self.publish_sample(self.output)
+        if self.mode == "realtime":
+            self._next_deadline = time.monotonic() + ts
+            self.create_timer(ts, self.on_tick, clock=steady)
+        else:
+            self._resend = self.create_timer(republish, self.on_resend, clock=steady)
+        self.get_logger().info(
+            f"engine started: plant={plant_kind} mode={self.mode} Ts={ts} s")
+
+    def plant_initial_command(self) -> float:
+        return float(getattr(self.plant, "initial_pump_position", 0.0))
+
+    def on_command(self, msg: Float64) -> None:
+        if self.guard.accept(msg.data):
+            self.command = float(msg.data)
+        if self.mode == "lockstep":
+            if not self.started:
+                self.started = True
+                self._resend.cancel()
+            self.advance()
+
+    def on_resend(self) -> None:
+        # Until the first command, repeat sample 0 so a driver that joins late can start.
+        if not self.started:
+            self.publish_sample(self.output)
+
+    def on_tick(self) -> None:
+        now = time.monotonic()
+        if now - self._next_deadline > self.plant.sample_time:
+            self.overruns += 1
+            self.get_logger().warn(f"realtime overrun ({self.overruns} so far)",
+                                   throttle_duration_sec=2.0)
+        self._next_deadline += self.plant.sample_time
+        self.advance()
+
+    def advance(self) -> None:
+        if self.max_samples and self.k + 1 >= self.max_samples:
+            return
+        try:
+            self.output = self.plant.step(self.command)
+        except EngineError as exc:  # a plant fault must not kill the loop silently
+            self.get_logger().error(f"plant step failed at sample {self.k}: {exc}")
+            return
+        self.k += 1
+        self.publish_sample(self.output)
+
+    def publish_sample(self, out: PlantOutput) -> None:
+        stamp = ClockMsg()
+        ns = round(self.k * self.plant.sample_time * 1e9)
+        stamp.clock.sec, stamp.clock.nanosec = divmod(ns, 1_000_000_000)
+        self.clock_pub.publish(stamp)
+        for topic, value in zip(topics.ENGINE_OUTPUTS, _values(out), strict=True):
+            self.out_pubs[topic].publish(Float64(data=value))
+
+
+def _values(out: PlantOutput) -> tuple[float, ...]:
+    by_name = out.as_dict()
+    return tuple(by_name[topics.SIGNAL_OF_TOPIC[t]] for t in topics.ENGINE_OUTPUTS)
+
+
+def main(args: list[str] | None = None) -> None:
+    sys.exit(c.run_node(EngineNode, args))
+
+
+if __name__ == "__main__":
+    main()

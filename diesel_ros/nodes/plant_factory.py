@@ -1,0 +1,27 @@
+"""Builds the engine node's plant from its parameters: physics engine or neural model."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+from diesel_ros.engine import EngineConfig, Plant, VirtualEngine
+from diesel_ros.nodes._common import ParameterError
+
+
+def build_plant(kind: str, model_dir: str, config: EngineConfig) -> Plant:
+    """``physics``: the virtual engine; ``neural``: the model identified into ``model_dir``.
+
+    The neural plant shares the sample time and initial pump position of ``config``; a
+    missing or corrupt model directory is a parameter error with the loader's message.
+    """
+    if kind == "physics":
+        return VirtualEngine(config)
+    if not model_dir:
+        raise ParameterError("plant:=neural needs model:=MODEL_DIR (from `diesel-ros identify`)")
+    from diesel_ros.identification import IdentificationError, NeuralEnginePlant, load_model
+
+    try:
+        model = load_model(Path(model_dir))
+    except IdentificationError as exc:
+        raise ParameterError(f"cannot load model '{model_dir}': {exc}") from exc
+    return NeuralEnginePlant(model, config.sample_time, config.initial_pump_position)

@@ -1,0 +1,67 @@
+"""``reference`` node: the speed reference R_ref and the opacity constraint Op_ref.
+
+Paced by the engine's /clock: when sample k starts it publishes R_ref(k + speed_lead) on
+/reference/speed and Op_ref(k + opacity_lead) on /reference/opacity, the previews that
+eq. (23) needs (R_ref(k+1) and Op_ref(k+d)). The profile is a YAML file of holds, steps
+and ramps (config/profiles/); none given means the accelerations of the paper's Fig. 11.
+"""
+
+from __future__ import annotations
+
+import sys
+
+from rclpy.node import Node
+from rosgraph_msgs.msg import Clock as ClockMsg
+from std_msgs.msg import Float64
+
+from diesel_ros import topics
+from diesel_ros.nodes import _common as c
+from diesel_ros.signals.reference import ProfileError, ReferenceProfile, acceleration_profile
+
+
+class ReferenceNode(Node):
+    """Publishes the reference previews of each engine sample."""
+
+    def __init__(self, **kwargs: object) -> None:
+        super().__init__("reference", **c.node_kwargs(kwargs))
+        path = c.declare_str(self, "profile_file", "", "profile YAML (empty: paper Fig. 11)")
+        ts = c.declare_float(self, "sample_time", 0.1, 1e-4, 10.0, "engine sample period Ts, s")
+        self.speed_lead = c.declare_int(self, "speed_lead", 1, 0, 100, "R_ref preview, samples")
+        self.opacity_lead = c.declare_int(self, "opacity_lead", 4, 0, 100,
+                                          "Op_ref preview, samples (the delay d)")
+        self.repeat = c.declare_bool(self, "repeat", False, "start the profile over at its end")
+        try:
+            self.profile = (ReferenceProfile.from_yaml(path) if path
+                            else acceleration_profile(sample_time=ts))
+        except ProfileError as exc:
+            raise c.ParameterError(f"profile_file '{path}': {exc}") from exc
+        if abs(self.profile.sample_time - ts) > 1e-9:
+            raise c.ParameterError(f"profile sample_time {self.profile.sample_time} s differs "
+                                   f"from the node's sample_time {ts} s")
+        self.ts = ts
+        self.speed_pub = self.create_publisher(Float64, topics.REFERENCE_SPEED, c.SAMPLE_QOS)
+        self.opacity_pub = self.create_publisher(Float64, topics.REFERENCE_OPACITY, c.SAMPLE_QOS)
+        self.create_subscription(ClockMsg, topics.CLOCK, self.on_clock, c.CLOCK_QOS)
+        self.last_k = -1
+        self.get_logger().info(
+            f"reference started: {self.profile.n_samples} samples, repeat={self.repeat}")
+
+    def sample(self, k: int) -> int:
+        return k % self.profile.n_samples if self.repeat else k
+
+    def on_clock(self, msg: ClockMsg) -> None:
+        k = round((msg.clock.sec + msg.clock.nanosec * 1e-9) / self.ts)
+        if k == self.last_k:
+            return  # sample 0 re-sent by the engine until the loop starts
+        self.last_k = k
+        self.speed_pub.publish(Float64(data=self.profile.speed(self.sample(k + self.speed_lead))))
+        self.opacity_pub.publish(
+            Float64(data=self.profile.opacity(self.sample(k + self.opacity_lead))))
+
+
+def main(args: list[str] | None = None) -> None:
+    sys.exit(c.run_node(ReferenceNode, args))
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,85 @@
+"""Run several diesel_ros nodes in one process, on an isolated context, in lockstep.
+
+The ``diesel-ros`` commands (record, sweep, loop), the benchmarks and the tests drive the
+very nodes users start with ``ros2 run``, only in one process and one executor, so that
+twenty minutes of engine time take seconds and nothing differs from the deployed code.
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Callable
+from types import TracebackType
+
+import rclpy
+from rclpy.executors import Executor, SingleThreadedExecutor
+from rclpy.node import Node
+
+from diesel_ros.ros_env import localhost_environment
+
+
+class SessionTimeout(RuntimeError):
+    """The loop did not reach its goal in time (a node stopped answering)."""
+
+
+class LocalSession:
+    """A context, an executor and the nodes on them; ``with`` shuts everything down.
+
+    ``executor="events"`` uses rclpy's EventsExecutor (about 10x fewer microseconds per
+    callback in one process, MEASURED.md); ``"single"`` the SingleThreadedExecutor.
+    """
+
+    def __init__(self, executor: str = "single") -> None:
+        domain = localhost_environment(claim=True)
+        self.context = rclpy.Context()
+        rclpy.init(context=self.context, domain_id=domain)
+        self.executor: Executor
+        if executor == "events":
+            from rclpy.experimental import EventsExecutor
+
+            self.executor = EventsExecutor(context=self.context)
+        elif executor == "single":
+            self.executor = SingleThreadedExecutor(context=self.context)
+        else:
+            raise ValueError(f"executor must be 'single' or 'events', got {executor!r}")
+        self.nodes: list[Node] = []
+
+    def add(self, factory: Callable[..., Node], **kwargs: object) -> Node:
+        """Build a node on this session's context and add it to the executor."""
+        node = factory(context=self.context, **kwargs)
+        self.nodes.append(node)
+        self.executor.add_node(node)
+        return node
+
+    def spin_until(
+        self, done: Callable[[], bool], timeout: float, what: str = "the loop"
+    ) -> None:
+        """Spin until ``done()``; :class:`SessionTimeout` if no progress for ``timeout`` s."""
+        deadline = time.monotonic() + timeout
+        while not done():
+            self.executor.spin_once(timeout_sec=0.05)
+            if time.monotonic() > deadline:
+                raise SessionTimeout(f"{what} did not finish within {timeout} s")
+
+    def close(self) -> None:
+        for node in reversed(self.nodes):
+            closer = getattr(node, "close", None)
+            if callable(closer):
+                closer()
+            self.executor.remove_node(node)
+            node.destroy_node()
+        self.nodes.clear()
+        self.executor.shutdown(timeout_sec=1.0)
+        if self.context.ok():
+            rclpy.shutdown(context=self.context)
+
+    def __enter__(self) -> LocalSession:
+        return self
+
+    def __exit__(
+        self,
+        exc_type: type[BaseException] | None,
+        exc: BaseException | None,
+        tb: TracebackType | None,
+    ) -> None:
+        self.close()

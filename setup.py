@@ -1,0 +1,53 @@
+"""Build script for diesel_ros, for both colcon (ament_python) and plain pip.
+
+``ros2 run diesel_ros NAME`` runs ``<prefix>/lib/diesel_ros/NAME``. colcon puts the console
+scripts there itself (setup.cfg). A pip wheel puts them in ``<prefix>/bin`` and ignores
+setup.cfg, so for wheel builds only we also ship small shims in ``lib/diesel_ros/`` (as
+data files) that exec ``<prefix>/bin/NAME``. Colcon never builds a wheel, so the shims never
+clash with its scripts.
+"""
+
+import sys
+from glob import glob
+from pathlib import Path
+
+from setuptools import find_packages, setup
+
+PACKAGE = "diesel_ros"
+EXECUTABLES = {
+    "engine": "diesel_ros.nodes.engine:main",
+    "excitation": "diesel_ros.nodes.excitation:main",
+    "reference": "diesel_ros.nodes.reference:main",
+    "controller": "diesel_ros.nodes.controller:main",
+    "baseline": "diesel_ros.nodes.baseline:main",
+    "recorder": "diesel_ros.nodes.recorder:main",
+    "player": "diesel_ros.nodes.player:main",
+}
+
+data_files = [
+    ("share/ament_index/resource_index/packages", [f"resource/{PACKAGE}"]),
+    (f"share/{PACKAGE}", ["package.xml"]),
+    (f"share/{PACKAGE}/config", sorted(glob("config/*.yaml"))),
+    (f"share/{PACKAGE}/launch", sorted(glob("launch/*.launch.py"))),
+]
+if any(cmd in sys.argv for cmd in ("bdist_wheel", "editable_wheel")):
+    shims = sorted(str(p) for p in Path("resource/shims").glob("*"))
+    data_files.append((f"lib/{PACKAGE}", shims))
+
+setup(
+    name=PACKAGE,
+    version="0.1.0",
+    packages=find_packages(exclude=["test", "test.*"]),
+    data_files=data_files,
+    install_requires=["setuptools"],
+    zip_safe=True,
+    maintainer="diesel_ros developers",
+    maintainer_email="diesel-ros@example.invalid",
+    description="Neural modelling and control of a Diesel engine with pollution constraints",
+    license="Apache-2.0",
+    python_requires=">=3.11",
+    entry_points={
+        "console_scripts": [f"{name} = {target}" for name, target in EXECUTABLES.items()]
+        + ["diesel-ros = diesel_ros.cli:main"],
+    },
+)
