@@ -69,9 +69,16 @@ class ControllerConfig:
     pump_min: float = 0.0  #: lower pump position limit
     pump_max: float = 1.0  #: upper pump position limit
     learning_enabled: bool = True
+    #: "two_sided": e_z = Op_ref - Op_hat as in (22); "excess": e_z = min(0, Op_ref - Op_hat),
+    #: only opacity above the constraint is penalised (Op_ref then acts as a true limit).
+    opacity_penalty: str = "two_sided"
 
     def __post_init__(self) -> None:
         _check_eta(self.eta_op)
+        if self.opacity_penalty not in ("two_sided", "excess"):
+            raise ControlConfigError(
+                f"opacity_penalty must be 'two_sided' or 'excess', got {self.opacity_penalty!r}"
+            )
         if not (0.0 <= self.pump_min < self.pump_max <= 1.0):
             raise ControlConfigError(
                 f"need 0 <= pump_min < pump_max <= 1, got {self.pump_min}, {self.pump_max}"
@@ -141,6 +148,7 @@ class NeuralController:
         self._history = SignalHistory(int(direct_model.history_depth) + 2)
         self._inv_speed = 1.0 / self.config.network.speed_scale
         self._inv_opacity = 1.0 / self.config.network.opacity_scale
+        self._excess_only = self.config.opacity_penalty == "excess"
         self.skipped_updates = 0
         self.model_faults = 0
         self.last_diagnostics: StepDiagnostics | None = None
@@ -215,6 +223,8 @@ class NeuralController:
                     d_speed = 0.0
                 e_y = (refs.speed - speed) * self._inv_speed
                 e_z = (refs.opacity - op_hat) * self._inv_opacity
+                if self._excess_only and e_z > 0.0:
+                    e_z = 0.0
                 g = self._grad_prev
                 psi_y = (-d_speed * self._inv_speed) * g
                 psi_z = (-d_op * self._inv_opacity) * g

@@ -7,9 +7,10 @@ linear solve; it exists so a test can check that the two agree, not for use at r
 Guards (all documented parameters of :class:`LearningConfig`; the defaults are the paper's
 algorithm, which is stable with them as set): a forgetting factor (1 = none, the paper), a
 bound on trace(P) (only active with forgetting, since without it P never grows), a bound
-on the norm of one weight step (off by default), and symmetrisation of P after each update
-(pure round-off hygiene: in exact arithmetic P stays symmetric). An update that would make
-the weights or P non-finite is skipped whole, and counted.
+on the norm of one weight step (off by default). The rank-one terms are formed so that P
+stays exactly symmetric, and one whose denominator is not positive (round-off has broken
+positive definiteness) is left out. An update that would make the weights or P
+non-finite is refused whole (the caller counts it).
 """
 
 from __future__ import annotations
@@ -53,12 +54,20 @@ class LearningConfig:
             raise ControlConfigError(f"step_max must be > 0, got {self.step_max!r}")
 
 
-def _rank_one_downdate(P: np.ndarray, psi: np.ndarray) -> None:
-    """P <- P - P psi psi^T P / (1 + psi^T P psi), in place (matrix inversion lemma)."""
+def _downdated(P: np.ndarray, psi: np.ndarray) -> tuple[np.ndarray, float]:
+    """P - P psi psi^T P / (1 + psi^T P psi) (matrix inversion lemma), and the denominator.
+
+    Written as P - a a^T with a = P psi / sqrt(den): the product a_i a_j is bitwise equal
+    to a_j a_i, so a symmetric P stays exactly symmetric and needs no re-symmetrising.
+    A positive definite P gives den >= 1; den <= 0 means round-off broke that, and the
+    rank-one term is left out rather than making P indefinite.
+    """
     Pp = P @ psi
-    den = 1.0 + psi @ Pp
-    if den > 0.0:  # P positive definite gives den >= 1; anything else is round-off damage
-        P -= np.outer(Pp, Pp / den)
+    den = 1.0 + float(psi @ Pp)
+    if not den > 0.0:
+        return P, den
+    a = Pp * (1.0 / math.sqrt(den))
+    return P - np.outer(a, a), den
 
 
 def update_eq21(
@@ -82,28 +91,32 @@ def update_eq21(
     of ``config`` (forgetting, trace bound, step bound) are applied around the equations.
     """
     cfg = config or _DEFAULT
-    P = P / cfg.forgetting if cfg.forgetting != 1.0 else P.copy()
+    if cfg.forgetting != 1.0:
+        P = P / cfg.forgetting
     if cfg.weighted_hessian:
-        _rank_one_downdate(P, math.sqrt(eta_y) * psi_y)
-        _rank_one_downdate(P, math.sqrt(eta_z) * psi_z)
+        psi_y, psi_z = math.sqrt(eta_y) * psi_y, math.sqrt(eta_z) * psi_z
+        g = math.sqrt(eta_y) * e_y * psi_y + math.sqrt(eta_z) * e_z * psi_z
     else:
-        _rank_one_downdate(P, psi_y)  # -> M
-        _rank_one_downdate(P, psi_z)  # -> P_t
-    P += P.T
-    P *= 0.5
-    step = P @ (eta_y * e_y * psi_y + eta_z * e_z * psi_z)
+        g = eta_y * e_y * psi_y + eta_z * e_z * psi_z
+    with np.errstate(all="ignore"):  # non-finite results are refused below, not warned
+        M, den_y = _downdated(P, psi_y)  # M
+        P_t, den_z = _downdated(M, psi_z)  # P_t
+        step = P_t @ g  # W^t = W^{t-1} - P_t (eta_y e_y Psi_y + eta_z e_z Psi_z)
     if cfg.step_max != math.inf:
-        norm = float(np.sqrt(step @ step))
+        norm = math.sqrt(float(step @ step))
         if norm > cfg.step_max:
             step *= cfg.step_max / norm
-    if cfg.trace_max != math.inf:
-        tr = float(np.trace(P))
-        if tr > cfg.trace_max:
-            P *= cfg.trace_max / tr
-    w_new = w - step
-    if not (np.all(np.isfinite(w_new)) and np.all(np.isfinite(P))):
+    trace = float(np.trace(P_t))
+    if trace > cfg.trace_max:
+        P_t = P_t * (cfg.trace_max / trace)
+    # Finite denominators mean finite P psi; an overflow of a a^T shows on the diagonal,
+    # hence in the trace: these scalar checks cover P without scanning its n^2 entries.
+    if not (math.isfinite(den_y) and math.isfinite(den_z) and math.isfinite(trace)
+            and np.isfinite(step).all()):
         return None
-    return w_new, P
+    if P_t is P:  # both rank-one terms left out: still hand back a new array
+        P_t = P.copy()
+    return w - step, P_t
 
 
 def update_eq16(

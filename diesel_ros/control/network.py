@@ -110,6 +110,13 @@ class ControllerNetwork:
         W1, b1, w2, b2 = self._views(self.w)
         W1[:] = rng.normal(0.0, c.init_weight_scale / np.sqrt(self.n_inputs), W1.shape)
         b1[:] = rng.normal(0.0, 0.5, b1.shape)
+        # Two units see the directions of the initial law (speed error, reference), in
+        # their near-linear range, so the least-squares fit below can represent it.
+        W1[0] = 0.0
+        W1[0, 0], W1[0, 1], b1[0] = 0.3, -0.3, 0.0
+        if self.config.hidden > 1:
+            W1[1] = 0.0
+            W1[1, 0], b1[1] = 0.3, 0.0
         # Fit the output layer to the initial law on samples of the normalised input box.
         x = rng.uniform(-1.5, 1.5, (400, self.n_inputs))
         target = c.init_command + c.init_gain * (x[:, 0] - x[:, 1]) + c.init_feedforward * x[:, 0]

@@ -56,6 +56,7 @@ def save_controller(controller: NeuralController, directory: str | Path) -> Path
         "pump_min": cfg.pump_min,
         "pump_max": cfg.pump_max,
         "learning_enabled": cfg.learning_enabled,
+        "opacity_penalty": cfg.opacity_penalty,
         "delay": controller.delay,
         "n_weights": controller.net.n_weights,
     }
@@ -109,6 +110,7 @@ def load_controller(directory: str | Path, direct_model: DirectModel) -> NeuralC
             pump_min=meta["pump_min"],
             pump_max=meta["pump_max"],
             learning_enabled=bool(meta["learning_enabled"]),
+            opacity_penalty=meta.get("opacity_penalty", "two_sided"),
         )
     except KeyError as exc:
         raise CorruptControllerFileError(f"{cfg_path}: missing field {exc}") from None

@@ -9,15 +9,16 @@ The published code has none, and an integrator that wanders a little off the map
 physically signed numbers:
 
 - the square roots of the flow laws, ``sqrt(1 - (Pi_c/Pi_cmax)^2)`` and
-  ``sqrt(1 - Pi_t^c)``, are smoothed near zero (a C1 quadratic below 1 % of their range)
-  so their infinite slope at zero flow does not make the manifolds infinitely stiff for
-  a fixed-step integrator; at and past zero flow (``Pi_c >= Pi_cmax``, ``Pi_t >= 1``)
-  the flow is zero, never reversed;
+  ``sqrt(1 - Pi_t^c)``, continue as straight lines near zero flow (:func:`linear_sqrt`),
+  so their infinite slope there does not make the manifolds infinitely stiff for a
+  fixed-step integrator; at and past zero flow (``Pi_c >= Pi_cmax``, ``Pi_t >= 1``) the
+  flow is zero, never reversed;
 - the compressor and turbine efficiencies are bounded below (``ETA_C_MIN``,
   ``ETA_TM_MIN``) so power never divides by a vanishing or negative efficiency;
 - the compressor never absorbs negative power (``Pi_c < 1`` counts as ``Pi_c = 1``),
   the indicated efficiency never goes negative, and speeds and pressures used inside
-  ratios and roots are floored at small positive values.
+  ratios and roots are floored at small positive values;
+- a stalled engine stays stalled: the load cannot turn it backwards.
 
 Speed uses ``dw/dt = (M - M_load) / J``, the published ``(P_ice - P_load) / (w J)`` with
 ``P = M w`` cancelled, so it stays regular as ``w`` goes to zero.
@@ -33,6 +34,8 @@ import math
 from collections.abc import Callable
 from typing import NamedTuple, Protocol
 
+import numpy as np
+
 from diesel_ros.engine.params import EngineParams
 
 #: Lower bound of the compressor efficiency used in the power equation.
@@ -43,8 +46,13 @@ ETA_TM_MIN = 0.1
 W_FLOOR = 1.0  # rad/s
 W_TC_FLOOR = 10.0  # rad/s
 P_FLOOR = 1.0e3  # Pa
-#: Below this argument the flow-law square roots are replaced by a C1 quadratic.
-SQRT_SMOOTH = 0.01
+#: Below these arguments the flow-law square roots continue as straight lines to zero
+#: (compressor ``1 - (Pi_c/Pi_cmax)^2``; turbine and wastegate ``1 - Pi_t^c``). The
+#: turbine's is larger because the exhaust manifold is the fastest state: its slope
+#: ``1/sqrt(0.05)`` keeps the p_em mode below RK4's limit at 2 ms even at zero flow.
+#: Normal operation never reaches them (idle has ``1 - Pi_t^c_t2`` about 0.1).
+SQRT_LINEAR_C = 0.01
+SQRT_LINEAR_T = 0.05
 
 #: (pump_position 0..1, engine speed rad/s) -> injected fuel, mg per cycle and cylinder.
 FuelLaw = Callable[[float, float], float]
@@ -112,18 +120,15 @@ class Rhs(Protocol):
     ) -> tuple[float, float, float, float, float] | OperatingPoint: ...
 
 
-def smooth_sqrt(x: float, x0: float = SQRT_SMOOTH) -> float:
-    """``sqrt(x)`` for ``x >= x0``, a C1 quadratic through 0 below, 0 for ``x <= 0``.
+def linear_sqrt(x: float, x0: float) -> float:
+    """``sqrt(x)`` for ``x >= x0``, the line ``x / sqrt(x0)`` below, 0 for ``x <= 0``.
 
-    The quadratic ``sqrt(x0)/2 (3 x/x0 - (x/x0)^2)`` matches value and slope at ``x0``
-    and has the finite slope ``1.5/sqrt(x0)`` at zero flow.
+    Continuous at ``x0`` with the finite slope ``1/sqrt(x0)`` down to zero flow, where
+    ``sqrt`` has an infinite one. (:func:`build_rhs` inlines it.)
     """
     if x >= x0:
         return math.sqrt(x)
-    if x <= 0.0:
-        return 0.0
-    r = x / x0
-    return 0.5 * math.sqrt(x0) * (3.0 * r - r * r)
+    return x / math.sqrt(x0) if x > 0.0 else 0.0
 
 
 def cylinder_air_flow(params: EngineParams, p_im: float, w: float) -> float:
@@ -146,8 +151,6 @@ def proportional_wastegate(limit_pa: float, band_pa: float) -> WastegateLaw:
     above its cracking pressure. Without it the published model leaves its valid
     envelope (p_im, p_em, w_tc) from about T = 0.8 with u_f,max = 150 mg.
     """
-    if math.isinf(band_pa):
-        return closed_wastegate
 
     def law(p_im: float) -> float:
         opening = (p_im - limit_pa) / band_pa
@@ -159,54 +162,61 @@ def proportional_wastegate(limit_pa: float, band_pa: float) -> WastegateLaw:
 def build_rhs(params: EngineParams, fuel_law: FuelLaw, wastegate_law: WastegateLaw) -> Rhs:
     """Bind the parameters into a fast model function (see :class:`Rhs`).
 
-    The parameters are copied into closure variables once, because attribute look-ups
-    would dominate a function this small.
+    The published equations are rearranged, not changed: constants are folded together
+    once here and bound as closure variables, because in a function this small every
+    attribute look-up and multiplication shows in the run time.
     """
     P = params
-    afs, q_lhv, v_d, n_cyl, r_c = P.afs, P.q_lhv, P.v_d, P.n_cyl, P.r_c
-    k_is = P.r_a * P.t_im / P.v_is
-    k_em_r, v_em = P.r_e, P.v_em
-    j_e, j_tc = P.j_e, P.j_tc
     four_pi = 4.0 * math.pi
-    # compressor
-    p_cb, t_cb = P.p_cb, P.t_cb
-    sqrt_theta = math.sqrt(P.t_cb / P.t_amb)
-    flow_scale = (P.p_cb / P.p_amb) / sqrt_theta
-    g_a = P.gamma_a
+    g_a, g_e = P.gamma_a, P.gamma_e
+    # compressor: N = w_c / 15000, w_c = w_tc / sqrt(T_cb / T_amb)
+    theta = P.t_cb / P.t_amb
+    k_n = 1.0 / (math.sqrt(theta) * P.w_c_norm)
+    k_cmax = P.r_comp**2 * P.psi_max / (2.0 * P.cp_a * P.t_cb) / theta  # times w_tc^2
     exp_cmax = g_a / (g_a - 1.0)
-    exp_c = (g_a - 1.0) / g_a
-    k_cmax = P.r_comp**2 * P.psi_max / (2.0 * P.cp_a * t_cb)
-    m1, m2, m3, n_norm = P.m1, P.m2, P.m3, P.w_c_norm
-    k_phi = P.r_a * t_cb / (8.0 * P.r_comp**3 * p_cb)
-    eta_cmax, phi_opt, n_opt, q1, q2, q3 = P.eta_cmax, P.phi_opt, P.n_opt, P.q1, P.q2, P.q3
-    cpa_tcb = P.cp_a * t_cb
-    # cylinder
+    exp_a = (g_a - 1.0) / g_a  # also 1 - 1/gamma_a of the exhaust temperature
+    inv_p_cb = 1.0 / P.p_cb
+    flow_scale = (P.p_cb / P.p_amb) / math.sqrt(theta)
+    m1, m2, m3 = P.m1 * flow_scale, P.m2 * flow_scale, P.m3 * flow_scale
+    k_phi = P.r_a * P.t_cb / (8.0 * P.r_comp**3 * P.p_cb)
+    eta_cmax, phi_opt, n_opt = P.eta_cmax, P.phi_opt, P.n_opt
+    q1, q2, q3x2 = P.q1, P.q2, 2.0 * P.q3
+    cpa_tcb = P.cp_a * P.t_cb
+    # cylinder: eta_ig = (a x^2 + b x + isl1)(1 - r_c^(1-gamma_cyl)), x = u_f / w
     c1, c2, c3 = P.c1, P.c2, P.c3
-    k_ci = v_d / (four_pi * P.r_a * P.t_im)
+    k_ci = P.v_d / (four_pi * P.r_a * P.t_im)
+    otto = 1.0 - P.r_c ** (1.0 - P.gamma_cyl)
     a_isl = (P.isl2 - P.isl1) / (-(P.isl3**2))
-    b_isl = -2.0 * a_isl * P.isl3
-    isl1 = P.isl1
-    otto = 1.0 - r_c ** (1.0 - P.gamma_cyl)
-    k_ig = n_cyl * q_lhv * 1e-6
-    f1, f2, f3 = P.f1, P.f2, P.f3
-    k_fuel = 1e-6 * n_cyl / four_pi
+    a_ig, b_ig, c_ig = a_isl * otto, -2.0 * a_isl * P.isl3 * otto, P.isl1 * otto
+    k_ig = P.n_cyl * P.q_lhv * 1e-6 / four_pi  # torque per (eta_ig * u_f)
+    k_fr = P.v_d * 1e5 / four_pi
+    f1, f2, f3 = P.f1 * k_fr, P.f2 * k_fr, P.f3 * k_fr  # friction torque polynomial
+    k_pump = P.v_d / four_pi
+    k_fuel = 1e-6 * P.n_cyl / four_pi
+    inv_je = 1.0 / P.j_e
     # exhaust temperature
-    exp_em = 1.0 - 1.0 / g_a
-    rc_pow = r_c ** (1.0 - g_a)
-    t_im_rc = P.t_im * r_c ** (g_a - 1.0)
-    eta_sc, cp_a, cp_e = P.eta_sc, P.cp_a, P.cp_e
-    t_amb_r, h_v = P.t_amb_r, P.h_tot * P.v_tot
+    k_eo = P.eta_sc * P.r_c ** (1.0 - g_a)
+    k_q = P.q_lhv / P.cp_a
+    t_im_rc = P.t_im * P.r_c ** (g_a - 1.0)
+    t_amb_r = P.t_amb_r
+    k_h = P.h_tot * P.v_tot / P.cp_e
     # turbine and wastegate
-    p_es = P.p_es
-    g_e = P.gamma_e
-    exp_bsr = 1.0 - 1.0 / g_e
-    exp_t = (g_e - 1.0) / g_e
-    k_t = P.c_t1 * P.a_t
-    c_t2, r_t = P.c_t2, P.r_t
+    p_es, r_e, cp_e = P.p_es, P.r_e, P.cp_e
+    exp_e = (g_e - 1.0) / g_e  # = 1 - 1/gamma_e, used by both BSR and power
+    k_t, c_t2 = P.c_t1 * P.a_t, P.c_t2
+    k_wg, c_wg2 = P.c_wg1 * P.a_wg, P.c_wg2
+    r_t, k_bsr = P.r_t, 2.0 * P.cp_e
     eta_tmmax, c_m, bsr_opt = P.eta_tmmax, P.c_m, P.bsr_opt
-    k_wg = P.c_wg1 * P.a_wg
-    c_wg2 = P.c_wg2
-    r_e = P.r_e
+    # state derivatives
+    k_is = P.r_a * P.t_im / P.v_is
+    k_em = P.r_e / P.v_em
+    inv_jtc = 1.0 / P.j_tc
+    inv_afs = 1.0 / P.afs
+    # guards, as closure constants (faster than module globals)
+    w_floor, wtc_floor, p_floor = W_FLOOR, W_TC_FLOOR, P_FLOOR
+    eta_c_min, eta_tm_min = ETA_C_MIN, ETA_TM_MIN
+    s_c, slope_c = SQRT_LINEAR_C, 1.0 / math.sqrt(SQRT_LINEAR_C)
+    s_t, slope_t = SQRT_LINEAR_T, 1.0 / math.sqrt(SQRT_LINEAR_T)
     sqrt, exp, inf = math.sqrt, math.exp, math.inf
 
     def rhs(
@@ -220,67 +230,71 @@ def build_rhs(params: EngineParams, fuel_law: FuelLaw, wastegate_law: WastegateL
         load_c: float,
         full: bool = False,
     ) -> tuple[float, float, float, float, float] | OperatingPoint:
-        wg = w if w > W_FLOOR else W_FLOOR
-        pim = p_im if p_im > P_FLOOR else P_FLOOR
-        pem = p_em if p_em > P_FLOOR else P_FLOOR
-        wtc = w_tc if w_tc > W_TC_FLOOR else W_TC_FLOOR
+        wg = w if w > w_floor else w_floor
+        pim = p_im if p_im > p_floor else p_floor
+        pem = p_em if p_em > p_floor else p_floor
+        wtc = w_tc if w_tc > wtc_floor else wtc_floor
 
-        # Compressor: flow from the speed line through the zero-flow line Pi_cmax.
-        pi_c = pim / p_cb
-        w_c = wtc / sqrt_theta
-        n_c = w_c / n_norm
-        pi_cmax = (w_c * w_c * k_cmax + 1.0) ** exp_cmax
-        ratio = pi_c / pi_cmax
-        mdot_c = (m1 * n_c * n_c + m2 * n_c + m3) * smooth_sqrt(1.0 - ratio * ratio) * flow_scale
-        phi = mdot_c * k_phi / wtc
-        d_phi = phi - phi_opt
+        # Compressor: flow on the speed line, zero at the zero-flow line Pi_cmax.
+        n_c = wtc * k_n
+        pi_c = pim * inv_p_cb
+        ratio = pi_c / (wtc * wtc * k_cmax + 1.0) ** exp_cmax
+        arg = 1.0 - ratio * ratio
+        # linear_sqrt, inlined here and below
+        root = sqrt(arg) if arg >= s_c else (arg * slope_c if arg > 0.0 else 0.0)
+        mdot_c = ((m1 * n_c + m2) * n_c + m3) * root
+        d_phi = mdot_c * k_phi / wtc - phi_opt
         d_n = n_c - n_opt
-        eta_c = eta_cmax - (q1 * d_phi * d_phi + 2.0 * q3 * d_phi * d_n + q2 * d_n * d_n)
-        if eta_c < ETA_C_MIN:
-            eta_c = ETA_C_MIN
-        power_c = mdot_c * cpa_tcb * ((pi_c if pi_c > 1.0 else 1.0) ** exp_c - 1.0) / eta_c
+        eta_c = eta_cmax - (q1 * d_phi * d_phi + q3x2 * d_phi * d_n + q2 * d_n * d_n)
+        if eta_c < eta_c_min:
+            eta_c = eta_c_min
+        power_c = mdot_c * cpa_tcb * (pi_c**exp_a - 1.0) / eta_c if pi_c > 1.0 else 0.0
 
-        # Cylinder air, fuel and torque.
-        eta_vol = c1 * sqrt(pim) + c2 * sqrt(wg) + c3
-        mdot_ci = eta_vol * pim * wg * k_ci
+        # Cylinder air, fuel, torque and load.
+        mdot_ci = (c1 * sqrt(pim) + c2 * sqrt(wg) + c3) * pim * wg * k_ci
         u_f = fuel_law(pump_position, wg)
         mdot_f = k_fuel * u_f * wg
         x = u_f / wg
-        eta_ig = (a_isl * x * x + b_isl * x + isl1) * otto
+        eta_ig = (a_ig * x + b_ig) * x + c_ig
         if eta_ig < 0.0:
             eta_ig = 0.0
-        work = k_ig * eta_ig * u_f - v_d * 1e5 * (f1 * wg * wg + f2 * wg + f3) - v_d * (pem - pim)
-        torque = work / four_pi
-        load_torque = load_a + load_b * w + load_c * w * w
+        torque = k_ig * eta_ig * u_f - ((f1 * wg + f2) * wg + f3) - k_pump * (pem - pim)
+        load_torque = load_a + (load_b + load_c * w) * w
 
         # Exhaust temperature.
         mdot_e = mdot_f + mdot_ci
-        q_in = mdot_f * q_lhv / mdot_e
-        t_eo = eta_sc * (pem / pim) ** exp_em * rc_pow * (q_in / cp_a + t_im_rc)
-        t_em = t_amb_r + (t_eo - t_amb_r) * exp(-h_v / (mdot_e * cp_e))
+        t_eo = k_eo * (pem / pim) ** exp_a * (mdot_f * k_q / mdot_e + t_im_rc)
+        t_em = t_amb_r + (t_eo - t_amb_r) * exp(-k_h / mdot_e)
 
         # Turbine and wastegate: no flow and no power at or past Pi_t = 1.
         pi_t = p_es / pem
         u_wg = wastegate_law(pim)
+        mdot_t = mdot_wg = power_t = 0.0
+        bsr, eta_tm = inf, eta_tm_min
         if pi_t < 1.0:
             flow_t = pem / sqrt(t_em * r_e)
-            mdot_t = flow_t * k_t * smooth_sqrt(1.0 - pi_t**c_t2)
-            mdot_wg = flow_t * k_wg * u_wg * smooth_sqrt(1.0 - pi_t**c_wg2)
-            expansion = 1.0 - pi_t**exp_bsr
-            bsr = r_t * wtc / sqrt(2.0 * cp_e * t_em * expansion)
-            eta_tm = eta_tmmax - c_m * (bsr - bsr_opt) ** 2
-            if eta_tm < ETA_TM_MIN:
-                eta_tm = ETA_TM_MIN
-            power_t = mdot_t * cp_e * t_em * eta_tm * (1.0 - pi_t**exp_t)
-        else:
-            mdot_t = mdot_wg = power_t = 0.0
-            bsr, eta_tm = inf, ETA_TM_MIN
+            arg = 1.0 - pi_t**c_t2
+            root = sqrt(arg) if arg >= s_t else arg * slope_t
+            mdot_t = flow_t * k_t * root
+            if u_wg > 0.0:
+                arg = 1.0 - pi_t**c_wg2
+                root = sqrt(arg) if arg >= s_t else arg * slope_t
+                mdot_wg = flow_t * k_wg * u_wg * root
+            expansion = 1.0 - pi_t**exp_e
+            if expansion > 1e-12:
+                bsr = r_t * wtc / sqrt(k_bsr * t_em * expansion)
+                eta_tm = eta_tmmax - c_m * (bsr - bsr_opt) * (bsr - bsr_opt)
+                if eta_tm < eta_tm_min:
+                    eta_tm = eta_tm_min
+                power_t = mdot_t * cp_e * t_em * eta_tm * expansion
 
-        dw = (torque - load_torque) / j_e
+        dw = (torque - load_torque) * inv_je
+        if w <= w_floor and dw < 0.0:  # stalled
+            dw = 0.0
         dp_im = k_is * (mdot_c - mdot_ci)
-        dp_em = k_em_r * t_em * (mdot_ci + mdot_f - mdot_t - mdot_wg) / v_em
-        dw_tc = (power_t - power_c) / (wtc * j_tc)
-        lam = mdot_ci / (afs * mdot_f) if mdot_f > 0.0 else inf
+        dp_em = k_em * t_em * (mdot_e - mdot_t - mdot_wg)
+        dw_tc = (power_t - power_c) * inv_jtc / wtc
+        lam = mdot_ci * inv_afs / mdot_f if mdot_f > 0.0 else inf
         if not full:
             return dw, dp_im, dp_em, dw_tc, lam
         return OperatingPoint(
@@ -315,8 +329,6 @@ def solve_steady_state(
     falls (a guess near the stable operating point converges in a few iterations;
     the caller settles the guess by integrating first).
     """
-    import numpy as np
-
     s = np.array(_STATE_SCALE)
     x = np.array(guess, dtype=float) / s
 
@@ -327,7 +339,7 @@ def solve_steady_state(
     for _ in range(max_iter):
         norm = float(np.max(np.abs(fx)))
         if norm < tol:
-            return State(*(x * s))
+            return State(*(float(v) for v in x * s))  # plain floats: numpy scalars are slow
         jac = np.empty((4, 4))
         for j in range(4):
             dz = 1e-7 * max(1.0, abs(x[j]))
@@ -349,4 +361,4 @@ def solve_steady_state(
         else:
             return None
         x, fx = xn, fn
-    return State(*(x * s)) if float(np.max(np.abs(fx))) < tol else None
+    return State(*(float(v) for v in x * s)) if float(np.max(np.abs(fx))) < tol else None

@@ -46,8 +46,10 @@ class Opacimeter:
         self._max = config.opacity_max
         self._lambda_50 = config.opacity_lambda_50
         self._slope = config.opacity_slope
-        # exact discretisation of the lag for a sub-step held input
-        self._alpha = 1.0 - math.exp(-step / config.opacity_lag) if config.opacity_lag else 1.0
+        # exact discretisation of the lag for an input linear over each sub-step
+        decay = math.exp(-step / config.opacity_lag) if config.opacity_lag > 0.0 else 0.0
+        self._decay = decay
+        self._ramp = 1.0 - config.opacity_lag * (1.0 - decay) / step
         self._delay_steps = round(config.opacity_delay / step)
         self._lagged = 0.0
         self._line: deque[float] = deque(maxlen=self._delay_steps + 1)
@@ -67,9 +69,17 @@ class Opacimeter:
         self._line.clear()
         self._line.extend([self._lagged] * (self._delay_steps + 1))
 
-    def update(self, lambda_: float) -> None:
-        """Advance one sub-step with the mixture ``lambda_`` at the exhaust valves."""
-        self._lagged += self._alpha * (self.steady(lambda_) - self._lagged)
+    def update(self, lambda_start: float, lambda_end: float) -> None:
+        """Advance one sub-step over which the exhaust ``lambda`` goes from start to end.
+
+        The smoke input is taken linear over the sub-step (first-order hold), which
+        keeps the lag second-order accurate like the integrator around it.
+        """
+        u0 = self.steady(lambda_start)
+        u1 = self.steady(lambda_end)
+        self._lagged = (
+            self._decay * self._lagged + (1.0 - self._decay) * u0 + self._ramp * (u1 - u0)
+        )
         self._line.append(self._lagged)
 
     @property

@@ -4,8 +4,8 @@ Two kinds of numbers live here and they must not be confused. ``EngineParams`` h
 published values of the Sivertsson-Eriksson mean-value model of a 6-cylinder 6.7 L
 wastegated-turbo Diesel (VIRTUAL_ENGINE.md), in SI units; nobody should need to change
 them. ``EngineConfig`` holds what *we* assumed because the paper's test bench is not
-available: the sample time, the integrator step, the load, the pump map, an idle
-governor, a boost limiter, the opacity model and measurement noise. Every config value is
+available: the sample time, the integrator step, the load, the pump map and its
+governors, a boost limiter, the opacity model and measurement noise. Every config value is
 checked on construction, so a bad YAML file fails at start-up with the field's name, not
 as a NaN minutes into a run.
 """
@@ -13,7 +13,6 @@ as a NaN minutes into a run.
 from __future__ import annotations
 
 import math
-import typing
 from collections.abc import Mapping
 from dataclasses import dataclass, fields
 from typing import Any
@@ -116,39 +115,70 @@ class EngineParams:
     rated_power: float = 205e3  #: about 205 kW, W
 
 
+#: ``((time_s, extra_torque_nm), ...)``: load steps, see :class:`EngineConfig`.
 LoadSteps = tuple[tuple[float, float], ...]
+
+#: Accepted range of each number in :class:`EngineConfig`: (low, high, low inclusive).
+#: The high end is inclusive; ``inf`` means unbounded.
+_RANGES: dict[str, tuple[float, float, bool]] = {
+    "sample_time": (0.0, 10.0, False),
+    "integrator_step": (0.0, 0.005, False),
+    "load_a": (-1e4, 1e4, True),
+    "load_b": (-1e3, 1e3, True),
+    "load_c": (-10.0, 10.0, True),
+    "u_f_max": (0.0, 300.0, False),
+    "initial_pump_position": (0.0, 1.0, True),
+    "idle_speed_rpm": (0.0, 2500.0, True),
+    "idle_gain": (0.0, 10.0, True),
+    "governor_breakaway_rpm": (0.0, 5000.0, False),
+    "high_idle_rpm": (0.0, 5000.0, False),
+    "wastegate_limit_kpa": (100.0, 350.0, True),
+    "wastegate_band_kpa": (0.0, 1000.0, False),
+    "opacity_max": (0.0, 100.0, True),
+    "opacity_lambda_50": (0.5, 3.0, True),
+    "opacity_slope": (0.0, 1.0, False),
+    "opacity_lag": (0.0, 10.0, True),
+    "opacity_delay": (0.0, 10.0, True),
+    "noise_speed": (0.0, math.inf, True),
+    "noise_intake_pressure": (0.0, math.inf, True),
+    "noise_airflow": (0.0, math.inf, True),
+    "noise_fuel_flow": (0.0, math.inf, True),
+    "noise_opacity": (0.0, math.inf, True),
+}
+
+_NOISE_PREFIX = "noise_"
 
 
 @dataclass(frozen=True)
 class EngineConfig:
-    """Our assumptions for the virtual engine (not published): see VIRTUAL_ENGINE.md.
+    """Our assumptions for the virtual engine (not published), see VIRTUAL_ENGINE.md.
 
-    Load torque on the crankshaft (a dynamometer): ``M_load = a + b w + c w^2`` N m with
-    ``w`` in rad/s, default the fan law ``c = 0.0175``. ``load_steps`` adds a constant
-    torque from a given time on: each ``(time_s, torque_nm)`` replaces the previous step's
-    torque (steps are not cumulative), applied from the first sample at or after
-    ``time_s``.
+    Load on the crankshaft (a dynamometer): ``M_load = a + b w + c w^2`` N m with ``w``
+    in rad/s, default the fan law ``c = 0.0175``. ``load_steps`` adds a constant torque
+    from a given time on: each ``(time_s, torque_nm)`` replaces the torque of the step
+    before (steps do not accumulate) from the first sample at or after ``time_s``.
 
-    Pump map: ``u_f = u_f_max * T`` mg/cycle/cylinder for travel ``T`` in 0..1. Below
-    ``idle_speed_rpm`` a low-idle governor (as in every mechanical in-line pump) adds fuel
-    ``idle_gain * (idle_speed - speed)`` mg so that T = 0 idles instead of stalling the
-    engine (``idle_gain = 0`` turns it off).
+    Pump (see :mod:`~diesel_ros.engine.pump`): ``u_f = u_f_max * T`` mg per cycle and
+    cylinder, raised by a low-idle governor below ``idle_speed_rpm`` (``idle_gain`` mg
+    per rpm, 0 turns it off) so that T = 0 idles instead of stalling, and cut by a
+    max-speed governor from ``governor_breakaway_rpm`` to none at ``high_idle_rpm``.
 
-    Boost limiter: the wastegate opens in proportion to intake pressure above
-    ``wastegate_limit_kpa``, fully open ``wastegate_band_kpa`` above it, like a
-    spring-loaded actuator fed with boost pressure. It keeps high T inside the valid
-    envelope of the published model. ``wastegate_band_kpa = inf`` keeps it closed.
+    Boost limiter (see :func:`~diesel_ros.engine.mvem.proportional_wastegate`): the
+    wastegate opens in proportion to the boost above ``wastegate_limit_kpa``, fully open
+    ``wastegate_band_kpa`` above it; ``wastegate_enabled = False`` keeps it closed as in
+    the published model.
 
-    Opacity: ``Op_ss = opacity_max / (1 + exp((lambda - opacity_lambda_50) / opacity_slope))``
+    Opacity (see :mod:`~diesel_ros.engine.opacity`):
+    ``Op_ss = opacity_max / (1 + exp((lambda - opacity_lambda_50) / opacity_slope))``,
     then a first-order lag ``opacity_lag`` s and a transport delay ``opacity_delay`` s.
 
-    Noise: white Gaussian noise of the given standard deviation on each published output
-    (units of :class:`~diesel_ros.engine.plant.PlantOutput`), from a generator seeded with
-    ``noise_seed``; the state is never perturbed.
+    Noise: white Gaussian noise with the given standard deviation on each published
+    output (units of :class:`~diesel_ros.engine.plant.PlantOutput`), drawn from a
+    generator seeded with ``noise_seed``; the state is never perturbed.
     """
 
     sample_time: float = 0.1  #: Ts, s
-    integrator_step: float = 0.002  #: upper bound of the RK4 sub-step, s (stable to ~5 ms)
+    integrator_step: float = 0.002  #: longest RK4 sub-step, s (stable to about 5 ms)
     load_a: float = 0.0  #: N m
     load_b: float = 0.0  #: N m s/rad
     load_c: float = 0.0175  #: N m s^2/rad^2 (fan law)
@@ -159,8 +189,9 @@ class EngineConfig:
     idle_gain: float = 0.5  #: low-idle governor gain, mg/cycle/cylinder per rpm
     governor_breakaway_rpm: float = 2450.0  #: max-speed governor starts to cut fuel, rpm
     high_idle_rpm: float = 2650.0  #: max-speed governor has cut all fuel, rpm
-    wastegate_limit_kpa: float = 250.0  #: boost where the wastegate starts to open, kPa
-    wastegate_band_kpa: float = 50.0  #: boost rise from cracked to fully open, kPa
+    wastegate_enabled: bool = True  #: boost limiter on (False: always closed)
+    wastegate_limit_kpa: float = 300.0  #: boost where the wastegate cracks open, kPa
+    wastegate_band_kpa: float = 30.0  #: boost rise from cracked to fully open, kPa
     opacity_max: float = 60.0  #: opacity of a rich mixture, %
     opacity_lambda_50: float = 1.25  #: lambda of half the maximum opacity
     opacity_slope: float = 0.05  #: width of the smoke transition in lambda
@@ -172,57 +203,42 @@ class EngineConfig:
     noise_fuel_flow: float = 0.0  #: std, kg/s
     noise_opacity: float = 0.0  #: std, %
     noise_seed: int = 0  #: seed of the noise generator (``reset(seed)`` overrides)
-    _ranges: typing.ClassVar[dict[str, tuple[float, float, bool]]] = {
-        # name: (low, high, low inclusive)
-        "sample_time": (0.0, 10.0, False),
-        "integrator_step": (0.0, 0.005, False),
-        "u_f_max": (0.0, 300.0, False),
-        "initial_pump_position": (0.0, 1.0, True),
-        "idle_speed_rpm": (0.0, 2500.0, True),
-        "idle_gain": (0.0, 10.0, True),
-        "wastegate_limit_kpa": (100.0, 350.0, True),
-        "wastegate_band_kpa": (0.0, math.inf, False),
-        "opacity_max": (0.0, 100.0, True),
-        "opacity_lambda_50": (0.5, 3.0, True),
-        "opacity_slope": (0.0, 1.0, False),
-        "opacity_lag": (0.0, 10.0, True),
-        "opacity_delay": (0.0, 10.0, True),
-    }
-    _noise_fields: typing.ClassVar[tuple[str, ...]] = (
-        "noise_speed",
-        "noise_intake_pressure",
-        "noise_airflow",
-        "noise_fuel_flow",
-        "noise_opacity",
-    )
+
     def __post_init__(self) -> None:
-        for f in fields(self):
-            value = getattr(self, f.name)
-            if f.name == "load_steps":
-                object.__setattr__(self, f.name, _check_load_steps(value))
-            elif f.name == "noise_seed":
-                if isinstance(value, bool) or not isinstance(value, int) or value < 0:
-                    raise EngineConfigError(f"noise_seed must be an int >= 0, got {value!r}")
-            else:
-                object.__setattr__(self, f.name, _check_float(f.name, value))
-        for name, (low, high, low_inclusive) in self._ranges.items():
-            value = getattr(self, name)
-            above_low = value >= low if low_inclusive else value > low
-            if not (above_low and value <= high):
-                bracket = "[" if low_inclusive else "("
+        for name, (low, high, low_inclusive) in _RANGES.items():
+            value = _number(name, getattr(self, name))
+            above = value >= low if low_inclusive else value > low
+            if not (above and value <= high):
+                low_bracket = "[" if low_inclusive else "("
                 raise EngineConfigError(
-                    f"{name} must lie in {bracket}{low}, {high}], got {value!r}"
+                    f"{name} must lie in {low_bracket}{low:g}, {high:g}], got {value!r}"
                 )
-        for name in self._noise_fields:
-            if getattr(self, name) < 0.0:
-                raise EngineConfigError(f"{name} (noise std) must be >= 0, got {getattr(self, name)}")
-        for name in ("load_a", "load_b", "load_c"):
-            if abs(getattr(self, name)) > 1e4:
-                raise EngineConfigError(f"{name} must lie in [-1e4, 1e4], got {getattr(self, name)}")
+            object.__setattr__(self, name, value)
+        object.__setattr__(self, "load_steps", _load_steps(self.load_steps))
+        if not isinstance(self.wastegate_enabled, bool):
+            raise EngineConfigError(
+                f"wastegate_enabled must be true or false, got {self.wastegate_enabled!r}"
+            )
+        seed = self.noise_seed
+        if isinstance(seed, bool) or not isinstance(seed, int) or seed < 0:
+            raise EngineConfigError(f"noise_seed must be an integer >= 0, got {seed!r}")
+        self._check_relations()
+
+    def _check_relations(self) -> None:
         if self.integrator_step > self.sample_time:
             raise EngineConfigError(
                 f"integrator_step ({self.integrator_step} s) must not exceed "
                 f"sample_time ({self.sample_time} s)"
+            )
+        if self.high_idle_rpm <= self.governor_breakaway_rpm:
+            raise EngineConfigError(
+                f"high_idle_rpm ({self.high_idle_rpm}) must exceed "
+                f"governor_breakaway_rpm ({self.governor_breakaway_rpm})"
+            )
+        if self.governor_breakaway_rpm <= self.idle_speed_rpm:
+            raise EngineConfigError(
+                f"governor_breakaway_rpm ({self.governor_breakaway_rpm}) must exceed "
+                f"idle_speed_rpm ({self.idle_speed_rpm})"
             )
 
     @property
@@ -232,20 +248,24 @@ class EngineConfig:
 
     @property
     def noise_std(self) -> dict[str, float]:
-        """Output signal name -> noise standard deviation."""
-        return {name.removeprefix("noise_"): getattr(self, name) for name in self._noise_fields}
+        """Output signal name -> noise standard deviation, in PlantOutput's order."""
+        return {
+            name.removeprefix(_NOISE_PREFIX): getattr(self, name)
+            for name in self.field_names()
+            if name.startswith(_NOISE_PREFIX) and name != "noise_seed"
+        }
 
     @classmethod
     def field_names(cls) -> tuple[str, ...]:
-        """The public field names, i.e. the keys :meth:`from_mapping` accepts."""
+        """The keys :meth:`from_mapping` accepts."""
         return tuple(f.name for f in fields(cls))
 
     @classmethod
     def from_mapping(cls, values: Mapping[str, Any]) -> EngineConfig:
         """Build a config from a mapping (YAML, ROS parameters); defaults fill the rest.
 
-        Unknown keys are rejected rather than ignored, so a misspelt parameter fails
-        loudly instead of silently running with the default.
+        Unknown keys are rejected, not ignored, so that a misspelt parameter fails
+        loudly instead of silently running with its default.
         """
         if not isinstance(values, Mapping):
             raise EngineConfigError(f"engine config must be a mapping, got {type(values).__name__}")
@@ -253,37 +273,40 @@ class EngineConfig:
         unknown = sorted(str(k) for k in values if k not in known)
         if unknown:
             raise EngineConfigError(
-                f"unknown engine config key(s) {', '.join(unknown)}; known: {', '.join(known)}"
+                f"unknown engine config key(s): {', '.join(unknown)} (known: {', '.join(known)})"
             )
         return cls(**dict(values))
 
 
-def _check_float(name: str, value: object) -> float:
+def _number(name: str, value: object) -> float:
+    """``value`` as a finite float, or :class:`EngineConfigError` naming ``name``."""
     if isinstance(value, bool) or not isinstance(value, int | float):
         raise EngineConfigError(f"{name} must be a number, got {type(value).__name__} {value!r}")
     number = float(value)
-    if math.isnan(number) or (math.isinf(number) and name != "wastegate_band_kpa"):
+    if not math.isfinite(number):
         raise EngineConfigError(f"{name} must be finite, got {value!r}")
     return number
 
 
-def _check_load_steps(value: object) -> LoadSteps:
+def _load_steps(value: object) -> LoadSteps:
+    """Validated load steps as a tuple of (time_s, torque_nm) float pairs."""
     if not isinstance(value, list | tuple):
         raise EngineConfigError(
-            f"load_steps must be a list of (time_s, torque_nm) pairs, got {type(value).__name__}"
+            f"load_steps must be a list of [time_s, torque_nm] pairs, got {type(value).__name__}"
         )
     steps: list[tuple[float, float]] = []
     for i, step in enumerate(value):
         if not isinstance(step, list | tuple) or len(step) != 2:
-            raise EngineConfigError(f"load_steps[{i}] must be a (time_s, torque_nm) pair, got {step!r}")
-        time_s = _check_float(f"load_steps[{i}] time", step[0])
-        torque = _check_float(f"load_steps[{i}] torque", step[1])
-        if time_s < 0.0:
-            raise EngineConfigError(f"load_steps[{i}] time must be >= 0, got {time_s}")
-        if abs(torque) > 1e4:
-            raise EngineConfigError(f"load_steps[{i}] torque must lie in [-1e4, 1e4], got {torque}")
+            raise EngineConfigError(
+                f"load_steps[{i}] must be a [time_s, torque_nm] pair, got {step!r}"
+            )
+        time_s = _number(f"load_steps[{i}] time", step[0])
+        torque = _number(f"load_steps[{i}] torque", step[1])
+        if time_s < 0.0 or abs(torque) > 1e4:
+            raise EngineConfigError(
+                f"load_steps[{i}] needs time >= 0 s and |torque| <= 1e4 N m, got {step!r}"
+            )
+        if steps and time_s <= steps[-1][0]:
+            raise EngineConfigError(f"load_steps times must increase, got {time_s} at [{i}]")
         steps.append((time_s, torque))
-    times = [t for t, _ in steps]
-    if times != sorted(times):
-        raise EngineConfigError(f"load_steps times must be increasing, got {times}")
     return tuple(steps)

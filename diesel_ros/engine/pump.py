@@ -6,10 +6,13 @@ simplest one: fuel per cycle and cylinder proportional to travel,
 ``u_f = u_f_max * T``, so ``mdot_f = 1e-6 u_f w n_cyl / (4 pi)`` grows with speed through
 the number of injections per second.
 
-A mechanical pump also has a low-idle governor: below the idle speed it adds fuel by
-itself, so releasing the pedal (T = 0) idles the engine instead of stalling it. The
-virtual engine injects ``max(pump map, idle governor)``; :func:`fuel_mass_flow` is the
-pump map alone, which is the injected fuel whenever the speed is above the idle speed.
+A mechanical pump also has governors, and so does ours (our assumption too): below the
+idle speed a low-idle governor adds fuel by itself, so that releasing the pedal (T = 0)
+idles the engine instead of stalling it, and above the breakaway speed a max-speed
+governor cuts fuel, so that full travel cannot overspeed it. :func:`injected_fuel` is
+what the virtual engine injects; :func:`fuel_mass_flow` is the pump map alone, which is
+the same between the idle and the breakaway speeds (about T = 0.12 to 0.95 with the fan
+load).
 
 The smoke limiter is the production-ECU baseline (VIRTUAL_ENGINE.md): the most fuel the
 air in the cylinders can burn at ``lambda_min``, from speed and boost.
@@ -18,6 +21,7 @@ air in the cylinders can burn at ``lambda_min``, from speed and boost.
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 
 from diesel_ros.engine.mvem import cylinder_air_flow
 from diesel_ros.engine.params import EngineConfig, EngineParams
@@ -70,6 +74,32 @@ def injected_fuel(pump_position: float, speed_rpm: float, config: EngineConfig) 
             speed_rpm, config.u_f_max, config.governor_breakaway_rpm, config.high_idle_rpm
         ),
     )
+
+
+def make_fuel_law(config: EngineConfig) -> Callable[[float, float], float]:
+    """:func:`injected_fuel` as a fast function of (pump position, speed in rad/s).
+
+    The integrator calls it four times per sub-step, so the constants are bound once
+    and the three laws inlined; ``test_pump`` checks it against :func:`injected_fuel`.
+    """
+    u_max = config.u_f_max
+    gain = config.idle_gain / RPM_TO_RAD_S  # mg per rad/s
+    w_idle = config.idle_speed_rpm * RPM_TO_RAD_S
+    w_break = config.governor_breakaway_rpm * RPM_TO_RAD_S
+    w_high = config.high_idle_rpm * RPM_TO_RAD_S
+    cut = u_max / (w_high - w_break)
+
+    def fuel_law(pump_position: float, w: float) -> float:
+        u_f = u_max * pump_position
+        idle = gain * (w_idle - w)
+        if idle > u_f:
+            u_f = idle
+        cap = u_max if w <= w_break else cut * (w_high - w)
+        if u_f > cap:
+            u_f = cap if cap > 0.0 else 0.0
+        return u_f
+
+    return fuel_law
 
 
 def fuel_mass_flow(

@@ -13,6 +13,7 @@ exhaust manifold) and accurate (3e-5 against 0.1 ms).
 from __future__ import annotations
 
 import math
+import numbers
 
 import numpy as np
 
@@ -21,6 +22,7 @@ from diesel_ros.engine.mvem import (
     OperatingPoint,
     State,
     build_rhs,
+    closed_wastegate,
     proportional_wastegate,
     solve_steady_state,
     steady_residual,
@@ -28,11 +30,13 @@ from diesel_ros.engine.mvem import (
 from diesel_ros.engine.opacity import Opacimeter
 from diesel_ros.engine.params import EngineConfig, EngineError, EngineParams
 from diesel_ros.engine.plant import PlantOutput
-from diesel_ros.engine.pump import RPM_TO_RAD_S, injected_fuel
+from diesel_ros.engine.pump import RPM_TO_RAD_S, make_fuel_law
 
 #: The published steady point at 800 rpm (VIRTUAL_ENGINE.md), the steady-state solver's
 #: last-resort starting guess.
 _IDLE_GUESS = State(800.0 * RPM_TO_RAD_S, 101.43e3, 109.75e3, 2050.2)
+#: Steady states remembered (pump position and load -> state) before the cache restarts.
+_CACHE_SIZE = 256
 
 
 class EngineInputError(EngineError, ValueError):
@@ -60,14 +64,12 @@ class VirtualEngine:
         cfg = self.config
         self._substeps = cfg.substeps
         self._h = cfg.sample_time / self._substeps
-
-        def fuel_law(pump_position: float, w: float) -> float:
-            return injected_fuel(pump_position, w / RPM_TO_RAD_S, cfg)
-
-        wastegate = proportional_wastegate(
-            cfg.wastegate_limit_kpa * 1e3, cfg.wastegate_band_kpa * 1e3
+        wastegate = (
+            proportional_wastegate(cfg.wastegate_limit_kpa * 1e3, cfg.wastegate_band_kpa * 1e3)
+            if cfg.wastegate_enabled
+            else closed_wastegate
         )
-        self._rhs = build_rhs(self.params, fuel_law, wastegate)
+        self._rhs = build_rhs(self.params, make_fuel_law(cfg), wastegate)
         self._opacimeter = Opacimeter(cfg, self._h)
         self._steady_cache: dict[tuple[float, Load], State] = {}
         self.reset()
@@ -104,7 +106,7 @@ class VirtualEngine:
         """
         pump_position = self._checked(pump_position)
         self._pump_position = pump_position
-        self._integrate(pump_position, self.load)
+        self._state = self._integrate(self._state, pump_position, self.load)
         self._sample_index += 1
         self._time = self._sample_index * self.config.sample_time
         return self._publish()
@@ -143,6 +145,15 @@ class VirtualEngine:
         """Air-fuel equivalence ratio now (``inf`` when no fuel is injected)."""
         return self._rhs(*self._state, self._pump_position, *self.load)[4]
 
+    def lambda_at(self, pump_position: float) -> float:
+        """Air-fuel ratio the current state would have with ``pump_position`` (0..1).
+
+        Fuel acts at once while air follows with the boost, so this is the lambda of
+        the first instant after a pump move: what a smoke limiter has to bound.
+        """
+        pump_position = min(1.0, max(0.0, self._finite(pump_position)))
+        return self._rhs(*self._state, pump_position, *self.load)[4]
+
     @property
     def true_output(self) -> PlantOutput:
         """The last sample without measurement noise."""
@@ -156,7 +167,9 @@ class VirtualEngine:
         a, b, c = self._base_load
         return (a + self._load_step_torque(self._time), b, c)
 
-    def set_load(self, a: float | None = None, b: float | None = None, c: float | None = None) -> None:
+    def set_load(
+        self, a: float | None = None, b: float | None = None, c: float | None = None
+    ) -> None:
         """Change the load ``M_load = a + b w + c w^2`` from the next step on.
 
         Coefficients left ``None`` keep their value; configured load steps still add on
@@ -195,10 +208,13 @@ class VirtualEngine:
         assert isinstance(op, OperatingPoint)
         return self._output(state, op, self._opacimeter.steady(op.lambda_))
 
-    def steady_operating_point(self, pump_position: float, load: Load | None = None) -> OperatingPoint:
+    def steady_operating_point(
+        self, pump_position: float, load: Load | None = None
+    ) -> OperatingPoint:
         """Every model signal at the steady state of ``pump_position``."""
+        pump_position = min(1.0, max(0.0, self._finite(pump_position)))
         load = self.load if load is None else load
-        state = self._steady(min(1.0, max(0.0, self._finite(pump_position))), load)
+        state = self._steady(pump_position, load)
         op = self._rhs(*state, pump_position, *load, full=True)
         assert isinstance(op, OperatingPoint)
         return op
@@ -213,6 +229,8 @@ class VirtualEngine:
             state = self._settle(state, pump_position, load, settle_s)
             solved = solve_steady_state(self._rhs, pump_position, load, state)
             if solved is not None:
+                if len(self._steady_cache) >= _CACHE_SIZE:
+                    self._steady_cache.clear()
                 self._steady_cache[key] = solved
                 return solved
         residual = steady_residual(self._rhs, state, pump_position, load)
@@ -225,39 +243,50 @@ class VirtualEngine:
         )
 
     def _nearest_cached(self, pump_position: float, load: Load) -> State:
-        same_load = [(abs(t - pump_position), s) for (t, ld), s in self._steady_cache.items() if ld == load]
+        same_load = [
+            (abs(t - pump_position), s) for (t, ld), s in self._steady_cache.items() if ld == load
+        ]
         return min(same_load)[1] if same_load else _IDLE_GUESS
 
     def _settle(self, state: State, pump_position: float, load: Load, seconds: float) -> State:
-        saved = self._state
-        self._state = state
         for _ in range(max(1, round(seconds / self.config.sample_time))):
-            self._integrate(pump_position, load, opacity=False)
-        settled, self._state = self._state, saved
-        return settled
+            state = self._integrate(state, pump_position, load, opacity=False)
+        return state
 
     # -- internals ------------------------------------------------------------------
 
-    def _integrate(self, pump_position: float, load: Load, opacity: bool = True) -> None:
-        """Classical RK4 over one sample period, the opacimeter updated every sub-step."""
+    def _integrate(
+        self, state: State, pump_position: float, load: Load, opacity: bool = True
+    ) -> State:
+        """Classical RK4 over one sample period; the opacimeter is fed every sub-step.
+
+        The opacimeter gets the ``lambda`` of the first and last RK4 stages (start and
+        predicted end of the sub-step), which costs no extra model evaluation.
+        """
         rhs, h = self._rhs, self._h
         h2, h6 = 0.5 * h, h / 6.0
-        a, b, c = load
+        a, b, c = load  # load coefficients; a1..d4 below are the RK4 stages
         T = pump_position
         update = self._opacimeter.update if opacity else None
-        w, pi, pe, wt = self._state
+        w, pi, pe, wt = state
         for _ in range(self._substeps):
-            k1 = rhs(w, pi, pe, wt, T, a, b, c)
-            k2 = rhs(w + h2 * k1[0], pi + h2 * k1[1], pe + h2 * k1[2], wt + h2 * k1[3], T, a, b, c)
-            k3 = rhs(w + h2 * k2[0], pi + h2 * k2[1], pe + h2 * k2[2], wt + h2 * k2[3], T, a, b, c)
-            k4 = rhs(w + h * k3[0], pi + h * k3[1], pe + h * k3[2], wt + h * k3[3], T, a, b, c)
-            w += h6 * (k1[0] + 2.0 * (k2[0] + k3[0]) + k4[0])
-            pi += h6 * (k1[1] + 2.0 * (k2[1] + k3[1]) + k4[1])
-            pe += h6 * (k1[2] + 2.0 * (k2[2] + k3[2]) + k4[2])
-            wt += h6 * (k1[3] + 2.0 * (k2[3] + k3[3]) + k4[3])
+            a1, b1, c1, d1, lam1 = rhs(w, pi, pe, wt, T, a, b, c)
+            a2, b2, c2, d2, _l = rhs(
+                w + h2 * a1, pi + h2 * b1, pe + h2 * c1, wt + h2 * d1, T, a, b, c
+            )
+            a3, b3, c3, d3, _l = rhs(
+                w + h2 * a2, pi + h2 * b2, pe + h2 * c2, wt + h2 * d2, T, a, b, c
+            )
+            a4, b4, c4, d4, lam4 = rhs(
+                w + h * a3, pi + h * b3, pe + h * c3, wt + h * d3, T, a, b, c
+            )
+            w += h6 * (a1 + 2.0 * (a2 + a3) + a4)
+            pi += h6 * (b1 + 2.0 * (b2 + b3) + b4)
+            pe += h6 * (c1 + 2.0 * (c2 + c3) + c4)
+            wt += h6 * (d1 + 2.0 * (d2 + d3) + d4)
             if update is not None:
-                update(rhs(w, pi, pe, wt, T, a, b, c)[4])
-        self._state = State(w, pi, pe, wt)
+                update(lam1, lam4)
+        return State(w, pi, pe, wt)
 
     def _publish(self) -> PlantOutput:
         op = self.operating_point
@@ -280,14 +309,15 @@ class VirtualEngine:
             return out
         values = out.as_dict()
         draws = self._rng.standard_normal(len(values))
-        return PlantOutput(**{k: v + std[k] * float(z) for (k, v), z in zip(values.items(), draws, strict=True)})
+        return PlantOutput(
+            **{k: v + std[k] * float(z) for (k, v), z in zip(values.items(), draws, strict=True)}
+        )
 
     @staticmethod
     def _finite(value: float) -> float:
-        try:
-            number = float(value)
-        except (TypeError, ValueError) as exc:
-            raise EngineInputError(f"pump position must be a number, got {value!r}") from exc
+        if isinstance(value, bool) or not isinstance(value, numbers.Real):
+            raise EngineInputError(f"pump position must be a number, got {value!r}")
+        number = float(value)
         if not math.isfinite(number):
             raise EngineInputError(f"pump position must be finite, got {value!r}")
         return number

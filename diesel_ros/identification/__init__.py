@@ -1,4 +1,41 @@
-"""Paper section 2: neural output-error identification of the Diesel engine."""
-from .nnoe import NNOE
+"""Paper section 2: neural output-error identification of the Diesel engine (ROS-free).
 
-__all__ = ["NNOE"]
+:class:`NNOE` is a MISO neural output-error model trained with Levenberg-Marquardt on the
+true simulation gradient (the method of Nørgaard's NNSYSID: nnoe, marq, nnfpe);
+:func:`select_structure` chooses its regressors and hidden units by FPE (Figure 2);
+:class:`DieselEngineModel` connects four of them into the engine model of eq. (6), which
+:func:`identify_engine` identifies from two records and :func:`save_model` /
+:func:`load_model` keep on disk; :class:`NeuralEnginePlant` runs it behind the engine
+node's Plant protocol. Errors derive from :class:`IdentificationError`.
+"""
+
+from .engine_model import SIGNALS, DieselEngineModel, SubModel
+from .errors import IdentificationError, ModelFileError, NotFittedError
+from .fpe import fpe
+from .identify import IdentificationOptions, fit_percent, identify_engine
+from .marquardt import marquardt
+from .nnoe import NNOE, nnoe_sensitivities
+from .plant import NeuralEnginePlant
+from .selection import StructureSelection, select_structure
+from .storage import load_model, save_model
+
+__all__ = [
+    "NNOE",
+    "SIGNALS",
+    "DieselEngineModel",
+    "IdentificationError",
+    "IdentificationOptions",
+    "ModelFileError",
+    "NeuralEnginePlant",
+    "NotFittedError",
+    "StructureSelection",
+    "SubModel",
+    "fit_percent",
+    "fpe",
+    "identify_engine",
+    "load_model",
+    "marquardt",
+    "nnoe_sensitivities",
+    "save_model",
+    "select_structure",
+]

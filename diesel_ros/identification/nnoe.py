@@ -268,14 +268,14 @@ class NNOE:
             raise IdentificationError(f"{what} contains NaN or infinite values")
         return arr
 
-    def _as_output(self, y: Any, n: int) -> np.ndarray:
+    def _as_output(self, y: Any, n: int, what: str = "y") -> np.ndarray:
         arr = np.asarray(y, dtype=float)
         if arr.ndim == 2 and arr.shape[1] == 1:
             arr = arr[:, 0]
         if arr.ndim != 1 or arr.shape[0] != n:
-            raise IdentificationError(f"y must have shape ({n},) to match u, got {arr.shape}")
+            raise IdentificationError(f"{what} must have shape ({n},) to match u, got {arr.shape}")
         if not np.all(np.isfinite(arr)):
-            raise IdentificationError("y contains NaN or infinite values")
+            raise IdentificationError(f"{what} contains NaN or infinite values")
         return arr
 
     # ----------------------------------------------------------------- training

@@ -283,3 +283,13 @@ def node_kwargs(kwargs: dict[str, Any]) -> dict[str, Any]:
 def overrides(**values: Any) -> list[Parameter]:
     """``overrides(mode="lockstep", max_samples=10)`` -> a Parameter list for a node."""
     return [Parameter(name, value=value) for name, value in values.items()]
+
+
+def declare_float_list(node: Node, name: str, default: Sequence[float],
+                       description: str) -> list[float]:
+    """Declare a double-array parameter; every element must be finite."""
+    desc = ParameterDescriptor(description=description, type=ParameterType.PARAMETER_DOUBLE_ARRAY)
+    value = [float(v) for v in (node.declare_parameter(name, list(default), desc).value or [])]
+    if not all(math.isfinite(v) for v in value):
+        raise ParameterError(f"parameter '{name}' must hold finite numbers, got {value}")
+    return value

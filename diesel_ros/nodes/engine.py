@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import sys
 import time
+from collections import deque
 
 from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
@@ -35,7 +36,8 @@ class EngineNode(Node):
                                          "stop advancing after this many samples (0: never)")
         republish = c.declare_float(self, "republish_period", 1.0, 0.01, 60.0,
                                     "lockstep: wall seconds between re-sends of sample 0")
-        self.plant = build_plant(plant_kind, model, c.declare_dataclass(self, EngineConfig))
+        config = c.declare_dataclass(self, EngineConfig)
+        self.plant = build_plant(plant_kind, model, config)
         ts = self.plant.sample_time
 
         self.out_pubs = {t: self.create_publisher(Float64, t, c.SAMPLE_QOS)
@@ -44,8 +46,9 @@ class EngineNode(Node):
         self.create_subscription(Float64, topics.PUMP_POSITION, self.on_command, c.SAMPLE_QOS)
         self.guard = c.CommandGuard(self, "pump_position", 0.0, 1.0)
         self.k = 0
-        self.command = self.plant_initial_command()
+        self.command = config.initial_pump_position  # held until a valid command arrives
         self.overruns = 0
+        self.tick_lateness: deque[float] = deque(maxlen=1_000_000)  # realtime: s per tick
         self.started = False
         steady = Clock(clock_type=ClockType.STEADY_TIME)
         self.output = self.plant.reset()
@@ -57,9 +60,6 @@ class EngineNode(Node):
             self._resend = self.create_timer(republish, self.on_resend, clock=steady)
         self.get_logger().info(
             f"engine started: plant={plant_kind} mode={self.mode} Ts={ts} s")
-
-    def plant_initial_command(self) -> float:
-        return float(getattr(self.plant, "initial_pump_position", 0.0))
 
     def on_command(self, msg: Float64) -> None:
         if self.guard.accept(msg.data):
@@ -76,12 +76,16 @@ class EngineNode(Node):
             self.publish_sample(self.output)
 
     def on_tick(self) -> None:
-        now = time.monotonic()
-        if now - self._next_deadline > self.plant.sample_time:
+        ts = self.plant.sample_time
+        late = time.monotonic() - self._next_deadline
+        self.tick_lateness.append(late)
+        if late > ts:
+            # Missed at least one period: rcl skips the missed calls, so follow its grid.
             self.overruns += 1
+            self._next_deadline += ts * (late // ts)
             self.get_logger().warn(f"realtime overrun ({self.overruns} so far)",
                                    throttle_duration_sec=2.0)
-        self._next_deadline += self.plant.sample_time
+        self._next_deadline += ts
         self.advance()
 
     def advance(self) -> None:

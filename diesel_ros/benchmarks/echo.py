@@ -1,0 +1,28 @@
+"""A bare rclpy echo node: the ping-pong reference of the DDS benchmarks."""
+
+from __future__ import annotations
+
+import sys
+
+from rclpy.node import Node
+from std_msgs.msg import Float64
+
+from diesel_ros.nodes import _common as c
+
+
+class Echo(Node):
+    """Answers every /bench/ping with the same value on /bench/pong."""
+
+    def __init__(self, **kwargs: object) -> None:
+        super().__init__("bench_echo", **kwargs)
+        self.pub = self.create_publisher(Float64, "/bench/pong", c.SAMPLE_QOS)
+        self.create_subscription(Float64, "/bench/ping", self.pub.publish, c.SAMPLE_QOS)
+        self.get_logger().info("echo started")
+
+
+def main(args: list[str] | None = None) -> None:
+    sys.exit(c.run_node(Echo, args))
+
+
+if __name__ == "__main__":
+    main()

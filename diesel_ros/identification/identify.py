@@ -1,0 +1,337 @@
+"""The identification pipeline of paper section 2, as the ``identify`` command runs it.
+
+1. Structure selection (Figure 2) of each sub-model by FPE, every sub-model trained as an
+   output-error model of its own output on *measured* inputs: speed from T; intake
+   pressure from speed; airflow from speed and pressure (static, na = 0, or dynamic:
+   FPE decides); opacity from T, speed and airflow delayed by d, with d a candidate of
+   the same FPE comparison (eq. (4): the paper chooses the lag space by FPE, so the
+   delay is chosen the same way; the cross-correlation of opacity and T increments is
+   reported beside it as a check).
+2. The selected sub-models are connected (eq. (6)) and the complete model is simulated
+   from the pump position alone on identification and validation data; the FIT of
+   that free run is what the report gives, as in the paper's Figures 3-8.
+"""
+
+from __future__ import annotations
+
+import json
+import platform
+import time
+from collections.abc import Callable, Mapping, Sequence
+from dataclasses import asdict, dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from .. import __version__
+from .engine_model import PUMP, DieselEngineModel, SubModel
+from .errors import IdentificationError
+from .parallel import FitPool
+from .selection import FitSettings, SelectionProblem, StructureSelection, select_structures
+from .storage import save_model
+
+Progress = Callable[[str], None]
+StructureSpec = tuple[int, tuple[int, ...], tuple[int, ...]]
+
+#: Inputs of each sub-model, eq. (5)-(6) plus the airflow estimate.
+SUBMODEL_INPUTS: dict[str, tuple[str, ...]] = {
+    "speed": (PUMP,),
+    "intake_pressure": ("speed",),
+    "airflow": ("speed", "intake_pressure"),
+    "opacity": (PUMP, "speed", "airflow"),
+}
+#: The structures the paper reports, eq. (6) (airflow has no published structure).
+PAPER_REGRESSORS: dict[str, list[str]] = {
+    "speed": ["speed(k-1)", "speed(k-2)", "pump_position(k-1)"],
+    "intake_pressure": ["intake_pressure(k-1)", "speed(k-1)"],
+    "opacity": ["opacity(k-1)", "pump_position(k-4)", "speed(k-4)", "airflow(k-4)"],
+}
+REQUIRED = (PUMP, "speed", "intake_pressure", "airflow", "opacity")
+FIT_SIGNALS = ("speed", "intake_pressure", "airflow", "opacity")
+
+
+def _grid(nas: Sequence[int], nbs: Sequence[int], nk: int, n_inputs: int) -> tuple[StructureSpec, ...]:
+    return tuple((na, (nb,) * n_inputs, (nk,) * n_inputs) for na in nas for nb in nbs)
+
+
+@dataclass(frozen=True)
+class IdentificationOptions:
+    """Search space and training settings of :func:`identify_engine`.
+
+    The defaults were tuned on 25-minute APRBS records of the virtual engine so that the
+    whole identification takes a few minutes on two cores (see the report's timings).
+    """
+
+    speed_candidates: tuple[StructureSpec, ...] = _grid((1, 2, 3), (1, 2), 1, 1)
+    intake_pressure_candidates: tuple[StructureSpec, ...] = _grid((1, 2), (1, 2), 1, 1)
+    airflow_candidates: tuple[StructureSpec, ...] = (
+        (0, (1, 1), (0, 0)),  # static map of the current speed and pressure
+        (1, (1, 1), (0, 0)),  # first-order dynamics, direct feedthrough
+        (1, (1, 1), (1, 1)),  # first-order dynamics, one-sample delay
+    )
+    opacity_orders: tuple[int, ...] = (1, 2)
+    opacity_delays: tuple[int, ...] = (1, 2, 3, 4, 5, 6, 7)
+    hidden_for_order: int = 10
+    hidden_candidates: tuple[int, ...] = (2, 4, 6, 8, 10)
+    weight_decay: float = 0.0
+    restarts: int = 1
+    max_iter: int = 100
+    narx_iter: int = 50
+    rel_tol: float = 1e-7
+    n_workers: int = 2
+    seed: int = 0
+    u_f_max_mg: float | None = None
+    figures: bool = True
+
+    def candidates(self) -> dict[str, list[StructureSpec]]:
+        """Structure candidates per sub-model (opacity: every order x delay)."""
+        opacity = [(na, (1, 1, 1), (d, d, d)) for d in self.opacity_delays for na in self.opacity_orders]
+        return {
+            "speed": list(self.speed_candidates),
+            "intake_pressure": list(self.intake_pressure_candidates),
+            "airflow": list(self.airflow_candidates),
+            "opacity": opacity,
+        }
+
+
+def fit_percent(measured: np.ndarray, simulated: np.ndarray) -> float:
+    """FIT = 100 (1 - ||y - y_sim|| / ||y - mean(y)||), in %."""
+    y = np.asarray(measured, dtype=float)
+    ys = np.asarray(simulated, dtype=float)
+    denom = float(np.linalg.norm(y - y.mean()))
+    if denom == 0.0:
+        return float("nan")
+    return float(100.0 * (1.0 - np.linalg.norm(y - ys) / denom))
+
+
+def _check_record(record: Mapping[str, np.ndarray], what: str) -> dict[str, np.ndarray]:
+    missing = [s for s in REQUIRED if s not in record]
+    if missing:
+        raise IdentificationError(f"{what} data lacks signals {missing} (needs {list(REQUIRED)})")
+    out = {}
+    n = None
+    for name in REQUIRED + tuple(s for s in record if s not in REQUIRED):
+        arr = np.asarray(record[name], dtype=float)
+        if arr.ndim != 1:
+            raise IdentificationError(f"{what} data: {name} must be 1-D, got shape {arr.shape}")
+        if n is None:
+            n = arr.size
+        if arr.size != n:
+            raise IdentificationError(
+                f"{what} data: {name} has {arr.size} samples, {REQUIRED[0]} has {n}"
+            )
+        if not np.all(np.isfinite(arr)):
+            raise IdentificationError(f"{what} data: {name} contains NaN or infinite values")
+        out[name] = arr
+    assert n is not None
+    if n < 100:
+        raise IdentificationError(f"{what} data has {n} samples; at least 100 are needed")
+    return out
+
+
+def opacity_delay_xcorr(record: Mapping[str, np.ndarray], max_lag: int = 15) -> dict[str, Any]:
+    """Lag of the peak cross-correlation of opacity and pump-position increments.
+
+    Increments remove the operating-point levels, so the peak marks when a pump move
+    shows up at the opacimeter: the transport delay plus part of the gas-mixing lag.
+    """
+    dT = np.diff(record[PUMP])
+    dOp = np.diff(record["opacity"])
+    dT = dT - dT.mean()
+    dOp = dOp - dOp.mean()
+    scale = float(np.linalg.norm(dT) * np.linalg.norm(dOp)) or 1.0
+    r = [float(dT[: dT.size - k] @ dOp[k:]) / scale for k in range(max_lag + 1)]
+    return {"lags": list(range(max_lag + 1)), "correlation": r, "peak_lag": int(np.argmax(r))}
+
+
+def _initial(model: DieselEngineModel, record: Mapping[str, np.ndarray]) -> dict[str, np.ndarray]:
+    n0 = model.max_lag
+    return {name: record[name][:n0] for name in model.submodels}
+
+
+def _fits(model: DieselEngineModel, record: Mapping[str, np.ndarray]) -> tuple[dict, dict, dict]:
+    """Interconnected free-run FIT, each sub-model's own OE FIT (measured inputs)."""
+    n0 = model.max_lag
+    sim = model.simulate(record[PUMP], _initial(model, record))
+    complete = {s: fit_percent(record[s][n0:], sim[s][n0:]) for s in FIT_SIGNALS if s in sim}
+    own = {}
+    for name, sub in model.submodels.items():
+        u = np.column_stack([record[s] for s in sub.inputs])
+        ys = sub.net.simulate(u, record[name][: sub.net.max_lag])
+        own[name] = fit_percent(record[name][n0:], ys[n0:])
+    return complete, own, sim
+
+
+def _structure_report(sel: StructureSelection, sub: SubModel) -> dict[str, Any]:
+    return {
+        "inputs": list(sub.inputs),
+        "regressors": sub.regressor_names(),
+        "na": sel.na,
+        "nb": sel.nb,
+        "nk": sel.nk,
+        "hidden": sel.hidden,
+        "n_params": sub.net.n_params,
+        "fpe": sub.net.fpe_,
+    }
+
+
+def _versions() -> dict[str, str]:
+    import scipy
+
+    return {
+        "diesel_ros": __version__,
+        "python": platform.python_version(),
+        "numpy": np.__version__,
+        "scipy": scipy.__version__,
+    }
+
+
+def _default_u_f_max() -> float | None:
+    try:
+        from diesel_ros.engine.params import EngineConfig
+    except ImportError:
+        return None
+    cfg = EngineConfig()
+    value = getattr(cfg, "u_f_max_mg", getattr(cfg, "u_f_max", None))
+    return None if value is None else float(value)
+
+
+def identify_engine(
+    train: Mapping[str, np.ndarray],
+    validation: Mapping[str, np.ndarray],
+    sample_time: float,
+    out_dir: Path,
+    *,
+    options: IdentificationOptions | None = None,
+    progress: Progress | None = None,
+) -> dict[str, Any]:
+    """Identify the interconnected engine model and write model, report and figures.
+
+    Args:
+        train: identification data, signal name -> (N,) array, sampled every
+            ``sample_time``; needs pump_position, speed, intake_pressure, airflow, opacity.
+        validation: a second record, used only to compute the validation FIT.
+        sample_time: Ts in seconds, stored with the model.
+        out_dir: where model.json, weights.safetensors, report.json and PNGs go.
+        options: search space and settings (defaults: :class:`IdentificationOptions`).
+        progress: called with one-line progress messages.
+
+    Returns:
+        The report (also written as ``report.json``).
+    """
+    started = time.perf_counter()
+    opts = options or IdentificationOptions()
+    say = progress or (lambda _msg: None)
+    if not sample_time > 0:
+        raise IdentificationError(f"sample_time must be > 0, got {sample_time}")
+    train = _check_record(train, "identification")
+    validation = _check_record(validation, "validation")
+    out_dir = Path(out_dir)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    timings: dict[str, float] = {}
+
+    candidates = opts.candidates()
+    problems = {
+        name: SelectionProblem(
+            np.column_stack([train[s] for s in SUBMODEL_INPUTS[name]]),
+            train[name],
+            candidates[name],
+            opts.hidden_for_order,
+            list(opts.hidden_candidates),
+        )
+        for name in SUBMODEL_INPUTS
+    }
+    settings = FitSettings(
+        weight_decay=opts.weight_decay,
+        restarts=opts.restarts,
+        max_iter=opts.max_iter,
+        narx_iter=opts.narx_iter,
+        rel_tol=opts.rel_tol,
+        seed=opts.seed,
+    )
+    n_fits = sum(len(c) for c in candidates.values()) + 4 * len(opts.hidden_candidates)
+    say(f"structure selection: up to {n_fits} output-error fits on {opts.n_workers} worker(s)")
+    t0 = time.perf_counter()
+    with FitPool(opts.n_workers) as pool:
+        selections = select_structures(problems, settings, pool, say)
+    timings["selection_s"] = time.perf_counter() - t0
+
+    subs = [SubModel(name, SUBMODEL_INPUTS[name], selections[name].model) for name in SUBMODEL_INPUTS]
+    u_f_max = opts.u_f_max_mg if opts.u_f_max_mg is not None else _default_u_f_max()
+    ranges = {s: [float(np.min(train[s])), float(np.max(train[s]))] for s in train}
+    model = DieselEngineModel(
+        subs,
+        sample_time,
+        u_f_max_mg=u_f_max,
+        signal_ranges=ranges,
+        info={"options": _jsonable(asdict(opts)), "train_samples": int(train[PUMP].size)},
+    )
+
+    t0 = time.perf_counter()
+    fit_train, own_train, sim_train = _fits(model, train)
+    fit_val, own_val, sim_val = _fits(model, validation)
+    timings["simulation_s"] = time.perf_counter() - t0
+    say(
+        "FIT validation (free-run, complete model): "
+        + ", ".join(f"{k} {v:.1f} %" for k, v in fit_val.items())
+    )
+    save_model(model, out_dir)
+
+    structure = {name: _structure_report(selections[name], model.submodels[name]) for name in selections}
+    paper = {
+        name: {
+            "paper": regs,
+            "selected": structure[name]["regressors"],
+            "match": regs == structure[name]["regressors"],
+        }
+        for name, regs in PAPER_REGRESSORS.items()
+    }
+    report: dict[str, Any] = {
+        "structure": structure,
+        "fpe": {name: sel.to_dict() for name, sel in selections.items()},
+        "fit": {"train": fit_train, "validation": fit_val},
+        "fit_submodels": {"train": own_train, "validation": own_val},
+        "delay": {
+            "d": model.delay,
+            "method": "FPE over the opacity candidates (order x delay)",
+            "cross_correlation": opacity_delay_xcorr(train),
+        },
+        "paper_structure": paper,
+        "data": {
+            "sample_time": float(sample_time),
+            "train_samples": int(train[PUMP].size),
+            "validation_samples": int(validation[PUMP].size),
+        },
+        "options": _jsonable(asdict(opts)),
+        "versions": _versions(),
+    }
+    if opts.figures:
+        t0 = time.perf_counter()
+        measured = {"identification": train, "validation": validation}
+        simulated = {"identification": sim_train, "validation": sim_val}
+        from .figures import write_figures
+
+        fits = {"identification": fit_train, "validation": fit_val}
+        report["figures"] = write_figures(out_dir, sample_time, measured, simulated, fits)
+        timings["figures_s"] = time.perf_counter() - t0
+    timings["total_s"] = time.perf_counter() - started
+    report["timings"] = {k: round(v, 3) for k, v in timings.items()}
+    (out_dir / "report.json").write_text(json.dumps(_jsonable(report), indent=2) + "\n")
+    say(f"identification done in {timings['total_s']:.1f} s -> {out_dir}")
+    return report
+
+
+def _jsonable(value: Any) -> Any:
+    """Tuples to lists, numpy scalars to floats, non-finite floats to None."""
+    if isinstance(value, Mapping):
+        return {str(k): _jsonable(v) for k, v in value.items()}
+    if isinstance(value, (list, tuple)):
+        return [_jsonable(v) for v in value]
+    if isinstance(value, np.ndarray):
+        return _jsonable(value.tolist())
+    if isinstance(value, (np.floating, float)):
+        return float(value) if np.isfinite(value) else None
+    if isinstance(value, np.integer):
+        return int(value)
+    return value

@@ -1,0 +1,257 @@
+"""Structure selection by Final Prediction Error, the paper's Figure 2.
+
+For each candidate regressor structure (na, nb, nk) the network is trained with a given
+hidden-unit count "chosen large enough" and its FPE computed; the structure of minimum
+FPE is kept. At that structure the hidden-unit count is swept and the count of minimum
+FPE kept. Both tables are returned, JSON-ready, for the report.
+
+Several outputs can be selected at once (:func:`select_structures`): all their order
+candidates share one pool of workers, then all their hidden sweeps, so two cores stay
+busy even when one output has few candidates.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable, Mapping, Sequence
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from .errors import IdentificationError
+from .nnoe import NNOE
+from .parallel import FitJob, FitOutcome, FitPool
+
+Structure = tuple[int, tuple[int, ...], tuple[int, ...]]
+Progress = Callable[[str], None]
+
+
+def as_structure(candidate: Any) -> Structure:
+    """Normalise ``(na, nb, nk)`` (lists or tuples) and check it describes a model."""
+    try:
+        na, nb, nk = candidate
+        structure = (int(na), tuple(int(b) for b in nb), tuple(int(k) for k in nk))
+    except (TypeError, ValueError) as exc:
+        raise IdentificationError(
+            f"a structure candidate must be (na, nb, nk) with nb, nk sequences: {candidate!r}"
+        ) from exc
+    NNOE(structure[0], structure[1], structure[2], 1)  # validates
+    return structure
+
+
+@dataclass
+class FitSettings:
+    """Training settings shared by every fit of a selection."""
+
+    weight_decay: float = 0.0
+    restarts: int = 1
+    max_iter: int = 100
+    narx_iter: int = 50
+    rel_tol: float = 1e-7
+    seed: int = 0
+
+
+@dataclass
+class SelectionProblem:
+    """One output to select a structure for: its data and the search space."""
+
+    u: np.ndarray
+    y: np.ndarray
+    candidates: Sequence[Any]
+    hidden_for_order: int
+    hidden_candidates: Sequence[int]
+
+
+@dataclass
+class StructureSelection:
+    """Result of the two-stage selection; ``model`` is trained at the chosen structure."""
+
+    order_table: list[dict[str, Any]]
+    hidden_table: list[dict[str, Any]]
+    na: int
+    nb: list[int]
+    nk: list[int]
+    hidden: int
+    model: NNOE = field(repr=False)
+
+    @property
+    def fpe(self) -> float:
+        """FPE of the selected model."""
+        return self.model.fpe
+
+    def to_dict(self) -> dict[str, Any]:
+        """Both tables and the choice, serialisable to JSON."""
+        return {
+            "order": self.order_table,
+            "hidden": self.hidden_table,
+            "selected": {"na": self.na, "nb": self.nb, "nk": self.nk, "hidden": self.hidden},
+        }
+
+
+def _row(structure: Structure, hidden: int, outcome: FitOutcome) -> dict[str, Any]:
+    na, nb, nk = structure
+    row: dict[str, Any] = {"na": na, "nb": list(nb), "nk": list(nk), "hidden": hidden}
+    m = outcome.model
+    if m is None:
+        row.update(fpe=None, error=outcome.error)
+        return row
+    row.update(
+        n_params=m.n_params,
+        p_eff=round(m.p_eff_, 3),
+        mse=m.mse_,
+        fpe=m.fpe_ if math.isfinite(m.fpe_) else None,
+        iterations=m.n_iter_,
+        stop=m.stop_reason_,
+        seconds=round(m.fit_seconds_, 3),
+    )
+    return row
+
+
+def _best(rows: list[dict[str, Any]]) -> int:
+    """Index of the minimum-FPE row (first one on ties); error if every fit failed."""
+    scored = [(r["fpe"], i) for i, r in enumerate(rows) if r.get("fpe") is not None]
+    if not scored:
+        errors = "; ".join(str(r.get("error")) for r in rows)
+        raise IdentificationError(f"every candidate fit failed: {errors}")
+    return min(scored)[1]
+
+
+def _label(structure: Structure) -> str:
+    na, nb, nk = structure
+    return f"na={na} nb={list(nb)} nk={list(nk)}"
+
+
+def select_structures(
+    problems: Mapping[str, SelectionProblem],
+    settings: FitSettings,
+    pool: FitPool,
+    progress: Progress | None = None,
+) -> dict[str, StructureSelection]:
+    """Figure 2 for several outputs at once (see the module docstring)."""
+    say = progress or (lambda _msg: None)
+    structures: dict[str, list[Structure]] = {}
+    for name, prob in problems.items():
+        if not prob.candidates:
+            raise IdentificationError(f"{name}: no structure candidates given")
+        if not prob.hidden_candidates:
+            raise IdentificationError(f"{name}: no hidden-unit candidates given")
+        if any(int(h) != h or h < 1 for h in [*prob.hidden_candidates, prob.hidden_for_order]):
+            raise IdentificationError(f"{name}: hidden-unit counts must be positive integers")
+        structures[name] = [as_structure(c) for c in prob.candidates]
+        probe = NNOE(*structures[name][0], hidden=1)
+        prob.u = probe._as_inputs(prob.u, f"{name}: u")
+        prob.y = probe._as_output(prob.y, prob.u.shape[0], f"{name}: y")
+
+    def job(name: str, structure: Structure, hidden: int, stage: str) -> FitJob:
+        prob = problems[name]
+        return FitJob(
+            prob.u,
+            prob.y,
+            structure[0],
+            structure[1],
+            structure[2],
+            int(hidden),
+            weight_decay=settings.weight_decay,
+            seed=settings.seed,
+            restarts=settings.restarts,
+            max_iter=settings.max_iter,
+            narx_iter=settings.narx_iter,
+            rel_tol=settings.rel_tol,
+            tag=(stage, name, structure, int(hidden)),
+        )
+
+    def reporter(total: int) -> Callable[[FitOutcome], None]:
+        done = [0]
+
+        def on_done(outcome: FitOutcome) -> None:
+            done[0] += 1
+            stage, name, structure, hidden = outcome.tag
+            result = f"FPE {outcome.model.fpe_:.4g}" if outcome.model else outcome.error
+            say(f"{name}: {stage} {_label(structure)} hidden={hidden}: {result} ({done[0]}/{total})")
+
+        return on_done
+
+    # Stage 1: regressor structure at a generous hidden count.
+    jobs = [
+        job(name, s, problems[name].hidden_for_order, "order")
+        for name in problems
+        for s in structures[name]
+    ]
+    outcomes = iter(pool.map(jobs, reporter(len(jobs))))
+    order_rows: dict[str, list[dict[str, Any]]] = {}
+    order_models: dict[str, list[NNOE | None]] = {}
+    for name, prob in problems.items():
+        order_rows[name], order_models[name] = [], []
+        for s in structures[name]:
+            outcome = next(outcomes)
+            order_rows[name].append(_row(s, prob.hidden_for_order, outcome))
+            order_models[name].append(outcome.model)
+    chosen = {name: structures[name][_best(order_rows[name])] for name in problems}
+
+    # Stage 2: hidden units at the chosen structure (the stage-1 fit is reused when the
+    # generous count is itself a candidate: same job, same seed, same model).
+    jobs = [
+        job(name, chosen[name], h, "hidden")
+        for name, prob in problems.items()
+        for h in prob.hidden_candidates
+        if int(h) != prob.hidden_for_order
+    ]
+    fresh = iter(pool.map(jobs, reporter(len(jobs))))
+    result: dict[str, StructureSelection] = {}
+    for name, prob in problems.items():
+        rows: list[dict[str, Any]] = []
+        models: list[NNOE | None] = []
+        for h in prob.hidden_candidates:
+            if int(h) == prob.hidden_for_order:
+                i = structures[name].index(chosen[name])
+                outcome = FitOutcome(None, order_models[name][i])
+            else:
+                outcome = next(fresh)
+            rows.append(_row(chosen[name], int(h), outcome))
+            models.append(outcome.model)
+        best = _best(rows)
+        model = models[best]
+        assert model is not None
+        na, nb, nk = chosen[name]
+        result[name] = StructureSelection(
+            order_rows[name], rows, na, list(nb), list(nk), int(rows[best]["hidden"]), model
+        )
+    return result
+
+
+def select_structure(
+    u: np.ndarray,
+    y: np.ndarray,
+    candidates: Sequence[Any],
+    hidden_for_order: int,
+    hidden_candidates: Sequence[int],
+    *,
+    weight_decay: float = 0.0,
+    restarts: int = 1,
+    max_iter: int = 100,
+    seed: int = 0,
+    n_workers: int = 2,
+    progress: Progress | None = None,
+    name: str = "y",
+) -> StructureSelection:
+    """Select (na, nb, nk) and then the hidden-unit count by minimum FPE (Figure 2).
+
+    Args:
+        u: inputs (N x n_u); y: output (N,), as for :meth:`NNOE.fit`.
+        candidates: structures ``(na, nb, nk)`` to compare.
+        hidden_for_order: hidden units while comparing structures ("large enough").
+        hidden_candidates: hidden-unit counts swept at the chosen structure.
+        weight_decay, restarts, max_iter, seed: training settings of every fit.
+        n_workers: processes to use (1 runs in this process).
+        progress: called with a one-line message after each fit.
+        name: output name used in progress messages.
+    """
+    problem = SelectionProblem(
+        np.asarray(u, dtype=float), np.asarray(y, dtype=float), candidates,
+        int(hidden_for_order), [int(h) for h in hidden_candidates],
+    )
+    settings = FitSettings(weight_decay=weight_decay, restarts=restarts, max_iter=max_iter,
+                           seed=seed)
+    with FitPool(n_workers) as pool:
+        return select_structures({name: problem}, settings, pool, progress)[name]

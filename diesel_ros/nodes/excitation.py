@@ -1,0 +1,67 @@
+"""``excitation`` node: the identification input signal on /engine/pump_position.
+
+Paced by the engine: each complete engine sample k is answered with the excitation's
+value for sample k (APRBS, PRBS, multi-level steps or chirp; seeded), so a lockstep run
+is reproducible sample for sample.
+"""
+
+from __future__ import annotations
+
+import sys
+
+from rclpy.node import Node
+from std_msgs.msg import Float64
+
+from diesel_ros import topics
+from diesel_ros.nodes import _common as c
+from diesel_ros.signals.excitation import ExcitationError, ExcitationGenerator
+
+
+class ExcitationNode(Node):
+    """Publishes one pump position per engine sample."""
+
+    def __init__(self, **kwargs: object) -> None:
+        super().__init__("excitation", **c.node_kwargs(kwargs))
+        kind = c.declare_str(self, "signal", "aprbs", "excitation signal",
+                             ("aprbs", "prbs", "steps", "chirp"))
+        seed = c.declare_int(self, "seed", 0, 0, 2**31 - 1, "random seed of the signal")
+        ts = c.declare_float(self, "sample_time", 0.1, 1e-4, 10.0, "engine sample period, s")
+        params = {
+            "low": c.declare_float(self, "low", 0.1, 0.0, 1.0, "lowest pump position"),
+            "high": c.declare_float(self, "high", 0.8, 0.0, 1.0, "highest pump position"),
+        }
+        if kind in ("aprbs", "prbs"):
+            params["min_hold"] = c.declare_float(self, "min_hold", 0.5, 0.0, 3600.0,
+                                                 "shortest hold, s")
+            params["max_hold"] = c.declare_float(self, "max_hold", 5.0, 0.0, 3600.0,
+                                                 "longest hold, s")
+        elif kind == "steps":
+            params = {"levels": c.declare_float_list(self, "levels", [0.2, 0.5, 0.3, 0.7],
+                                                     "pump positions, held in turn"),
+                      "hold": c.declare_float(self, "hold", 5.0, 0.0, 3600.0, "hold, s")}
+        else:
+            params.update(
+                f0=c.declare_float(self, "f0", 0.01, 0.0, 100.0, "start frequency, Hz"),
+                f1=c.declare_float(self, "f1", 1.0, 0.0, 100.0, "end frequency, Hz"),
+                duration=c.declare_float(self, "duration", 600.0, 0.0, 1e6, "sweep length, s"),
+            )
+        try:
+            self.signal = ExcitationGenerator(kind, ts, seed, **params)
+        except ExcitationError as exc:
+            raise c.ParameterError(str(exc)) from exc
+        self.pub = self.create_publisher(Float64, topics.PUMP_POSITION, c.SAMPLE_QOS)
+        self.gate = c.SampleGate(self, (topics.SPEED,), self.on_sample)
+        self.k = 0
+        self.get_logger().info(f"excitation started: {kind}, seed {seed}")
+
+    def on_sample(self, _values: dict[str, float], _valid: bool) -> None:
+        self.pub.publish(Float64(data=self.signal.value(self.k)))
+        self.k += 1
+
+
+def main(args: list[str] | None = None) -> None:
+    sys.exit(c.run_node(ExcitationNode, args))
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,195 @@
+"""player: replay a bag's topics with their recorded timing, faster, or in lockstep.
+
+Messages are published raw, one sample (every message sharing a log time) at a time:
+``mode:=timed`` at the recorded spacing divided by ``rate``, ``mode:=fast`` one sample
+per executor turn, ``mode:=lockstep`` the next sample each time the engine answers on
+``pace_topic`` (default /engine/speed), so an engine, physical or neural, sees the
+recorded input sequence sample by sample. /clock is published from the log times
+except in lockstep, where the engine owns it. The player ends when the bag is done and,
+with ``exit_on_end`` (the default), ends the process too.
+"""
+
+from __future__ import annotations
+
+import importlib
+import sys
+from collections.abc import Iterator
+from typing import Any
+
+from rclpy.clock import Clock, ClockType
+from rclpy.duration import Duration
+from rclpy.node import Node
+from rosgraph_msgs.msg import Clock as ClockMsg
+from std_msgs.msg import Float64
+
+from diesel_ros.bag import BagError, bag_info, encode_clock, iter_raw
+from diesel_ros.nodes._common import (
+    CLOCK_QOS,
+    SAMPLE_QOS,
+    ParameterError,
+    declare_bool,
+    declare_float,
+    declare_str,
+    declare_str_list,
+    run_node,
+    use_sim_time_overrides,
+)
+from diesel_ros.topics import CLOCK, SPEED
+
+Sample = tuple[int, list[tuple[str, bytes]]]
+
+
+class Player(Node):
+    """Replay a bag; :attr:`done` turns true after its last sample is published."""
+
+    def __init__(self, **kwargs: Any) -> None:
+        overrides = [*use_sim_time_overrides(), *kwargs.pop("parameter_overrides", [])]
+        super().__init__("player", parameter_overrides=overrides, **kwargs)
+        bag = declare_str(self, "bag", "", "bag directory to replay")
+        self._mode = declare_str(self, "mode", "timed", "pacing", ("timed", "fast", "lockstep"))
+        self._rate = declare_float(self, "rate", 1.0, 1e-3, 1e3, "speed-up of mode timed")
+        wanted = declare_str_list(self, "topics", [], "topics to replay ([]: all)")
+        remap = declare_str_list(self, "remap", [], "topic renames, 'from:=to'")
+        clock = declare_bool(self, "publish_clock", True, "publish /clock (never in lockstep)")
+        pace = declare_str(self, "pace_topic", SPEED, "engine output that paces lockstep")
+        self._wait_s = declare_float(self, "wait_for_subscribers", 5.0, 0.0, 3600.0, "wall s")
+        self._exit_on_end = declare_bool(self, "exit_on_end", True, "end the process when done")
+        renames = _parse_remap(remap)
+        try:
+            types = {t.name: t.msgtype for t in bag_info(bag).topics}
+        except BagError as exc:
+            raise ParameterError(f"parameter 'bag': {exc}") from exc
+        if unknown := sorted(set(wanted) - set(types)):
+            raise ParameterError(f"parameter 'topics': {unknown} not in the bag ({sorted(types)})")
+        skip = {pace, CLOCK} if self._mode == "lockstep" else set()
+        replayed = [t for t in (wanted or types) if t not in skip]
+        self._publishers = {
+            t: self.create_publisher(_message_class(types[t]), renames.get(t, t), SAMPLE_QOS)
+            for t in replayed
+        }
+        self._clock_pub = None
+        if clock and self._mode != "lockstep" and CLOCK not in replayed:
+            self._clock_pub = self.create_publisher(ClockMsg, CLOCK, CLOCK_QOS)
+        if self._mode == "lockstep":
+            self.create_subscription(Float64, pace, self._on_pace, SAMPLE_QOS, raw=True)
+        self._samples: Iterator[Sample] = _by_sample(iter_raw(bag, replayed))
+        self._steady = Clock(clock_type=ClockType.STEADY_TIME)
+        self._created_ns = self._steady.now().nanoseconds
+        self._start_ns = 0
+        self._first_log_ns: int | None = None
+        self._next: Sample | None = None
+        self.started = False
+        self.done = False
+        self.published = 0
+        period = {"timed": 0.002, "fast": 0.0, "lockstep": 0.05}[self._mode]
+        self._timer = self.create_timer(period, self._tick, clock=self._steady)
+        self.get_logger().info(f"replaying {len(replayed)} topics of {bag} ({self._mode})")
+
+    def _ready(self) -> bool:
+        """Start once every replayed topic has a subscriber, or the wait is over."""
+        if all(p.get_subscription_count() for p in self._publishers.values()):
+            return True
+        waited = (self._steady.now().nanoseconds - self._created_ns) / 1e9
+        if waited < self._wait_s:
+            return False
+        self.get_logger().warning("starting although not every topic has a subscriber")
+        return True
+
+    def _tick(self) -> None:
+        if not self.started:
+            if not self._ready():
+                return
+            self.started = True
+            self._start_ns = self._steady.now().nanoseconds
+            if self._mode == "lockstep":
+                self._timer.cancel()
+                self._publish_next()
+                return
+        if self._mode == "fast":
+            self._publish_next()
+        elif self._mode == "timed":
+            now = self._steady.now().nanoseconds
+            while not self.done and self._due_ns() <= now:
+                self._publish_next()
+
+    def _on_pace(self, _raw: bytes) -> None:
+        if self.started and not self.done:
+            self._publish_next()
+
+    def _peek(self) -> Sample | None:
+        if self._next is None:
+            try:
+                self._next = next(self._samples, None)
+            except BagError as exc:
+                self.get_logger().error(f"replay stopped: {exc}")
+        return self._next
+
+    def _due_ns(self) -> int:
+        sample = self._peek()
+        if sample is None:
+            return 0
+        if self._first_log_ns is None:
+            self._first_log_ns = sample[0]
+        return self._start_ns + round((sample[0] - self._first_log_ns) / self._rate)
+
+    def _publish_next(self) -> None:
+        sample = self._peek()
+        if sample is None:
+            self._finish()
+            return
+        self._next = None
+        log_time, messages = sample
+        if self._clock_pub is not None:
+            self._clock_pub.publish(encode_clock(log_time))
+        for topic, data in messages:
+            self._publishers[topic].publish(data)
+        self.published += len(messages)
+
+    def _finish(self) -> None:
+        self.done = True
+        self._timer.cancel()
+        self.get_logger().info(f"replay done: {self.published} messages")
+        if self._exit_on_end:
+            for publisher in self._publishers.values():
+                publisher.wait_for_all_acked(Duration(seconds=2.0))
+            self.context.try_shutdown()
+
+
+def _by_sample(messages: Iterator[Any]) -> Iterator[Sample]:
+    """Group consecutive messages that share a log time: one sample of the loop."""
+    batch: list[tuple[str, bytes]] = []
+    current = None
+    for topic, _, log_time, data in messages:
+        if batch and log_time != current:
+            yield current, batch
+            batch = []
+        current = log_time
+        batch.append((topic, data))
+    if batch:
+        yield current, batch
+
+
+def _parse_remap(pairs: list[str]) -> dict[str, str]:
+    renames = {}
+    for pair in pairs:
+        old, sep, new = pair.partition(":=")
+        if not sep or not old or not new:
+            raise ParameterError(f"parameter 'remap': {pair!r} is not 'from:=to'")
+        renames[old] = new
+    return renames
+
+
+def _message_class(msgtype: str) -> Any:
+    try:
+        pkg, _, name = msgtype.split("/")
+        return getattr(importlib.import_module(f"{pkg}.msg"), name)
+    except (ValueError, ImportError, AttributeError) as exc:
+        raise ParameterError(f"parameter 'bag': message type {msgtype} is not installed") from exc
+
+
+def main(args: list[str] | None = None) -> None:
+    sys.exit(run_node(Player, args))
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,229 @@
+"""recorder: record topics into a rosbag2 MCAP bag, each message logged at its sample's sim time.
+
+Subscribes raw (no decode on the hot path) to the known sample topics and to every
+topic discovered under the configured prefixes, and hands the CDR bytes to
+:class:`diesel_ros.bag.BagWriter`. Log times come from a PublicationStamper
+(``stamp:=publication``, the default: the /clock value when each message was sent, exact
+however far the recorder lags) or from the node's clock when the callback runs
+(``stamp:=reception``, for the EventsExecutor, which cannot hand a callback the message
+info the stamper needs). Received and lost counts go to ``~/received`` and ``~/lost``.
+"""
+
+from __future__ import annotations
+
+import importlib
+import sys
+import time
+from functools import partial
+from typing import Any
+
+from rclpy.clock import Clock, ClockType
+from rclpy.event_handler import QoSMessageLostInfo, SubscriptionEventCallbacks
+from rclpy.node import Node
+from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
+from rosgraph_msgs.msg import Clock as ClockMsg
+from std_msgs.msg import Int64
+
+from diesel_ros.bag import BagError, BagWriter, Qos, qos_yaml
+from diesel_ros.bag.cdr import decode_clock
+from diesel_ros.bag.metadata import LOST_KEY
+from diesel_ros.bag.stamp import PublicationStamper
+from diesel_ros.nodes._common import (
+    ParameterError,
+    declare_bool,
+    declare_float,
+    declare_int,
+    declare_str,
+    declare_str_list,
+    run_node,
+    use_sim_time_overrides,
+)
+from diesel_ros.topics import CLOCK, SIGNAL_OF_TOPIC
+
+PREFIXES = ("/engine/", "/reference/", "/controller/")
+FLOAT64 = "std_msgs/msg/Float64"
+RELIABLE, BEST_EFFORT = ReliabilityPolicy.RELIABLE, ReliabilityPolicy.BEST_EFFORT
+
+
+class Recorder(Node):
+    """Record topics to a bag; :meth:`close` (also called on shutdown) finishes the bag."""
+
+    def __init__(self, **kwargs: Any) -> None:
+        overrides = [*use_sim_time_overrides(), *kwargs.pop("parameter_overrides", [])]
+        super().__init__("recorder", parameter_overrides=overrides, **kwargs)
+        output = declare_str(self, "output", "", "bag directory to create ('': rosbag2_<date>)")
+        self._topics = declare_str_list(self, "topics", list(SIGNAL_OF_TOPIC), "always recorded")
+        self._prefixes = tuple(
+            declare_str_list(self, "prefixes", PREFIXES, "also record discovered topics under")
+        )
+        scan = declare_float(self, "discovery_period", 0.5, 0.0, 60.0, "wall s per scan (0: off)")
+        self._depth = declare_int(self, "queue_depth", 1000, 1, 1_000_000, "subscription depth")
+        self._stamp = declare_str(
+            self, "stamp", "publication", "log time source", ("publication", "reception")
+        )
+        compression = declare_str(
+            self, "compression", "zstd", "chunk compression", ("zstd", "lz4", "none")
+        )
+        chunk_size = declare_int(self, "chunk_size", 1 << 20, 4096, 1 << 30, "bytes per chunk")
+        interval = declare_float(self, "chunk_interval", 10.0, 0.0, 1e6, "sim s per chunk")
+        ts = declare_float(self, "sample_time", 0.0, 0.0, 3600.0, "Ts in s (0: infer)")
+        fsync = declare_bool(self, "fsync", False, "fsync each chunk (survives power loss)")
+        try:
+            self._writer = BagWriter(
+                output or time.strftime("rosbag2_%Y_%m_%d-%H_%M_%S"),
+                compression=compression,
+                chunk_size=chunk_size,
+                chunk_interval_ns=round(interval * 1e9),
+                sample_time_ns=round(ts * 1e9) or None,
+                fsync=fsync,
+            )
+        except BagError as exc:
+            raise ParameterError(f"parameter 'output': {exc}") from exc
+        self._types: dict[str, str] = {}  # topic -> type, for every topic considered
+        self._ids: dict[str, int | None] = {}  # topic -> connection id (None: not recordable)
+        self._last_seq: dict[tuple[str, bytes], int] = {}
+        self.received = 0
+        self.lost = 0
+        self._closed = False
+        self._stamper: PublicationStamper[str] = PublicationStamper(self._write, self._now_ns)
+        if self._stamp == "publication":
+            self.create_subscription(ClockMsg, CLOCK, self._on_clock, self._qos(RELIABLE), raw=True)
+        self._received_pub = self.create_publisher(Int64, "~/received", 10)
+        self._lost_pub = self.create_publisher(Int64, "~/lost", 10)
+        steady = Clock(clock_type=ClockType.STEADY_TIME)  # sim time may stand still
+        self.create_timer(1.0, self._publish_counts, clock=steady)
+        for topic in self._topics:
+            if topic in SIGNAL_OF_TOPIC:
+                self._subscribe(topic, FLOAT64, RELIABLE)
+        if scan > 0:
+            self.create_timer(scan, self._discover, clock=steady)
+        self._discover()
+        self.get_logger().info(f"recording to {self._writer.path} (stamp: {self._stamp})")
+
+    def _qos(self, reliability: ReliabilityPolicy) -> QoSProfile:
+        return QoSProfile(
+            history=HistoryPolicy.KEEP_LAST, depth=self._depth, reliability=reliability
+        )
+
+    def _discover(self) -> None:
+        for topic, types in self.get_topic_names_and_types():
+            if topic not in self._types and (
+                topic in self._topics or topic.startswith(self._prefixes)
+            ):
+                offers = self.get_publishers_info_by_topic(topic)
+                reliable = all(p.qos_profile.reliability == RELIABLE for p in offers)
+                self._subscribe(topic, types[0], RELIABLE if reliable else BEST_EFFORT)
+
+    def _subscribe(self, topic: str, msgtype: str, reliability: ReliabilityPolicy) -> None:
+        self._types[topic] = msgtype
+        try:
+            pkg, _, name = msgtype.split("/")
+            msg_class = getattr(importlib.import_module(f"{pkg}.msg"), name)
+        except (ValueError, ImportError, AttributeError):
+            self.get_logger().warning(f"not recording {topic}: type {msgtype} is not installed")
+            return
+        if self._stamp == "publication":
+            callback = partial(self._on_message, topic)
+        else:
+            callback = partial(self._on_message_received, topic)
+        events = SubscriptionEventCallbacks(message_lost=partial(self._on_lost, topic))
+        self.create_subscription(
+            msg_class, topic, callback, self._qos(reliability), raw=True, event_callbacks=events
+        )
+
+    def _on_clock(self, raw: bytes, info: dict[str, Any]) -> None:
+        self._stamper.clock(info["source_timestamp"], decode_clock(raw))
+
+    def _on_message(self, topic: str, raw: bytes, info: dict[str, Any]) -> None:
+        self.received += 1
+        seq = info["publication_sequence_number"]
+        if seq is not None:
+            key = (topic, info["publisher_gid"]["data"])
+            last = self._last_seq.get(key)
+            if last is not None and seq > last + 1:
+                self._count_lost(topic, seq - last - 1, "publication sequence gap")
+            self._last_seq[key] = seq
+        self._stamper.message(topic, info["source_timestamp"], raw)
+
+    def _on_message_received(self, topic: str, raw: bytes) -> None:
+        self.received += 1
+        self._write(topic, self._now_ns(), raw)
+
+    def _on_lost(self, topic: str, info: QoSMessageLostInfo) -> None:
+        self._count_lost(topic, info.total_count_change, "reported lost by DDS")
+
+    def _count_lost(self, topic: str, count: int, why: str) -> None:
+        self.lost += count
+        self.get_logger().warning(f"{topic}: {count} message(s) lost ({why}); {self.lost} in all")
+
+    def _now_ns(self) -> int:
+        return self.get_clock().now().nanoseconds
+
+    def _write(self, topic: str, log_time_ns: int, raw: bytes) -> None:
+        if topic not in self._ids:
+            self._ids[topic] = self._add_connection(topic)
+        cid = self._ids[topic]
+        if cid is not None:
+            self._writer.write(cid, log_time_ns, raw)
+
+    def _add_connection(self, topic: str) -> int | None:
+        """Register a topic at its first message, when its publishers' offers are known."""
+        offers = self.get_publishers_info_by_topic(topic)
+        try:
+            cid = self._writer.add_connection(
+                topic, self._types[topic], qos_yaml([_offered(p.qos_profile) for p in offers])
+            )
+        except BagError as exc:
+            self.get_logger().error(f"not recording {topic}: {exc}")
+            return None
+        if any(str(p.topic_type_hash) != self._writer.type_hash(cid) for p in offers):
+            self.get_logger().warning(f"{topic}: a publisher's type hash differs from the bag's")
+        return cid
+
+    def _publish_counts(self) -> None:
+        self._received_pub.publish(Int64(data=self.received))
+        self._lost_pub.publish(Int64(data=self.lost))
+
+    def close(self) -> None:
+        """Stamp what is still held, write the summary and metadata.yaml (idempotent)."""
+        if self._closed:
+            return
+        self._closed = True
+        self._stamper.flush()
+        if self._stamper.unplaced:
+            self.get_logger().warning(
+                f"{self._stamper.unplaced} message(s) sent before the first /clock not recorded"
+            )
+        self._writer.set_custom_data(LOST_KEY, str(self.lost))
+        self._writer.close()
+        self.get_logger().info(
+            f"closed {self._writer.path}: {self._writer.message_count} messages, "
+            f"{self.lost} lost"
+        )
+
+    def destroy_node(self) -> None:
+        self.close()
+        super().destroy_node()
+
+
+def _offered(qos: QoSProfile) -> Qos:
+    """An rclpy QoS profile in the bag's terms (rosbag2 stores what publishers offer)."""
+    return Qos(
+        history=qos.history.name.lower(),
+        depth=qos.depth,
+        reliability=qos.reliability.name.lower(),
+        durability=qos.durability.name.lower(),
+        liveliness=qos.liveliness.name.lower(),
+        deadline_ns=qos.deadline.nanoseconds,
+        lifespan_ns=qos.lifespan.nanoseconds,
+        liveliness_lease_duration_ns=qos.liveliness_lease_duration.nanoseconds,
+        avoid_ros_namespace_conventions=qos.avoid_ros_namespace_conventions,
+    )
+
+
+def main(args: list[str] | None = None) -> None:
+    sys.exit(run_node(Recorder, args, finalize=lambda node: node.close()))
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,88 @@
+"""The engine node in process: lockstep samples equal the ROS-free core, bad commands."""
+
+from __future__ import annotations
+
+import math
+
+import pytest
+from rclpy.node import Node
+from rosgraph_msgs.msg import Clock as ClockMsg
+from std_msgs.msg import Float64
+
+from diesel_ros import topics
+from diesel_ros.engine import EngineConfig, VirtualEngine
+from diesel_ros.nodes import _common as c
+from diesel_ros.nodes.engine import EngineNode
+
+
+class Driver:
+    """A test driver: sends a command after each complete engine sample."""
+
+    def __init__(self, ctx: object, commands: list[float]) -> None:
+        self.node = Node("test_driver", context=ctx)
+        self.commands = list(commands)
+        self.samples: list[dict[str, float]] = []
+        self.clock: list[float] = []
+        self.pub = self.node.create_publisher(Float64, topics.PUMP_POSITION, c.SAMPLE_QOS)
+        c.SampleGate(self.node, topics.ENGINE_OUTPUTS, self.on_sample)
+        self.node.create_subscription(
+            ClockMsg, topics.CLOCK,
+            lambda m: self.clock.append(m.clock.sec + m.clock.nanosec * 1e-9), c.CLOCK_QOS)
+
+    def on_sample(self, values: dict[str, float], valid: bool) -> None:
+        self.samples.append(values)
+        if len(self.samples) <= len(self.commands):
+            self.pub.publish(Float64(data=self.commands[len(self.samples) - 1]))
+
+
+def _run(executor, spin, ctx, commands, **params):
+    engine = EngineNode(context=ctx, parameter_overrides=c.overrides(mode="lockstep", **params))
+    driver = Driver(ctx, commands)
+    executor.add_node(engine)
+    executor.add_node(driver.node)
+    assert spin(executor, lambda: len(driver.samples) > len(commands), timeout=20.0)
+    return engine, driver
+
+
+def test_lockstep_matches_core(executor, spin, ros_context) -> None:
+    commands = [0.3] * 5 + [0.7] * 20 + [0.4] * 10
+    engine, driver = _run(executor, spin, ros_context, commands)
+    core = VirtualEngine(EngineConfig())
+    expected = [core.reset()] + [core.step(t) for t in commands]
+    for got, want in zip(driver.samples, expected, strict=True):
+        for topic in topics.ENGINE_OUTPUTS:
+            assert got[topic] == want.as_dict()[topics.SIGNAL_OF_TOPIC[topic]]
+    assert engine.k == len(commands)
+    # /clock carries k*Ts for sample k
+    assert driver.clock[-1] == pytest.approx(len(commands) * 0.1)
+
+
+@pytest.mark.parametrize("bad", [math.nan, math.inf, -math.inf, -0.5, 1.5])
+def test_bad_commands_rejected_and_counted(executor, spin, ros_context, bad) -> None:
+    commands = [0.5, 0.5, bad, bad, 0.5]
+    engine, driver = _run(executor, spin, ros_context, commands)
+    assert engine.guard.rejected == 2
+    core = VirtualEngine(EngineConfig())
+    expected = [core.reset()] + [core.step(0.5) for _ in commands]  # last valid one held
+    assert driver.samples[-1][topics.SPEED] == expected[-1].speed
+    assert all(math.isfinite(v) for s in driver.samples for v in s.values())
+
+
+def test_bad_parameter_is_a_clear_error(ros_context) -> None:
+    with pytest.raises(c.ParameterError, match="sample_time"):
+        EngineNode(context=ros_context, parameter_overrides=c.overrides(sample_time=-1.0))
+    with pytest.raises(c.ParameterError, match="mode"):
+        EngineNode(context=ros_context, parameter_overrides=c.overrides(mode="fast"))
+    with pytest.raises(c.ParameterError, match="model"):
+        EngineNode(context=ros_context, parameter_overrides=c.overrides(plant="neural"))
+
+
+def test_late_driver_gets_sample_zero(executor, spin, ros_context) -> None:
+    engine = EngineNode(context=ros_context,
+                        parameter_overrides=c.overrides(republish_period=0.5))
+    executor.add_node(engine)
+    spin(executor, lambda: False, timeout=0.2)  # sample 0 went out before anyone listened
+    driver = Driver(ros_context, [0.4, 0.4])
+    executor.add_node(driver.node)
+    assert spin(executor, lambda: len(driver.samples) >= 3, timeout=10.0)
+    assert engine.k == 2

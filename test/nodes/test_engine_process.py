@@ -1,0 +1,50 @@
+"""The installed ``engine`` executable as a separate process, driven from the test."""
+
+from __future__ import annotations
+
+import shutil
+import signal
+import subprocess
+import sys
+from pathlib import Path
+
+from rclpy.node import Node
+from std_msgs.msg import Float64
+
+from diesel_ros import topics
+from diesel_ros.engine import EngineConfig, VirtualEngine
+from diesel_ros.nodes import _common as c
+
+
+def _engine_exe() -> str:
+    exe = Path(sys.prefix) / "lib" / "diesel_ros" / "engine"
+    return str(exe) if exe.exists() else shutil.which("engine") or "engine"
+
+
+def test_engine_subprocess_lockstep(executor, spin, ros_context, ros_env, tmp_path) -> None:
+    proc = subprocess.Popen(
+        [_engine_exe(), "--ros-args", "-p", "mode:=lockstep"],
+        env=ros_env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
+    )
+    try:
+        node = Node("test_driver", context=ros_context)
+        pub = node.create_publisher(Float64, topics.PUMP_POSITION, c.SAMPLE_QOS)
+        samples: list[dict[str, float]] = []
+        commands = [0.35] * 10 + [0.6] * 10
+
+        def on_sample(values: dict[str, float], valid: bool) -> None:
+            samples.append(values)
+            if len(samples) <= len(commands):
+                pub.publish(Float64(data=commands[len(samples) - 1]))
+
+        c.SampleGate(node, topics.ENGINE_OUTPUTS, on_sample)
+        executor.add_node(node)
+        assert spin(executor, lambda: len(samples) > len(commands), timeout=30.0), (
+            f"got {len(samples)} samples")
+        core = VirtualEngine(EngineConfig())
+        expected = [core.reset()] + [core.step(t) for t in commands]
+        assert [s[topics.SPEED] for s in samples] == [e.speed for e in expected]
+    finally:
+        proc.send_signal(signal.SIGINT)
+        out, _ = proc.communicate(timeout=15)
+    assert proc.returncode == 0, out
