@@ -82,12 +82,13 @@ class SmokeLimiterMap:
 class BaselineConfig:
     """Gains and limits of the governor.
 
-    Defaults were tuned on the virtual engine at Ts = 0.1 s for a fast response with
-    little overshoot (see the control package report); kp in pump position per rpm, ti
-    in seconds.
+    Defaults were tuned on the virtual engine (fan-law load) at Ts = 0.1 s on the
+    1000 -> 1600 -> 2000 rpm steps: the fastest of a kp x ti grid with about 1 rpm of
+    overshoot (kp 1e-3..2e-3 per rpm, ti 0.3..0.6 s; larger kp mostly rides the smoke
+    limit, smaller ti overshoots). kp in pump position per rpm, ti in seconds.
     """
 
-    kp: float = 8e-4
+    kp: float = 1.5e-3
     ti: float = 0.4
     sample_time: float = 0.1
     pump_min: float = 0.0

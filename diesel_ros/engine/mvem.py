@@ -48,9 +48,11 @@ W_TC_FLOOR = 10.0  # rad/s
 P_FLOOR = 1.0e3  # Pa
 #: Below these arguments the flow-law square roots continue as straight lines to zero
 #: (compressor ``1 - (Pi_c/Pi_cmax)^2``; turbine and wastegate ``1 - Pi_t^c``). The
-#: turbine's is larger because the exhaust manifold is the fastest state: its slope
-#: ``1/sqrt(0.05)`` keeps the p_em mode below RK4's limit at 2 ms even at zero flow.
-#: Normal operation never reaches them (idle has ``1 - Pi_t^c_t2`` about 0.1).
+#: turbine's is larger because the exhaust manifold is the fastest state: with slope
+#: ``1/sqrt(0.05)`` its mode stays inside RK4's stability limit at 2 ms down to zero
+#: flow for exhaust at idle temperatures (about -1500 1/s against the limit -1390 1/s
+#: at 2 ms is reached only by hot gas near zero flow, which the exhaust flow itself
+#: drives away). Running engines never reach them: idle has ``1 - Pi_t^c_t2`` of 0.1.
 SQRT_LINEAR_C = 0.01
 SQRT_LINEAR_T = 0.05
 

@@ -12,7 +12,7 @@ add the simplest model that shows what the paper's controller has to fight:
 3. A pure transport delay (0.3 s by default) from the exhaust valves to the opacimeter.
 
 With Ts = 0.1 s a pump step applied from sample k first shows in the opacity of sample
-k + 4 (the delay plus one sample of lag): the ``d = 4`` of the paper's eq. (6),
+k + 4 (three samples of transport delay, then the lag rising): the ``d = 4`` of eq. (6),
 ``Op(k) = NN_OP(Op(k-1), T(k-4), R(k-4), m(k-4))``. The engine updates the model every
 integrator sub-step, so delay and lag do not depend on the sample time.
 """

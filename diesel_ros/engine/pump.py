@@ -1,4 +1,4 @@
-"""The injection pump: pump map, low-idle governor and the smoke limiter.
+"""The injection pump: pump map, governors and the smoke limiter.
 
 The paper's only input is the pump position T, and its eq. (3) says the fuel flow is a
 function of T and the speed R. Our assumption for that map (VIRTUAL_ENGINE.md) is the

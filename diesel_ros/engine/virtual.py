@@ -7,7 +7,7 @@ position for one sample period while fixed-step RK4 integrates the mean-value mo
 then reads the five outputs the paper measured, with optional seeded noise. Fixed-step
 RK4 rather than an adaptive solver because every sample costs the same, the result is
 bit-for-bit repeatable, and at 2 ms it is both stable (limit about 5 ms, set by the
-exhaust manifold) and accurate (3e-5 against 0.1 ms).
+exhaust manifold) and accurate (outputs within 2e-5 of full scale of 0.1 ms steps).
 """
 
 from __future__ import annotations
@@ -88,11 +88,13 @@ class VirtualEngine:
         returns to the configured one.
         """
         cfg = self.config
+        if seed is not None and (isinstance(seed, bool) or not isinstance(seed, int) or seed < 0):
+            raise EngineInputError(f"seed must be an integer >= 0 or None, got {seed!r}")
         self._rng = np.random.default_rng(cfg.noise_seed if seed is None else seed)
         self._base_load: Load = (cfg.load_a, cfg.load_b, cfg.load_c)
         self._time = 0.0
         self._sample_index = 0
-        self.clamped_count = 0
+        self._clamped_count = 0
         self._pump_position = cfg.initial_pump_position
         self._state = self._steady(self._pump_position, self.load)
         self._opacimeter.reset(self.lambda_)
@@ -127,6 +129,11 @@ class VirtualEngine:
     def state(self) -> State:
         """The model state now (w rad/s, p_im Pa, p_em Pa, w_tc rad/s)."""
         return self._state
+
+    @property
+    def clamped_count(self) -> int:
+        """Pump positions outside 0..1 clamped since the last :meth:`reset`."""
+        return self._clamped_count
 
     @property
     def pump_position(self) -> float:
@@ -199,14 +206,17 @@ class VirtualEngine:
     def steady_state(self, pump_position: float, load: Load | None = None) -> PlantOutput:
         """Noise-free outputs at the steady state of ``pump_position`` (clamped to 0..1).
 
-        ``load`` defaults to the load in force now. The engine's own state is untouched.
+        ``load`` defaults to the load in force now; the opacity is the settled one. The
+        engine's own state is untouched (steady states are solved once and cached).
         """
-        pump_position = min(1.0, max(0.0, self._finite(pump_position)))
-        load = self.load if load is None else load
-        state = self._steady(pump_position, load)
-        op = self._rhs(*state, pump_position, *load, full=True)
-        assert isinstance(op, OperatingPoint)
+        state = self.steady_model_state(pump_position, load)
+        op = self.steady_operating_point(pump_position, load)
         return self._output(state, op, self._opacimeter.steady(op.lambda_))
+
+    def steady_model_state(self, pump_position: float, load: Load | None = None) -> State:
+        """The model state (w, p_im, p_em, w_tc) at the steady state of ``pump_position``."""
+        pump_position = min(1.0, max(0.0, self._finite(pump_position)))
+        return self._steady(pump_position, self.load if load is None else load)
 
     def steady_operating_point(
         self, pump_position: float, load: Load | None = None
@@ -214,8 +224,7 @@ class VirtualEngine:
         """Every model signal at the steady state of ``pump_position``."""
         pump_position = min(1.0, max(0.0, self._finite(pump_position)))
         load = self.load if load is None else load
-        state = self._steady(pump_position, load)
-        op = self._rhs(*state, pump_position, *load, full=True)
+        op = self._rhs(*self._steady(pump_position, load), pump_position, *load, full=True)
         assert isinstance(op, OperatingPoint)
         return op
 
@@ -325,6 +334,6 @@ class VirtualEngine:
     def _checked(self, pump_position: float) -> float:
         number = self._finite(pump_position)
         if number < 0.0 or number > 1.0:
-            self.clamped_count += 1
+            self._clamped_count += 1
             return min(1.0, max(0.0, number))
         return number

@@ -122,22 +122,42 @@ class _NarxProblem:
 
 
 class _OutputErrorProblem:
-    """Simulation-error fit: the regressor holds the model's own past outputs."""
+    """Simulation-error fit: the regressor holds the model's own past outputs.
+
+    Trial points of LM lie close to the last accepted one, whose trajectory and
+    sensitivities are known; there the trajectory is found by Newton's method instead of
+    the sample-by-sample recursion (see :meth:`simulate`).
+    """
 
     def __init__(
-        self, Xu: np.ndarray, target: np.ndarray, y_init: np.ndarray, na: int, hidden: int
+        self, Xu: np.ndarray, target: np.ndarray, y_init: np.ndarray, na: int, hidden: int,
+        newton: bool = True,
     ) -> None:
         self.Xu, self.target, self.na, self.hidden = Xu, target, na, hidden
         self.y_init = y_init  # the na outputs before the first residual, oldest first
         self.n_inputs = na + Xu.shape[1]
+        self.newton = newton and na > 0
+        self._ref: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None
+        self.stats = {"newton": 0, "sequential": 0, "sweeps": 0}
+
+    def _input_part(self, theta: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        W1, w2 = mlp.unpack(theta, self.n_inputs, self.hidden)
+        C = self.Xu @ W1[:, self.na : -1].T + W1[:, -1]
+        return C, W1[:, : self.na], w2
 
     def simulate(self, theta: np.ndarray) -> np.ndarray:
-        W1, w2 = mlp.unpack(theta, self.n_inputs, self.hidden)
-        na = self.na
-        C = self.Xu @ W1[:, na:-1].T + W1[:, -1]
-        if na == 0:
+        """Normalised OE simulation: Newton from the predicted trajectory, else sequential."""
+        C, Wy, w2 = self._input_part(theta)
+        if self.na == 0:
             return np.tanh(C) @ w2[:-1] + w2[-1]
-        return simulate_recursion(C, W1[:, :na], w2[:-1], float(w2[-1]), self.y_init[::-1])
+        if self.newton and self._ref is not None:
+            theta_ref, y_ref, psi_ref = self._ref
+            y = _newton_trajectory(C, Wy, w2, self.y_init, y_ref + psi_ref @ (theta - theta_ref))
+            if y is not None:
+                self.stats["newton"] += 1
+                return y
+        self.stats["sequential"] += 1
+        return simulate_recursion(C, Wy, w2[:-1], float(w2[-1]), self.y_init[::-1])
 
     def regressors(self, yhat: np.ndarray) -> np.ndarray:
         y_full = np.concatenate([self.y_init, yhat])
@@ -152,7 +172,48 @@ class _OutputErrorProblem:
         Hh = mlp.hidden_activations(theta, X, self.hidden)
         G = mlp.param_gradient_t(theta, X, Hh)
         dF_dy = mlp.input_gradient(theta, Hh, self.n_inputs)[:, : self.na]
-        return nnoe_sensitivities(G, dF_dy)
+        psi = nnoe_sensitivities(G, dF_dy)
+        self._ref = (theta.copy(), cache, psi)
+        return psi
+
+
+def _newton_trajectory(
+    C: np.ndarray, Wy: np.ndarray, w2: np.ndarray, y_init: np.ndarray, guess: np.ndarray,
+    tol: float = 1e-9, max_sweeps: int = 8,
+) -> np.ndarray | None:
+    """Solve the whole OE trajectory ``y = F(S y)`` by Newton's method, or give up (None).
+
+    With g(y) = y - F(y(t-1) .. y(t-na), u), dg/dy = I - A is the same banded
+    lower-triangular matrix as in :func:`nnoe_sensitivities`, so each Newton step
+
+        y <- y - (I - A)^-1 g(y)
+
+    costs one vectorised network evaluation and one banded solve, against one Python
+    iteration per sample for the recursion. Started from the linearised prediction
+    ``y_ref + Psi (theta - theta_ref)`` it converges quadratically; the last correction
+    is below ``tol`` (normalised units), so the error left is of order tol^2. Returns
+    None (caller falls back to the recursion) if it has not converged in ``max_sweeps``.
+    """
+    na = Wy.shape[1]
+    M = C.shape[0]
+    y = np.array(guess, dtype=float)
+    band = np.zeros((na + 1, M))
+    band[0] = 1.0
+    for _ in range(max_sweeps):
+        y_full = np.concatenate([y_init, y])
+        lags = _output_lags(y_full, na, na)
+        Hh = np.tanh(C + lags @ Wy.T)
+        g = y - (Hh @ w2[:-1] + w2[-1])
+        dF_dy = ((1.0 - Hh * Hh) * w2[:-1]) @ Wy
+        for k in range(1, na + 1):
+            band[k, : M - k] = -dF_dy[k:, k - 1]
+        step, info = dtbtrs(band, g[:, None], uplo="L", diag="U")
+        if info != 0 or not np.all(np.isfinite(step)):
+            return None
+        y -= step[:, 0]
+        if float(np.max(np.abs(step))) <= tol:
+            return y
+    return None
 
 
 class NNOE:

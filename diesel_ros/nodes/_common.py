@@ -218,7 +218,7 @@ class CommandGuard:
         if math.isfinite(value) and self.lo <= value <= self.hi:
             return True
         self.rejected += 1
-        self._node.get_logger().warn(
+        self._node.get_logger().warning(
             f"rejected {self.what} {value!r} (allowed [{self.lo}, {self.hi}]); holding the last "
             f"valid value ({self.rejected} rejected so far)", throttle_duration_sec=2.0)
         return False

@@ -83,7 +83,7 @@ class EngineNode(Node):
             # Missed at least one period: rcl skips the missed calls, so follow its grid.
             self.overruns += 1
             self._next_deadline += ts * (late // ts)
-            self.get_logger().warn(f"realtime overrun ({self.overruns} so far)",
+            self.get_logger().warning(f"realtime overrun ({self.overruns} so far)",
                                    throttle_duration_sec=2.0)
         self._next_deadline += ts
         self.advance()

@@ -63,7 +63,7 @@ class Player(Node):
             raise ParameterError(f"parameter 'topics': {unknown} not in the bag ({sorted(types)})")
         skip = {pace, CLOCK} if self._mode == "lockstep" else set()
         replayed = [t for t in (wanted or types) if t not in skip]
-        self._publishers = {
+        self._outputs = {
             t: self.create_publisher(_message_class(types[t]), renames.get(t, t), SAMPLE_QOS)
             for t in replayed
         }
@@ -72,7 +72,8 @@ class Player(Node):
             self._clock_pub = self.create_publisher(ClockMsg, CLOCK, CLOCK_QOS)
         if self._mode == "lockstep":
             self.create_subscription(Float64, pace, self._on_pace, SAMPLE_QOS, raw=True)
-        self._samples: Iterator[Sample] = _by_sample(iter_raw(bag, replayed))
+        self._messages = iter_raw(bag, replayed)
+        self._samples: Iterator[Sample] = _by_sample(self._messages)
         self._steady = Clock(clock_type=ClockType.STEADY_TIME)
         self._created_ns = self._steady.now().nanoseconds
         self._start_ns = 0
@@ -83,11 +84,11 @@ class Player(Node):
         self.published = 0
         period = {"timed": 0.002, "fast": 0.0, "lockstep": 0.05}[self._mode]
         self._timer = self.create_timer(period, self._tick, clock=self._steady)
-        self.get_logger().info(f"replaying {len(replayed)} topics of {bag} ({self._mode})")
+        self.get_logger().info(f"started: replaying {len(replayed)} topics of {bag} ({self._mode})")
 
     def _ready(self) -> bool:
         """Start once every replayed topic has a subscriber, or the wait is over."""
-        if all(p.get_subscription_count() for p in self._publishers.values()):
+        if all(p.get_subscription_count() for p in self._outputs.values()):
             return True
         waited = (self._steady.now().nanoseconds - self._created_ns) / 1e9
         if waited < self._wait_s:
@@ -142,7 +143,7 @@ class Player(Node):
         if self._clock_pub is not None:
             self._clock_pub.publish(encode_clock(log_time))
         for topic, data in messages:
-            self._publishers[topic].publish(data)
+            self._outputs[topic].publish(data)
         self.published += len(messages)
 
     def _finish(self) -> None:
@@ -150,9 +151,13 @@ class Player(Node):
         self._timer.cancel()
         self.get_logger().info(f"replay done: {self.published} messages")
         if self._exit_on_end:
-            for publisher in self._publishers.values():
+            for publisher in self._outputs.values():
                 publisher.wait_for_all_acked(Duration(seconds=2.0))
             self.context.try_shutdown()
+
+    def destroy_node(self) -> None:
+        self._messages.close()  # closes the bag file
+        super().destroy_node()
 
 
 def _by_sample(messages: Iterator[Any]) -> Iterator[Sample]:

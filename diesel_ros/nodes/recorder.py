@@ -98,7 +98,7 @@ class Recorder(Node):
         if scan > 0:
             self.create_timer(scan, self._discover, clock=steady)
         self._discover()
-        self.get_logger().info(f"recording to {self._writer.path} (stamp: {self._stamp})")
+        self.get_logger().info(f"started: recording to {self._writer.path} (stamp {self._stamp})")
 
     def _qos(self, reliability: ReliabilityPolicy) -> QoSProfile:
         return QoSProfile(

@@ -117,8 +117,8 @@ def transient_mask(speed_ref: np.ndarray, window_samples: int) -> np.ndarray:
     rising = np.zeros(ref.shape, dtype=bool)
     rising[1:] = ref[1:] > ref[:-1]
     mask = rising.copy()
-    for j in range(1, int(window_samples) + 1):
-        mask[j:] |= rising[:-j] if j < len(rising) else False
+    for j in range(1, min(int(window_samples), len(ref) - 1) + 1):
+        mask[j:] |= rising[:-j]
     return mask
 
 

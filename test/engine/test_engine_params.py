@@ -74,11 +74,11 @@ def test_bad_value_raises_naming_the_field(field: str, value: object) -> None:
 
 
 def test_inconsistent_values_name_both_fields() -> None:
-    with pytest.raises(EngineConfigError, match="integrator_step.*sample_time"):
+    with pytest.raises(EngineConfigError, match=r"integrator_step.*sample_time"):
         EngineConfig(sample_time=0.001, integrator_step=0.002)
-    with pytest.raises(EngineConfigError, match="high_idle_rpm.*governor_breakaway_rpm"):
+    with pytest.raises(EngineConfigError, match=r"high_idle_rpm.*governor_breakaway_rpm"):
         EngineConfig(high_idle_rpm=2400.0)
-    with pytest.raises(EngineConfigError, match="governor_breakaway_rpm.*idle_speed_rpm"):
+    with pytest.raises(EngineConfigError, match=r"governor_breakaway_rpm.*idle_speed_rpm"):
         EngineConfig(idle_speed_rpm=2000.0, governor_breakaway_rpm=1900.0)
 
 
@@ -97,7 +97,7 @@ def test_from_mapping_converts_yaml_types() -> None:
 
 
 def test_from_mapping_rejects_unknown_keys_and_wrong_types() -> None:
-    with pytest.raises(EngineConfigError, match="unknown engine config key.*sampletime"):
+    with pytest.raises(EngineConfigError, match=r"unknown engine config key.*sampletime"):
         EngineConfig.from_mapping({"sampletime": 0.1})
     with pytest.raises(EngineConfigError, match="opacity_lag must be a number"):
         EngineConfig.from_mapping({"opacity_lag": "0.2"})

@@ -47,7 +47,9 @@ def engine() -> VirtualEngine:
 
 
 @pytest.mark.parametrize("pump_position", [0.3, 0.5, 0.7])
-def test_smoke_limit_reproduces_a_steady_lambda(engine: VirtualEngine, pump_position: float) -> None:
+def test_smoke_limit_reproduces_a_steady_lambda(
+    engine: VirtualEngine, pump_position: float
+) -> None:
     """At a steady state, asking for that state's lambda gives back its pump position."""
     out = engine.steady_state(pump_position)
     lam = engine.steady_operating_point(pump_position).lambda_
@@ -73,4 +75,6 @@ def test_smoke_limit_is_clipped_to_full_travel() -> None:
     assert smoke_limited_pump_position(1500.0, 200.0) > smoke_limited_pump_position(1500.0, 120.0)
     with pytest.raises(ValueError, match="lambda_min"):
         smoke_limited_pump_position(1500.0, 150.0, lambda_min=0.0)
-    assert math.isfinite(smoke_limited_pump_position(1500.0, 150.0, config=EngineConfig(u_f_max=80)))
+    assert math.isfinite(
+        smoke_limited_pump_position(1500.0, 150.0, config=EngineConfig(u_f_max=80))
+    )

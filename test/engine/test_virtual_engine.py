@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import itertools
 import math
 
 import numpy as np
@@ -62,7 +63,8 @@ def test_steady_states_lie_in_the_published_envelope(
     assert all(math.isfinite(v) for v in out.as_tuple())
     assert PARAMS.speed_min_rpm <= out.speed <= PARAMS.speed_max_rpm
     assert PARAMS.p_im_min <= out.intake_pressure * 1e3 <= PARAMS.p_im_max
-    p_em = PARAMS.p_es / op.pi_t
+    p_em = engine.steady_model_state(pump_position).p_em
+    assert p_em == pytest.approx(PARAMS.p_es / op.pi_t)
     assert PARAMS.p_em_min <= p_em <= PARAMS.p_em_max
     assert PARAMS.bsr_min <= op.bsr <= PARAMS.bsr_max
     assert op.lambda_ > 1.2  # steady running never smokes beyond the limit
@@ -71,9 +73,9 @@ def test_steady_states_lie_in_the_published_envelope(
 def test_steady_map_is_monotone_and_boost_limited(engine: VirtualEngine) -> None:
     table = [engine.steady_state(t) for t in T_GRID]
     speeds = [o.speed for o in table]
-    assert all(b >= a - 1e-6 for a, b in zip(speeds, speeds[1:], strict=False))
+    assert all(b >= a - 1e-6 for a, b in itertools.pairwise(speeds))
     assert speeds[-1] > speeds[5] + 500.0
-    w_tc = [engine.steady_state(t) and engine._steady(t, engine.load).w_tc for t in T_GRID]
+    w_tc = [engine.steady_model_state(t).w_tc for t in T_GRID]
     assert max(w_tc) <= PARAMS.w_tc_max and min(w_tc) >= PARAMS.w_tc_min
     assert engine.steady_operating_point(1.0).u_wg > 0.0  # the limiter is at work
     assert engine.steady_operating_point(0.5).u_wg == 0.0  # and idle below its limit

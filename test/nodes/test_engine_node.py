@@ -54,7 +54,8 @@ def test_lockstep_matches_core(executor, spin, ros_context) -> None:
             assert got[topic] == want.as_dict()[topics.SIGNAL_OF_TOPIC[topic]]
     assert engine.k == len(commands)
     # /clock carries k*Ts for sample k
-    assert driver.clock[-1] == pytest.approx(len(commands) * 0.1)
+    assert spin(executor, lambda: len(driver.clock) > len(commands), timeout=5.0)
+    assert driver.clock == pytest.approx([k * 0.1 for k in range(len(commands) + 1)])
 
 
 @pytest.mark.parametrize("bad", [math.nan, math.inf, -math.inf, -0.5, 1.5])

@@ -39,8 +39,9 @@ def test_engine_subprocess_lockstep(executor, spin, ros_context, ros_env, tmp_pa
 
         c.SampleGate(node, topics.ENGINE_OUTPUTS, on_sample)
         executor.add_node(node)
-        assert spin(executor, lambda: len(samples) > len(commands), timeout=30.0), (
-            f"got {len(samples)} samples")
+        assert spin(executor, lambda: len(samples) > len(commands) or proc.poll() is not None,
+                    timeout=30.0) and proc.poll() is None, (
+            f"got {len(samples)} samples; engine exit {proc.poll()}")
         core = VirtualEngine(EngineConfig())
         expected = [core.reset()] + [core.step(t) for t in commands]
         assert [s[topics.SPEED] for s in samples] == [e.speed for e in expected]
