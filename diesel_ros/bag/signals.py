@@ -98,7 +98,7 @@ def read_signals(
         topic: _grid_indices(bag, topic, np.asarray(stamps, dtype=np.int64), ts_ns)
         for topic, stamps in times.items()
     }
-    first, last = _common_range(bag, ranges, ts_ns)
+    first, last = _common_range(bag, ranges)
     signals = {}
     for topic, indices in ranges.items():
         values = _decode(bag, topic, payloads[topic])
@@ -161,19 +161,27 @@ def _grid_indices(bag: Path, topic: str, times: np.ndarray, ts_ns: int) -> np.nd
     return k
 
 
-def _common_range(bag: Path, ranges: Mapping[str, np.ndarray], ts_ns: int) -> tuple[int, int]:
+def _common_range(bag: Path, ranges: Mapping[str, np.ndarray]) -> tuple[int, int]:
     """The samples every topic has; the edges may differ by one sample, no more."""
-    first = max(int(k[0]) for k in ranges.values())
-    last = min(int(k[-1]) for k in ranges.values())
-    for topic, k in ranges.items():
-        for edge, limit, word in ((int(k[0]), first, "starts"), (int(k[-1]), last, "ends")):
-            if abs(edge - limit) > 1:
-                raise SampleError(
-                    f"bag {bag}, topic {topic} {word} at sample {edge} but another topic "
-                    f"{word} at sample {limit}: samples {min(edge, limit)}..{max(edge, limit)} "
-                    f"are missing on one of them; choose topics= that were recorded together",
-                    bag=str(bag), topic=topic, sample=edge,
-                )
+    starts = {topic: int(k[0]) for topic, k in ranges.items()}
+    ends = {topic: int(k[-1]) for topic, k in ranges.items()}
+    late, early = max(starts, key=starts.get), min(starts, key=starts.get)
+    if starts[late] - starts[early] > 1:
+        raise SampleError(
+            f"bag {bag}, topic {late} starts at sample {starts[late]} but {early} at sample "
+            f"{starts[early]}: {late} lacks samples {starts[early]}..{starts[late] - 1}; "
+            f"pass topics= that were recorded together",
+            bag=str(bag), topic=late, sample=starts[early],
+        )
+    short, long = min(ends, key=ends.get), max(ends, key=ends.get)
+    if ends[long] - ends[short] > 1:
+        raise SampleError(
+            f"bag {bag}, topic {short} ends at sample {ends[short]} but {long} at sample "
+            f"{ends[long]}: {short} lacks samples {ends[short] + 1}..{ends[long]}; "
+            f"pass topics= that were recorded together",
+            bag=str(bag), topic=short, sample=ends[short] + 1,
+        )
+    first, last = starts[late], ends[short]
     if last < first:
         raise SampleError(
             f"bag {bag}: the topics share no sample", bag=str(bag), topic="", sample=first

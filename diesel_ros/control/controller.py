@@ -99,9 +99,13 @@ def _finite(v: Any) -> bool:
         return False
 
 
-@dataclass(frozen=True)
+@dataclass(slots=True)
 class StepDiagnostics:
-    """What one sample did; e_* are normalised (divided by the network's scales)."""
+    """What one sample did; e_* are normalised (divided by the network's scales).
+
+    A plain record (not frozen: a frozen dataclass costs microseconds per sample on the
+    hot path); treat it as read-only.
+    """
 
     k: int  #: sample number since reset
     command: float  #: T(k), saturated
@@ -189,15 +193,15 @@ class NeuralController:
         intake_pressure: float | None = None,
     ) -> tuple[float, StepDiagnostics]:
         """Learn from T(k-1), then return T(k) and the diagnostics (module docstring)."""
-        values = {"speed": speed, "airflow": airflow, "opacity": opacity,
-                  "reference speed": refs.speed, "reference speed_next": refs.speed_next,
-                  "reference opacity": refs.opacity,
-                  "reference opacity_next": refs.opacity_next}
-        if intake_pressure is not None:
-            values["intake_pressure"] = intake_pressure
-        for name, v in values.items():
-            if not _finite(v):
-                raise ControlInputError(f"{name} is not a finite number: {v!r}")
+        try:
+            ok = (math.isfinite(speed) and math.isfinite(airflow) and math.isfinite(opacity)
+                  and math.isfinite(refs.speed) and math.isfinite(refs.speed_next)
+                  and math.isfinite(refs.opacity) and math.isfinite(refs.opacity_next)
+                  and (intake_pressure is None or math.isfinite(intake_pressure)))
+        except TypeError:
+            ok = False
+        if not ok:
+            self._raise_bad_input(speed, airflow, opacity, refs, intake_pressure)
         if intake_pressure is None and "intake_pressure" in self._required:
             raise ControlInputError("the direct model reads intake_pressure: pass it to step()")
 
@@ -257,6 +261,18 @@ class NeuralController:
         )
         self.last_diagnostics = diag
         return command, diag
+
+    @staticmethod
+    def _raise_bad_input(speed: Any, airflow: Any, opacity: Any, refs: ReferenceWindow,
+                         intake_pressure: Any) -> None:
+        values = {"speed": speed, "airflow": airflow, "opacity": opacity,
+                  "intake_pressure": 0.0 if intake_pressure is None else intake_pressure,
+                  "reference speed": refs.speed, "reference speed_next": refs.speed_next,
+                  "reference opacity": refs.opacity,
+                  "reference opacity_next": refs.opacity_next}
+        for name, v in values.items():
+            if not _finite(v):
+                raise ControlInputError(f"{name} is not a finite number: {v!r}")
 
     def control(self, k: int, output: Any, profile: Any) -> float:
         """Closed-loop form: one :class:`PlantOutput` and a profile in, T(k) out.

@@ -113,6 +113,7 @@ class NeuralDirectModel:
             )
         self._delay = delay
         self._depth = max(p.max_lag for p in self._plans.values()) + delay + 1
+        self._horizon = self._plan_horizon()
 
     @property
     def delay(self) -> int:
@@ -141,6 +142,10 @@ class NeuralDirectModel:
     def _phi(plan: _Plan, t: int, value: Any) -> np.ndarray:
         return np.array([value(s, t - lag) for s, lag in plan.entries])
 
+    def _has_one_step(self, name: str) -> bool:
+        plan = self._plans.get(name)
+        return plan is not None and bool(plan.pump_lag1)
+
     def _one_step_sensitivity(self, name: str, history: SignalHistory) -> float:
         """d name(k) / d T(k-1) through ``name``'s own sub-model (0 without one)."""
         plan = self._plans.get(name)
@@ -158,44 +163,73 @@ class NeuralDirectModel:
 
     def predict_opacity(self, history: SignalHistory) -> tuple[float, float]:
         """Run the opacity sub-model from Op(k) to k+d-1; chain rule for d/dT(k-1)."""
-        plan = self._plans["opacity"]
         k = history.latest("opacity")
-        k_pump = history.latest(PUMP)
-        latest = {s: history.latest(s) for s in SIGNALS if history.has(s)}
-        predicted: dict[int, float] = {}
-        pred_sens: dict[int, float] = {}
-        now_sens: dict[str, float] = {}
-
-        def value(name: str, t: int) -> float:
-            if name == "opacity" and t > k:
-                return predicted[t]
-            return history.value(name, min(t, latest[name]))
-
-        def sens(name: str, t: int) -> float:
-            if name == PUMP:
-                return 1.0 if t == k_pump else 0.0
-            if name == "opacity" and t > k:
-                return pred_sens[t]
-            if t != latest[name]:
-                return 0.0  # older measurements, or a held value
-            if name not in now_sens:
-                now_sens[name] = self._one_step_sensitivity(name, history)
-            return now_sens[name]
-
         if self._delay == 1:
-            return history.value("opacity", k), sens("opacity", k)
-        net = plan.net
-        for t in range(k + 1, k + self._delay):
-            phi = self._phi(plan, t, value)
-            predicted[t] = float(net.predict_step(phi))
-            s = [sens(name, t - lag) for name, lag in plan.entries]
-            if any(s):
+            return history.value("opacity", k), self._one_step_sensitivity("opacity", history)
+        net = self._plans["opacity"].net
+        value = history.value
+        predicted = [history.value("opacity", k)]  # predicted[j] = Op_hat(k+j), j >= 1
+        pred_sens = [0.0]  # d Op_hat(k+j) / d T(k-1); the measured Op(k) is fixed
+        now_sens: dict[str, float] = {}
+        for entries, may_depend in self._horizon:
+            phi = np.array([predicted[rel] if kind == _PRED else value(name, k + rel)
+                            for name, rel, kind in entries])
+            predicted.append(float(net.predict_step(phi)))
+            if not may_depend:
+                pred_sens.append(0.0)
+                continue
+            s = np.zeros(len(entries))
+            for i, (name, rel, kind) in enumerate(entries):
+                if kind == _PUMP_NOW:
+                    s[i] = 1.0
+                elif kind == _PRED:
+                    s[i] = pred_sens[rel]
+                elif kind == _MEASURED_NOW:
+                    if name not in now_sens:
+                        now_sens[name] = self._one_step_sensitivity(name, history)
+                    s[i] = now_sens[name]
+            if s.any():
                 g = np.asarray(net.regressor_gradient(phi), dtype=float)
-                pred_sens[t] = float(g @ np.asarray(s))
+                pred_sens.append(float(g @ s))
             else:
-                pred_sens[t] = 0.0
-        t_end = k + self._delay - 1
-        return predicted[t_end], pred_sens[t_end]
+                pred_sens.append(0.0)
+        return predicted[-1], pred_sens[-1]
+
+    def _plan_horizon(self) -> list[tuple[list[tuple[str, int, int]], bool]]:
+        """For each predicted sample k+j (j = 1..d-1): where each regressor comes from.
+
+        Entries are (signal, time relative to k, kind): kind says whether the value is a
+        prediction (index j), T(k-1) itself (sensitivity 1), a measurement at k (one-step
+        sensitivity), or a fixed value (older, or held because it is not known yet).
+        The second item is False where no entry can depend on T(k-1): no gradient needed.
+        Planned once, so a sample costs the d-1 network calls and little else.
+        """
+        plan = self._plans["opacity"]
+        horizon: list[tuple[list[tuple[str, int, int]], bool]] = []
+        for j in range(1, self._delay):
+            entries: list[tuple[str, int, int]] = []
+            for name, lag in plan.entries:
+                rel = j - lag
+                if name == "opacity" and rel > 0:
+                    entries.append((name, rel, _PRED))
+                elif name == PUMP:
+                    entries.append((name, min(rel, -1), _PUMP_NOW if rel == -1 else _FIXED))
+                elif rel >= 0:
+                    entries.append((name, 0, _MEASURED_NOW if rel == 0 else _FIXED))
+                else:
+                    entries.append((name, rel, _FIXED))
+            may_depend = any(
+                kind == _PUMP_NOW
+                or (kind == _MEASURED_NOW and self._has_one_step(name))
+                or (kind == _PRED and horizon[rel - 1][1])
+                for name, rel, kind in entries
+            )
+            horizon.append((entries, may_depend))
+        return horizon
+
+
+#: Kinds of a regressor entry in the opacity horizon plan.
+_FIXED, _PRED, _PUMP_NOW, _MEASURED_NOW = 0, 1, 2, 3
 
 
 def regressor_entries(sub: Any) -> Sequence[tuple[str, int]]:

@@ -35,11 +35,10 @@ class SignalHistory:
 
     def push(self, name: str, t: int, value: float) -> None:
         """Record ``value`` of ``name`` at sample ``t`` (samples must come in order)."""
-        buf = self._buf[name]
         last = self._last.get(name)
         if last is not None and t != last + 1:
             raise ValueError(f"{name}: sample {t} pushed after {last}")
-        buf.append(float(value))
+        self._buf[name].append(value)
         self._last[name] = t
 
     def has(self, name: str) -> bool:

@@ -88,6 +88,9 @@ class ControllerNetwork:
         else:
             self.set_weights(w)
         self._grad = np.empty(self.n_weights)
+        # views into w and the gradient buffer, made once (w is only ever updated in place)
+        self._W1, self._b1, self._w2, self._b2 = self._views(self.w)
+        self._gW1, self._gb1, self._gw2, self._gb2 = self._views(self._grad)
 
     # -- weights ---------------------------------------------------------------------
     def _views(self, w: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
@@ -133,22 +136,19 @@ class ControllerNetwork:
 
     def output(self, inputs: Sequence[float] | np.ndarray) -> float:
         """Unsaturated network output for engineering-unit ``inputs``."""
-        W1, b1, w2, b2 = self._views(self.w)
         x = self.normalise(inputs)
-        return float(w2 @ np.tanh(W1 @ x + b1) + b2[0])
+        return float(self._w2 @ np.tanh(self._W1 @ x + self._b1) + self._b2[0])
 
     def output_and_gradient(self, inputs: Sequence[float] | np.ndarray) -> tuple[float, np.ndarray]:
         """Unsaturated output U and dU/dw (a fresh array, layout of ``w``).
 
         dU/dW1 = (w2 * (1 - h^2)) x^T, dU/db1 = w2 * (1 - h^2), dU/dw2 = h, dU/db2 = 1.
         """
-        W1, b1, w2, b2 = self._views(self.w)
-        x = self.normalise(inputs)
-        hid = np.tanh(W1 @ x + b1)
-        g = self._grad
-        gW1, gb1, gw2, gb2 = self._views(g)
-        gb1[:] = w2 * (1.0 - hid * hid)
-        np.outer(gb1, x, out=gW1)
-        gw2[:] = hid
-        gb2[0] = 1.0
-        return float(w2 @ hid + b2[0]), g.copy()
+        x = (np.array(inputs, dtype=float) - self._centre) * self._inv_scale
+        hid = np.tanh(self._W1 @ x + self._b1)
+        gb1 = self._gb1
+        np.multiply(self._w2, 1.0 - hid * hid, out=gb1)
+        np.outer(gb1, x, out=self._gW1)
+        self._gw2[:] = hid
+        self._gb2[0] = 1.0
+        return float(self._w2 @ hid + self._b2[0]), self._grad.copy()

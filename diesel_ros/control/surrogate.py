@@ -48,17 +48,23 @@ class RegressorNet:
         lags = [self.na] + [k + n - 1 for k, n in zip(self.nk, self.nb, strict=True)]
         return max(lags)
 
+    def __post_init__(self) -> None:
+        # Fold the normalisation into raw-unit weights once: a sample then costs one
+        # matrix-vector product, as the identified NNOE's raw weights do.
+        self._A = self.A / self.sd
+        self._b = self.b - self._A @ self.mu
+        self._v = self.y_s * self.v
+        self._a = self.y_s * self.a / self.sd
+        self._c = self.y_c + self.y_s * (self.c - (self.a / self.sd) @ self.mu)
+
     def predict_step(self, phi: np.ndarray) -> float:
         """One-step output for the raw regressor ``phi`` (NNSYSID order)."""
-        x = (np.asarray(phi, dtype=float) - self.mu) / self.sd
-        return float(self.y_c + self.y_s * (self.v @ np.tanh(self.A @ x + self.b)
-                                            + self.a @ x + self.c))
+        return float(self._v @ np.tanh(self._A @ phi + self._b) + self._a @ phi + self._c)
 
     def regressor_gradient(self, phi: np.ndarray) -> np.ndarray:
         """d predict_step / d phi, raw units."""
-        x = (np.asarray(phi, dtype=float) - self.mu) / self.sd
-        h = np.tanh(self.A @ x + self.b)
-        return self.y_s * ((self.v * (1.0 - h * h)) @ self.A + self.a) / self.sd
+        h = np.tanh(self._A @ phi + self._b)
+        return (self._v * (1.0 - h * h)) @ self._A + self._a
 
 
 @dataclass

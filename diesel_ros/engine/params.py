@@ -144,9 +144,11 @@ _RANGES: dict[str, tuple[float, float, bool]] = {
     "noise_airflow": (0.0, math.inf, True),
     "noise_fuel_flow": (0.0, math.inf, True),
     "noise_opacity": (0.0, math.inf, True),
+    "noise_airflow_relative": (0.0, 1.0, True),
 }
 
 _NOISE_PREFIX = "noise_"
+_RELATIVE = "noise_airflow_relative"
 
 
 @dataclass(frozen=True)
@@ -202,6 +204,8 @@ class EngineConfig:
     noise_airflow: float = 0.0  #: std, kg/s
     noise_fuel_flow: float = 0.0  #: std, kg/s
     noise_opacity: float = 0.0  #: std, %
+    #: extra airflow noise std as a fraction of the reading (sensors quote % of reading)
+    noise_airflow_relative: float = 0.0
     noise_seed: int = 0  #: seed of the noise generator (``reset(seed)`` overrides)
 
     def __post_init__(self) -> None:
@@ -252,7 +256,7 @@ class EngineConfig:
         return {
             name.removeprefix(_NOISE_PREFIX): getattr(self, name)
             for name in self.field_names()
-            if name.startswith(_NOISE_PREFIX) and name != "noise_seed"
+            if name.startswith(_NOISE_PREFIX) and name not in ("noise_seed", _RELATIVE)
         }
 
     @classmethod

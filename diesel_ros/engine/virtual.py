@@ -314,9 +314,11 @@ class VirtualEngine:
 
     def _noisy(self, out: PlantOutput) -> PlantOutput:
         std = self.config.noise_std
-        if not any(std.values()):
+        relative = self.config.noise_airflow_relative
+        if not any(std.values()) and not relative:
             return out
         values = out.as_dict()
+        std["airflow"] += relative * abs(values["airflow"])
         draws = self._rng.standard_normal(len(values))
         return PlantOutput(
             **{k: v + std[k] * float(z) for (k, v), z in zip(values.items(), draws, strict=True)}

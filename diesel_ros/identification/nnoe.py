@@ -152,7 +152,10 @@ class _OutputErrorProblem:
             return np.tanh(C) @ w2[:-1] + w2[-1]
         if self.newton and self._ref is not None:
             theta_ref, y_ref, psi_ref = self._ref
-            y = _newton_trajectory(C, Wy, w2, self.y_init, y_ref + psi_ref @ (theta - theta_ref))
+            y, sweeps = _newton_trajectory(
+                C, Wy, w2, self.y_init, y_ref + psi_ref @ (theta - theta_ref)
+            )
+            self.stats["sweeps"] += sweeps
             if y is not None:
                 self.stats["newton"] += 1
                 return y
@@ -180,7 +183,7 @@ class _OutputErrorProblem:
 def _newton_trajectory(
     C: np.ndarray, Wy: np.ndarray, w2: np.ndarray, y_init: np.ndarray, guess: np.ndarray,
     tol: float = 1e-9, max_sweeps: int = 8,
-) -> np.ndarray | None:
+) -> tuple[np.ndarray | None, int]:
     """Solve the whole OE trajectory ``y = F(S y)`` by Newton's method, or give up (None).
 
     With g(y) = y - F(y(t-1) .. y(t-na), u), dg/dy = I - A is the same banded
@@ -191,15 +194,16 @@ def _newton_trajectory(
     costs one vectorised network evaluation and one banded solve, against one Python
     iteration per sample for the recursion. Started from the linearised prediction
     ``y_ref + Psi (theta - theta_ref)`` it converges quadratically; the last correction
-    is below ``tol`` (normalised units), so the error left is of order tol^2. Returns
-    None (caller falls back to the recursion) if it has not converged in ``max_sweeps``.
+    is below ``tol`` (normalised units), so the error left is of order tol^2. Returns the
+    trajectory, or None (the caller falls back to the recursion) if it has not converged
+    in ``max_sweeps``, and the number of sweeps made.
     """
     na = Wy.shape[1]
     M = C.shape[0]
     y = np.array(guess, dtype=float)
     band = np.zeros((na + 1, M))
     band[0] = 1.0
-    for _ in range(max_sweeps):
+    for sweep in range(1, max_sweeps + 1):
         y_full = np.concatenate([y_init, y])
         lags = _output_lags(y_full, na, na)
         Hh = np.tanh(C + lags @ Wy.T)
@@ -209,11 +213,11 @@ def _newton_trajectory(
             band[k, : M - k] = -dF_dy[k:, k - 1]
         step, info = dtbtrs(band, g[:, None], uplo="L", diag="U")
         if info != 0 or not np.all(np.isfinite(step)):
-            return None
+            return None, sweep
         y -= step[:, 0]
         if float(np.max(np.abs(step))) <= tol:
-            return y
-    return None
+            return y, sweep
+    return None, max_sweeps
 
 
 class NNOE:

@@ -36,6 +36,8 @@ class EngineNode(Node):
                                          "stop advancing after this many samples (0: never)")
         republish = c.declare_float(self, "republish_period", 1.0, 0.01, 60.0,
                                     "lockstep: wall seconds between re-sends of sample 0")
+        self.wait_for = c.declare_int(self, "wait_for_subscribers", 1, 0, 100,
+                                      "lockstep: send sample 0 once this many subscribe")
         config = c.declare_dataclass(self, EngineConfig)
         self.plant = build_plant(plant_kind, model, config)
         ts = self.plant.sample_time
@@ -52,12 +54,14 @@ class EngineNode(Node):
         self.started = False
         steady = Clock(clock_type=ClockType.STEADY_TIME)
         self.output = self.plant.reset()
-        self.publish_sample(self.output)
+        self._sent_zero_at: float | None = None
+        self._republish = republish
         if self.mode == "realtime":
+            self.publish_sample(self.output)
             self._next_deadline = time.monotonic() + ts
             self.create_timer(ts, self.on_tick, clock=steady)
         else:
-            self._resend = self.create_timer(republish, self.on_resend, clock=steady)
+            self._resend = self.create_timer(0.01, self.on_resend, clock=steady)
         self.get_logger().info(
             f"engine started: plant={plant_kind} mode={self.mode} Ts={ts} s")
 
@@ -71,9 +75,21 @@ class EngineNode(Node):
             self.advance()
 
     def on_resend(self) -> None:
-        # Until the first command, repeat sample 0 so a driver that joins late can start.
-        if not self.started:
-            self.publish_sample(self.output)
+        # Sample 0 goes out once the driver (a pump_position publisher) and enough
+        # subscribers are matched, and again every republish_period until the first
+        # command, so that a driver or recorder that joins late can still start the loop.
+        if self.started:
+            return
+        now = time.monotonic()
+        if self._sent_zero_at is None:
+            ready = (self.count_publishers(topics.PUMP_POSITION) > 0 and
+                     self.out_pubs[topics.SPEED].get_subscription_count() >= self.wait_for)
+            if not ready:
+                return
+        elif now - self._sent_zero_at < self._republish:
+            return
+        self._sent_zero_at = now
+        self.publish_sample(self.output)
 
     def on_tick(self) -> None:
         ts = self.plant.sample_time

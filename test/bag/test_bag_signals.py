@@ -51,7 +51,9 @@ def test_sample_time_is_the_median_step_without_custom_data(tmp_path: Path) -> N
 
 def test_passed_sample_time_wins_and_off_grid_is_named(tmp_path: Path) -> None:
     bag = _bag(tmp_path / "b", {SPEED: [k * TS for k in range(5)]})
-    assert read_signals(bag, sample_time=0.05).n_samples == 0 or True
+    assert read_signals(bag, sample_time=0.1).n_samples == 5
+    with pytest.raises(SampleError, match=r"sample 1 .* missing"):
+        read_signals(bag, sample_time=0.05)
     with pytest.raises(SampleError, match=r"/engine/speed.*not on the sample grid"):
         read_signals(bag, sample_time=0.03)
 
@@ -86,8 +88,13 @@ def test_ragged_edges_of_one_sample_are_trimmed(tmp_path: Path) -> None:
 def test_topics_that_do_not_overlap_are_refused(tmp_path: Path) -> None:
     bag = _bag(tmp_path / "b", {SPEED: [k * TS for k in range(20)],
                                 PUMP: [k * TS for k in range(5, 20)]}, sample_time_ns=TS)
-    with pytest.raises(SampleError, match=r"/engine/pump_position starts at sample 5"):
+    with pytest.raises(SampleError, match=r"/engine/pump_position starts at sample 5") as err:
         read_signals(bag)
+    assert (err.value.topic, err.value.sample) == (PUMP, 0)
+    late_end = _bag(tmp_path / "c", {SPEED: [k * TS for k in range(20)],
+                                     PUMP: [k * TS for k in range(15)]}, sample_time_ns=TS)
+    with pytest.raises(SampleError, match=r"/engine/pump_position ends at sample 14.*15\.\.19"):
+        read_signals(late_end)
     assert read_signals(bag, topics=[SPEED]).n_samples == 20
 
 
