@@ -15,8 +15,11 @@ Op(k), airflow(k) (and P(k) when the model reads it); it knows the commands it s
     saturated to [pump_min, pump_max]; T(k) is held over [k, k+1].
 
 Saturation: dU/dW is taken as zero when the unsaturated output lies outside the pump
-range, so the learning law does not blame the weights for what the limit did (and P is
-not shrunk along directions that had no effect): the learning analogue of anti-windup.
+range, so Psi_y = Psi_z = 0 and eq. (21) leaves W and P as they are at the next sample
+(the update is skipped): the learning law does not blame the weights for what the limit
+did, nor shrink P along directions that had no effect, the learning analogue of
+anti-windup. A network that saturates everywhere would stop learning; the initial law
+(see :class:`~diesel_ros.control.network.NetworkConfig`) starts it inside the range.
 
 dU(k-1)/dW is the gradient computed with the command itself, at the weights W^{k-1} the
 update starts from, as eq. (21) requires; it treats the network inputs (measurements) as
@@ -41,7 +44,12 @@ from .network import ControllerNetwork, NetworkConfig
 
 @dataclass(frozen=True)
 class ReferenceWindow:
-    """The references sample k needs: R_ref(k), R_ref(k+1), Op_ref(k+d-1), Op_ref(k+d)."""
+    """The references sample k needs: R_ref(k), R_ref(k+1), Op_ref(k+d-1), Op_ref(k+d).
+
+    From the ``reference`` node, which publishes R_ref(k+1) and Op_ref(k+d) when sample
+    k starts: ``speed_next``/``opacity_next`` are this sample's messages and
+    ``speed``/``opacity`` the previous sample's.
+    """
 
     speed: float  #: R_ref(k), rpm: the target R(k) is judged against
     speed_next: float  #: R_ref(k+1), rpm: the target T(k) aims at
@@ -153,6 +161,7 @@ class NeuralController:
         self._inv_speed = 1.0 / self.config.network.speed_scale
         self._inv_opacity = 1.0 / self.config.network.opacity_scale
         self._excess_only = self.config.opacity_penalty == "excess"
+        self._trace_p = float(np.trace(self.P))
         self.skipped_updates = 0
         self.model_faults = 0
         self.last_diagnostics: StepDiagnostics | None = None
@@ -240,8 +249,9 @@ class NeuralController:
                 else:
                     w_new, self.P = result
                     dw = w_new - self.net.w
-                    update_norm = float(np.sqrt(dw @ dw))
+                    update_norm = math.sqrt(float(dw @ dw))
                     self.net.w[:] = w_new
+                    self._trace_p = float(np.trace(self.P))
                     updated = True
 
         speed_prev = hist.value("speed", k - 1)
@@ -250,14 +260,13 @@ class NeuralController:
         cfg = self.config
         command = min(max(u_raw, cfg.pump_min), cfg.pump_max)
         saturated = command != u_raw
-        if saturated:
-            grad[:] = 0.0
-        self._grad_prev = grad
+        # saturated: dU/dW = 0, so eq. (21) would change nothing; skip it next sample
+        self._grad_prev = None if saturated else grad
         hist.push("pump_position", k, command)
         self._k = k + 1
         diag = StepDiagnostics(
             k, command, u_raw, saturated, updated, e_y2, e_z2w, d_speed, op_hat, d_op,
-            update_norm, float(np.trace(self.P)), self.skipped_updates, self.model_faults,
+            update_norm, self._trace_p, self.skipped_updates, self.model_faults,
         )
         self.last_diagnostics = diag
         return command, diag

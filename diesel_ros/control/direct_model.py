@@ -114,6 +114,7 @@ class NeuralDirectModel:
         self._delay = delay
         self._depth = max(p.max_lag for p in self._plans.values()) + delay + 1
         self._horizon = self._plan_horizon()
+        self._horizon_signals = {e[0] for entries, _ in self._horizon for e in entries}
 
     @property
     def delay(self) -> int:
@@ -152,8 +153,9 @@ class NeuralDirectModel:
         if plan is None or not plan.pump_lag1:
             return 0.0
         k = history.latest(name)
-        phi = self._phi(plan, k, history.value)
-        g = np.asarray(plan.net.regressor_gradient(phi), dtype=float)
+        value = history.value
+        phi = np.array([value(s, k - lag) for s, lag in plan.entries])
+        g = plan.net.regressor_gradient(phi)
         return float(sum(g[i] for i in plan.pump_lag1))
 
     # -- DirectModel -----------------------------------------------------------------
@@ -167,19 +169,23 @@ class NeuralDirectModel:
         if self._delay == 1:
             return history.value("opacity", k), self._one_step_sensitivity("opacity", history)
         net = self._plans["opacity"].net
-        value = history.value
+        bufs = {name: history.buffer(name) for name in self._horizon_signals}
         predicted = [history.value("opacity", k)]  # predicted[j] = Op_hat(k+j), j >= 1
         pred_sens = [0.0]  # d Op_hat(k+j) / d T(k-1); the measured Op(k) is fixed
         now_sens: dict[str, float] = {}
         for entries, may_depend in self._horizon:
-            phi = np.array([predicted[rel] if kind == _PRED else value(name, k + rel)
-                            for name, rel, kind in entries])
+            # ``back``: samples before the newest value of that signal (pump: k-1, else k)
+            phi = np.array([
+                predicted[rel] if kind == _PRED
+                else (bufs[name][-1 - back] if back < len(bufs[name]) else bufs[name][0])
+                for name, rel, kind, back in entries
+            ])
             predicted.append(float(net.predict_step(phi)))
             if not may_depend:
                 pred_sens.append(0.0)
                 continue
             s = np.zeros(len(entries))
-            for i, (name, rel, kind) in enumerate(entries):
+            for i, (name, rel, kind, _) in enumerate(entries):
                 if kind == _PUMP_NOW:
                     s[i] = 1.0
                 elif kind == _PRED:
@@ -195,34 +201,36 @@ class NeuralDirectModel:
                 pred_sens.append(0.0)
         return predicted[-1], pred_sens[-1]
 
-    def _plan_horizon(self) -> list[tuple[list[tuple[str, int, int]], bool]]:
+    def _plan_horizon(self) -> list[tuple[list[tuple[str, int, int, int]], bool]]:
         """For each predicted sample k+j (j = 1..d-1): where each regressor comes from.
 
-        Entries are (signal, time relative to k, kind): kind says whether the value is a
+        Entries are (signal, time relative to k, kind, samples back from that signal's
+        newest value): kind says whether the value is a
         prediction (index j), T(k-1) itself (sensitivity 1), a measurement at k (one-step
         sensitivity), or a fixed value (older, or held because it is not known yet).
         The second item is False where no entry can depend on T(k-1): no gradient needed.
         Planned once, so a sample costs the d-1 network calls and little else.
         """
         plan = self._plans["opacity"]
-        horizon: list[tuple[list[tuple[str, int, int]], bool]] = []
+        horizon: list[tuple[list[tuple[str, int, int, int]], bool]] = []
         for j in range(1, self._delay):
-            entries: list[tuple[str, int, int]] = []
+            entries: list[tuple[str, int, int, int]] = []
             for name, lag in plan.entries:
                 rel = j - lag
                 if name == "opacity" and rel > 0:
-                    entries.append((name, rel, _PRED))
+                    entries.append((name, rel, _PRED, 0))
                 elif name == PUMP:
-                    entries.append((name, min(rel, -1), _PUMP_NOW if rel == -1 else _FIXED))
+                    entries.append((name, min(rel, -1), _PUMP_NOW if rel == -1 else _FIXED,
+                                    max(-1 - rel, 0)))
                 elif rel >= 0:
-                    entries.append((name, 0, _MEASURED_NOW if rel == 0 else _FIXED))
+                    entries.append((name, 0, _MEASURED_NOW if rel == 0 else _FIXED, 0))
                 else:
-                    entries.append((name, rel, _FIXED))
+                    entries.append((name, rel, _FIXED, -rel))
             may_depend = any(
                 kind == _PUMP_NOW
                 or (kind == _MEASURED_NOW and self._has_one_step(name))
                 or (kind == _PRED and horizon[rel - 1][1])
-                for name, rel, kind in entries
+                for name, rel, kind, _ in entries
             )
             horizon.append((entries, may_depend))
         return horizon

@@ -57,6 +57,10 @@ class SignalHistory:
             raise IndexError(f"{name}: sample {t} is in the future (latest {self._last[name]})")
         return buf[-1 - back] if back < len(buf) else buf[0]
 
+    def buffer(self, name: str) -> deque[float]:
+        """The raw ring buffer of ``name``, newest last (for hot loops that index it)."""
+        return self._buf[name]
+
     def window(self, name: str, newest: int, count: int) -> np.ndarray:
         """Values at samples newest, newest-1, ..., newest-count+1 (newest first)."""
         return np.array([self.value(name, newest - j) for j in range(count)])

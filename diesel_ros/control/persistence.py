@@ -123,7 +123,9 @@ def load_controller(directory: str | Path, direct_model: DirectModel) -> NeuralC
     except (SafetensorError, OSError, ValueError) as exc:
         raise CorruptControllerFileError(f"{w_path}: not a safetensors file ({exc})") from None
     if set(arrays) != {"w", "P"}:
-        raise CorruptControllerFileError(f"{w_path}: expected tensors w and P, got {sorted(arrays)}")
+        raise CorruptControllerFileError(
+            f"{w_path}: expected tensors w and P, got {sorted(arrays)}"
+        )
     if int(direct_model.delay) != meta.get("delay"):
         raise CorruptControllerFileError(
             f"{cfg_path}: trained with delay d={meta.get('delay')}, the model has "

@@ -73,3 +73,24 @@ def run_closed_loop(
             y = plant.step(command)
     out["time"] = np.arange(n) * float(plant.sample_time)
     return out
+
+
+def train_online(
+    plant: Plant,
+    controller: ClosedLoopController,
+    profile: Any,
+    passes: int,
+    *,
+    seed: int | None = None,
+) -> list[dict[str, np.ndarray]]:
+    """Run ``profile`` ``passes`` times with the same (learning) controller.
+
+    The plant is reset before each pass (seed ``seed + i`` when a seed is given), the
+    controller keeps its weights and P: the repeated online training of paper section
+    3.2. Returns each pass's traces.
+    """
+    runs = []
+    for i in range(int(passes)):
+        runs.append(run_closed_loop(plant, controller, profile,
+                                    seed=None if seed is None else seed + i))
+    return runs

@@ -249,6 +249,8 @@ class SampleGate:
         self._on_sample = on_sample
         self.guard = CommandGuard(node, "input", -math.inf, math.inf)
         self.last_arrival = time.monotonic()
+        self.arrivals: dict[str, float] = dict.fromkeys(self._topics, self.last_arrival)
+        self.last_complete = self.last_arrival
         self.samples = 0
         for topic in self._topics:
             node.create_subscription(
@@ -256,7 +258,7 @@ class SampleGate:
             )
 
     def _on_message(self, topic: str, value: float) -> None:
-        self.last_arrival = time.monotonic()
+        self.last_arrival = self.arrivals[topic] = time.monotonic()
         self._latest[topic] = value  # a repeat before completion keeps the newest
         self._fresh.add(topic)
         if len(self._fresh) == len(self._topics):
@@ -264,7 +266,13 @@ class SampleGate:
             values = dict(self._latest)
             valid = all([self.guard.accept(v) for v in values.values()])
             self.samples += 1
+            self.last_complete = self.last_arrival
             self._on_sample(values, valid)
+
+    def stale_topics(self, max_age: float) -> list[str]:
+        """Watched topics with no message for more than ``max_age`` wall seconds."""
+        now = time.monotonic()
+        return [t for t, at in self.arrivals.items() if now - at > max_age]
 
 
 def node_kwargs(kwargs: dict[str, Any]) -> dict[str, Any]:

@@ -88,7 +88,9 @@ def _segment(i: int, raw: Any) -> Segment:
         raise ProfileError(f"{where}: expected a mapping like {{step: 1600, hold: 5}}, got {raw!r}")
     unknown = set(raw) - _SEGMENT_KEYS
     if unknown:
-        raise ProfileError(f"{where}: unknown keys {sorted(unknown)}; allowed {sorted(_SEGMENT_KEYS)}")
+        raise ProfileError(
+            f"{where}: unknown keys {sorted(unknown)}; allowed {sorted(_SEGMENT_KEYS)}"
+        )
     kinds = [k for k in ("step", "ramp") if k in raw]
     if len(kinds) > 1:
         raise ProfileError(f"{where}: a segment is either a step or a ramp, not both")
@@ -281,5 +283,20 @@ def acceleration_profile(sample_time: float = 0.1, opacity_limit: float = 1.0
         "sample_time": sample_time,
         "initial_speed": 1000.0,
         "segments": [{"hold": 4.0}, {"step": 1600.0, "hold": 6.0}, {"step": 2000.0, "hold": 6.0}],
+        "opacity": {"limit": opacity_limit},
+    })
+
+
+def training_profile(sample_time: float = 0.1, opacity_limit: float = 1.0) -> ReferenceProfile:
+    """Steps up and down between 1000 and 2000 rpm, 3 s holds: one online-training pass.
+
+    Used to train NN_U before it is judged on :func:`acceleration_profile`: accelerations
+    of several sizes from several speeds, so the network sees more than the test steps.
+    """
+    speeds = (1000, 1300, 1600, 2000, 1200, 1800, 1000, 1600, 2000, 1400, 1700, 1000)
+    return ReferenceProfile.from_dict({
+        "sample_time": sample_time,
+        "initial_speed": 1000.0,
+        "segments": [{"hold": 3.0}] + [{"step": float(r), "hold": 3.0} for r in speeds],
         "opacity": {"limit": opacity_limit},
     })

@@ -119,12 +119,12 @@ def test_metadata_problems(good_bag: Path, tmp_path: Path) -> None:
         read_signals(tmp_path / "empty")
     bag = _copy(good_bag, tmp_path / "nometa")
     (bag / "metadata.yaml").unlink()
-    with pytest.raises(TruncatedBagError, match="no metadata.yaml.*bag recover"):
+    with pytest.raises(TruncatedBagError, match=r"no metadata\.yaml.*bag recover"):
         read_signals(bag)
     recover(bag)
     assert len(_messages(bag)) == 2 * N
     (bag / "metadata.yaml").write_text("rosbag2_bagfile_information: [\n")
-    with pytest.raises(CorruptBagError, match="metadata.yaml is unreadable"):
+    with pytest.raises(CorruptBagError, match=r"metadata\.yaml is unreadable"):
         bag_info(bag)
 
 

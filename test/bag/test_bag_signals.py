@@ -103,6 +103,7 @@ def test_unknown_topic_and_wrong_type_are_reader_errors(tmp_path: Path) -> None:
     with pytest.raises(ReaderError, match="has no topic /engine/opacity"):
         read_signals(bag, topics=["/engine/opacity"])
     with BagWriter(tmp_path / "c") as writer:
-        writer.write(writer.add_connection(SPEED, "std_msgs/msg/String"), 0, b"\0\1\0\0\1\0\0\0\0\0\0\0")
+        cid = writer.add_connection(SPEED, "std_msgs/msg/String")
+        writer.write(cid, 0, b"\0\1\0\0\1\0\0\0\0\0\0\0")
     with pytest.raises(ReaderError, match="is not std_msgs/msg/Float64"):
         read_signals(tmp_path / "c")

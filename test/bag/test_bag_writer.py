@@ -36,7 +36,8 @@ def test_rosbags_reads_every_message_on_the_grid(tmp_path: Path) -> None:
         seen = {t: [] for t in (*TOPICS, "/clock")}
         for connection, log_time, raw in reader.messages():
             msg = reader.deserialize(raw, connection.msgtype)
-            value = msg.clock.sec * 10**9 + msg.clock.nanosec if connection.topic == "/clock" else msg.data
+            is_clock = connection.topic == "/clock"
+            value = msg.clock.sec * 10**9 + msg.clock.nanosec if is_clock else msg.data
             seen[connection.topic].append((log_time, value))
     assert seen["/engine/speed"] == [(k * TS, float(k)) for k in range(30)]
     assert seen["/engine/pump_position"] == [(k * TS, k + 0.1) for k in range(30)]
@@ -59,7 +60,8 @@ def test_mcap_ros2_decoder_reads_every_message(tmp_path: Path) -> None:
     assert {c.message_encoding for c in summary.channels.values()} == {"cdr"}
     for channel in summary.channels.values():
         assert channel.metadata["topic_type_hash"].startswith("RIHS01_")
-        assert yaml.safe_load(channel.metadata["offered_qos_profiles"])[0]["reliability"] == "reliable"
+        offered = yaml.safe_load(channel.metadata["offered_qos_profiles"])
+        assert offered[0]["reliability"] == "reliable"
 
 
 def test_rclpy_deserializes_the_stored_bytes(tmp_path: Path) -> None:

@@ -127,7 +127,7 @@ def test_saturated_command_does_not_learn():
     ctrl, _ = _controller(pump_max=0.05)
     _drive(ctrl, 5)
     d = ctrl.last_diagnostics
-    assert d.saturated and d.command == 0.05 and not d.updated or d.update_norm == 0.0
+    assert d.saturated and d.command == 0.05 and not d.updated
     np.testing.assert_array_equal(ctrl.P, 10.0 * np.eye(ctrl.net.n_weights))
 
 

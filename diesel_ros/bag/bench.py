@@ -1,0 +1,195 @@
+"""Recorder throughput against a bare mcap writer fed the same bytes, in one run.
+
+The recorder's figure is messages per second through the whole path in one process: a
+source node publishes bursts of samples (/clock, then six Float64 topics, as the engine
+does), the recorder takes them raw, stamps and writes them, and the burst ends when the
+recorder has counted every message; a run that lost one raises instead of reporting a
+figure, and whether every message landed on its k*Ts is read back and reported. The
+reference is ``mcap.Writer`` alone writing the same serialized messages to a file; their
+ratio is the figure. A third number, a do-nothing raw subscription in the recorder's
+place, is what rclpy's executor allows before the recorder does any work. Measured with
+the SingleThreadedExecutor and the EventsExecutor; the latter cannot pass message info
+to a callback, so it runs ``stamp:=reception``, and since it serves each subscription's
+queued messages in one go, a burst of samples is stamped with the burst's last /clock.
+"""
+
+from __future__ import annotations
+
+import json
+import sys
+import tempfile
+import time
+from collections import Counter
+from pathlib import Path
+from typing import Any
+
+from mcap.writer import CompressionType
+from mcap.writer import Writer as McapWriter
+
+from ..topics import ENGINE_OUTPUTS, PUMP_POSITION
+from .cdr import encode_clock, encode_float64
+from .errors import SampleError
+from .msgtypes import KNOWN_TYPES
+from .reader import iter_raw
+from .signals import read_signals
+
+TOPICS = (*ENGINE_OUTPUTS, PUMP_POSITION)
+TS_NS = 100_000_000
+
+
+def bench_recorder(
+    n_samples: int = 3000, burst: int = 100, executors: tuple[str, ...] = ("single", "events")
+) -> dict[str, float]:
+    """Messages per second through the recorder node next to a bare mcap writer.
+
+    Returns, per executor (``single``, ``events``): ``{ex}_recorder_msgs_per_s``,
+    ``{ex}_raw_subscription_msgs_per_s``, ``{ex}_ratio`` (recorder / bare mcap) and
+    ``{ex}_stamps_exact`` (1.0 when every message landed on its k*Ts), plus
+    ``bare_mcap_msgs_per_s`` and ``messages`` (per run; a run that loses one raises).
+    """
+    payloads = [[encode_float64(k + i / 10) for i in range(len(TOPICS))]
+                for k in range(n_samples)]
+    result: dict[str, float] = {"messages": float(n_samples * len(TOPICS))}
+    with tempfile.TemporaryDirectory(prefix="diesel_bench_") as tmp:
+        for name in executors:
+            bag = Path(tmp) / f"rec_{name}"
+            rate, exact = _through_ros(bag, name, payloads, burst, record=True)
+            result[f"{name}_recorder_msgs_per_s"] = rate
+            result[f"{name}_stamps_exact"] = float(exact)
+            result[f"{name}_raw_subscription_msgs_per_s"] = _through_ros(
+                Path(tmp), name, payloads, burst, record=False
+            )[0]
+        result["bare_mcap_msgs_per_s"] = _bare_mcap(Path(tmp) / "bare.mcap", payloads)
+    for name in executors:
+        recorder = result[f"{name}_recorder_msgs_per_s"]
+        result[f"{name}_ratio"] = recorder / result["bare_mcap_msgs_per_s"]
+    return result
+
+
+def _bare_mcap(path: Path, payloads: list[list[bytes]]) -> float:
+    """The reference: mcap's writer alone, same messages, same compression, to a file."""
+    float64 = KNOWN_TYPES["std_msgs/msg/Float64"]
+    start = time.perf_counter()
+    with path.open("wb") as stream:
+        writer = McapWriter(stream, chunk_size=1 << 20, compression=CompressionType.ZSTD)
+        writer.start(profile="ros2")
+        schema = writer.register_schema(float64.name, "ros2msg", float64.definition.encode())
+        ids = [writer.register_channel(t, "cdr", schema) for t in TOPICS]
+        for k, sample in enumerate(payloads):
+            for cid, data in zip(ids, sample, strict=True):
+                writer.add_message(cid, k * TS_NS, data, k * TS_NS)
+        writer.finish()
+    return len(payloads) * len(TOPICS) / (time.perf_counter() - start)
+
+
+def _through_ros(
+    out: Path, executor_name: str, payloads: list[list[bytes]], burst: int, *, record: bool
+) -> tuple[float, bool]:
+    """Publish every sample in bursts; messages per second and whether stamps were exact.
+
+    Raises RuntimeError when the recorder lost a message: a lossy rate is no figure.
+    """
+    import rclpy
+    from rclpy.executors import SingleThreadedExecutor
+    from rclpy.experimental import EventsExecutor
+    from rclpy.node import Node
+    from rclpy.parameter import Parameter
+    from rosgraph_msgs.msg import Clock
+    from std_msgs.msg import Float64
+
+    from ..nodes._common import CLOCK_QOS, SAMPLE_QOS
+    from ..nodes.recorder import Recorder
+
+    context = rclpy.Context()
+    rclpy.init(context=context)
+    try:
+        executor = (EventsExecutor if executor_name == "events" else SingleThreadedExecutor)(
+            context=context
+        )
+        source = Node("bench_source", context=context)
+        clock = source.create_publisher(Clock, "/clock", CLOCK_QOS)
+        pubs = [source.create_publisher(Float64, t, SAMPLE_QOS) for t in TOPICS]
+        sink: Any
+        if record:
+            stamp = "reception" if executor_name == "events" else "publication"
+            sink = Recorder(context=context, parameter_overrides=[
+                Parameter("output", value=str(out)), Parameter("stamp", value=stamp),
+                Parameter("discovery_period", value=0.0),
+            ])
+        else:
+            sink = _counting_sink(context, TOPICS)
+        executor.add_node(source)
+        executor.add_node(sink)
+        _spin_until(executor, lambda: all(p.get_subscription_count() for p in (clock, *pubs)))
+        start = time.perf_counter()
+        for first in range(0, len(payloads), burst):
+            for k in range(first, min(first + burst, len(payloads))):
+                clock.publish(encode_clock(k * TS_NS))
+                for pub, data in zip(pubs, payloads[k], strict=True):
+                    pub.publish(data)
+            expected = min(first + burst, len(payloads)) * len(TOPICS)
+            _spin_until(executor, lambda expected=expected: sink.received >= expected)
+        if record:
+            sink.close()
+        elapsed = time.perf_counter() - start
+        for node in (source, sink):
+            executor.remove_node(node)
+            node.destroy_node()
+        executor.shutdown()
+    finally:
+        context.try_shutdown()
+    rate = len(payloads) * len(TOPICS) / elapsed
+    if not record:
+        return rate, True
+    counts = Counter(topic for topic, *_ in iter_raw(out))
+    if sink.lost or set(counts.values()) != {len(payloads)} or len(counts) != len(TOPICS):
+        raise RuntimeError(f"the recorder lost messages: {dict(counts)}, lost {sink.lost}")
+    try:
+        exact = read_signals(out).n_samples == len(payloads)
+    except SampleError:
+        exact = False
+    return rate, exact
+
+
+def _counting_sink(context: Any, topics: tuple[str, ...]) -> Any:
+    """Raw subscriptions that only count: the executor's own cost, no recorder work."""
+    from rclpy.node import Node
+    from rclpy.qos import QoSProfile, ReliabilityPolicy
+    from rosgraph_msgs.msg import Clock
+    from std_msgs.msg import Float64
+
+    class CountingSink(Node):
+        def __init__(self) -> None:
+            super().__init__("bench_sink", context=context)
+            self.received = 0
+            qos = QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE)
+            for topic in topics:
+                self.create_subscription(Float64, topic, self._count, qos, raw=True)
+            # The recorder takes /clock too (to stamp), so the sink does as well.
+            self.create_subscription(Clock, "/clock", self._ignore, qos, raw=True)
+
+        def _count(self, _raw: bytes) -> None:
+            self.received += 1
+
+        def _ignore(self, _raw: bytes) -> None:
+            pass
+
+    return CountingSink()
+
+
+def _spin_until(executor: Any, done: Any, timeout: float = 60.0) -> None:
+    deadline = time.monotonic() + timeout
+    while not done():
+        if time.monotonic() > deadline:
+            raise RuntimeError("benchmark stalled: messages stopped arriving")
+        executor.spin_once(timeout_sec=0.01)
+
+
+def main() -> None:
+    """``python -m diesel_ros.bag.bench``: print the figures as JSON."""
+    json.dump(bench_recorder(), sys.stdout, indent=2)
+    print()
+
+
+if __name__ == "__main__":
+    main()

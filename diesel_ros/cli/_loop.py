@@ -1,0 +1,133 @@
+"""The closed loop in one process: engine, reference, a controller, optional recorder.
+
+``diesel-ros loop`` and ``diesel-ros sweep`` build it from the same nodes ``ros2 launch``
+starts, on one executor in lockstep, and watch it with a probe that keeps every sample.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+from rclpy.node import Node
+
+from diesel_ros import topics
+from diesel_ros.cli._run import Progress, drain
+from diesel_ros.nodes import _common as c
+from diesel_ros.nodes.session import LocalSession
+
+PROBED = (topics.SPEED, topics.INTAKE_PRESSURE, topics.AIRFLOW, topics.OPACITY,
+          topics.PUMP_POSITION)
+
+
+@dataclass
+class LoopSpec:
+    """One closed-loop run; defaults are the paper's set-up at Ts = 0.1 s."""
+
+    n_samples: int
+    controller: str = "neural"  #: "neural" or "baseline"
+    plant: str = "physics"  #: engine plant: "physics" or "neural"
+    model: Path | None = None  #: identified model (neural controller, neural plant)
+    eta_op: float = 0.0
+    learning: bool = True
+    weights: Path | None = None  #: controller directory to start from
+    save_weights: Path | None = None  #: where the controller saves on close
+    profile_file: str = ""
+    repeat: bool = False  #: start the profile over (training passes)
+    bag: Path | None = None  #: record the run here
+    sample_time: float = 0.1
+    initial_pump_position: float = 0.3
+    delay: int = 4  #: d of the model: the opacity preview of the reference node
+    executor: str = "single"
+    controller_params: dict[str, object] = field(default_factory=dict)
+    label: str = "loop"
+
+
+class Probe(Node):
+    """Keeps every complete engine sample (and the command that answered it) in memory."""
+
+    def __init__(self, **kwargs: object) -> None:
+        super().__init__("loop_probe", **c.node_kwargs(kwargs))
+        self.rows: list[tuple[float, ...]] = []
+        c.SampleGate(self, PROBED, self.on_sample)
+
+    def on_sample(self, v: dict[str, float], _valid: bool) -> None:
+        self.rows.append(tuple(v[t] for t in PROBED))
+
+    def signals(self) -> dict[str, np.ndarray]:
+        """Signal name -> array; pump_position[k] is the command of sample k-1's answer."""
+        data = np.array(self.rows, dtype=float).reshape(-1, len(PROBED))
+        return {topics.SIGNAL_OF_TOPIC[t]: data[:, i] for i, t in enumerate(PROBED)}
+
+
+@dataclass
+class LoopResult:
+    signals: dict[str, np.ndarray]
+    criterion: list[float]  #: per-sample e_y^2 + eta e_z^2 of the neural controller
+    rejected: int
+
+
+def run_loop(spec: LoopSpec) -> LoopResult:
+    """Run ``spec.n_samples`` samples (k = 0 .. n-1) and return what the probe saw."""
+    from diesel_ros.nodes.baseline import BaselineNode
+    from diesel_ros.nodes.controller import ControllerNode
+    from diesel_ros.nodes.engine import EngineNode
+    from diesel_ros.nodes.recorder import Recorder
+    from diesel_ros.nodes.reference import ReferenceNode
+
+    subscribers = 2  # the controller and the probe
+    with LocalSession(spec.executor) as session:
+        if spec.bag is not None:
+            session.add(Recorder, parameter_overrides=c.overrides(
+                output=str(spec.bag), sample_time=spec.sample_time, discovery_period=0.0,
+                topics=[*topics.ENGINE_OUTPUTS, topics.PUMP_POSITION, topics.REFERENCE_SPEED,
+                        topics.REFERENCE_OPACITY]))
+            subscribers += 1
+        probe = session.add(Probe)
+        session.add(ReferenceNode, parameter_overrides=c.overrides(
+            profile_file=spec.profile_file, sample_time=spec.sample_time,
+            opacity_lead=spec.delay, repeat=spec.repeat))
+        if spec.controller == "neural":
+            params: dict[str, object] = {
+                "model": str(spec.model), "eta_op": float(spec.eta_op),
+                "learning": spec.learning, "sample_time": spec.sample_time,
+                "weights": str(spec.weights or ""), "save_weights": str(spec.save_weights or ""),
+                "stale_periods": 10**6, **spec.controller_params}
+            ctrl = session.add(ControllerNode, parameter_overrides=c.overrides(**params))
+        else:
+            ctrl = session.add(BaselineNode, parameter_overrides=c.overrides(
+                sample_time=spec.sample_time, **spec.controller_params))
+        engine = session.add(EngineNode, parameter_overrides=c.overrides(
+            mode="lockstep", plant=spec.plant, model=str(spec.model or ""),
+            max_samples=spec.n_samples, sample_time=spec.sample_time,
+            initial_pump_position=spec.initial_pump_position,
+            wait_for_subscribers=subscribers))
+        report = Progress(spec.label, spec.n_samples)
+        session.spin_until(lambda: report(len(probe.rows)) >= spec.n_samples,
+                           timeout=120.0 + spec.n_samples * 0.05, what=spec.label)
+        drain(session)
+        criterion = list(getattr(ctrl, "criterion", []))
+        rejected = int(getattr(ctrl, "rejected", 0)) + engine.guard.rejected
+        return LoopResult(probe.signals(), criterion, rejected)
+
+
+def pump_for_speed(speed_rpm: float, sample_time: float = 0.1) -> float:
+    """The pump position whose steady state is ``speed_rpm`` on the physics engine.
+
+    Runs start at rest at the profile's first speed, so the first transient is the
+    profile's, not a settling of the plant.
+    """
+    from diesel_ros.engine import EngineConfig, VirtualEngine
+
+    engine = VirtualEngine(EngineConfig(sample_time=sample_time))
+    lo, hi = 0.0, 1.0
+    for _ in range(40):
+        mid = 0.5 * (lo + hi)
+        if engine.steady_state(mid).speed < speed_rpm:
+            lo = mid
+        else:
+            hi = mid
+    value = 0.5 * (lo + hi)
+    return value if math.isfinite(value) else 0.3

@@ -1,0 +1,49 @@
+"""``baseline`` node: PI speed governor under a static smoke-limiter map.
+
+What production ECUs do, and what the neural controller must beat during transients:
+T = min(PI(R_ref - R), T_max(R, P)), where the map T_max keeps lambda >= lambda_min from
+boost pressure and speed. It takes /reference/speed (R_ref(k+1) at sample k, the same
+preview the neural controller sees) and answers every engine sample.
+"""
+
+from __future__ import annotations
+
+import sys
+
+from rclpy.node import Node
+from std_msgs.msg import Float64
+
+from diesel_ros import topics
+from diesel_ros.control import BaselineConfig, BaselineController
+from diesel_ros.nodes import _common as c
+
+INPUTS = (topics.SPEED, topics.INTAKE_PRESSURE, topics.REFERENCE_SPEED)
+
+
+class BaselineNode(Node):
+    """Wires a :class:`BaselineController` to the engine and reference topics."""
+
+    def __init__(self, **kwargs: object) -> None:
+        super().__init__("baseline", **c.node_kwargs(kwargs))
+        self.controller = BaselineController(c.declare_dataclass(self, BaselineConfig))
+        self.pub = self.create_publisher(Float64, topics.PUMP_POSITION, c.SAMPLE_QOS)
+        self.gate = c.SampleGate(self, INPUTS, self.on_sample)
+        self.command = self.controller.config.initial_integral
+        self.rejected = 0
+        self.get_logger().info("baseline started")
+
+    def on_sample(self, v: dict[str, float], valid: bool) -> None:
+        if valid:
+            self.command = self.controller.step(
+                v[topics.SPEED], v[topics.INTAKE_PRESSURE], v[topics.REFERENCE_SPEED])
+        else:
+            self.rejected += 1  # hold the last command, still answer the sample
+        self.pub.publish(Float64(data=self.command))
+
+
+def main(args: list[str] | None = None) -> None:
+    sys.exit(c.run_node(BaselineNode, args))
+
+
+if __name__ == "__main__":
+    main()
