@@ -36,7 +36,10 @@ _LE_HEADER = int.from_bytes(b"\x00\x01\x00\x00", "little")
 class BagSignals:
     """Signals of one bag on a common grid: ``signals[name][i]`` is sample ``start_index + i``.
 
-    ``sample_time`` is Ts in seconds; sample k was logged at k*Ts.
+    ``sample_time`` is Ts in seconds; sample k was logged at k*Ts. ``resent`` counts
+    messages dropped as byte-identical repeats of the one before on the same topic and
+    sample (a resend, as the engine does with sample 0 until the loop starts); a repeat
+    with other bytes is a duplicated sample and an error.
     """
 
     path: Path
@@ -44,6 +47,7 @@ class BagSignals:
     sample_time: float
     start_index: int
     n_samples: int
+    resent: int = 0
 
     @property
     def time(self) -> np.ndarray:
@@ -82,6 +86,7 @@ def read_signals(
     times: dict[str, list[int]] = {}
     payloads: dict[str, list[bytes]] = {}
     selected = None if topics is None else list(topics)
+    resent = 0
     for topic, msgtype, log_time, data in iter_raw(bag, selected):
         if topic not in times:
             if selected is None and topic not in SIGNAL_OF_TOPIC:
@@ -89,8 +94,12 @@ def read_signals(
             if msgtype != FLOAT64:
                 raise ReaderError(f"bag {bag}, topic {topic}: type {msgtype} is not {FLOAT64}")
             times[topic], payloads[topic] = [], []
-        times[topic].append(log_time)
-        payloads[topic].append(data)
+        stamps, values = times[topic], payloads[topic]
+        if stamps and stamps[-1] == log_time and values[-1] == data:
+            resent += 1  # the engine resends sample 0 until the loop starts: same bytes
+            continue
+        stamps.append(log_time)
+        values.append(data)
     if not times:
         raise ReaderError(f"bag {bag} holds no messages on the signal topics")
     ts_ns = _sample_time_ns(bag, times, sample_time)
@@ -104,7 +113,7 @@ def read_signals(
         values = _decode(bag, topic, payloads[topic])
         keep = (indices >= first) & (indices <= last)
         signals[signal_name(topic)] = values[keep]
-    return BagSignals(bag, signals, ts_ns / _NS, int(first), int(last - first + 1))
+    return BagSignals(bag, signals, ts_ns / _NS, int(first), int(last - first + 1), resent)
 
 
 def _sample_time_ns(bag: Path, times: dict[str, list[int]], given: float | None) -> int:
@@ -147,7 +156,7 @@ def _grid_indices(bag: Path, topic: str, times: np.ndarray, ts_ns: int) -> np.nd
         sample = int(k[dup[0]])
         raise SampleError(
             f"bag {bag}, topic {topic}: sample {sample} (t = {sample * ts_ns / _NS:g} s) is "
-            f"duplicated ({dup.size} duplicate(s) in all)",
+            f"duplicated with different values ({dup.size} duplicate(s) in all)",
             bag=str(bag), topic=topic, sample=sample,
         )
     if (gap := np.flatnonzero(step > 1)).size:

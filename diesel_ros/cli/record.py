@@ -46,7 +46,7 @@ def run(args: argparse.Namespace) -> int:
                        "max_hold": args.max_hold})
     from diesel_ros.bag import bag_info
 
-    print(bag_info(args.out))
+    print(bag_info(args.out).format())
     return 0
 
 

@@ -63,10 +63,15 @@ def run(args: argparse.Namespace) -> int:
 
 def _spec(args: argparse.Namespace, model: object, profile: object, plant: str,
           **kw: object) -> LoopSpec:
+    # Every run starts at rest at the profile's first speed, both controllers from the
+    # pump position that holds it, so the first transient is the profile's own.
+    t0 = pump_for_speed(profile.speed(0), profile.sample_time)
+    start = ({"initial_integral": t0} if kw.get("controller") == "baseline"
+             else {"network.init_command": t0})
     return LoopSpec(n_samples=profile.n_samples, plant=plant, model=args.model,
                     profile_file=args.profile, sample_time=profile.sample_time,
-                    initial_pump_position=pump_for_speed(profile.speed(0), profile.sample_time),
-                    delay=int(model.delay), executor=args.executor, **kw)
+                    initial_pump_position=t0, delay=int(model.delay), executor=args.executor,
+                    controller_params=start, **kw)
 
 
 def neural_run(args: argparse.Namespace, model: object, profile: object, plant: str,

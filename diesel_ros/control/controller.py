@@ -14,12 +14,14 @@ Op(k), airflow(k) (and P(k) when the model reads it); it knows the commands it s
 (b) Command: T(k) = NN_U(R_ref(k+1), R(k), R(k-1), Op_ref(k+d), Op_hat(k+d-1)), eq. (23),
     saturated to [pump_min, pump_max]; T(k) is held over [k, k+1].
 
-Saturation: dU/dW is taken as zero when the unsaturated output lies outside the pump
-range, so Psi_y = Psi_z = 0 and eq. (21) leaves W and P as they are at the next sample
-(the update is skipped): the learning law does not blame the weights for what the limit
-did, nor shrink P along directions that had no effect, the learning analogue of
-anti-windup. A network that saturates everywhere would stop learning; the initial law
-(see :class:`~diesel_ros.control.network.NetworkConfig`) starts it inside the range.
+Saturation, handled like the baseline's conditional integration. The plant saw the
+clipped T(k-1), whose true derivative beyond the limits is zero; taking dU/dW = 0 there
+would freeze W and P for good once the network sits beyond a limit (seen on the engine:
+T stuck at 0 with the engine at idle). So the update of a saturated command is computed
+with the unsaturated dU/dW and kept only if it moves the network output back toward the
+pump range (g . (W^k - W^{k-1}) < 0 above the upper limit, > 0 below the lower one);
+otherwise W and P are left as they were. Updates that would push further out, which the
+plant cannot feel, are refused: the learning analogue of anti-windup.
 
 dU(k-1)/dW is the gradient computed with the command itself, at the weights W^{k-1} the
 update starts from, as eq. (21) requires; it treats the network inputs (measurements) as
@@ -186,7 +188,8 @@ class NeuralController:
         """Start a new run: forget the histories, keep the learned weights and P."""
         self._history.clear()
         self._k = 0
-        self._grad_prev: np.ndarray | None = None
+        self._grad_prev = np.zeros(self.net.n_weights)
+        self._sat_prev = 0  #: +1 / -1 when T(k-1) was clipped at the upper / lower limit
 
     def snapshot_config(self) -> ControllerConfig:
         """The configuration with the live eta_Op and learning switch."""
@@ -223,13 +226,13 @@ class NeuralController:
 
         op_hat, d_op, d_speed = float(opacity), 0.0, 0.0
         e_y2 = e_z2w = update_norm = 0.0
-        updated = False
+        updated = refused_saturated = False
         if k > 0:
             op_hat, d_op = self.model.predict_opacity(hist)
             if not (math.isfinite(op_hat) and math.isfinite(d_op)):
                 self.model_faults += 1
                 op_hat, d_op = float(opacity), 0.0
-            if self.learning and self._grad_prev is not None:
+            if self.learning and k > 0:
                 d_speed = float(self.model.speed_sensitivity(hist))
                 if not math.isfinite(d_speed):
                     self.model_faults += 1
@@ -244,8 +247,13 @@ class NeuralController:
                 result = update_eq21(self.net.w, self.P, e_y, psi_y, e_z, psi_z,
                                      1.0, self._eta_op, self.config.learning)
                 e_y2, e_z2w = e_y * e_y, self._eta_op * e_z * e_z
+                if result is not None and self._sat_prev:
+                    # saturated T(k-1): keep the update only if it moves U(k-1) inward
+                    if self._sat_prev * float(g @ (result[0] - self.net.w)) >= 0.0:
+                        result, refused_saturated = None, True
                 if result is None:
-                    self.skipped_updates += 1
+                    if not refused_saturated:
+                        self.skipped_updates += 1
                 else:
                     w_new, self.P = result
                     dw = w_new - self.net.w
@@ -260,8 +268,8 @@ class NeuralController:
         cfg = self.config
         command = min(max(u_raw, cfg.pump_min), cfg.pump_max)
         saturated = command != u_raw
-        # saturated: dU/dW = 0, so eq. (21) would change nothing; skip it next sample
-        self._grad_prev = None if saturated else grad
+        self._grad_prev = grad
+        self._sat_prev = 0 if not saturated else (1 if u_raw > command else -1)
         hist.push("pump_position", k, command)
         self._k = k + 1
         diag = StepDiagnostics(

@@ -27,7 +27,7 @@ import numpy as np
 from .. import __version__
 from .engine_model import PUMP, DieselEngineModel, SubModel
 from .errors import IdentificationError
-from .parallel import FitPool
+from .parallel import FitJob, FitPool
 from .selection import FitSettings, SelectionProblem, StructureSelection, select_structures
 from .storage import save_model
 
@@ -76,7 +76,8 @@ class IdentificationOptions:
     hidden_candidates: tuple[int, ...] = (2, 4, 6, 8, 10)
     weight_decay: float = 0.0
     restarts: int = 1
-    max_iter: int = 100
+    final_restarts: int = 3
+    max_iter: int = 200
     narx_iter: int = 50
     rel_tol: float = 1e-7
     n_workers: int = 2
@@ -161,6 +162,47 @@ def _fits(model: DieselEngineModel, record: Mapping[str, np.ndarray]) -> tuple[d
         ys = sub.net.simulate(u, record[name][: sub.net.max_lag])
         own[name] = fit_percent(record[name][n0:], ys[n0:])
     return complete, own, sim
+
+
+def _final_restarts(
+    problems: Mapping[str, SelectionProblem],
+    selections: dict[str, StructureSelection],
+    settings: FitSettings,
+    opts: IdentificationOptions,
+    pool: FitPool,
+    say: Progress,
+) -> dict[str, list[dict[str, Any]]]:
+    """Refit each selected structure from more seeds; keep the lowest criterion.
+
+    The selection compares structures from one start each (measured here: the spread
+    across seeds at a given structure is about 10 % of the MSE, less than the gaps
+    between structures, so one start ranks them). The final model gets the best of
+    ``final_restarts`` starts, the selection's own fit counting as the first.
+    """
+    jobs = [
+        FitJob(
+            problems[name].u, problems[name].y, sel.na, sel.nb, sel.nk, sel.hidden,
+            weight_decay=settings.weight_decay, seed=settings.seed + r, restarts=1,
+            max_iter=settings.max_iter, narx_iter=settings.narx_iter,
+            rel_tol=settings.rel_tol, tag=(name, settings.seed + r),
+        )
+        for name, sel in selections.items()
+        for r in range(1, opts.final_restarts)
+    ]
+    if jobs:
+        say(f"final restarts: {len(jobs)} fits at the selected structures")
+    outcomes = pool.map(jobs)
+    table: dict[str, list[dict[str, Any]]] = {}
+    for name, sel in selections.items():
+        tried = [(settings.seed, sel.model)]
+        tried += [(o.tag[1], o.model) for o in outcomes if o.tag[0] == name and o.model is not None]
+        table[name] = [
+            {"seed": seed, "mse": m.mse_, "fpe": m.fpe_, "chosen": False} for seed, m in tried
+        ]
+        best = min(range(len(tried)), key=lambda i: tried[i][1].criterion_)
+        table[name][best]["chosen"] = True
+        sel.model = tried[best][1]
+    return table
 
 
 def _structure_report(sel: StructureSelection, sub: SubModel) -> dict[str, Any]:
@@ -255,7 +297,10 @@ def identify_engine(
     t0 = time.perf_counter()
     with FitPool(opts.n_workers) as pool:
         selections = select_structures(problems, settings, pool, say)
-    timings["selection_s"] = time.perf_counter() - t0
+        timings["selection_s"] = time.perf_counter() - t0
+        t0 = time.perf_counter()
+        restarts_table = _final_restarts(problems, selections, settings, opts, pool, say)
+        timings["final_restarts_s"] = time.perf_counter() - t0
 
     subs = [SubModel(name, SUBMODEL_INPUTS[name], selections[name].model) for name in SUBMODEL_INPUTS]
     u_f_max = opts.u_f_max_mg if opts.u_f_max_mg is not None else _default_u_f_max()
@@ -290,6 +335,7 @@ def identify_engine(
     report: dict[str, Any] = {
         "structure": structure,
         "fpe": {name: sel.to_dict() for name, sel in selections.items()},
+        "final_restarts": restarts_table,
         "fit": {"train": fit_train, "validation": fit_val},
         "fit_submodels": {"train": own_train, "validation": own_val},
         "delay": {

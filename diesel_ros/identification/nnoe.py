@@ -408,6 +408,7 @@ class NNOE:
             "y_mean": np.array(y_mean),
             "y_std": np.array(y_std),
         }
+        self.criterion_ = best.criterion  # LM criterion, normalised units
         self.mse_ = best.sse / M * y_std**2  # in the output's units squared
         self.n_samples_ = M
         self.p_eff_ = gamma[0] if gamma else float(p)

@@ -122,11 +122,19 @@ class Recorder(Node):
         except (ValueError, ImportError, AttributeError):
             self.get_logger().warning(f"not recording {topic}: type {msgtype} is not installed")
             return
+        # Closures, not functools.partial: rclpy inspects the callback on every message,
+        # and a partial costs several microseconds more there.
         if self._stamp == "publication":
-            callback = partial(self._on_message, topic)
+            def callback(raw: bytes, info: dict[str, Any]) -> None:
+                self._on_message(topic, raw, info)
         else:
-            callback = partial(self._on_message_received, topic)
-        events = SubscriptionEventCallbacks(message_lost=partial(self._on_lost, topic))
+            def callback(raw: bytes) -> None:
+                self._on_message_received(topic, raw)
+        # Only the message-lost event: each event handler is one more entity in every
+        # wait of a SingleThreadedExecutor, and the defaults add five per subscription.
+        events = SubscriptionEventCallbacks(
+            message_lost=partial(self._on_lost, topic), use_default_callbacks=False
+        )
         self.create_subscription(
             msg_class, topic, callback, self._qos(reliability), raw=True, event_callbacks=events
         )

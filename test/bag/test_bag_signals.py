@@ -75,6 +75,18 @@ def test_duplicated_sample_is_named(tmp_path: Path) -> None:
     assert err.value.sample == 6
 
 
+def test_identical_resends_are_collapsed_and_counted(tmp_path: Path) -> None:
+    with BagWriter(tmp_path / "b", sample_time_ns=TS) as writer:
+        cid = writer.add_connection(SPEED, "std_msgs/msg/Float64")
+        for _ in range(3):  # sample 0 sent three times before the loop started
+            writer.write(cid, 0, encode_float64(0.0))
+        for k in range(1, 5):
+            writer.write(cid, k * TS, encode_float64(float(k)))
+    got = read_signals(tmp_path / "b")
+    assert (got.n_samples, got.resent) == (5, 2)
+    np.testing.assert_array_equal(got["speed"], np.arange(5.0))
+
+
 def test_ragged_edges_of_one_sample_are_trimmed(tmp_path: Path) -> None:
     # The recorder started after /engine/speed of sample 0 and stopped before the pump of 9.
     bag = _bag(tmp_path / "b", {SPEED: [k * TS for k in range(1, 10)],
