@@ -79,3 +79,36 @@ def ros_env() -> dict[str, str]:
     env = dict(os.environ)
     env["PYTHONUNBUFFERED"] = "1"
     return env
+
+
+@pytest.fixture(scope="session")
+def engine_model_dir(tmp_path_factory: pytest.TempPathFactory) -> object:
+    """A small neural engine model of the paper's structure (6), fitted on physics data.
+
+    Two minutes of APRBS-excited, noise-free engine data and short LM runs: good enough
+    for the nodes to run on (seconds to build), not a measure of identification quality.
+    """
+    import numpy as np
+
+    from diesel_ros.engine import VirtualEngine
+    from diesel_ros.identification import NNOE, DieselEngineModel, SubModel, save_model
+    from diesel_ros.signals.excitation import aprbs
+
+    engine = VirtualEngine()
+    pump = aprbs(1500, 0.1, low=0.1, high=0.9, min_hold=0.5, max_hold=5.0, seed=11)
+    rows = [engine.reset()] + [engine.step(t) for t in pump[:-1]]
+    sig = {name: np.array([getattr(r, name) for r in rows]) for name in
+           ("speed", "intake_pressure", "airflow", "opacity")}
+    sig["pump_position"] = pump
+    specs = [("speed", ("pump_position",), 2, [1], [1]),
+             ("intake_pressure", ("speed",), 1, [1], [1]),
+             ("airflow", ("speed", "intake_pressure"), 0, [1, 1], [0, 0]),
+             ("opacity", ("pump_position", "speed", "airflow"), 1, [1, 1, 1], [4, 4, 4])]
+    subs = []
+    for name, inputs, na, nb, nk in specs:
+        u = np.column_stack([sig[i] for i in inputs])
+        net = NNOE(na=na, nb=nb, nk=nk, hidden=4, seed=0).fit(u, sig[name], max_iter=25)
+        subs.append(SubModel(name, inputs, net))
+    out = tmp_path_factory.mktemp("engine_model") / "model"
+    save_model(DieselEngineModel(subs, sample_time=0.1), out)
+    return out

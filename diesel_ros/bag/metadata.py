@@ -26,6 +26,8 @@ VERSION = 9
 SAMPLE_TIME_KEY = "diesel_ros.sample_time_ns"
 #: custom_data key holding how many messages the recorder knows it lost.
 LOST_KEY = "diesel_ros.lost_messages"
+#: custom_data key: messages sent before the first /clock the recorder saw (not recorded).
+UNPLACED_KEY = "diesel_ros.unplaced_messages"
 
 
 @dataclass(frozen=True)

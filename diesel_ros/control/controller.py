@@ -247,10 +247,10 @@ class NeuralController:
                 result = update_eq21(self.net.w, self.P, e_y, psi_y, e_z, psi_z,
                                      1.0, self._eta_op, self.config.learning)
                 e_y2, e_z2w = e_y * e_y, self._eta_op * e_z * e_z
-                if result is not None and self._sat_prev:
-                    # saturated T(k-1): keep the update only if it moves U(k-1) inward
-                    if self._sat_prev * float(g @ (result[0] - self.net.w)) >= 0.0:
-                        result, refused_saturated = None, True
+                # saturated T(k-1): keep the update only if it moves U(k-1) inward
+                if result is not None and self._sat_prev and \
+                        self._sat_prev * float(g @ (result[0] - self.net.w)) >= 0.0:
+                    result, refused_saturated = None, True
                 if result is None:
                     if not refused_saturated:
                         self.skipped_updates += 1

@@ -23,7 +23,8 @@ class SignalHistory:
     """Ring buffers of the last ``depth`` values of each signal, by absolute sample.
 
     ``latest(name)`` is the last sample number pushed for ``name``; ``value(name, t)``
-    returns the value at sample ``t`` (clamped to the oldest kept or first-ever sample).
+    returns the value at sample ``t``, or the oldest value kept for earlier samples (the
+    first-ever value until ``depth`` samples have been pushed).
     """
 
     def __init__(self, depth: int, signals: tuple[str, ...] = SIGNALS):

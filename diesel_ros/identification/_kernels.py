@@ -23,7 +23,8 @@ def simulate_recursion(
     Args:
         C: (M x H) precomputed input part of the hidden pre-activations.
         Wy: (H x na) weights of the past outputs.
-        w_out: (H,) output weights; ``b_out`` the output bias.
+        w_out: (H,) output weights.
+        b_out: the output bias.
         y_init: the na outputs before the first row, most recent first.
     """
     na = Wy.shape[1]

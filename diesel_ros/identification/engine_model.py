@@ -29,7 +29,9 @@ SIGNALS = ("pump_position", "speed", "intake_pressure", "airflow", "fuel_flow", 
 N_CYL = 6
 
 
-def pump_fuel_flow(pump_position: np.ndarray, speed_rpm: np.ndarray, u_f_max_mg: float) -> np.ndarray:
+def pump_fuel_flow(
+    pump_position: np.ndarray, speed_rpm: np.ndarray, u_f_max_mg: float
+) -> np.ndarray:
     """Fuel mass flow of the pump map, kg/s (eq. (3)), vectorised.
 
     The same formula as :func:`diesel_ros.engine.pump.fuel_mass_flow`, written for arrays:
@@ -124,7 +126,9 @@ class DieselEngineModel:
             raise IdentificationError(f"sample_time must be > 0, got {sample_time}")
         self.sample_time = float(sample_time)
         self.u_f_max_mg = None if u_f_max_mg is None else float(u_f_max_mg)
-        self.signal_ranges = {k: (float(v[0]), float(v[1])) for k, v in (signal_ranges or {}).items()}
+        self.signal_ranges = {
+            k: (float(v[0]), float(v[1])) for k, v in (signal_ranges or {}).items()
+        }
         self.info = dict(info or {})
         self.order = _evaluation_order(self.submodels)
         self._plans = {name: sub.entries for name, sub in self.submodels.items()}
@@ -199,5 +203,7 @@ class DieselEngineModel:
         return out
 
     def __repr__(self) -> str:
-        parts = ", ".join(f"{n}: {s.regressor_names()} H={s.net.hidden}" for n, s in self.submodels.items())
+        parts = ", ".join(
+            f"{n}: {s.regressor_names()} H={s.net.hidden}" for n, s in self.submodels.items()
+        )
         return f"DieselEngineModel({parts})"

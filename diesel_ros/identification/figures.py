@@ -29,23 +29,36 @@ PAPER_FIGURES = (
 
 
 def plot_measured_simulated(
-    path: Path, time_s: np.ndarray, measured: np.ndarray, simulated: np.ndarray, title: str,
+    path: Path,
+    time_s: np.ndarray,
+    measured: np.ndarray,
+    simulated: np.ndarray,
+    title: str,
     ylabel: str,
+    zoom_s: float = 120.0,
 ) -> Path:
-    """One PNG: measurement and free-run simulation of a signal against time."""
+    """One PNG: measurement and free-run simulation of a signal against time.
+
+    The top panel shows the whole record; a record of many minutes is unreadable at
+    that scale, so the bottom panel zooms on its first ``zoom_s`` seconds, the scale of
+    the paper's figures.
+    """
     from matplotlib.backends.backend_agg import FigureCanvasAgg
     from matplotlib.figure import Figure
 
-    fig = Figure(figsize=(10, 3.6), dpi=100)
+    zoom = time_s <= time_s[0] + zoom_s
+    panels = [np.ones_like(zoom)] + ([zoom] if not np.all(zoom) else [])
+    fig = Figure(figsize=(10, 2.8 * len(panels) + 0.6), dpi=100)
     FigureCanvasAgg(fig)
-    ax = fig.add_subplot()
-    ax.plot(time_s, measured, color="0.55", lw=0.8, label="measured")
-    ax.plot(time_s, simulated, color="tab:red", lw=0.9, label="model (free run)")
-    ax.set_xlabel("time (s)")
-    ax.set_ylabel(ylabel)
-    ax.set_title(title)
-    ax.grid(alpha=0.3)
-    ax.legend(loc="upper right", fontsize=8)
+    axes = fig.subplots(len(panels), 1, squeeze=False)[:, 0]
+    for ax, sel in zip(axes, panels, strict=True):
+        ax.plot(time_s[sel], measured[sel], color="0.55", lw=0.8, label="measured")
+        ax.plot(time_s[sel], simulated[sel], color="tab:red", lw=0.9, label="model (free run)")
+        ax.set_ylabel(ylabel)
+        ax.grid(alpha=0.3)
+    axes[0].set_title(title)
+    axes[0].legend(loc="upper right", fontsize=8)
+    axes[-1].set_xlabel("time (s)")
     fig.tight_layout()
     fig.savefig(path)
     return path
@@ -77,6 +90,8 @@ def write_figures(
         title = f"{label}{signal.replace('_', ' ')}, {dataset} data"
         if fit is not None:
             title += f" (FIT {fit:.1f} %)"
-        plot_measured_simulated(out_dir / name, t, y, simulated[dataset][signal], title, UNITS[signal])
+        plot_measured_simulated(
+            out_dir / name, t, y, simulated[dataset][signal], title, UNITS[signal]
+        )
         written.append(name)
     return written

@@ -51,7 +51,9 @@ REQUIRED = (PUMP, "speed", "intake_pressure", "airflow", "opacity")
 FIT_SIGNALS = ("speed", "intake_pressure", "airflow", "opacity")
 
 
-def _grid(nas: Sequence[int], nbs: Sequence[int], nk: int, n_inputs: int) -> tuple[StructureSpec, ...]:
+def _grid(
+    nas: Sequence[int], nbs: Sequence[int], nk: int, n_inputs: int
+) -> tuple[StructureSpec, ...]:
     return tuple((na, (nb,) * n_inputs, (nk,) * n_inputs) for na in nas for nb in nbs)
 
 
@@ -87,7 +89,9 @@ class IdentificationOptions:
 
     def candidates(self) -> dict[str, list[StructureSpec]]:
         """Structure candidates per sub-model (opacity: every order x delay)."""
-        opacity = [(na, (1, 1, 1), (d, d, d)) for d in self.opacity_delays for na in self.opacity_orders]
+        opacity = [
+            (na, (1, 1, 1), (d, d, d)) for d in self.opacity_delays for na in self.opacity_orders
+        ]
         return {
             "speed": list(self.speed_candidates),
             "intake_pressure": list(self.intake_pressure_candidates),
@@ -181,10 +185,19 @@ def _final_restarts(
     """
     jobs = [
         FitJob(
-            problems[name].u, problems[name].y, sel.na, sel.nb, sel.nk, sel.hidden,
-            weight_decay=settings.weight_decay, seed=settings.seed + r, restarts=1,
-            max_iter=settings.max_iter, narx_iter=settings.narx_iter,
-            rel_tol=settings.rel_tol, tag=(name, settings.seed + r),
+            problems[name].u,
+            problems[name].y,
+            sel.na,
+            sel.nb,
+            sel.nk,
+            sel.hidden,
+            weight_decay=settings.weight_decay,
+            seed=settings.seed + r,
+            restarts=1,
+            max_iter=settings.max_iter,
+            narx_iter=settings.narx_iter,
+            rel_tol=settings.rel_tol,
+            tag=(name, settings.seed + r),
         )
         for name, sel in selections.items()
         for r in range(1, opts.final_restarts)
@@ -302,7 +315,9 @@ def identify_engine(
         restarts_table = _final_restarts(problems, selections, settings, opts, pool, say)
         timings["final_restarts_s"] = time.perf_counter() - t0
 
-    subs = [SubModel(name, SUBMODEL_INPUTS[name], selections[name].model) for name in SUBMODEL_INPUTS]
+    subs = [
+        SubModel(name, SUBMODEL_INPUTS[name], selections[name].model) for name in SUBMODEL_INPUTS
+    ]
     u_f_max = opts.u_f_max_mg if opts.u_f_max_mg is not None else _default_u_f_max()
     ranges = {s: [float(np.min(train[s])), float(np.max(train[s]))] for s in train}
     model = DieselEngineModel(
@@ -323,7 +338,9 @@ def identify_engine(
     )
     save_model(model, out_dir)
 
-    structure = {name: _structure_report(selections[name], model.submodels[name]) for name in selections}
+    structure = {
+        name: _structure_report(selections[name], model.submodels[name]) for name in selections
+    }
     paper = {
         name: {
             "paper": regs,

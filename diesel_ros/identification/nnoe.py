@@ -130,7 +130,12 @@ class _OutputErrorProblem:
     """
 
     def __init__(
-        self, Xu: np.ndarray, target: np.ndarray, y_init: np.ndarray, na: int, hidden: int,
+        self,
+        Xu: np.ndarray,
+        target: np.ndarray,
+        y_init: np.ndarray,
+        na: int,
+        hidden: int,
         newton: bool = True,
     ) -> None:
         self.Xu, self.target, self.na, self.hidden = Xu, target, na, hidden
@@ -139,6 +144,10 @@ class _OutputErrorProblem:
         self.newton = newton and na > 0
         self._ref: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None
         self.stats = {"newton": 0, "sequential": 0, "sweeps": 0}
+
+    def forget_reference(self) -> None:
+        """Drop the last accepted point (a new start is not near it)."""
+        self._ref = None
 
     def _input_part(self, theta: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         W1, w2 = mlp.unpack(theta, self.n_inputs, self.hidden)
@@ -181,8 +190,13 @@ class _OutputErrorProblem:
 
 
 def _newton_trajectory(
-    C: np.ndarray, Wy: np.ndarray, w2: np.ndarray, y_init: np.ndarray, guess: np.ndarray,
-    tol: float = 1e-9, max_sweeps: int = 8,
+    C: np.ndarray,
+    Wy: np.ndarray,
+    w2: np.ndarray,
+    y_init: np.ndarray,
+    guess: np.ndarray,
+    tol: float = 1e-9,
+    max_sweeps: int = 8,
 ) -> tuple[np.ndarray | None, int]:
     """Solve the whole OE trajectory ``y = F(S y)`` by Newton's method, or give up (None).
 
@@ -356,24 +370,15 @@ class NNOE:
         L = self.max_lag
         M = y.shape[0] - L
         p = self.n_params
-        if M <= p:
+        if p >= M:
             raise IdentificationError(
                 f"too little data: {y.shape[0]} samples give {M} residuals for {p} parameters "
                 f"(need more samples than parameters; shorten the structure or record longer)"
             )
         if max_iter < 0:
             raise IdentificationError(f"max_iter must be >= 0, got {max_iter}")
-        u_mean, u_std = u.mean(axis=0), u.std(axis=0)
-        y_mean, y_std = float(y.mean()), float(y.std())
-        u_std = np.where(u_std > 0, u_std, 1.0)  # a constant input carries no information
-        y_std = y_std if y_std > 0 else 1.0
-        un = (u - u_mean) / u_std
-        yn = (y - y_mean) / y_std
-
-        Xu = _input_regressors(un, L, self.nb, self.nk, 0)
-        target = yn[L:]
-        oe = _OutputErrorProblem(Xu, target, yn[L - self.na : L], self.na, self.hidden)
-        narx = _NarxProblem(np.hstack([_output_lags(yn, L, self.na), Xu]), target, self.hidden)
+        oe, narx, scaling = self._problems(u, y)
+        y_std = float(scaling["y_std"])
         decay = self.weight_decay
         best: MarquardtResult | None = None
         runs = []
@@ -384,6 +389,7 @@ class NNOE:
             if self.init == "narx" and self.na > 0 and self.narx_iter > 0:
                 start = marquardt(narx, theta0, max_iter=self.narx_iter, decay=decay)
                 theta0, narx_iters = start.theta, start.n_iter
+            oe.forget_reference()
             result = marquardt(oe, theta0, max_iter=max_iter, decay=decay, rel_tol=self.rel_tol)
             runs.append(
                 {
@@ -402,24 +408,43 @@ class NNOE:
         self.theta_ = best.theta
         W1, w2 = mlp.unpack(self.theta_, self.n_regressors, self.hidden)
         self.weights_ = {"W1": W1, "w2": w2}
-        self.scaling_ = {
-            "u_mean": u_mean,
-            "u_std": u_std,
-            "y_mean": np.array(y_mean),
-            "y_std": np.array(y_std),
-        }
+        self.scaling_ = scaling
         self.criterion_ = best.criterion  # LM criterion, normalised units
         self.mse_ = best.sse / M * y_std**2  # in the output's units squared
         self.n_samples_ = M
         self.p_eff_ = gamma[0] if gamma else float(p)
         self.fpe_ = fpe(self.mse_, M, p, gamma=gamma)
-        self.history_ = [h * y_std**2 for h in best.history]
+        # 2 W y_std^2: the criterion after each accepted step in MSE units (with decay term)
+        self.history_ = [2.0 * h * y_std**2 for h in best.history]
         self.n_iter_ = best.n_iter
         self.stop_reason_ = best.stop_reason
         self.restarts_ = runs
         self.fit_seconds_ = time.perf_counter() - started
         self._raw = None
         return self
+
+    def _problems(
+        self, u: np.ndarray, y: np.ndarray
+    ) -> tuple[_OutputErrorProblem, _NarxProblem, dict[str, np.ndarray]]:
+        """The OE and NARX least-squares problems of checked data, and the scaling."""
+        L = self.max_lag
+        u_mean, u_std = u.mean(axis=0), u.std(axis=0)
+        y_mean, y_std = float(y.mean()), float(y.std())
+        u_std = np.where(u_std > 0, u_std, 1.0)  # a constant input carries no information
+        y_std = y_std if y_std > 0 else 1.0
+        un = (u - u_mean) / u_std
+        yn = (y - y_mean) / y_std
+        Xu = _input_regressors(un, L, self.nb, self.nk, 0)
+        target = yn[L:]
+        oe = _OutputErrorProblem(Xu, target, yn[L - self.na : L], self.na, self.hidden)
+        narx = _NarxProblem(np.hstack([_output_lags(yn, L, self.na), Xu]), target, self.hidden)
+        scaling = {
+            "u_mean": u_mean,
+            "u_std": u_std,
+            "y_mean": np.array(y_mean),
+            "y_std": np.array(y_std),
+        }
+        return oe, narx, scaling
 
     @property
     def fpe(self) -> float:

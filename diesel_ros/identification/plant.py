@@ -91,9 +91,13 @@ class NeuralEnginePlant:
             pad = clip_margin * (hi - lo) if math.isfinite(hi - lo) else 0.0
             self._limits[name] = (lo - pad, hi + pad)
         self._settle_steps = int(settle_steps)
-        self._plans = [(name, model.submodels[name].net, model.submodels[name].entries) for name in model.order]
+        self._plans = [
+            (name, model.submodels[name].net, model.submodels[name].entries) for name in model.order
+        ]
         depth = model.max_lag + 1
-        self._hist: dict[str, deque[float]] = {s: deque(maxlen=depth) for s in (PUMP, *model.submodels)}
+        self._hist: dict[str, deque[float]] = {
+            s: deque(maxlen=depth) for s in (PUMP, *model.submodels)
+        }
         self._steady_cache: dict[float, dict[str, float]] = {}
         self.clamped_inputs = 0
         self.clipped_outputs = dict.fromkeys(_OUTPUTS, 0)
@@ -142,8 +146,10 @@ class NeuralEnginePlant:
             lo, hi = ranges.get(name, (0.0, 0.0))
             self._hist[name].extend([0.5 * (lo + hi)] * self._hist[name].maxlen)
         self._hist[PUMP].extend([T] * self._hist[PUMP].maxlen)
-        scale = {n: max(abs(ranges.get(n, (0.0, 1.0))[1] - ranges.get(n, (0.0, 1.0))[0]), 1e-12)
-                 for n in self.model.submodels}
+        scale = {
+            n: max(abs(ranges.get(n, (0.0, 1.0))[1] - ranges.get(n, (0.0, 1.0))[0]), 1e-12)
+            for n in self.model.submodels
+        }
         self.settled = False
         new: dict[str, float] = {}
         for _ in range(self._settle_steps):

@@ -168,7 +168,9 @@ def select_structures(
             done[0] += 1
             stage, name, structure, hidden = outcome.tag
             result = f"FPE {outcome.model.fpe_:.4g}" if outcome.model else outcome.error
-            say(f"{name}: {stage} {_label(structure)} hidden={hidden}: {result} ({done[0]}/{total})")
+            say(
+                f"{name}: {stage} {_label(structure)} hidden={hidden}: {result} ({done[0]}/{total})"
+            )
 
         return on_done
 
@@ -238,20 +240,28 @@ def select_structure(
     """Select (na, nb, nk) and then the hidden-unit count by minimum FPE (Figure 2).
 
     Args:
-        u: inputs (N x n_u); y: output (N,), as for :meth:`NNOE.fit`.
+        u: inputs (N x n_u), as for :meth:`NNOE.fit`.
+        y: output (N,).
         candidates: structures ``(na, nb, nk)`` to compare.
         hidden_for_order: hidden units while comparing structures ("large enough").
         hidden_candidates: hidden-unit counts swept at the chosen structure.
-        weight_decay, restarts, max_iter, seed: training settings of every fit.
+        weight_decay: weight decay of every fit.
+        restarts: random starts per fit.
+        max_iter: LM iterations per start.
+        seed: seed of every fit (the same for all candidates: the result is reproducible).
         n_workers: processes to use (1 runs in this process).
         progress: called with a one-line message after each fit.
         name: output name used in progress messages.
     """
     problem = SelectionProblem(
-        np.asarray(u, dtype=float), np.asarray(y, dtype=float), candidates,
-        int(hidden_for_order), [int(h) for h in hidden_candidates],
+        np.asarray(u, dtype=float),
+        np.asarray(y, dtype=float),
+        candidates,
+        int(hidden_for_order),
+        [int(h) for h in hidden_candidates],
     )
-    settings = FitSettings(weight_decay=weight_decay, restarts=restarts, max_iter=max_iter,
-                           seed=seed)
+    settings = FitSettings(
+        weight_decay=weight_decay, restarts=restarts, max_iter=max_iter, seed=seed
+    )
     with FitPool(n_workers) as pool:
         return select_structures({name: problem}, settings, pool, progress)[name]

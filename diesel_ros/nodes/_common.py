@@ -251,6 +251,7 @@ class SampleGate:
         self.last_arrival = time.monotonic()
         self.arrivals: dict[str, float] = dict.fromkeys(self._topics, self.last_arrival)
         self.last_complete = self.last_arrival
+        self._started_at = self.last_arrival
         self.samples = 0
         for topic in self._topics:
             node.create_subscription(
@@ -260,6 +261,8 @@ class SampleGate:
     def _on_message(self, topic: str, value: float) -> None:
         self.last_arrival = self.arrivals[topic] = time.monotonic()
         self._latest[topic] = value  # a repeat before completion keeps the newest
+        if not self._fresh:
+            self._started_at = self.last_arrival
         self._fresh.add(topic)
         if len(self._fresh) == len(self._topics):
             self._fresh.clear()
@@ -270,9 +273,19 @@ class SampleGate:
             self._on_sample(values, valid)
 
     def stale_topics(self, max_age: float) -> list[str]:
-        """Watched topics with no message for more than ``max_age`` wall seconds."""
-        now = time.monotonic()
-        return [t for t, at in self.arrivals.items() if now - at > max_age]
+        """Topics still missing from a sample begun more than ``max_age`` wall s ago.
+
+        Only a sample that has begun (some of its messages arrived) can be stale: when
+        nothing arrives at all the loop is waiting on someone else, and a lockstep driver
+        that answered anyway would push the engine ahead of its other drivers.
+        """
+        if not self._fresh or time.monotonic() - self._started_at <= max_age:
+            return []
+        return [t for t in self._topics if t not in self._fresh]
+
+    def abandon(self) -> None:
+        """Give up the sample in progress (its late topics were stale)."""
+        self._fresh.clear()
 
 
 def node_kwargs(kwargs: dict[str, Any]) -> dict[str, Any]:

@@ -90,11 +90,10 @@ class ControllerNode(Node):
         self.pub.publish(Float64(data=self.command))
 
     def check_stale(self) -> None:
-        if self.gate.samples == 0:
-            return  # not started: nothing is stale yet
         stale = self.gate.stale_topics(self.max_age)
         if stale:
             self.stale_events += 1
+            self.gate.abandon()
             self.get_logger().warning(f"stale inputs {stale}: holding T = {self.command:.3f}",
                                       throttle_duration_sec=2.0)
             self.pub.publish(Float64(data=self.command))

@@ -16,9 +16,11 @@ import sys
 from collections.abc import Iterator
 from typing import Any
 
+from rcl_interfaces.msg import ParameterDescriptor, ParameterType
 from rclpy.clock import Clock, ClockType
 from rclpy.duration import Duration
 from rclpy.node import Node
+from rclpy.parameter import Parameter
 from rosgraph_msgs.msg import Clock as ClockMsg
 from std_msgs.msg import Float64
 
@@ -30,7 +32,6 @@ from diesel_ros.nodes._common import (
     declare_bool,
     declare_float,
     declare_str,
-    declare_str_list,
     run_node,
     use_sim_time_overrides,
 )
@@ -48,8 +49,8 @@ class Player(Node):
         bag = declare_str(self, "bag", "", "bag directory to replay")
         self._mode = declare_str(self, "mode", "timed", "pacing", ("timed", "fast", "lockstep"))
         self._rate = declare_float(self, "rate", 1.0, 1e-3, 1e3, "speed-up of mode timed")
-        wanted = declare_str_list(self, "topics", [], "topics to replay ([]: all)")
-        remap = declare_str_list(self, "remap", [], "topic renames, 'from:=to'")
+        wanted = _declare_names(self, "topics", "topics to replay (unset: all)")
+        remap = _declare_names(self, "remap", "topic renames, 'from:=to'")
         clock = declare_bool(self, "publish_clock", True, "publish /clock (never in lockstep)")
         pace = declare_str(self, "pace_topic", SPEED, "engine output that paces lockstep")
         self._wait_s = declare_float(self, "wait_for_subscribers", 5.0, 0.0, 3600.0, "wall s")
@@ -172,6 +173,17 @@ def _by_sample(messages: Iterator[Any]) -> Iterator[Sample]:
         batch.append((topic, data))
     if batch:
         yield current, batch
+
+
+def _declare_names(node: Node, name: str, description: str) -> list[str]:
+    """A string-array parameter that is unset by default.
+
+    (``declare_str_list`` with an empty default declares a BYTE_ARRAY in rclpy 9.1.2, which
+    then refuses a list of strings.)
+    """
+    desc = ParameterDescriptor(description=description, type=ParameterType.PARAMETER_STRING_ARRAY)
+    value = node.declare_parameter(name, Parameter.Type.STRING_ARRAY, desc).value
+    return [str(v) for v in (value or [])]
 
 
 def _parse_remap(pairs: list[str]) -> dict[str, str]:

@@ -26,7 +26,7 @@ from std_msgs.msg import Int64
 
 from diesel_ros.bag import BagError, BagWriter, Qos, qos_yaml
 from diesel_ros.bag.cdr import decode_clock
-from diesel_ros.bag.metadata import LOST_KEY
+from diesel_ros.bag.metadata import LOST_KEY, UNPLACED_KEY
 from diesel_ros.bag.stamp import PublicationStamper
 from diesel_ros.nodes._common import (
     ParameterError,
@@ -57,6 +57,7 @@ class Recorder(Node):
             declare_str_list(self, "prefixes", PREFIXES, "also record discovered topics under")
         )
         scan = declare_float(self, "discovery_period", 0.5, 0.0, 60.0, "wall s per scan (0: off)")
+        stats = declare_float(self, "stats_period", 1.0, 0.01, 3600.0, "wall s per ~/received")
         self._depth = declare_int(self, "queue_depth", 1000, 1, 1_000_000, "subscription depth")
         self._stamp = declare_str(
             self, "stamp", "publication", "log time source", ("publication", "reception")
@@ -91,7 +92,7 @@ class Recorder(Node):
         self._received_pub = self.create_publisher(Int64, "~/received", 10)
         self._lost_pub = self.create_publisher(Int64, "~/lost", 10)
         steady = Clock(clock_type=ClockType.STEADY_TIME)  # sim time may stand still
-        self.create_timer(1.0, self._publish_counts, clock=steady)
+        self.create_timer(stats, self._publish_counts, clock=steady)
         for topic in self._topics:
             if topic in SIGNAL_OF_TOPIC:
                 self._subscribe(topic, FLOAT64, RELIABLE)
@@ -146,7 +147,8 @@ class Recorder(Node):
         self.received += 1
         seq = info["publication_sequence_number"]
         if seq is not None:
-            key = (topic, info["publisher_gid"]["data"])
+            gid = info.get("publisher_gid")
+            key = (topic, gid["data"] if gid else b"")
             last = self._last_seq.get(key)
             if last is not None and seq > last + 1:
                 self._count_lost(topic, seq - last - 1, "publication sequence gap")
@@ -203,6 +205,7 @@ class Recorder(Node):
                 f"{self._stamper.unplaced} message(s) sent before the first /clock not recorded"
             )
         self._writer.set_custom_data(LOST_KEY, str(self.lost))
+        self._writer.set_custom_data(UNPLACED_KEY, str(self._stamper.unplaced))
         self._writer.close()
         self.get_logger().info(
             f"closed {self._writer.path}: {self._writer.message_count} messages, "

@@ -216,8 +216,8 @@ class ReferenceProfile:
         import yaml
 
         text = source
-        if isinstance(source, Path) or (isinstance(source, str) and "\n" not in source
-                                         and source.endswith((".yaml", ".yml"))):
+        if isinstance(source, Path) or ("\n" not in source and (
+                source.endswith((".yaml", ".yml")) or Path(source).is_file())):
             try:
                 text = Path(source).read_text()
             except OSError as exc:

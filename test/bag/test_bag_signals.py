@@ -68,10 +68,12 @@ def test_missing_sample_is_named(tmp_path: Path) -> None:
 
 
 def test_duplicated_sample_is_named(tmp_path: Path) -> None:
-    bag = _bag(tmp_path / "b", {SPEED: sorted([k * TS for k in range(10)] + [6 * TS])},
-               sample_time_ns=TS)
+    with BagWriter(tmp_path / "b", sample_time_ns=TS) as writer:
+        cid = writer.add_connection(SPEED, "std_msgs/msg/Float64")
+        for k in [*range(7), 6, 7, 8]:
+            writer.write(cid, k * TS, encode_float64(float(k) + writer.message_count))
     with pytest.raises(SampleError, match=r"/engine/speed: sample 6 .* duplicated") as err:
-        read_signals(bag)
+        read_signals(tmp_path / "b")
     assert err.value.sample == 6
 
 

@@ -1,0 +1,17 @@
+"""The recorder benchmark runs, loses nothing and reports both executors."""
+
+from __future__ import annotations
+
+from diesel_ros.bag.bench import bench_recorder
+
+
+def test_bench_recorder_reports_rates_and_ratios() -> None:
+    result = bench_recorder(n_samples=300, burst=50)
+    for name in ("single", "events"):
+        assert result[f"{name}_recorder_msgs_per_s"] > 0
+        assert result[f"{name}_raw_subscription_msgs_per_s"] > 0
+        assert 0 < result[f"{name}_ratio"] == (
+            result[f"{name}_recorder_msgs_per_s"] / result["bare_mcap_msgs_per_s"]
+        )
+    assert result["single_stamps_exact"] == 1.0  # publication stamps are exact under bursts
+    assert result["messages"] == 300 * 6
