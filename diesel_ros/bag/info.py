@@ -70,7 +70,9 @@ class BagInfo:
         ]
         lines += [f"  {t.name:<{width}}  {t.msgtype:<28}  {t.count}" for t in self.topics]
         extra = {k: v for k, v in self.custom_data.items() if k != SAMPLE_TIME_KEY}
-        lines += [f"Custom data:    {k} = {v}" for k, v in sorted(extra.items())]
+        if extra:
+            lines.append("Custom data:")
+            lines += [f"  {k} = {v}" for k, v in sorted(extra.items())]
         return "\n".join(lines)
 
 

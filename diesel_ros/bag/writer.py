@@ -78,7 +78,7 @@ class BagWriter:
         self._sample_time_ns = sample_time_ns
         if sample_time_ns is not None:
             self._custom[md.SAMPLE_TIME_KEY] = str(int(sample_time_ns))
-        self._stream = self._create(compression)
+        self._stream = self._create()
         self._mcap = McapWriter(
             self._stream,
             chunk_size=2**62,  # chunks are closed by _close_chunk only
@@ -102,7 +102,7 @@ class BagWriter:
         self._steps: list[int] = []
         self._closed = False
 
-    def _create(self, compression: str) -> BinaryIO:
+    def _create(self) -> BinaryIO:
         try:
             self.path.mkdir(parents=True, exist_ok=True)
             if any(self.path.iterdir()):
@@ -207,9 +207,12 @@ class BagWriter:
 
     def _close_chunk(self) -> None:
         """Finish the open chunk and hand it to the OS so a SIGKILL cannot lose it."""
-        self._mcap.flush()
-        if self._fsync:
-            os.fsync(self._stream.fileno())
+        try:
+            self._mcap.flush()
+            if self._fsync:
+                os.fsync(self._stream.fileno())
+        except OSError as exc:
+            raise WriterError(f"cannot write bag {self.path}: {exc}") from exc
         self._chunk_messages = 0
         self._chunk_bytes = 0
 

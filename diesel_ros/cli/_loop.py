@@ -12,14 +12,14 @@ from pathlib import Path
 
 import numpy as np
 from rclpy.node import Node
+from std_msgs.msg import Float64
 
 from diesel_ros import topics
 from diesel_ros.cli._run import Progress, drain
 from diesel_ros.nodes import _common as c
 from diesel_ros.nodes.session import LocalSession
 
-PROBED = (topics.SPEED, topics.INTAKE_PRESSURE, topics.AIRFLOW, topics.OPACITY,
-          topics.PUMP_POSITION)
+PROBED = (topics.SPEED, topics.INTAKE_PRESSURE, topics.AIRFLOW, topics.OPACITY)
 
 
 @dataclass
@@ -46,20 +46,29 @@ class LoopSpec:
 
 
 class Probe(Node):
-    """Keeps every complete engine sample (and the command that answered it) in memory."""
+    """Keeps every complete engine sample, and the commands, in memory.
+
+    Samples are counted on the engine outputs alone: in another process the controller
+    may answer sample 0 before this probe has discovered it, so commands are kept apart.
+    """
 
     def __init__(self, **kwargs: object) -> None:
         super().__init__("loop_probe", **c.node_kwargs(kwargs))
         self.rows: list[tuple[float, ...]] = []
+        self.commands: list[float] = []
         c.SampleGate(self, PROBED, self.on_sample)
+        self.create_subscription(Float64, topics.PUMP_POSITION,
+                                 lambda m: self.commands.append(m.data), c.SAMPLE_QOS)
 
     def on_sample(self, v: dict[str, float], _valid: bool) -> None:
         self.rows.append(tuple(v[t] for t in PROBED))
 
     def signals(self) -> dict[str, np.ndarray]:
-        """Signal name -> array; pump_position[k] is the command of sample k-1's answer."""
+        """Signal name -> array, one entry per engine sample (commands as received)."""
         data = np.array(self.rows, dtype=float).reshape(-1, len(PROBED))
-        return {topics.SIGNAL_OF_TOPIC[t]: data[:, i] for i, t in enumerate(PROBED)}
+        out = {topics.SIGNAL_OF_TOPIC[t]: data[:, i] for i, t in enumerate(PROBED)}
+        out["pump_position"] = np.array(self.commands, dtype=float)
+        return out
 
 
 @dataclass
@@ -103,7 +112,7 @@ def run_loop(spec: LoopSpec) -> LoopResult:
             mode="lockstep", plant=spec.plant, model=str(spec.model or ""),
             max_samples=spec.n_samples, sample_time=spec.sample_time,
             initial_pump_position=spec.initial_pump_position,
-            wait_for_subscribers=subscribers))
+            wait_for_subscribers=subscribers, start_delay=0.05))
         report = Progress(spec.label, spec.n_samples)
         session.spin_until(lambda: report(len(probe.rows)) >= spec.n_samples,
                            timeout=120.0 + spec.n_samples * 0.05, what=spec.label)

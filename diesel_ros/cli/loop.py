@@ -95,7 +95,7 @@ def _args(**params: object) -> list[str]:
     return out
 
 
-def run_processes(spec: LoopSpec, timeout: float = 300.0) -> dict:
+def run_processes(spec: LoopSpec, timeout: float = 60.0) -> dict:
     """Each node its own process; a probe here collects the samples until the last one."""
     from diesel_ros.cli._loop import Probe
     from diesel_ros.nodes.session import LocalSession
@@ -119,7 +119,7 @@ def run_processes(spec: LoopSpec, timeout: float = 300.0) -> dict:
                                          model=spec.model or "", max_samples=spec.n_samples,
                                          sample_time=spec.sample_time,
                                          initial_pump_position=spec.initial_pump_position,
-                                         wait_for_subscribers=subscribers)]
+                                         wait_for_subscribers=subscribers, start_delay=1.0)]
     procs: list[subprocess.Popen[bytes]] = []
     try:
         with LocalSession() as session:

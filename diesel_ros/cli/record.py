@@ -61,7 +61,8 @@ def record(out: Path, n_samples: int, *, seed: int = 0, signal: str = "aprbs",
 
     engine_params: dict[str, object] = {"mode": "lockstep", "max_samples": n_samples,
                                         "sample_time": sample_time,
-                                        "wait_for_subscribers": 2}  # recorder, excitation
+                                        "wait_for_subscribers": 2,  # recorder, excitation
+                                        "start_delay": 0.05}
     if noise:
         engine_params.update(REALISTIC_NOISE, noise_seed=seed + 1000)
     started = time.monotonic()

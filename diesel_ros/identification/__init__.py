@@ -14,8 +14,9 @@ from .errors import IdentificationError, ModelFileError, NotFittedError
 from .fpe import fpe
 from .identify import IdentificationOptions, fit_percent, identify_engine
 from .marquardt import marquardt
-from .nnoe import NNOE, nnoe_sensitivities
+from .nnoe import NNOE
 from .plant import NeuralEnginePlant
+from .problems import nnoe_sensitivities
 from .selection import StructureSelection, select_structure
 from .storage import load_model, save_model
 

@@ -117,4 +117,13 @@ def bench_nnoe(
 if __name__ == "__main__":
     import json
 
-    print(json.dumps(bench_nnoe(), indent=2))
+    # The NNSYSID comparison case, then one of the engine sub-models' size.
+    print(
+        json.dumps(
+            {
+                "nnsysid_case": bench_nnoe(),
+                "engine_size_case": bench_nnoe(n_samples=15000, hidden=10),
+            },
+            indent=2,
+        )
+    )

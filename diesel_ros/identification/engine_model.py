@@ -131,6 +131,7 @@ class DieselEngineModel:
         }
         self.info = dict(info or {})
         self.order = _evaluation_order(self.submodels)
+        self.last_clips: dict[str, int] = {}
         self._plans = {name: sub.entries for name, sub in self.submodels.items()}
 
     @property
@@ -157,8 +158,29 @@ class DieselEngineModel:
             out.append("fuel_flow")
         return out
 
+    def output_limits(self, margin: float = 0.1) -> dict[str, tuple[float, float]]:
+        """Per sub-model output, its training range widened by ``margin`` of its span.
+
+        A model built without ``signal_ranges`` falls back on its network's output
+        scaling, mean +- 6 standard deviations (wider than any training record's range).
+        """
+        limits = {}
+        for name, sub in self.submodels.items():
+            if name in self.signal_ranges:
+                lo, hi = self.signal_ranges[name]
+            else:
+                mean, std = float(sub.net.scaling_["y_mean"]), float(sub.net.scaling_["y_std"])
+                lo, hi = mean - 6.0 * std, mean + 6.0 * std
+            pad = margin * (hi - lo)
+            limits[name] = (lo - pad, hi + pad)
+        return limits
+
     def simulate(
-        self, pump_position: np.ndarray, initial: Mapping[str, np.ndarray]
+        self,
+        pump_position: np.ndarray,
+        initial: Mapping[str, np.ndarray],
+        *,
+        clip_margin: float | None = 0.1,
     ) -> dict[str, np.ndarray]:
         """Free-run simulation of the interconnected model from the pump position alone.
 
@@ -168,6 +190,11 @@ class DieselEngineModel:
                 typically the first ``max_lag`` measurements); they are copied to the
                 result and the model computes the rest. Inputs before sample 0 are held
                 at their sample-0 value.
+            clip_margin: each output is clipped to its training range widened by this
+                fraction of the span, as :class:`NeuralEnginePlant` does (a network
+                extrapolates poorly and a recurrent one can find a spurious equilibrium
+                far outside its data); None simulates the bare networks. How many
+                samples were clipped is in ``self.last_clips``.
 
         Returns:
             Signal name -> (N,) array: pump_position, every sub-model output and, when
@@ -190,13 +217,27 @@ class DieselEngineModel:
                 )
             start[name] = n0
             series[name] = y0.tolist() + [0.0] * (N - n0)
-        steps = [(name, self.submodels[name].net, self._plans[name]) for name in self.order]
+        limits = (
+            self.output_limits(clip_margin)
+            if clip_margin is not None
+            else dict.fromkeys(self.submodels, (-np.inf, np.inf))
+        )
+        clips = dict.fromkeys(self.submodels, 0)
+        steps = [
+            (name, self.submodels[name].net, self._plans[name], *limits[name])
+            for name in self.order
+        ]
         for k in range(N):
-            for name, net, plan in steps:
+            for name, net, plan, lo, hi in steps:
                 if k < start[name]:
                     continue
                 phi = np.array([series[s][k - lag if k >= lag else 0] for s, lag in plan])
-                series[name][k] = net.predict_step(phi)
+                value = net.predict_step(phi)
+                if not lo <= value <= hi:
+                    value = min(max(value, lo), hi)
+                    clips[name] += 1
+                series[name][k] = value
+        self.last_clips = clips
         out = {name: np.asarray(values) for name, values in series.items()}
         if self.u_f_max_mg is not None and "speed" in out and "fuel_flow" not in out:
             out["fuel_flow"] = pump_fuel_flow(T, out["speed"], self.u_f_max_mg)

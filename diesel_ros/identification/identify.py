@@ -27,6 +27,7 @@ import numpy as np
 from .. import __version__
 from .engine_model import PUMP, DieselEngineModel, SubModel
 from .errors import IdentificationError
+from .nnoe import NNOE
 from .parallel import FitJob, FitPool
 from .selection import FitSettings, SelectionProblem, StructureSelection, select_structures
 from .storage import save_model
@@ -61,8 +62,11 @@ def _grid(
 class IdentificationOptions:
     """Search space and training settings of :func:`identify_engine`.
 
-    The defaults were tuned on 25-minute APRBS records of the virtual engine so that the
-    whole identification takes a few minutes on two cores (see the report's timings).
+    The defaults were tuned on 25-minute APRBS records of the virtual engine (the demo's
+    bags): 55 output-error fits, about 1 to 1.5 minutes on two shared cores (see the
+    report's timings). Fewer iterations already give nearly the same FIT (30 iterations:
+    about 7 s, opacity FIT 2-3 points lower); more make the FPE comparisons of close
+    structures more reliable.
     """
 
     speed_candidates: tuple[StructureSpec, ...] = _grid((1, 2, 3), (1, 2), 1, 1)
@@ -86,6 +90,25 @@ class IdentificationOptions:
     seed: int = 0
     u_f_max_mg: float | None = None
     figures: bool = True
+
+    def __post_init__(self) -> None:
+        positive = ("hidden_for_order", "restarts", "final_restarts", "n_workers")
+        for name in positive:
+            value = getattr(self, name)
+            if isinstance(value, bool) or not isinstance(value, int) or value < 1:
+                raise IdentificationError(f"options.{name} must be an integer >= 1, got {value!r}")
+        for name in ("max_iter", "narx_iter"):
+            value = getattr(self, name)
+            if isinstance(value, bool) or not isinstance(value, int) or value < 0:
+                raise IdentificationError(f"options.{name} must be an integer >= 0, got {value!r}")
+        if not self.opacity_orders or not self.opacity_delays or not self.hidden_candidates:
+            raise IdentificationError(
+                "options: opacity_orders, opacity_delays and hidden_candidates must not be empty"
+            )
+        if any(d < 1 for d in self.opacity_delays):
+            raise IdentificationError(f"options.opacity_delays must be >= 1: {self.opacity_delays}")
+        if not self.weight_decay >= 0:
+            raise IdentificationError(f"options.weight_decay must be >= 0, got {self.weight_decay}")
 
     def candidates(self) -> dict[str, list[StructureSpec]]:
         """Structure candidates per sub-model (opacity: every order x delay)."""
@@ -155,17 +178,21 @@ def _initial(model: DieselEngineModel, record: Mapping[str, np.ndarray]) -> dict
     return {name: record[name][:n0] for name in model.submodels}
 
 
-def _fits(model: DieselEngineModel, record: Mapping[str, np.ndarray]) -> tuple[dict, dict, dict]:
-    """Interconnected free-run FIT, each sub-model's own OE FIT (measured inputs)."""
+def _fits(
+    model: DieselEngineModel, record: Mapping[str, np.ndarray]
+) -> tuple[dict, dict, dict, dict]:
+    """Interconnected free-run FIT, each sub-model's own OE FIT (measured inputs), and
+    how many samples of the interconnected run were clipped to the training range."""
     n0 = model.max_lag
     sim = model.simulate(record[PUMP], _initial(model, record))
+    clips = dict(model.last_clips)
     complete = {s: fit_percent(record[s][n0:], sim[s][n0:]) for s in FIT_SIGNALS if s in sim}
     own = {}
     for name, sub in model.submodels.items():
         u = np.column_stack([record[s] for s in sub.inputs])
         ys = sub.net.simulate(u, record[name][: sub.net.max_lag])
         own[name] = fit_percent(record[name][n0:], ys[n0:])
-    return complete, own, sim
+    return complete, own, sim, clips
 
 
 def _final_restarts(
@@ -228,7 +255,30 @@ def _structure_report(sel: StructureSelection, sub: SubModel) -> dict[str, Any]:
         "hidden": sel.hidden,
         "n_params": sub.net.n_params,
         "fpe": sub.net.fpe_,
+        # FPE still falling at the largest count tried: more units might fit better still.
+        "hidden_at_search_limit": sel.hidden == max(r["hidden"] for r in sel.hidden_table),
     }
+
+
+def _paper_comparison(
+    name: str, paper: list[str], sel: StructureSelection, chosen: dict[str, Any]
+) -> dict[str, Any]:
+    """The paper's regressors against the selected ones, with both FPEs when the paper's
+    structure was among the candidates (stage 1, same hidden count)."""
+    inputs = SUBMODEL_INPUTS[name]
+    out: dict[str, Any] = {
+        "paper": paper,
+        "selected": chosen["regressors"],
+        "match": paper == chosen["regressors"],
+    }
+    best = min(r["fpe"] for r in sel.order_table if r.get("fpe") is not None)
+    for row in sel.order_table:
+        names = NNOE(row["na"], row["nb"], row["nk"], 1).regressor_names(name, inputs)
+        if names == paper and row.get("fpe") is not None:
+            out["paper_structure_fpe"] = row["fpe"]
+            out["selected_structure_fpe"] = best
+            out["fpe_ratio"] = row["fpe"] / best
+    return out
 
 
 def _versions() -> dict[str, str]:
@@ -240,6 +290,27 @@ def _versions() -> dict[str, str]:
         "numpy": np.__version__,
         "scipy": scipy.__version__,
     }
+
+
+def estimate_u_f_max(record: Mapping[str, np.ndarray]) -> float | None:
+    """Full-travel fuel of the pump map (mg/cycle/cylinder) from a record's fuel flow.
+
+    Eq. (3) with our pump map, ``mdot_f(k) = 1e-6 u_f_max T(k-1) w(k) n_cyl / (4 pi)``
+    (the fuel of sample k was injected under the pump position held before it), solved
+    for u_f_max sample by sample; the median ignores the samples where a governor
+    (idle or maximum speed) overrides the map. None without a fuel_flow signal.
+    """
+    if "fuel_flow" not in record:
+        return None
+    T = np.asarray(record[PUMP], dtype=float)[:-1]
+    w = np.asarray(record["speed"], dtype=float)[1:] * np.pi / 30.0
+    mf = np.asarray(record["fuel_flow"], dtype=float)[1:]
+    ok = (T > 0.05) & (w > 0)
+    if np.count_nonzero(ok) < 10:
+        return None
+    ratio = mf[ok] * 4.0 * np.pi / (1e-6 * T[ok] * w[ok] * 6)
+    value = float(np.median(ratio))
+    return value if np.isfinite(value) and value > 0 else None
 
 
 def _default_u_f_max() -> float | None:
@@ -318,7 +389,12 @@ def identify_engine(
     subs = [
         SubModel(name, SUBMODEL_INPUTS[name], selections[name].model) for name in SUBMODEL_INPUTS
     ]
-    u_f_max = opts.u_f_max_mg if opts.u_f_max_mg is not None else _default_u_f_max()
+    # Pump map constant for fuel_flow: given > estimated from the record > engine default.
+    u_f_max, u_f_source = opts.u_f_max_mg, "options.u_f_max_mg"
+    if u_f_max is None:
+        u_f_max, u_f_source = estimate_u_f_max(train), "estimated from fuel_flow (eq. (3))"
+    if u_f_max is None:
+        u_f_max, u_f_source = _default_u_f_max(), "EngineConfig default (assumed)"
     ranges = {s: [float(np.min(train[s])), float(np.max(train[s]))] for s in train}
     model = DieselEngineModel(
         subs,
@@ -329,8 +405,8 @@ def identify_engine(
     )
 
     t0 = time.perf_counter()
-    fit_train, own_train, sim_train = _fits(model, train)
-    fit_val, own_val, sim_val = _fits(model, validation)
+    fit_train, own_train, sim_train, clips_train = _fits(model, train)
+    fit_val, own_val, sim_val, clips_val = _fits(model, validation)
     timings["simulation_s"] = time.perf_counter() - t0
     say(
         "FIT validation (free-run, complete model): "
@@ -342,11 +418,7 @@ def identify_engine(
         name: _structure_report(selections[name], model.submodels[name]) for name in selections
     }
     paper = {
-        name: {
-            "paper": regs,
-            "selected": structure[name]["regressors"],
-            "match": regs == structure[name]["regressors"],
-        }
+        name: _paper_comparison(name, regs, selections[name], structure[name])
         for name, regs in PAPER_REGRESSORS.items()
     }
     report: dict[str, Any] = {
@@ -355,12 +427,14 @@ def identify_engine(
         "final_restarts": restarts_table,
         "fit": {"train": fit_train, "validation": fit_val},
         "fit_submodels": {"train": own_train, "validation": own_val},
+        "clipped_samples": {"train": clips_train, "validation": clips_val},
         "delay": {
             "d": model.delay,
             "method": "FPE over the opacity candidates (order x delay)",
             "cross_correlation": opacity_delay_xcorr(train),
         },
         "paper_structure": paper,
+        "u_f_max_mg": {"value": u_f_max, "source": u_f_source if u_f_max is not None else None},
         "data": {
             "sample_time": float(sample_time),
             "train_samples": int(train[PUMP].size),

@@ -12,8 +12,8 @@ training minimises the free-run simulation error, the quantity the paper reports
 Training, as NNSYSID does it: each restart draws random weights, fits them first as a
 NARX model (one step ahead, measured outputs in the regressor: a static, well-conditioned
 least-squares problem), then refines them as an OE model with Levenberg-Marquardt using
-the true gradient through the recursion (:func:`nnoe_sensitivities`). The best restart, by
-criterion, is kept.
+the true gradient through the recursion (:func:`.problems.nnoe_sensitivities`). The best
+restart, by criterion, is kept.
 """
 
 from __future__ import annotations
@@ -23,45 +23,12 @@ from collections.abc import Sequence
 from typing import Any
 
 import numpy as np
-from scipy.linalg.lapack import dtbtrs
 
 from . import mlp
-from ._kernels import simulate_recursion
 from .errors import IdentificationError, NotFittedError
 from .fpe import effective_parameters, fpe
 from .marquardt import MarquardtResult, marquardt
-
-
-def nnoe_sensitivities(dF_dtheta_t: np.ndarray, dF_dy: np.ndarray) -> np.ndarray:
-    """Output-error gradient ``psi(t) = d yhat(t) / d theta`` through the recursion.
-
-    The forward sensitivity equation (Nørgaard et al. 2000, sec. 3.3, the OE gradient),
-
-        psi(t) = dF/dtheta(t) + sum_{k=1..na} dF/dyhat(t-k)(t) psi(t-k),
-
-    with psi = 0 for the fixed initial outputs, is a lower-triangular banded linear system
-    ``(I - A) Psi = dF/dtheta`` with A holding dF/dyhat(t-k)(t) on its k-th sub-diagonal.
-    It is solved for all p columns at once by LAPACK's banded triangular solver, which
-    runs the same recursion in compiled code (about 15x faster than a per-sample loop).
-
-    Args:
-        dF_dtheta_t: (p x M) partial derivatives of F w.r.t. theta, one column per sample.
-        dF_dy: (M x na) partial derivatives of F w.r.t. its past-output regressors.
-
-    Returns:
-        (M x p) Fortran-ordered matrix ``Psi`` (row t is psi(t)').
-    """
-    M, na = dF_dy.shape
-    if na == 0:
-        return dF_dtheta_t.T
-    band = np.zeros((na + 1, M))
-    band[0] = 1.0
-    for k in range(1, na + 1):
-        band[k, : M - k] = -dF_dy[k:, k - 1]  # entry (t, t-k) of I - A
-    psi, info = dtbtrs(band, dF_dtheta_t.T, uplo="L", diag="U", overwrite_b=1)
-    if info != 0:  # unit diagonal: cannot be singular; guard against misuse
-        raise FloatingPointError(f"dtbtrs failed with info={info}")
-    return psi
+from .problems import NarxProblem, OutputErrorProblem, input_regressors, output_lags
 
 
 def _check_structure(na: int, nb: Sequence[int], nk: Sequence[int], hidden: int) -> None:
@@ -77,161 +44,6 @@ def _check_structure(na: int, nb: Sequence[int], nk: Sequence[int], hidden: int)
         raise IdentificationError("the model has no regressors (na = 0 and all nb = 0)")
     if int(hidden) != hidden or hidden < 1:
         raise IdentificationError(f"hidden must be a positive integer, got {hidden!r}")
-
-
-def _input_regressors(
-    u: np.ndarray, t_start: int, nb: Sequence[int], nk: Sequence[int], pad: int
-) -> np.ndarray:
-    """Input part of phi(t) for t = t_start .. N-1; u before sample 0 is held at u[0].
-
-    Holding the first sample means "the system rested before the record", which only
-    matters when :meth:`NNOE.simulate` is started with fewer than ``max_lag`` outputs.
-    """
-    N = u.shape[0]
-    upad = np.concatenate([np.repeat(u[:1], pad, axis=0), u]) if pad else u
-    cols = []
-    for i, (b, k) in enumerate(zip(nb, nk, strict=True)):
-        for j in range(b):
-            start = t_start + pad - k - j
-            cols.append(upad[start : start + N - t_start, i])
-    if not cols:
-        return np.empty((N - t_start, 0))
-    return np.column_stack(cols)
-
-
-def _output_lags(y_full: np.ndarray, t_start: int, na: int) -> np.ndarray:
-    """Columns y(t-1) .. y(t-na) for t = t_start .. len(y_full)-1."""
-    N = y_full.shape[0]
-    if na == 0:
-        return np.empty((N - t_start, 0))
-    return np.column_stack([y_full[t_start - k : N - k] for k in range(1, na + 1)])
-
-
-class _NarxProblem:
-    """One-step-ahead fit: measured outputs in the regressor, so F is a static map."""
-
-    def __init__(self, X: np.ndarray, target: np.ndarray, hidden: int) -> None:
-        self.X, self.target, self.hidden = X, target, hidden
-
-    def residuals(self, theta: np.ndarray) -> tuple[np.ndarray, Any]:
-        yhat, Hh = mlp.forward(theta, self.X, self.hidden)
-        return self.target - yhat, Hh
-
-    def jacobian(self, theta: np.ndarray, cache: Any) -> np.ndarray:
-        return mlp.param_gradient_t(theta, self.X, cache).T
-
-
-class _OutputErrorProblem:
-    """Simulation-error fit: the regressor holds the model's own past outputs.
-
-    Trial points of LM lie close to the last accepted one, whose trajectory and
-    sensitivities are known; there the trajectory is found by Newton's method instead of
-    the sample-by-sample recursion (see :meth:`simulate`).
-    """
-
-    def __init__(
-        self,
-        Xu: np.ndarray,
-        target: np.ndarray,
-        y_init: np.ndarray,
-        na: int,
-        hidden: int,
-        newton: bool = True,
-    ) -> None:
-        self.Xu, self.target, self.na, self.hidden = Xu, target, na, hidden
-        self.y_init = y_init  # the na outputs before the first residual, oldest first
-        self.n_inputs = na + Xu.shape[1]
-        self.newton = newton and na > 0
-        self._ref: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None
-        self.stats = {"newton": 0, "sequential": 0, "sweeps": 0}
-
-    def forget_reference(self) -> None:
-        """Drop the last accepted point (a new start is not near it)."""
-        self._ref = None
-
-    def _input_part(self, theta: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        W1, w2 = mlp.unpack(theta, self.n_inputs, self.hidden)
-        C = self.Xu @ W1[:, self.na : -1].T + W1[:, -1]
-        return C, W1[:, : self.na], w2
-
-    def simulate(self, theta: np.ndarray) -> np.ndarray:
-        """Normalised OE simulation: Newton from the predicted trajectory, else sequential."""
-        C, Wy, w2 = self._input_part(theta)
-        if self.na == 0:
-            return np.tanh(C) @ w2[:-1] + w2[-1]
-        if self.newton and self._ref is not None:
-            theta_ref, y_ref, psi_ref = self._ref
-            y, sweeps = _newton_trajectory(
-                C, Wy, w2, self.y_init, y_ref + psi_ref @ (theta - theta_ref)
-            )
-            self.stats["sweeps"] += sweeps
-            if y is not None:
-                self.stats["newton"] += 1
-                return y
-        self.stats["sequential"] += 1
-        return simulate_recursion(C, Wy, w2[:-1], float(w2[-1]), self.y_init[::-1])
-
-    def regressors(self, yhat: np.ndarray) -> np.ndarray:
-        y_full = np.concatenate([self.y_init, yhat])
-        return np.hstack([_output_lags(y_full, self.na, self.na), self.Xu])
-
-    def residuals(self, theta: np.ndarray) -> tuple[np.ndarray, Any]:
-        yhat = self.simulate(theta)
-        return self.target - yhat, yhat
-
-    def jacobian(self, theta: np.ndarray, cache: Any) -> np.ndarray:
-        X = self.regressors(cache)
-        Hh = mlp.hidden_activations(theta, X, self.hidden)
-        G = mlp.param_gradient_t(theta, X, Hh)
-        dF_dy = mlp.input_gradient(theta, Hh, self.n_inputs)[:, : self.na]
-        psi = nnoe_sensitivities(G, dF_dy)
-        self._ref = (theta.copy(), cache, psi)
-        return psi
-
-
-def _newton_trajectory(
-    C: np.ndarray,
-    Wy: np.ndarray,
-    w2: np.ndarray,
-    y_init: np.ndarray,
-    guess: np.ndarray,
-    tol: float = 1e-9,
-    max_sweeps: int = 8,
-) -> tuple[np.ndarray | None, int]:
-    """Solve the whole OE trajectory ``y = F(S y)`` by Newton's method, or give up (None).
-
-    With g(y) = y - F(y(t-1) .. y(t-na), u), dg/dy = I - A is the same banded
-    lower-triangular matrix as in :func:`nnoe_sensitivities`, so each Newton step
-
-        y <- y - (I - A)^-1 g(y)
-
-    costs one vectorised network evaluation and one banded solve, against one Python
-    iteration per sample for the recursion. Started from the linearised prediction
-    ``y_ref + Psi (theta - theta_ref)`` it converges quadratically; the last correction
-    is below ``tol`` (normalised units), so the error left is of order tol^2. Returns the
-    trajectory, or None (the caller falls back to the recursion) if it has not converged
-    in ``max_sweeps``, and the number of sweeps made.
-    """
-    na = Wy.shape[1]
-    M = C.shape[0]
-    y = np.array(guess, dtype=float)
-    band = np.zeros((na + 1, M))
-    band[0] = 1.0
-    for sweep in range(1, max_sweeps + 1):
-        y_full = np.concatenate([y_init, y])
-        lags = _output_lags(y_full, na, na)
-        Hh = np.tanh(C + lags @ Wy.T)
-        g = y - (Hh @ w2[:-1] + w2[-1])
-        dF_dy = ((1.0 - Hh * Hh) * w2[:-1]) @ Wy
-        for k in range(1, na + 1):
-            band[k, : M - k] = -dF_dy[k:, k - 1]
-        step, info = dtbtrs(band, g[:, None], uplo="L", diag="U")
-        if info != 0 or not np.all(np.isfinite(step)):
-            return None, sweep
-        y -= step[:, 0]
-        if float(np.max(np.abs(step))) <= tol:
-            return y, sweep
-    return None, max_sweeps
 
 
 class NNOE:
@@ -425,7 +237,7 @@ class NNOE:
 
     def _problems(
         self, u: np.ndarray, y: np.ndarray
-    ) -> tuple[_OutputErrorProblem, _NarxProblem, dict[str, np.ndarray]]:
+    ) -> tuple[OutputErrorProblem, NarxProblem, dict[str, np.ndarray]]:
         """The OE and NARX least-squares problems of checked data, and the scaling."""
         L = self.max_lag
         u_mean, u_std = u.mean(axis=0), u.std(axis=0)
@@ -434,10 +246,10 @@ class NNOE:
         y_std = y_std if y_std > 0 else 1.0
         un = (u - u_mean) / u_std
         yn = (y - y_mean) / y_std
-        Xu = _input_regressors(un, L, self.nb, self.nk, 0)
+        Xu = input_regressors(un, L, self.nb, self.nk, 0)
         target = yn[L:]
-        oe = _OutputErrorProblem(Xu, target, yn[L - self.na : L], self.na, self.hidden)
-        narx = _NarxProblem(np.hstack([_output_lags(yn, L, self.na), Xu]), target, self.hidden)
+        oe = OutputErrorProblem(Xu, target, yn[L - self.na : L], self.na, self.hidden)
+        narx = NarxProblem(np.hstack([output_lags(yn, L, self.na), Xu]), target, self.hidden)
         scaling = {
             "u_mean": u_mean,
             "u_std": u_std,
@@ -491,8 +303,8 @@ class NNOE:
         y_mean, y_std = float(sc["y_mean"]), float(sc["y_std"])
         un = (u - sc["u_mean"]) / sc["u_std"]
         yn0 = (y0 - y_mean) / y_std
-        Xu = _input_regressors(un, n0, self.nb, self.nk, self.max_lag)
-        problem = _OutputErrorProblem(Xu, np.empty(0), yn0[n0 - self.na :], self.na, self.hidden)
+        Xu = input_regressors(un, n0, self.nb, self.nk, self.max_lag)
+        problem = OutputErrorProblem(Xu, np.empty(0), yn0[n0 - self.na :], self.na, self.hidden)
         out = np.empty(N)
         out[:n0] = y0
         out[n0:] = problem.simulate(self.theta_) * y_std + y_mean

@@ -85,11 +85,7 @@ class NeuralEnginePlant:
             u_f_max_mg if u_f_max_mg is not None else model.u_f_max_mg or _default_u_f_max()
         )
         self._fuel = _fuel_flow_function()
-        self._limits: dict[str, tuple[float, float]] = {}
-        for name in _OUTPUTS:
-            lo, hi = model.signal_ranges.get(name, (-math.inf, math.inf))
-            pad = clip_margin * (hi - lo) if math.isfinite(hi - lo) else 0.0
-            self._limits[name] = (lo - pad, hi + pad)
+        self._limits = model.output_limits(clip_margin)
         self._settle_steps = int(settle_steps)
         self._plans = [
             (name, model.submodels[name].net, model.submodels[name].entries) for name in model.order
@@ -138,18 +134,19 @@ class NeuralEnginePlant:
         return new
 
     def _steady_state(self, T: float) -> dict[str, float]:
-        """Iterate the model at constant T until no output moves (relative 1e-9)."""
+        """Iterate the model at constant T until no output moves (1e-9 of its std).
+
+        The iteration starts from each output's training mean (always known: it is the
+        network's output scaling).
+        """
         if T in self._steady_cache:
             return self._steady_cache[T]
-        ranges = self.model.signal_ranges
-        for name in self.model.submodels:
-            lo, hi = ranges.get(name, (0.0, 0.0))
-            self._hist[name].extend([0.5 * (lo + hi)] * self._hist[name].maxlen)
+        scale = {}
+        for name, sub in self.model.submodels.items():
+            mean, std = float(sub.net.scaling_["y_mean"]), float(sub.net.scaling_["y_std"])
+            self._hist[name].extend([mean] * self._hist[name].maxlen)
+            scale[name] = std
         self._hist[PUMP].extend([T] * self._hist[PUMP].maxlen)
-        scale = {
-            n: max(abs(ranges.get(n, (0.0, 1.0))[1] - ranges.get(n, (0.0, 1.0))[0]), 1e-12)
-            for n in self.model.submodels
-        }
         self.settled = False
         new: dict[str, float] = {}
         for _ in range(self._settle_steps):

@@ -30,6 +30,11 @@ def _weights_key(output: str, part: str) -> str:
     return f"{output}.{part}"
 
 
+def _finite_or_none(value: Any) -> float | None:
+    """JSON has no inf/NaN: an FPE that is not finite (p >~ N) is stored as null."""
+    return float(value) if isinstance(value, (int, float)) and math.isfinite(value) else None
+
+
 def save_model(model: DieselEngineModel, directory: Path | str) -> Path:
     """Write ``model`` into ``directory`` (created if needed); returns the directory."""
     from safetensors.numpy import save_file
@@ -55,7 +60,7 @@ def save_model(model: DieselEngineModel, directory: Path | str) -> Path:
                 "u_mean": [float(v) for v in sc["u_mean"]],
                 "u_std": [float(v) for v in sc["u_std"]],
             },
-            "fpe": getattr(net, "fpe_", None),
+            "fpe": _finite_or_none(getattr(net, "fpe_", None)),
         }
     doc = {
         "format": FORMAT,

@@ -90,6 +90,8 @@ class ControllerNode(Node):
         self.pub.publish(Float64(data=self.command))
 
     def check_stale(self) -> None:
+        if self.gate.samples == 0:
+            return  # before the loop has started, a missing topic is only discovery
         stale = self.gate.stale_topics(self.max_age)
         if stale:
             self.stale_events += 1

@@ -38,6 +38,9 @@ class EngineNode(Node):
                                     "lockstep: wall seconds between re-sends of sample 0")
         self.wait_for = c.declare_int(self, "wait_for_subscribers", 1, 0, 100,
                                       "lockstep: send sample 0 once this many subscribe")
+        self.start_delay = c.declare_float(self, "start_delay", 0.5, 0.0, 60.0,
+                                           "lockstep: wall s from ready to sample 0")
+        self._ready_at: float | None = None
         config = c.declare_dataclass(self, EngineConfig)
         self.plant = build_plant(plant_kind, model, config)
         ts = self.plant.sample_time
@@ -85,6 +88,11 @@ class EngineNode(Node):
             ready = (self.count_publishers(topics.PUMP_POSITION) > 0 and
                      self.out_pubs[topics.SPEED].get_subscription_count() >= self.wait_for)
             if not ready:
+                self._ready_at = None
+                return
+            # Each topic is matched on its own: give the others start_delay to follow.
+            self._ready_at = self._ready_at or now
+            if now - self._ready_at < self.start_delay:
                 return
         elif now - self._sent_zero_at < self._republish:
             return

@@ -17,6 +17,7 @@ from collections.abc import Iterator
 from typing import Any
 
 from rcl_interfaces.msg import ParameterDescriptor, ParameterType
+from rclpy._rclpy_pybind11 import RCLError
 from rclpy.clock import Clock, ClockType
 from rclpy.duration import Duration
 from rclpy.node import Node
@@ -56,6 +57,8 @@ class Player(Node):
         self._wait_s = declare_float(self, "wait_for_subscribers", 5.0, 0.0, 3600.0, "wall s")
         self._exit_on_end = declare_bool(self, "exit_on_end", True, "end the process when done")
         renames = _parse_remap(remap)
+        if not bag:
+            raise ParameterError("parameter 'bag' is required: the bag directory to replay")
         try:
             types = {t.name: t.msgtype for t in bag_info(bag).topics}
         except BagError as exc:
@@ -141,10 +144,15 @@ class Player(Node):
             return
         self._next = None
         log_time, messages = sample
-        if self._clock_pub is not None:
-            self._clock_pub.publish(encode_clock(log_time))
-        for topic, data in messages:
-            self._outputs[topic].publish(data)
+        try:
+            if self._clock_pub is not None:
+                self._clock_pub.publish(encode_clock(log_time))
+            for topic, data in messages:
+                self._outputs[topic].publish(data)
+        except RCLError:
+            if self.context.ok():
+                raise  # a signal may shut the context down mid-callback: only then quiet
+            return
         self.published += len(messages)
 
     def _finish(self) -> None:

@@ -17,6 +17,7 @@ import time
 from functools import partial
 from typing import Any
 
+from rclpy._rclpy_pybind11 import RCLError
 from rclpy.clock import Clock, ClockType
 from rclpy.event_handler import QoSMessageLostInfo, SubscriptionEventCallbacks
 from rclpy.node import Node
@@ -107,7 +108,13 @@ class Recorder(Node):
         )
 
     def _discover(self) -> None:
-        for topic, types in self.get_topic_names_and_types():
+        try:
+            graph = self.get_topic_names_and_types()
+        except RCLError:
+            if self.context.ok():
+                raise
+            return  # shutting down
+        for topic, types in graph:
             if topic not in self._types and (
                 topic in self._topics or topic.startswith(self._prefixes)
             ):
@@ -191,8 +198,12 @@ class Recorder(Node):
         return cid
 
     def _publish_counts(self) -> None:
-        self._received_pub.publish(Int64(data=self.received))
-        self._lost_pub.publish(Int64(data=self.lost))
+        try:
+            self._received_pub.publish(Int64(data=self.received))
+            self._lost_pub.publish(Int64(data=self.lost))
+        except RCLError:
+            if self.context.ok():
+                raise  # a signal may shut the context down mid-callback: only then quiet
 
     def close(self) -> None:
         """Stamp what is still held, write the summary and metadata.yaml (idempotent)."""

@@ -50,9 +50,9 @@ class ReferenceNode(Node):
         return k % self.profile.n_samples if self.repeat else k
 
     def on_clock(self, msg: ClockMsg) -> None:
+        # A repeated k (the engine re-sends sample 0 until someone answers) is answered
+        # again: a driver that missed the first previews may be what the engine waits for.
         k = round((msg.clock.sec + msg.clock.nanosec * 1e-9) / self.ts)
-        if k == self.last_k:
-            return  # sample 0 re-sent by the engine until the loop starts
         self.last_k = k
         self.speed_pub.publish(Float64(data=self.profile.speed(self.sample(k + self.speed_lead))))
         self.opacity_pub.publish(

@@ -120,8 +120,10 @@ def test_lockstep_paces_on_the_engine(executor, spin, ros_context, bag) -> None:
 
 
 def test_bad_parameters_say_which(ros_context, bag, tmp_path) -> None:
-    with pytest.raises(c.ParameterError, match="'bag'"):
+    with pytest.raises(c.ParameterError, match=r"'bag'.*does not exist"):
         _player(ros_context, tmp_path / "missing")
+    with pytest.raises(c.ParameterError, match="'bag' is required"):
+        _player(ros_context, "")
     with pytest.raises(c.ParameterError, match="'topics'"):
         _player(ros_context, bag, topics=["/engine/nothing"])
     with pytest.raises(c.ParameterError, match="'remap'"):
