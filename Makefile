@@ -35,7 +35,7 @@ demo: install
 	$(ROS) $(PY) -m diesel_ros demo --out runs/demo
 
 bench: install
-	$(ROS) $(PY) -m diesel_ros.bench --out docs/BENCHMARKS.md
+	$(ROS) $(PY) -m diesel_ros.benchmarks --out docs/BENCHMARKS.md
 
 lint: $(STAMP)
 	$(PY) -m ruff check .

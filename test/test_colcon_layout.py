@@ -13,7 +13,6 @@ import sys
 from pathlib import Path
 
 import pytest
-
 from test_install_layout import EXECUTABLES
 
 ROOT = Path(__file__).resolve().parent.parent
@@ -59,7 +58,7 @@ def test_colcon_engine_runs(colcon_install: Path, ros_env: dict[str, str]) -> No
     code = ("import diesel_ros.nodes.engine as e, pathlib; "
             f"assert pathlib.Path(e.__file__).is_relative_to({str(site)!r}), e.__file__")
     check = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True,
-                           text=True, timeout=60)
+                           text=True, timeout=60, cwd=colcon_install)
     assert check.returncode == 0, check.stderr
     proc = subprocess.run([str(exe), "--ros-args", "-p", "mode:=bogus"], env=env,
                           capture_output=True, text=True, timeout=60)

@@ -37,12 +37,19 @@ def test_marker_and_manifest_installed() -> None:
         assert exe.is_file() and os.access(exe, os.X_OK), exe
 
 
-def _extra_args(name: str, tmp_path: Path) -> list[str]:
+def _extra_args(name: str, tmp_path: Path, model: Path) -> list[str]:
     if name == "recorder":
         return ["-p", f"output:={tmp_path / 'bag'}"]
     if name == "player":
         return ["-p", f"bag:={_sample_bag()}"]
+    if name == "controller":
+        return ["--params-file", str(CONFIG / "controller.yaml"), "-p", f"model:={model}"]
+    if name in ("engine", "reference", "excitation", "baseline"):
+        return ["--params-file", str(CONFIG / f"{name}.yaml")]
     return []
+
+
+CONFIG = Path(__file__).resolve().parent.parent / "config"
 
 
 def _sample_bag() -> Path:
@@ -51,11 +58,12 @@ def _sample_bag() -> Path:
 
 @pytest.mark.parametrize("name", EXECUTABLES)
 def test_each_executable_starts_and_stops(name: str, ros_env: dict[str, str],
-                                          tmp_path: Path) -> None:
+                                          tmp_path: Path, engine_model_dir: Path) -> None:
     if name == "player" and not _sample_bag().exists():
         pytest.skip("no sample bag shipped yet")
     exe = _prefix() / "lib" / "diesel_ros" / name
-    proc = subprocess.Popen([str(exe), "--ros-args", *_extra_args(name, tmp_path)],
+    args = _extra_args(name, tmp_path, engine_model_dir)
+    proc = subprocess.Popen([str(exe), "--ros-args", *args],
                             env=ros_env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
                             text=True)
     deadline = time.monotonic() + 30

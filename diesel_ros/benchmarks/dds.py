@@ -38,7 +38,7 @@ def _stop(proc: subprocess.Popen[str]) -> None:
         proc.kill()
 
 
-def _spin_until(ex: SingleThreadedExecutor, done, timeout: float) -> None:  # noqa: ANN001
+def _spin_until(ex: SingleThreadedExecutor, done, timeout: float) -> None:
     deadline = time.monotonic() + timeout
     while not done():
         ex.spin_once(timeout_sec=0.01)

@@ -22,11 +22,11 @@ def user_errors() -> tuple[type[BaseException], ...]:
     from diesel_ros.engine import EngineError
     from diesel_ros.identification import IdentificationError
     from diesel_ros.nodes._common import ParameterError
-    from diesel_ros.nodes.session import SessionTimeout
+    from diesel_ros.nodes.session import SessionTimeoutError
     from diesel_ros.signals import ExcitationError, ProfileError
 
     return (CommandError, BagError, ControlError, EngineError, IdentificationError,
-            ParameterError, SessionTimeout, ExcitationError, ProfileError, OSError)
+            ParameterError, SessionTimeoutError, ExcitationError, ProfileError, OSError)
 
 
 def guarded(handler: Callable[[T], int]) -> Callable[[T], int]:

@@ -61,10 +61,7 @@ def run(args: argparse.Namespace) -> int:
         initial_pump_position=t0, delay=delay,
         controller_params=({"initial_integral": t0} if args.controller == "baseline"
                            else {"network.init_command": t0}))
-    if args.processes:
-        signals = run_processes(spec)
-    else:
-        signals = run_loop(spec).signals
+    signals = run_processes(spec) if args.processes else run_loop(spec).signals
     n = len(signals["speed"])
     from diesel_ros.control import closed_loop_metrics
 

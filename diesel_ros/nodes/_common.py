@@ -23,7 +23,7 @@ from rcl_interfaces.msg import (
     SetParametersResult,
 )
 from rclpy._rclpy_pybind11 import RCLError
-from rclpy.exceptions import ParameterException
+from rclpy.exceptions import ParameterException, ParameterUninitializedException
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.parameter import Parameter
@@ -75,7 +75,8 @@ def declare_int(
     )
     value = node.declare_parameter(name, int(default), desc).value
     if not isinstance(value, int) or not lo <= value <= hi:
-        raise ParameterError(f"parameter '{name}' must be an integer in [{lo}, {hi}], got {value!r}")
+        raise ParameterError(
+            f"parameter '{name}' must be an integer in [{lo}, {hi}], got {value!r}")
     return value
 
 
@@ -105,7 +106,12 @@ def declare_bool(node: Node, name: str, default: bool, description: str) -> bool
 def declare_str_list(node: Node, name: str, default: Sequence[str], description: str) -> list[str]:
     """Declare a string-array parameter (an empty default needs the explicit type)."""
     desc = ParameterDescriptor(description=description, type=ParameterType.PARAMETER_STRING_ARRAY)
-    value = node.declare_parameter(name, list(default), desc).value
+    # An empty list would be declared as a byte array; declare the type explicitly then.
+    initial = list(default) if default else Parameter.Type.STRING_ARRAY
+    try:
+        value = node.declare_parameter(name, initial, desc).value
+    except ParameterUninitializedException:
+        value = []
     return [str(v) for v in (value or [])]
 
 
@@ -162,6 +168,11 @@ def run_node(
                 executor.spin()
             except (KeyboardInterrupt, ExternalShutdownException):
                 pass
+            except RCLError:
+                # A signal can shut the context down while the executor builds its wait
+                # set; that is a normal stop, anything else is a real error.
+                if rclpy.ok():
+                    raise
             finally:
                 if finalize is not None:
                     finalize(node)
@@ -193,7 +204,8 @@ def declare_dataclass(node: Node, cls: type, prefix: str = "") -> Any:
             raw = node.declare_parameter(name, flat, desc).value or []
             if len(raw) % 2:
                 raise ParameterError(f"parameter '{name}' needs pairs, got {len(raw)} numbers")
-            values[f.name] = tuple((float(raw[i]), float(raw[i + 1])) for i in range(0, len(raw), 2))
+            values[f.name] = tuple(
+                (float(raw[i]), float(raw[i + 1])) for i in range(0, len(raw), 2))
             continue
         ptype = (ParameterType.PARAMETER_BOOL if isinstance(default, bool)
                  else ParameterType.PARAMETER_INTEGER if isinstance(default, int)

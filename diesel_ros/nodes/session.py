@@ -18,7 +18,7 @@ from rclpy.node import Node
 from diesel_ros.ros_env import localhost_environment
 
 
-class SessionTimeout(RuntimeError):
+class SessionTimeoutError(RuntimeError):
     """The loop did not reach its goal in time (a node stopped answering)."""
 
 
@@ -54,12 +54,12 @@ class LocalSession:
     def spin_until(
         self, done: Callable[[], bool], timeout: float, what: str = "the loop"
     ) -> None:
-        """Spin until ``done()``; :class:`SessionTimeout` if no progress for ``timeout`` s."""
+        """Spin until ``done()``; :class:`SessionTimeoutError` if no progress for ``timeout`` s."""
         deadline = time.monotonic() + timeout
         while not done():
             self.executor.spin_once(timeout_sec=0.05)
             if time.monotonic() > deadline:
-                raise SessionTimeout(f"{what} did not finish within {timeout} s")
+                raise SessionTimeoutError(f"{what} did not finish within {timeout} s")
 
     def close(self) -> None:
         for node in reversed(self.nodes):

@@ -1,0 +1,13 @@
+controller:
+  ros__parameters:
+    use_sim_time: true
+    model: ""            # identified model directory (diesel-ros identify --out MODEL); required
+    weights: ""          # controller directory to start from ("" = fresh network)
+    save_weights: ""     # save the learned weights and P here on exit
+    eta_op: 0.2          # opacity weighting eta_Op of criterion (22); settable live
+    learning: true       # eq. (21) online updates; settable live
+    sample_time: 0.1
+    stale_periods: 10    # a begun sample missing topics this long: hold T and warn
+    network.hidden: 10
+    learning.p0: 10.0    # P0 = p0 * I
+    learning.forgetting: 1.0

@@ -1,0 +1,8 @@
+recorder:
+  ros__parameters:
+    use_sim_time: true
+    output: ""           # bag directory ("" = rosbag2_<date>)
+    compression: zstd    # zstd, lz4, none
+    chunk_interval: 10.0 # sim s per chunk: what a SIGKILL can lose at most
+    sample_time: 0.1
+    stamp: publication   # log time = sim time of publication (exact under lag)

@@ -1,0 +1,78 @@
+"""``python -m diesel_ros.benchmarks --out docs/BENCHMARKS.md`` (``make bench``).
+
+Runs every benchmark once, prints each figure next to the reference measured beside it
+in the same run, and writes the table to the given Markdown file.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import platform
+import time
+from collections.abc import Callable
+from pathlib import Path
+from typing import Any
+
+
+def _physics_speed(seconds: float = 120.0) -> dict[str, float]:
+    """Simulated seconds per wall second of the physics core alone (random pump steps)."""
+    import numpy as np
+
+    from diesel_ros.engine import VirtualEngine
+
+    engine = VirtualEngine()
+    engine.reset()
+    pump = np.random.default_rng(0).uniform(0.1, 0.9, int(seconds / engine.sample_time))
+    t0 = time.perf_counter()
+    for t in pump:
+        engine.step(float(t))
+    wall = time.perf_counter() - t0
+    return {"simulated_s": seconds, "wall_s": wall, "x_real_time": seconds / wall}
+
+
+def _run(name: str, fn: Callable[[], dict[str, Any]], results: dict[str, Any]) -> None:
+    print(f"== {name}", flush=True)
+    t0 = time.perf_counter()
+    try:
+        results[name] = fn()
+    except Exception as exc:  # a broken benchmark is reported, the others still run
+        results[name] = {"error": f"{type(exc).__name__}: {exc}"}
+    print(json.dumps(results[name], indent=2, default=str), f"({time.perf_counter() - t0:.0f} s)",
+          flush=True)
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__)
+    parser.add_argument("--out", type=Path, default=Path("docs/BENCHMARKS.md"))
+    parser.add_argument("--realtime-seconds", type=float, default=60.0)
+    args = parser.parse_args()
+    from diesel_ros.ros_env import localhost_environment
+
+    localhost_environment(claim=True)
+    from diesel_ros.bag.bench import bench_recorder
+    from diesel_ros.benchmarks import dds, realtime
+    from diesel_ros.control import bench_control_step
+    from diesel_ros.identification.bench import bench_nnoe
+
+    results: dict[str, Any] = {}
+    _run("physics core", _physics_speed, results)
+    _run("lockstep vs ping-pong (two processes)", dds.run, results)
+    _run("recorder vs bare mcap writer", bench_recorder, results)
+    _run("NNOE fit vs scipy MINPACK", bench_nnoe, results)
+    _run("controller step vs bare eq. (21)", bench_control_step, results)
+    _run("realtime mode 100 Hz", lambda: realtime.run(100.0, args.realtime_seconds), results)
+    args.out.parent.mkdir(parents=True, exist_ok=True)
+    header = (f"<!-- written by `make bench` on {time.strftime('%Y-%m-%d %H:%M')} "
+              f"({platform.machine()}, {platform.python_version()}) -->\n")
+    body = "\n".join(f"### {name}\n\n```json\n{json.dumps(r, indent=2, default=str)}\n```\n"
+                     for name, r in results.items())
+    marker = "<!-- measured -->"
+    old = args.out.read_text() if args.out.exists() else "# Benchmarks\n\n" + marker + "\n"
+    head = old.split(marker)[0] if marker in old else old
+    args.out.write_text(head + marker + "\n\n" + header + "\n" + body)
+    print(f"written {args.out}")
+
+
+if __name__ == "__main__":
+    main()
