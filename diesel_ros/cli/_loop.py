@@ -6,6 +6,7 @@ starts, on one executor in lockstep, and watch it with a probe that keeps every 
 
 from __future__ import annotations
 
+import functools
 import math
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -18,6 +19,7 @@ from diesel_ros import topics
 from diesel_ros.cli._run import Progress, drain
 from diesel_ros.nodes import _common as c
 from diesel_ros.nodes.session import LocalSession
+from diesel_ros.signals.reference import ReferenceProfile, acceleration_profile
 
 PROBED = (topics.SPEED, topics.INTAKE_PRESSURE, topics.AIRFLOW, topics.OPACITY)
 
@@ -122,12 +124,26 @@ def run_loop(spec: LoopSpec) -> LoopResult:
         return LoopResult(probe.signals(), criterion, rejected)
 
 
-def pump_for_speed(speed_rpm: float, sample_time: float = 0.1) -> float:
-    """The pump position whose steady state is ``speed_rpm`` on the physics engine.
+def load_profile(path: str) -> ReferenceProfile:
+    """The reference profile of a YAML file, or the paper's Fig. 11 accelerations."""
+    return ReferenceProfile.from_yaml(path) if path else acceleration_profile()
 
-    Runs start at rest at the profile's first speed, so the first transient is the
-    profile's, not a settling of the plant.
+
+def at_rest(profile: ReferenceProfile, controller: str) -> dict[str, object]:
+    """LoopSpec fields that start a run at rest at the profile's first speed.
+
+    The engine and the controller (the baseline's integrator, NN_U's initial law) both
+    start from the pump position that holds that speed, so the first transient is the
+    profile's own, not a settling of the plant.
     """
+    t0 = pump_for_speed(profile.speed(0), profile.sample_time)
+    start = "initial_integral" if controller == "baseline" else "network.init_command"
+    return {"initial_pump_position": t0, "controller_params": {start: t0}}
+
+
+@functools.lru_cache(maxsize=32)
+def pump_for_speed(speed_rpm: float, sample_time: float = 0.1) -> float:
+    """The pump position whose steady state is ``speed_rpm`` on the physics engine."""
     from diesel_ros.engine import EngineConfig, VirtualEngine
 
     engine = VirtualEngine(EngineConfig(sample_time=sample_time))

@@ -15,7 +15,7 @@ import sys
 import time
 from pathlib import Path
 
-from diesel_ros.cli._loop import LoopSpec, pump_for_speed, run_loop
+from diesel_ros.cli._loop import LoopSpec, at_rest, load_profile, run_loop
 from diesel_ros.cli._run import CommandError, guarded
 
 
@@ -37,30 +37,21 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.set_defaults(func=guarded(run))
 
 
-def _profile(path: str) -> object:
-    from diesel_ros.signals.reference import ReferenceProfile, acceleration_profile
-
-    return ReferenceProfile.from_yaml(path) if path else acceleration_profile()
-
-
 def run(args: argparse.Namespace) -> int:
     if (args.controller == "neural" or args.plant == "neural") and args.model is None:
         raise CommandError("--model is needed for the neural controller or plant")
-    profile = _profile(args.profile)
+    profile = load_profile(args.profile)
     delay = 4
     if args.model is not None:
         from diesel_ros.identification import load_model
 
         delay = int(load_model(args.model).delay)
-    t0 = pump_for_speed(profile.speed(0), profile.sample_time)
     spec = LoopSpec(
         n_samples=profile.n_samples * max(args.passes, 1), controller=args.controller,
         plant=args.plant, model=args.model, eta_op=args.eta_op, learning=not args.no_learning,
         weights=args.weights, save_weights=args.save_weights, profile_file=args.profile,
         repeat=args.passes > 1, bag=args.bag, sample_time=profile.sample_time,
-        initial_pump_position=t0, delay=delay,
-        controller_params=({"initial_integral": t0} if args.controller == "baseline"
-                           else {"network.init_command": t0}))
+        delay=delay, **at_rest(profile, args.controller))
     signals = run_processes(spec) if args.processes else run_loop(spec).signals
     n = len(signals["speed"])
     from diesel_ros.control import closed_loop_metrics

@@ -16,7 +16,7 @@ from pathlib import Path
 
 import numpy as np
 
-from diesel_ros.cli._loop import LoopSpec, pump_for_speed, run_loop
+from diesel_ros.cli._loop import LoopSpec, at_rest, load_profile, run_loop
 from diesel_ros.cli._run import CommandError, guarded
 
 
@@ -39,13 +39,10 @@ def register(sub: argparse._SubParsersAction) -> None:
 
 def run(args: argparse.Namespace) -> int:
     from diesel_ros.identification import load_model
-    from diesel_ros.signals.reference import ReferenceProfile, acceleration_profile
-
     model = load_model(args.model)
     if any(not np.isfinite(e) or e < 0 for e in args.eta_op):
         raise CommandError("--eta-op values must be finite and >= 0")
-    profile = (ReferenceProfile.from_yaml(args.profile) if args.profile
-               else acceleration_profile())
+    profile = load_profile(args.profile)
     args.out.mkdir(parents=True, exist_ok=True)
     runs = []
     for plant in args.plants:
@@ -63,15 +60,10 @@ def run(args: argparse.Namespace) -> int:
 
 def _spec(args: argparse.Namespace, model: object, profile: object, plant: str,
           **kw: object) -> LoopSpec:
-    # Every run starts at rest at the profile's first speed, both controllers from the
-    # pump position that holds it, so the first transient is the profile's own.
-    t0 = pump_for_speed(profile.speed(0), profile.sample_time)
-    start = ({"initial_integral": t0} if kw.get("controller") == "baseline"
-             else {"network.init_command": t0})
     return LoopSpec(n_samples=profile.n_samples, plant=plant, model=args.model,
                     profile_file=args.profile, sample_time=profile.sample_time,
-                    initial_pump_position=t0, delay=int(model.delay), executor=args.executor,
-                    controller_params=start, **kw)
+                    delay=int(model.delay), executor=args.executor,
+                    **at_rest(profile, str(kw["controller"])), **kw)
 
 
 def neural_run(args: argparse.Namespace, model: object, profile: object, plant: str,

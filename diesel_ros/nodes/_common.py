@@ -20,7 +20,6 @@ from rcl_interfaces.msg import (
     IntegerRange,
     ParameterDescriptor,
     ParameterType,
-    SetParametersResult,
 )
 from rclpy._rclpy_pybind11 import RCLError
 from rclpy.exceptions import ParameterException, ParameterUninitializedException
@@ -127,15 +126,6 @@ def _checked_float(name: str, value: Any, lo: float, hi: float) -> float:
 def use_sim_time_overrides() -> list[Parameter]:
     """All nodes run on sim time so that sample k carries time k*Ts (INTERFACE.md)."""
     return [Parameter("use_sim_time", Parameter.Type.BOOL, True)]
-
-
-def accept_all(_params: list[Parameter]) -> SetParametersResult:
-    return SetParametersResult(successful=True)
-
-
-def is_finite(value: float) -> bool:
-    """True for a usable sample value (rejects NaN and +-inf)."""
-    return math.isfinite(value)
 
 
 def run_node(
@@ -260,10 +250,7 @@ class SampleGate:
         self._topics = tuple(topics)
         self._on_sample = on_sample
         self.guard = CommandGuard(node, "input", -math.inf, math.inf)
-        self.last_arrival = time.monotonic()
-        self.arrivals: dict[str, float] = dict.fromkeys(self._topics, self.last_arrival)
-        self.last_complete = self.last_arrival
-        self._started_at = self.last_arrival
+        self._started_at = time.monotonic()  # wall time of the sample in progress
         self.samples = 0
         for topic in self._topics:
             node.create_subscription(
@@ -271,17 +258,15 @@ class SampleGate:
             )
 
     def _on_message(self, topic: str, value: float) -> None:
-        self.last_arrival = self.arrivals[topic] = time.monotonic()
         self._latest[topic] = value  # a repeat before completion keeps the newest
         if not self._fresh:
-            self._started_at = self.last_arrival
+            self._started_at = time.monotonic()
         self._fresh.add(topic)
         if len(self._fresh) == len(self._topics):
             self._fresh.clear()
             values = dict(self._latest)
             valid = all([self.guard.accept(v) for v in values.values()])
             self.samples += 1
-            self.last_complete = self.last_arrival
             self._on_sample(values, valid)
 
     def stale_topics(self, max_age: float) -> list[str]:

@@ -42,7 +42,6 @@ class ReferenceNode(Node):
         self.speed_pub = self.create_publisher(Float64, topics.REFERENCE_SPEED, c.SAMPLE_QOS)
         self.opacity_pub = self.create_publisher(Float64, topics.REFERENCE_OPACITY, c.SAMPLE_QOS)
         self.create_subscription(ClockMsg, topics.CLOCK, self.on_clock, c.CLOCK_QOS)
-        self.last_k = -1
         self.get_logger().info(
             f"reference started: {self.profile.n_samples} samples, repeat={self.repeat}")
 
@@ -53,7 +52,6 @@ class ReferenceNode(Node):
         # A repeated k (the engine re-sends sample 0 until someone answers) is answered
         # again: a driver that missed the first previews may be what the engine waits for.
         k = round((msg.clock.sec + msg.clock.nanosec * 1e-9) / self.ts)
-        self.last_k = k
         self.speed_pub.publish(Float64(data=self.profile.speed(self.sample(k + self.speed_lead))))
         self.opacity_pub.publish(
             Float64(data=self.profile.opacity(self.sample(k + self.opacity_lead))))
