@@ -69,6 +69,8 @@ class EngineNode(Node):
             f"engine started: plant={plant_kind} mode={self.mode} Ts={ts} s")
 
     def on_command(self, msg: Float64) -> None:
+        if not self.started:
+            self.get_logger().debug(f"first command {msg.data}")
         if self.guard.accept(msg.data):
             self.command = float(msg.data)
         if self.mode == "lockstep":
@@ -97,6 +99,11 @@ class EngineNode(Node):
         elif now - self._sent_zero_at < self._republish:
             return
         self._sent_zero_at = now
+        self.get_logger().debug(
+            "sending sample 0; subscribers per output: "
+            f"{[p.get_subscription_count() for p in self.out_pubs.values()]}, "
+            f"/clock {self.clock_pub.get_subscription_count()}, "
+            f"pump publishers {self.count_publishers(topics.PUMP_POSITION)}")
         self.publish_sample(self.output)
 
     def on_tick(self) -> None:
