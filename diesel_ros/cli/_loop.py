@@ -13,6 +13,7 @@ from pathlib import Path
 
 import numpy as np
 from rclpy.node import Node
+from rosgraph_msgs.msg import Clock as ClockMsg
 from std_msgs.msg import Float64
 
 from diesel_ros import topics
@@ -48,28 +49,46 @@ class LoopSpec:
 
 
 class Probe(Node):
-    """Keeps every complete engine sample, and the commands, in memory.
+    """Keeps every engine sample, and the commands, in memory: an observer of the loop.
 
-    Samples are counted on the engine outputs alone: in another process the controller
-    may answer sample 0 before this probe has discovered it, so commands are kept apart.
+    Unlike a driver, an observer is not waited for, so it can lag several samples behind
+    (in another process, above all): it keeps one list per topic, in DDS's per-topic
+    order, and lines them up afterwards, rather than gating on complete samples. Lists
+    are aligned at their ends (a late match loses only the first messages), and the
+    repeats of sample 0 that the engine sends until the loop starts are dropped by their
+    /clock stamps.
     """
 
     def __init__(self, **kwargs: object) -> None:
         super().__init__("loop_probe", **c.node_kwargs(kwargs))
-        self.rows: list[tuple[float, ...]] = []
-        self.commands: list[float] = []
-        c.SampleGate(self, PROBED, self.on_sample)
-        self.create_subscription(Float64, topics.PUMP_POSITION,
-                                 lambda m: self.commands.append(m.data), c.SAMPLE_QOS)
+        self.values: dict[str, list[float]] = {t: [] for t in (*PROBED, topics.PUMP_POSITION)}
+        self.stamps: list[int] = []
+        for topic, values in self.values.items():
+            self.create_subscription(Float64, topic, lambda m, v=values: v.append(m.data),
+                                     c.SAMPLE_QOS)
+        self.create_subscription(
+            ClockMsg, topics.CLOCK,
+            lambda m: self.stamps.append(m.clock.sec * 1_000_000_000 + m.clock.nanosec),
+            c.CLOCK_QOS)
 
-    def on_sample(self, v: dict[str, float], _valid: bool) -> None:
-        self.rows.append(tuple(v[t] for t in PROBED))
+    def samples_seen(self, sample_time: float) -> int:
+        """Engine samples whose every output has arrived (k = 0 .. result-1)."""
+        if not self.stamps:
+            return 0
+        sends = min(len(self.values[t]) for t in PROBED)
+        behind = len(self.stamps) - sends  # /clock goes out first, outputs follow
+        last = len(self.stamps) - 1 - max(behind, 0)
+        return round(self.stamps[last] * 1e-9 / sample_time) + 1 if last >= 0 else 0
 
     def signals(self) -> dict[str, np.ndarray]:
-        """Signal name -> array, one entry per engine sample (commands as received)."""
-        data = np.array(self.rows, dtype=float).reshape(-1, len(PROBED))
-        out = {topics.SIGNAL_OF_TOPIC[t]: data[:, i] for i, t in enumerate(PROBED)}
-        out["pump_position"] = np.array(self.commands, dtype=float)
+        """Signal name -> array, one entry per engine sample."""
+        m = min(len(self.stamps), *(len(self.values[t]) for t in PROBED))
+        stamps = np.asarray(self.stamps[len(self.stamps) - m:])
+        keep = np.ones(m, dtype=bool)
+        keep[1:] = stamps[1:] != stamps[:-1]  # repeats of sample 0
+        out = {topics.SIGNAL_OF_TOPIC[t]: np.asarray(self.values[t][len(self.values[t]) - m:])
+               [keep] for t in PROBED}
+        out["pump_position"] = np.asarray(self.values[topics.PUMP_POSITION], dtype=float)
         return out
 
 
@@ -116,7 +135,8 @@ def run_loop(spec: LoopSpec) -> LoopResult:
             initial_pump_position=spec.initial_pump_position,
             wait_for_subscribers=subscribers, start_delay=0.05))
         report = Progress(spec.label, spec.n_samples)
-        session.spin_until(lambda: report(len(probe.rows)) >= spec.n_samples,
+        session.spin_until(
+            lambda: report(probe.samples_seen(spec.sample_time)) >= spec.n_samples,
                            timeout=120.0 + spec.n_samples * 0.05, what=spec.label)
         drain(session)
         criterion = list(getattr(ctrl, "criterion", []))

@@ -116,7 +116,7 @@ def run_processes(spec: LoopSpec, timeout: float = 60.0) -> dict:
                 procs.append(subprocess.Popen(cmd))
             time.sleep(1.0)  # let the subscribers come up before the engine counts them
             procs.append(subprocess.Popen(engine_cmd))
-            session.spin_until(lambda: len(probe.rows) >= spec.n_samples or
+            session.spin_until(lambda: probe.samples_seen(spec.sample_time) >= spec.n_samples or
                                any(p.poll() not in (None, 0) for p in procs),
                                timeout=timeout, what="multi-process loop")
             failed = [p.args[0] for p in procs if p.poll() not in (None, 0)]

@@ -93,13 +93,7 @@ def test_loop_in_processes_matches_one_process(model_dir: Path,
         return json.loads(out[out.index("{"):]) if code == 0 else None
 
     single = loop()
-    # Known issue: across processes the loop sometimes fails to start (discovery race at
-    # sample 0, about 1 run in 5 here); the run then times out and is tried again.
-    multi = None
-    for _ in range(3):
-        multi = loop("--processes")
-        if multi is not None:
-            break
+    multi = loop("--processes")
     assert single is not None and multi is not None
     assert single["samples"] == multi["samples"] == 161
     assert single == pytest.approx(multi, rel=1e-12)
