@@ -26,12 +26,12 @@ from diesel_ros.nodes.session import LocalSession
 
 
 @contextmanager
-def _partner(cmd: list[str]) -> Iterator[LocalSession]:
+def _partner(cmd: list[str], executor: str = "single") -> Iterator[LocalSession]:
     """Start ``cmd`` as the other process; yield a session for this side; stop both."""
     proc = subprocess.Popen(cmd, env=dict(os.environ, PYTHONUNBUFFERED="1"),
                             stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
     try:
-        with LocalSession() as session:
+        with LocalSession(executor) as session:
             yield session
     finally:
         proc.send_signal(signal.SIGINT)
@@ -41,9 +41,9 @@ def _partner(cmd: list[str]) -> Iterator[LocalSession]:
             proc.kill()
 
 
-def ping_pong(n: int = 3000) -> float:
+def ping_pong(n: int = 3000, executor: str = "single") -> float:
     """Round trips per second to a bare echo node in another process."""
-    with _partner([sys.executable, "-m", "diesel_ros.benchmarks.echo"]) as session:
+    with _partner([sys.executable, "-m", "diesel_ros.benchmarks.echo"], executor) as session:
         node = session.add(lambda **kw: Node("bench_ping", **kw))
         got = [0]
         pub = node.create_publisher(Float64, "/bench/ping", c.SAMPLE_QOS)
@@ -62,10 +62,10 @@ def ping_pong(n: int = 3000) -> float:
         return (got[0] - start_count) / (time.perf_counter() - t0)
 
 
-def lockstep(n: int = 2000) -> float:
+def lockstep(n: int = 2000, executor: str = "single") -> float:
     """Engine samples per second, engine in another process, driven one command a sample."""
     exe = Path(sys.prefix) / "lib" / "diesel_ros" / "engine"
-    with _partner([str(exe), "--ros-args", "-p", "mode:=lockstep"]) as session:
+    with _partner([str(exe), "--ros-args", "-p", "mode:=lockstep"], executor) as session:
         node = session.add(lambda **kw: Node("bench_driver", **kw))
         pub = node.create_publisher(Float64, topics.PUMP_POSITION, c.SAMPLE_QOS)
         count = [0]
@@ -82,8 +82,20 @@ def lockstep(n: int = 2000) -> float:
 
 
 def run() -> dict[str, float]:
-    """Both figures and their ratio; the ping-pong is measured before and after."""
-    pp, ls, pp2 = ping_pong(), lockstep(), ping_pong()
-    ref = 0.5 * (pp + pp2)
-    return {"ping_pong_round_trips_per_s": ref, "lockstep_samples_per_s": ls,
-            "lockstep_over_ping_pong": ls / ref}
+    """Both figures with both driver executors; the ratio uses the fastest of each.
+
+    MEASURED.md: the ping-pong reference should be the fastest configuration that works;
+    an EventsExecutor on the driving side works across processes (on the answering side
+    it does not), so both executors are measured for the driver, the reference twice.
+    """
+    out: dict[str, float] = {}
+    for ex in ("single", "events"):
+        pp, ls, pp2 = ping_pong(executor=ex), lockstep(executor=ex), ping_pong(executor=ex)
+        out[f"{ex}_ping_pong_round_trips_per_s"] = 0.5 * (pp + pp2)
+        out[f"{ex}_lockstep_samples_per_s"] = ls
+        out[f"{ex}_lockstep_over_ping_pong"] = ls / (0.5 * (pp + pp2))
+    best_pp = max(out["single_ping_pong_round_trips_per_s"],
+                  out["events_ping_pong_round_trips_per_s"])
+    best_ls = max(out["single_lockstep_samples_per_s"], out["events_lockstep_samples_per_s"])
+    out["lockstep_over_ping_pong"] = best_ls / best_pp
+    return out
