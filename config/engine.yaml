@@ -8,6 +8,7 @@ engine:
     model: ""               # model directory for plant: neural
     max_samples: 0          # stop advancing after this many samples (0: never)
     republish_period: 1.0   # lockstep: re-send sample 0 every this many s until a command
+    executor: single        # single (SingleThreadedExecutor) or events (EventsExecutor: faster lockstep)
     sample_time: 0.1        # Ts, s
     initial_pump_position: 0.3
     load_c: 0.0175          # fan-law load torque c*w^2, N m s^2/rad^2

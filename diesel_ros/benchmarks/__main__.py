@@ -8,7 +8,10 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import platform
+import subprocess
+import sys
 import time
 from collections.abc import Callable
 from pathlib import Path
@@ -19,7 +22,7 @@ def _physics_speed(seconds: float = 120.0) -> dict[str, float]:
     """Simulated seconds per wall second of the physics core alone (random pump steps)."""
     import numpy as np
 
-    from diesel_ros.engine import VirtualEngine
+    from diesel_ros.engine import VirtualEngine, integrator
 
     engine = VirtualEngine()
     engine.reset()
@@ -28,7 +31,23 @@ def _physics_speed(seconds: float = 120.0) -> dict[str, float]:
     for t in pump:
         engine.step(float(t))
     wall = time.perf_counter() - t0
-    return {"simulated_s": seconds, "wall_s": wall, "x_real_time": seconds / wall}
+    return {"simulated_s": seconds, "wall_s": wall, "x_real_time": seconds / wall,
+            "compiled": integrator.COMPILED}
+
+
+def _physics_compiled_vs_interpreted() -> dict[str, float]:
+    """The compiled sample step next to the same code interpreted (``DIESEL_ROS_JIT=0``)."""
+    compiled = _physics_speed()
+    code = ("import json; from diesel_ros.benchmarks.__main__ import _physics_speed; "
+            "print(json.dumps(_physics_speed(20.0)))")
+    env = dict(os.environ, DIESEL_ROS_JIT="0")
+    done = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True,
+                          text=True, check=True, timeout=600)
+    interpreted = json.loads(done.stdout.strip().splitlines()[-1])
+    return {"compiled_x_real_time": compiled["x_real_time"],
+            "interpreted_x_real_time": interpreted["x_real_time"],
+            "compiled_over_interpreted": compiled["x_real_time"] / interpreted["x_real_time"],
+            "compiled": compiled["compiled"] and not interpreted["compiled"]}
 
 
 def _run(name: str, fn: Callable[[], dict[str, Any]], results: dict[str, Any]) -> None:
@@ -56,7 +75,7 @@ def main() -> None:
     from diesel_ros.identification.bench import bench_nnoe
 
     results: dict[str, Any] = {}
-    _run("physics core", _physics_speed, results)
+    _run("physics core", _physics_compiled_vs_interpreted, results)
     _run("lockstep vs ping-pong (two processes)", dds.run, results)
     _run("recorder vs bare mcap writer", bench_recorder, results)
     _run("NNOE fit vs scipy MINPACK", bench_nnoe, results)

@@ -1,9 +1,12 @@
 """Lockstep through DDS against a bare ping-pong, both across two processes.
 
-The engine (or the echo) runs as a separate process, exactly as ``ros2 run`` starts it;
-this process drives it with a SingleThreadedExecutor. The lockstep figure is engine
-samples per second; the reference is ping-pong round trips per second; their ratio says
-how much of the DDS round-trip budget one engine sample costs.
+The engine (or the echo) runs as a separate process, exactly as ``ros2 run`` starts it,
+and this process drives it. The lockstep figure is engine samples per second; the
+reference is ping-pong round trips per second; their ratio says how much of the DDS
+round-trip budget one engine sample costs. Both are measured for every pairing of
+executors (driver and answering side, each SingleThreadedExecutor or EventsExecutor),
+and the ratio that counts compares the fastest of each (MEASURED.md: the reference is the
+fastest configuration that works).
 """
 
 from __future__ import annotations
@@ -41,9 +44,11 @@ def _partner(cmd: list[str], executor: str = "single") -> Iterator[LocalSession]
             proc.kill()
 
 
-def ping_pong(n: int = 3000, executor: str = "single") -> float:
+def ping_pong(n: int = 3000, executor: str = "single", echo_executor: str = "single") -> float:
     """Round trips per second to a bare echo node in another process."""
-    with _partner([sys.executable, "-m", "diesel_ros.benchmarks.echo"], executor) as session:
+    cmd = [sys.executable, "-m", "diesel_ros.benchmarks.echo",
+           "--ros-args", "-p", f"executor:={echo_executor}"]
+    with _partner(cmd, executor) as session:
         node = session.add(lambda **kw: Node("bench_ping", **kw))
         got = [0]
         pub = node.create_publisher(Float64, "/bench/ping", c.SAMPLE_QOS)
@@ -62,10 +67,11 @@ def ping_pong(n: int = 3000, executor: str = "single") -> float:
         return (got[0] - start_count) / (time.perf_counter() - t0)
 
 
-def lockstep(n: int = 2000, executor: str = "single") -> float:
+def lockstep(n: int = 2000, executor: str = "single", engine_executor: str = "single") -> float:
     """Engine samples per second, engine in another process, driven one command a sample."""
     exe = Path(sys.prefix) / "lib" / "diesel_ros" / "engine"
-    with _partner([str(exe), "--ros-args", "-p", "mode:=lockstep"], executor) as session:
+    cmd = [str(exe), "--ros-args", "-p", "mode:=lockstep", "-p", f"executor:={engine_executor}"]
+    with _partner(cmd, executor) as session:
         node = session.add(lambda **kw: Node("bench_driver", **kw))
         pub = node.create_publisher(Float64, topics.PUMP_POSITION, c.SAMPLE_QOS)
         count = [0]
@@ -82,20 +88,25 @@ def lockstep(n: int = 2000, executor: str = "single") -> float:
 
 
 def run() -> dict[str, float]:
-    """Both figures with both driver executors; the ratio uses the fastest of each.
+    """Both figures for every pairing of executors; the ratio uses the fastest of each.
 
-    MEASURED.md: the ping-pong reference should be the fastest configuration that works;
-    an EventsExecutor on the driving side works across processes (on the answering side
-    it does not), so both executors are measured for the driver, the reference twice.
+    Keys are ``<driver>_<answering side>_...``. Each pairing measures the ping-pong before
+    and after its lockstep run and takes the mean, so slow drifts of a shared machine
+    hit both figures alike.
     """
     out: dict[str, float] = {}
-    for ex in ("single", "events"):
-        pp, ls, pp2 = ping_pong(executor=ex), lockstep(executor=ex), ping_pong(executor=ex)
-        out[f"{ex}_ping_pong_round_trips_per_s"] = 0.5 * (pp + pp2)
-        out[f"{ex}_lockstep_samples_per_s"] = ls
-        out[f"{ex}_lockstep_over_ping_pong"] = ls / (0.5 * (pp + pp2))
-    best_pp = max(out["single_ping_pong_round_trips_per_s"],
-                  out["events_ping_pong_round_trips_per_s"])
-    best_ls = max(out["single_lockstep_samples_per_s"], out["events_lockstep_samples_per_s"])
+    for driver in c.EXECUTORS:
+        for answering in c.EXECUTORS:
+            key = f"{driver}_{answering}"
+            pp = ping_pong(executor=driver, echo_executor=answering)
+            ls = lockstep(executor=driver, engine_executor=answering)
+            pp = 0.5 * (pp + ping_pong(executor=driver, echo_executor=answering))
+            out[f"{key}_ping_pong_round_trips_per_s"] = pp
+            out[f"{key}_lockstep_samples_per_s"] = ls
+            out[f"{key}_lockstep_over_ping_pong"] = ls / pp
+    best_pp = max(v for k, v in out.items() if k.endswith("_ping_pong_round_trips_per_s"))
+    best_ls = max(v for k, v in out.items() if k.endswith("_lockstep_samples_per_s"))
+    out["best_ping_pong_round_trips_per_s"] = best_pp
+    out["best_lockstep_samples_per_s"] = best_ls
     out["lockstep_over_ping_pong"] = best_ls / best_pp
     return out

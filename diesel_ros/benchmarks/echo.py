@@ -15,6 +15,7 @@ class Echo(Node):
 
     def __init__(self, **kwargs: object) -> None:
         super().__init__("bench_echo", **kwargs)
+        c.declare_executor(self)
         self.pub = self.create_publisher(Float64, "/bench/pong", c.SAMPLE_QOS)
         self.create_subscription(Float64, "/bench/ping", self.pub.publish, c.SAMPLE_QOS)
         self.get_logger().info("echo started")

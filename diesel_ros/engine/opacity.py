@@ -21,6 +21,8 @@ from __future__ import annotations
 
 import math
 from collections import deque
+from collections.abc import Iterable
+from typing import NamedTuple
 
 from diesel_ros.engine.params import EngineConfig
 
@@ -33,6 +35,25 @@ def steady_state_opacity(
     if z > 700.0:  # exp would overflow; the mixture is lean, no smoke
         return 0.0
     return opacity_max / (1.0 + math.exp(z))
+
+
+def lag_step(lagged: float, u0: float, u1: float, decay: float, ramp: float) -> float:
+    """The lag after one sub-step whose input goes linearly from ``u0`` to ``u1``.
+
+    Exact for that first-order-hold input, which keeps the lag second-order accurate
+    like the integrator around it. (Numba-compatible: the integrator runs it compiled.)
+    """
+    return decay * lagged + (1.0 - decay) * u0 + ramp * (u1 - u0)
+
+
+class OpacityConstants(NamedTuple):
+    """What the compiled integrator needs to run the smoke curve and the lag itself."""
+
+    opacity_max: float
+    lambda_50: float
+    slope: float
+    decay: float
+    ramp: float
 
 
 class Opacimeter:
@@ -55,6 +76,16 @@ class Opacimeter:
         self._line: deque[float] = deque(maxlen=self._delay_steps + 1)
 
     @property
+    def constants(self) -> OpacityConstants:
+        """Smoke curve and lag, for :mod:`~diesel_ros.engine.integrator`."""
+        return OpacityConstants(self._max, self._lambda_50, self._slope, self._decay, self._ramp)
+
+    @property
+    def lagged(self) -> float:
+        """The lagged opacity at the exhaust valves now (before the transport delay), %."""
+        return self._lagged
+
+    @property
     def delay_steps(self) -> int:
         """Transport delay in integrator sub-steps."""
         return self._delay_steps
@@ -70,17 +101,17 @@ class Opacimeter:
         self._line.extend([self._lagged] * (self._delay_steps + 1))
 
     def update(self, lambda_start: float, lambda_end: float) -> None:
-        """Advance one sub-step over which the exhaust ``lambda`` goes from start to end.
-
-        The smoke input is taken linear over the sub-step (first-order hold), which
-        keeps the lag second-order accurate like the integrator around it.
-        """
-        u0 = self.steady(lambda_start)
-        u1 = self.steady(lambda_end)
-        self._lagged = (
-            self._decay * self._lagged + (1.0 - self._decay) * u0 + self._ramp * (u1 - u0)
-        )
+        """Advance one sub-step over which the exhaust ``lambda`` goes from start to end."""
+        self._lagged = lag_step(
+            self._lagged, self.steady(lambda_start), self.steady(lambda_end),
+            self._decay, self._ramp,
+        )  # fmt: skip
         self._line.append(self._lagged)
+
+    def extend(self, lagged: Iterable[float]) -> None:
+        """Take sub-steps whose lag the integrator computed already (its last is kept)."""
+        self._line.extend(lagged)
+        self._lagged = self._line[-1]
 
     @property
     def reading(self) -> float:

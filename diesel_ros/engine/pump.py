@@ -22,6 +22,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Callable
+from typing import NamedTuple
 
 from diesel_ros.engine.mvem import cylinder_air_flow
 from diesel_ros.engine.params import EngineConfig, EngineParams
@@ -76,28 +77,55 @@ def injected_fuel(pump_position: float, speed_rpm: float, config: EngineConfig) 
     )
 
 
-def make_fuel_law(config: EngineConfig) -> Callable[[float, float], float]:
-    """:func:`injected_fuel` as a fast function of (pump position, speed in rad/s).
+class FuelConstants(NamedTuple):
+    """The pump and governor settings :func:`fuel_per_cycle` uses, speeds in rad/s."""
 
-    The integrator calls it four times per sub-step, so the constants are bound once
-    and the three laws inlined; ``test_pump`` checks it against :func:`injected_fuel`.
-    """
+    u_max: float  #: fuel at full travel, mg/cycle/cylinder
+    gain: float  #: low-idle governor, mg per rad/s of droop
+    w_idle: float
+    w_break: float
+    w_high: float
+    cut: float  #: max-speed governor slope, mg per rad/s
+
+
+def fuel_constants(config: EngineConfig) -> FuelConstants:
+    """:class:`FuelConstants` of a configuration."""
     u_max = config.u_f_max
-    gain = config.idle_gain / RPM_TO_RAD_S  # mg per rad/s
-    w_idle = config.idle_speed_rpm * RPM_TO_RAD_S
     w_break = config.governor_breakaway_rpm * RPM_TO_RAD_S
     w_high = config.high_idle_rpm * RPM_TO_RAD_S
-    cut = u_max / (w_high - w_break)
+    return FuelConstants(
+        u_max=u_max,
+        gain=config.idle_gain / RPM_TO_RAD_S,
+        w_idle=config.idle_speed_rpm * RPM_TO_RAD_S,
+        w_break=w_break,
+        w_high=w_high,
+        cut=u_max / (w_high - w_break),
+    )
+
+
+def fuel_per_cycle(pump_position: float, w: float, f: FuelConstants) -> float:
+    """:func:`injected_fuel` with the three laws inlined, speed ``w`` in rad/s.
+
+    The integrator runs it compiled four times per sub-step (numba-compatible, like
+    :func:`~diesel_ros.engine.mvem.signals`); ``test_pump`` checks it against
+    :func:`injected_fuel`.
+    """
+    u_f = f.u_max * pump_position
+    idle = f.gain * (f.w_idle - w)
+    if idle > u_f:
+        u_f = idle
+    cap = f.u_max if w <= f.w_break else f.cut * (f.w_high - w)
+    if u_f > cap:
+        u_f = cap if cap > 0.0 else 0.0
+    return u_f
+
+
+def make_fuel_law(config: EngineConfig) -> Callable[[float, float], float]:
+    """:func:`fuel_per_cycle` as a function of (pump position, speed in rad/s)."""
+    f = fuel_constants(config)
 
     def fuel_law(pump_position: float, w: float) -> float:
-        u_f = u_max * pump_position
-        idle = gain * (w_idle - w)
-        if idle > u_f:
-            u_f = idle
-        cap = u_max if w <= w_break else cut * (w_high - w)
-        if u_f > cap:
-            u_f = cap if cap > 0.0 else 0.0
-        return u_f
+        return fuel_per_cycle(pump_position, w, f)
 
     return fuel_law
 

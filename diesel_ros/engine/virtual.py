@@ -4,7 +4,8 @@ It stands in for the paper's test bench. Each :meth:`VirtualEngine.step` holds t
 position for one sample period while fixed-step RK4 integrates the mean-value model
 (:mod:`~diesel_ros.engine.mvem`), the pump with its governors
 (:mod:`~diesel_ros.engine.pump`) and the opacimeter (:mod:`~diesel_ros.engine.opacity`),
-then reads the five outputs the paper measured, with optional seeded noise. Fixed-step
+then reads the five outputs the paper measured, with optional seeded noise. The sample
+step runs compiled (:mod:`~diesel_ros.engine.integrator`). Fixed-step
 RK4 rather than an adaptive solver because every sample costs the same, the result is
 bit-for-bit repeatable, and at 2 ms it is both stable (limit about 5 ms, set by the
 exhaust manifold) and accurate (outputs within 2e-5 of full scale of 0.1 ms steps).
@@ -23,6 +24,7 @@ from diesel_ros.engine.mvem import (
     State,
     build_rhs,
     closed_wastegate,
+    model_constants,
     proportional_wastegate,
     solve_steady_state,
     steady_residual,
@@ -30,7 +32,7 @@ from diesel_ros.engine.mvem import (
 from diesel_ros.engine.opacity import Opacimeter
 from diesel_ros.engine.params import EngineConfig, EngineError, EngineParams
 from diesel_ros.engine.plant import PlantOutput
-from diesel_ros.engine.pump import RPM_TO_RAD_S, make_fuel_law
+from diesel_ros.engine.pump import RPM_TO_RAD_S, fuel_constants, make_fuel_law
 
 #: The published steady point at 800 rpm (VIRTUAL_ENGINE.md), the steady-state solver's
 #: last-resort starting guess.
@@ -64,13 +66,20 @@ class VirtualEngine:
         cfg = self.config
         self._substeps = cfg.substeps
         self._h = cfg.sample_time / self._substeps
-        wastegate = (
-            proportional_wastegate(cfg.wastegate_limit_kpa * 1e3, cfg.wastegate_band_kpa * 1e3)
-            if cfg.wastegate_enabled
-            else closed_wastegate
-        )
+        if cfg.wastegate_enabled:
+            self._wastegate = (cfg.wastegate_limit_kpa * 1e3, cfg.wastegate_band_kpa * 1e3)
+            wastegate = proportional_wastegate(*self._wastegate)
+        else:
+            self._wastegate = (math.inf, 1.0)  # never opens
+            wastegate = closed_wastegate
         self._rhs = build_rhs(self.params, make_fuel_law(cfg), wastegate)
+        self._model_constants = model_constants(self.params)
+        self._fuel_constants = fuel_constants(cfg)
         self._opacimeter = Opacimeter(cfg, self._h)
+        self._lag = np.empty(self._substeps)  # the opacimeter's lag after each sub-step
+        from diesel_ros.engine import integrator  # numba loads on first use, not on import
+
+        self._rk4_sample = integrator.rk4_sample
         self._steady_cache: dict[tuple[float, Load], State] = {}
         self.reset()
 
@@ -267,35 +276,19 @@ class VirtualEngine:
     def _integrate(
         self, state: State, pump_position: float, load: Load, opacity: bool = True
     ) -> State:
-        """Classical RK4 over one sample period; the opacimeter is fed every sub-step.
+        """Classical RK4 over one sample period (compiled, :mod:`.integrator`).
 
-        The opacimeter gets the ``lambda`` of the first and last RK4 stages (start and
-        predicted end of the sub-step), which costs no extra model evaluation.
+        The opacimeter is fed every sub-step with the ``lambda`` of the first and last
+        RK4 stages (start and predicted end of the sub-step, no extra evaluation).
         """
-        rhs, h = self._rhs, self._h
-        h2, h6 = 0.5 * h, h / 6.0
-        a, b, c = load  # load coefficients; a1..d4 below are the RK4 stages
-        T = pump_position
-        update = self._opacimeter.update if opacity else None
-        w, pi, pe, wt = state
-        for _ in range(self._substeps):
-            a1, b1, c1, d1, lam1 = rhs(w, pi, pe, wt, T, a, b, c)
-            a2, b2, c2, d2, _l = rhs(
-                w + h2 * a1, pi + h2 * b1, pe + h2 * c1, wt + h2 * d1, T, a, b, c
-            )
-            a3, b3, c3, d3, _l = rhs(
-                w + h2 * a2, pi + h2 * b2, pe + h2 * c2, wt + h2 * d2, T, a, b, c
-            )
-            a4, b4, c4, d4, lam4 = rhs(
-                w + h * a3, pi + h * b3, pe + h * c3, wt + h * d3, T, a, b, c
-            )
-            w += h6 * (a1 + 2.0 * (a2 + a3) + a4)
-            pi += h6 * (b1 + 2.0 * (b2 + b3) + b4)
-            pe += h6 * (c1 + 2.0 * (c2 + c3) + c4)
-            wt += h6 * (d1 + 2.0 * (d2 + d3) + d4)
-            if update is not None:
-                update(lam1, lam4)
-        return State(w, pi, pe, wt)
+        meter = self._opacimeter
+        w, p_im, p_em, w_tc = self._rk4_sample(
+            *state, pump_position, *load, self._model_constants, self._fuel_constants,
+            *self._wastegate, self._h, meter.lagged, meter.constants, self._lag,
+        )  # fmt: skip
+        if opacity:
+            meter.extend(self._lag.tolist())
+        return State(w, p_im, p_em, w_tc)
 
     def _publish(self) -> PlantOutput:
         op = self.operating_point

@@ -23,7 +23,7 @@ from rcl_interfaces.msg import (
 )
 from rclpy._rclpy_pybind11 import RCLError
 from rclpy.exceptions import ParameterException, ParameterUninitializedException
-from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+from rclpy.executors import Executor, ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
@@ -128,6 +128,45 @@ def use_sim_time_overrides() -> list[Parameter]:
     return [Parameter("use_sim_time", Parameter.Type.BOOL, True)]
 
 
+#: Executors an executable can spin on (the ``executor`` parameter of a node that offers it).
+EXECUTORS = ("single", "events")
+
+
+def declare_executor(node: Node, default: str = "single") -> str:
+    """Offer the ``executor`` parameter; :func:`run_node` spins the node on that executor.
+
+    ``events`` is rclpy's EventsExecutor: far fewer microseconds per callback, so a
+    lockstep loop across processes runs faster (docs/BENCHMARKS.md), but no message info
+    (publication stamps) for subscribers, so only nodes that need none offer it.
+    """
+    kind = declare_str(node, "executor", default, "executor this node spins on", EXECUTORS)
+    node.spin_executor = kind  # type: ignore[attr-defined]
+    return kind
+
+
+def make_executor(kind: str, context: rclpy.Context | None = None) -> Executor:
+    """A SingleThreadedExecutor (``single``) or an EventsExecutor (``events``)."""
+    if kind == "events":
+        from rclpy.experimental import EventsExecutor
+
+        return EventsExecutor(context=context)
+    if kind == "single":
+        return SingleThreadedExecutor(context=context)
+    raise ValueError(f"executor must be one of {list(EXECUTORS)}, got {kind!r}")
+
+
+def spin(executor: Executor, context: rclpy.Context | None = None) -> None:
+    """Spin until the context shuts down (Ctrl-C, SIGTERM, launch shutdown).
+
+    A loop of ``spin_once`` rather than ``spin()``: in these rclpy wheels
+    ``EventsExecutor.spin()`` busy-waits at full CPU, dispatches no callback and ignores
+    SIGINT (measured), while its ``spin_once`` works; the loop serves both executors.
+    """
+    ok = (context or rclpy.get_default_context()).ok
+    while ok():
+        executor.spin_once(timeout_sec=0.1)
+
+
 def run_node(
     factory: Callable[..., Node],
     args: list[str] | None = None,
@@ -152,10 +191,10 @@ def run_node(
             except (ParameterError, ParameterException) as exc:
                 print(f"error: bad parameter: {exc}", file=sys.stderr)
                 return 2
-            executor = SingleThreadedExecutor()
+            executor = make_executor(getattr(node, "spin_executor", "single"))
             executor.add_node(node)
             try:
-                executor.spin()
+                spin(executor)
             except (KeyboardInterrupt, ExternalShutdownException):
                 pass
             except RCLError:

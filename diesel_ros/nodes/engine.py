@@ -40,6 +40,7 @@ class EngineNode(Node):
                                       "lockstep: send sample 0 once this many subscribe")
         self.start_delay = c.declare_float(self, "start_delay", 0.5, 0.0, 60.0,
                                            "lockstep: wall s from ready to sample 0")
+        c.declare_executor(self)
         self._ready_at: float | None = None
         config = c.declare_dataclass(self, EngineConfig)
         self.plant = build_plant(plant_kind, model, config)

@@ -12,9 +12,10 @@ from collections.abc import Callable
 from types import TracebackType
 
 import rclpy
-from rclpy.executors import Executor, SingleThreadedExecutor
+from rclpy.executors import Executor
 from rclpy.node import Node
 
+from diesel_ros.nodes._common import make_executor
 from diesel_ros.ros_env import localhost_environment
 
 
@@ -33,15 +34,11 @@ class LocalSession:
         domain = localhost_environment(claim=True)
         self.context = rclpy.Context()
         rclpy.init(context=self.context, domain_id=domain)
-        self.executor: Executor
-        if executor == "events":
-            from rclpy.experimental import EventsExecutor
-
-            self.executor = EventsExecutor(context=self.context)
-        elif executor == "single":
-            self.executor = SingleThreadedExecutor(context=self.context)
-        else:
-            raise ValueError(f"executor must be 'single' or 'events', got {executor!r}")
+        try:
+            self.executor: Executor = make_executor(executor, self.context)
+        except ValueError:
+            rclpy.shutdown(context=self.context)
+            raise
         self.nodes: list[Node] = []
 
     def add(self, factory: Callable[..., Node], **kwargs: object) -> Node:

@@ -74,6 +74,8 @@ def test_bad_parameter_is_a_clear_error(ros_context) -> None:
         EngineNode(context=ros_context, parameter_overrides=c.overrides(sample_time=-1.0))
     with pytest.raises(c.ParameterError, match="mode"):
         EngineNode(context=ros_context, parameter_overrides=c.overrides(mode="fast"))
+    with pytest.raises(c.ParameterError, match="executor"):
+        EngineNode(context=ros_context, parameter_overrides=c.overrides(executor="multi"))
     with pytest.raises(c.ParameterError, match="model"):
         EngineNode(context=ros_context, parameter_overrides=c.overrides(plant="neural"))
 

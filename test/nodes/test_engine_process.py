@@ -8,6 +8,7 @@ import subprocess
 import sys
 from pathlib import Path
 
+import pytest
 from rclpy.node import Node
 from std_msgs.msg import Float64
 
@@ -21,9 +22,14 @@ def _engine_exe() -> str:
     return str(exe) if exe.exists() else shutil.which("engine") or "engine"
 
 
-def test_engine_subprocess_lockstep(executor, spin, ros_context, ros_env, tmp_path) -> None:
+@pytest.mark.parametrize("engine_executor", ["single", "events"])
+def test_engine_subprocess_lockstep(
+    executor, spin, ros_context, ros_env, engine_executor: str
+) -> None:
+    """Same samples as the core on either executor, and a clean exit on SIGINT."""
     proc = subprocess.Popen(
-        [_engine_exe(), "--ros-args", "-p", "mode:=lockstep"],
+        [_engine_exe(), "--ros-args", "-p", "mode:=lockstep",
+         "-p", f"executor:={engine_executor}"],
         env=ros_env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
     )
     try:
