@@ -163,8 +163,11 @@ def spin(executor: Executor, context: rclpy.Context | None = None) -> None:
     SIGINT (measured), while its ``spin_once`` works; the loop serves both executors.
     """
     ok = (context or rclpy.get_default_context()).ok
-    while ok():
-        executor.spin_once(timeout_sec=0.1)
+    try:
+        while ok():
+            executor.spin_once(timeout_sec=0.1)
+    except ExternalShutdownException:  # the EventsExecutor's way to say the context ended
+        pass
 
 
 def run_node(

@@ -60,14 +60,16 @@ class EngineNode(Node):
         self.output = self.plant.reset()
         self._sent_zero_at: float | None = None
         self._republish = republish
-        if self.mode == "realtime":
-            self.publish_sample(self.output)
-            self._next_deadline = time.monotonic() + ts
-            self.create_timer(ts, self.on_tick, clock=steady)
-        else:
-            self._resend = self.create_timer(0.01, self.on_resend, clock=steady)
+        # Logged first: the first log line of a process opens its log file (about 20 ms),
+        # which must not delay the realtime timer's first tick.
         self.get_logger().info(
             f"engine started: plant={plant_kind} mode={self.mode} Ts={ts} s")
+        if self.mode == "realtime":
+            self.publish_sample(self.output)
+            self.create_timer(ts, self.on_tick, clock=steady)
+            self._next_deadline = time.monotonic() + ts  # the timer's own grid starts now
+        else:
+            self._resend = self.create_timer(0.01, self.on_resend, clock=steady)
 
     def on_command(self, msg: Float64) -> None:
         if not self.started:
