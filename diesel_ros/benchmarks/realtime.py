@@ -9,7 +9,7 @@ from diesel_ros.nodes.engine import EngineNode
 from diesel_ros.nodes.session import LocalSession
 
 
-def run(rate_hz: float = 100.0, seconds: float = 60.0) -> dict[str, float]:
+def run(rate_hz: float = 100.0, seconds: float = 60.0) -> dict[str, object]:
     """Run the engine alone in realtime mode; lateness of each tick vs its ideal time."""
     with LocalSession() as session:
         engine = session.add(EngineNode, parameter_overrides=c.overrides(
@@ -26,4 +26,6 @@ def run(rate_hz: float = 100.0, seconds: float = 60.0) -> dict[str, float]:
             "jitter_p50_ms": float(np.percentile(np.abs(late), 50) * 1e3),
             "jitter_p99_ms": float(np.percentile(np.abs(late), 99) * 1e3),
             "jitter_max_ms": float(np.max(np.abs(late)) * 1e3),
+            # where the misses fell: at the start (set-up) or anywhere (the machine)
+            "miss_ticks": [int(i) for i in np.flatnonzero(late > 1.0 / rate_hz)[:10]],
         }
