@@ -64,21 +64,19 @@ class Opacimeter:
     """
 
     def __init__(self, config: EngineConfig, step: float) -> None:
-        self._max = config.opacity_max
-        self._lambda_50 = config.opacity_lambda_50
-        self._slope = config.opacity_slope
         # exact discretisation of the lag for an input linear over each sub-step
         decay = math.exp(-step / config.opacity_lag) if config.opacity_lag > 0.0 else 0.0
-        self._decay = decay
-        self._ramp = 1.0 - config.opacity_lag * (1.0 - decay) / step
+        #: Smoke curve and lag, fixed for the meter's life; the integrator takes them whole.
+        self.constants = OpacityConstants(
+            opacity_max=config.opacity_max,
+            lambda_50=config.opacity_lambda_50,
+            slope=config.opacity_slope,
+            decay=decay,
+            ramp=1.0 - config.opacity_lag * (1.0 - decay) / step,
+        )
         self._delay_steps = round(config.opacity_delay / step)
         self._lagged = 0.0
         self._line: deque[float] = deque(maxlen=self._delay_steps + 1)
-
-    @property
-    def constants(self) -> OpacityConstants:
-        """Smoke curve and lag, for :mod:`~diesel_ros.engine.integrator`."""
-        return OpacityConstants(self._max, self._lambda_50, self._slope, self._decay, self._ramp)
 
     @property
     def lagged(self) -> float:
@@ -92,7 +90,8 @@ class Opacimeter:
 
     def steady(self, lambda_: float) -> float:
         """:func:`steady_state_opacity` with this opacimeter's parameters."""
-        return steady_state_opacity(lambda_, self._max, self._lambda_50, self._slope)
+        k = self.constants
+        return steady_state_opacity(lambda_, k.opacity_max, k.lambda_50, k.slope)
 
     def reset(self, lambda_: float) -> None:
         """Settle lag and delay line at the steady opacity of ``lambda_``."""
@@ -104,7 +103,7 @@ class Opacimeter:
         """Advance one sub-step over which the exhaust ``lambda`` goes from start to end."""
         self._lagged = lag_step(
             self._lagged, self.steady(lambda_start), self.steady(lambda_end),
-            self._decay, self._ramp,
+            self.constants.decay, self.constants.ramp,
         )  # fmt: skip
         self._line.append(self._lagged)
 

@@ -23,7 +23,6 @@ from diesel_ros.engine.mvem import (
     OperatingPoint,
     State,
     build_rhs,
-    closed_wastegate,
     model_constants,
     proportional_wastegate,
     solve_steady_state,
@@ -66,12 +65,13 @@ class VirtualEngine:
         cfg = self.config
         self._substeps = cfg.substeps
         self._h = cfg.sample_time / self._substeps
-        if cfg.wastegate_enabled:
-            self._wastegate = (cfg.wastegate_limit_kpa * 1e3, cfg.wastegate_band_kpa * 1e3)
-            wastegate = proportional_wastegate(*self._wastegate)
-        else:
-            self._wastegate = (math.inf, 1.0)  # never opens
-            wastegate = closed_wastegate
+        # (limit Pa, band Pa) of the boost limiter; an infinite limit never opens.
+        self._wastegate = (
+            (cfg.wastegate_limit_kpa * 1e3, cfg.wastegate_band_kpa * 1e3)
+            if cfg.wastegate_enabled
+            else (math.inf, 1.0)
+        )
+        wastegate = proportional_wastegate(*self._wastegate)
         self._rhs = build_rhs(self.params, make_fuel_law(cfg), wastegate)
         self._model_constants = model_constants(self.params)
         self._fuel_constants = fuel_constants(cfg)

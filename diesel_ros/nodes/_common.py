@@ -197,8 +197,8 @@ def run_node(
             executor = make_executor(getattr(node, "spin_executor", "single"))
             executor.add_node(node)
             try:
-                spin(executor)
-            except (KeyboardInterrupt, ExternalShutdownException):
+                spin(executor)  # returns when the context shuts down
+            except KeyboardInterrupt:
                 pass
             except RCLError:
                 # A signal can shut the context down while the executor builds its wait
