@@ -15,7 +15,7 @@ export MPLBACKEND := Agg
 # Runs a command on a freshly locked, localhost-only ROS domain.
 ROS := $(PY) -m diesel_ros.ros_env --
 
-.PHONY: venv install test demo bench lint clean
+.PHONY: venv install test pytest demo bench lint clean
 
 $(STAMP): requirements.txt requirements.lock
 	test -x $(PY) || $(PYTHON) -m venv $(VENV)
@@ -30,6 +30,10 @@ install: $(STAMP)
 
 test: install
 	$(ROS) $(PY) -m pytest -q test
+
+# Tests of the working tree without reinstalling: make pytest T=test/identification
+pytest: $(STAMP)
+	$(ROS) $(PY) -m pytest -q $(T)
 
 demo: install
 	$(ROS) $(PY) -m diesel_ros demo --out runs/demo

@@ -5,7 +5,7 @@ and this process drives it. The lockstep figure is engine samples per second; th
 reference is ping-pong round trips per second; their ratio says how much of the DDS
 round-trip budget one engine sample costs. Both are measured for every pairing of
 executors (driver and answering side, each SingleThreadedExecutor or EventsExecutor),
-and the ratio that counts compares the fastest of each (MEASURED.md: the reference is the
+and the ratio that counts compares the fastest of each (docs/BENCHMARKS.md: the reference is the
 fastest configuration that works).
 """
 

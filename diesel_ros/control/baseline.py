@@ -1,6 +1,6 @@
 """The classical baseline: PI speed governor below a static smoke-limiter map.
 
-This is what production ECUs do (VIRTUAL_ENGINE.md, "Classical baseline") and what the
+This is what production ECUs do (docs/ENGINE.md, "Classical baseline") and what the
 paper calls set-point cartography: the governor asks for the pump position that closes
 the speed error, and a full-load stop compensated by boost caps it at the pump position
 that keeps lambda >= lambda_min at the current speed and intake pressure,

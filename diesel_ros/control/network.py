@@ -1,7 +1,7 @@
 """The controller network NN_U of eq. (23): one tanh hidden layer, a linear output.
 
 The learning law (eq. (21)) needs dU/dW at every sample, so the gradient is written out
-by hand (MEASURED.md: numpy analytic 46 us against 167 us for torch autograd) and comes
+by hand (docs/BENCHMARKS.md: numpy analytic 46 us against 167 us for torch autograd) and comes
 from the same pass as the output. The weights live in one flat vector ``w`` so the law
 reads as in the paper, ``W^t = W^{t-1} - P_t (...)``; the layer matrices are views into it.
 
@@ -70,7 +70,7 @@ class ControllerNetwork:
     """NN_U: 5 inputs -> ``hidden`` tanh units -> 1 linear output (the pump position).
 
     ``w`` layout: W1 (hidden x 5, row-major), b1 (hidden), w2 (hidden), b2 (1); for 10
-    hidden units that is 71 weights, the size MEASURED.md timed.
+    hidden units that is 71 weights, the size docs/BENCHMARKS.md timed.
     """
 
     n_inputs = len(INPUT_NAMES)

@@ -2,7 +2,7 @@
 
 The paper identified and controlled a real engine, which we do not have, so
 :class:`VirtualEngine` simulates one: the published Sivertsson-Eriksson mean-value model
-of a 6.7 L wastegated-turbo Diesel (VIRTUAL_ENGINE.md), driven by the paper's single
+of a 6.7 L wastegated-turbo Diesel (docs/ENGINE.md), driven by the paper's single
 input, the injection pump position T, plus our documented assumptions for what that model
 lacks (pump map and governors, load, boost limiter, opacity, noise; see
 :class:`EngineConfig`). It implements the :class:`Plant` protocol that the identified

@@ -1,4 +1,4 @@
-"""The four-state mean-value engine model (MVEM) of VIRTUAL_ENGINE.md.
+"""The four-state mean-value engine model (MVEM) of docs/ENGINE.md.
 
 States: engine speed ``w`` (rad/s), intake and exhaust manifold pressures ``p_im``,
 ``p_em`` (Pa) and turbocharger speed ``w_tc`` (rad/s). The sub-models (compressor,

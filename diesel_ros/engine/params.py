@@ -2,7 +2,7 @@
 
 Two kinds of numbers live here and they must not be confused. ``EngineParams`` holds the
 published values of the Sivertsson-Eriksson mean-value model of a 6-cylinder 6.7 L
-wastegated-turbo Diesel (VIRTUAL_ENGINE.md), in SI units; nobody should need to change
+wastegated-turbo Diesel (docs/ENGINE.md), in SI units; nobody should need to change
 them. ``EngineConfig`` holds what *we* assumed because the paper's test bench is not
 available: the sample time, the integrator step, the load, the pump map and its
 governors, a boost limiter, the opacity model and measurement noise. Every config value is
@@ -28,7 +28,7 @@ class EngineConfigError(EngineError, ValueError):
 
 @dataclass(frozen=True)
 class EngineParams:
-    """Published values of the mean-value engine model (VIRTUAL_ENGINE.md), SI units.
+    """Published values of the mean-value engine model (docs/ENGINE.md), SI units.
 
     Exceptions to SI, kept as published so the equations read as in the source: fuel
     ``u_f`` is in mg per cycle and cylinder, and the friction coefficients ``f1..f3`` give
@@ -153,7 +153,7 @@ _RELATIVE = "noise_airflow_relative"
 
 @dataclass(frozen=True)
 class EngineConfig:
-    """Our assumptions for the virtual engine (not published), see VIRTUAL_ENGINE.md.
+    """Our assumptions for the virtual engine (not published), see docs/ENGINE.md.
 
     Load on the crankshaft (a dynamometer): ``M_load = a + b w + c w^2`` N m with ``w``
     in rad/s, default the fan law ``c = 0.0175``. ``load_steps`` adds a constant torque

@@ -1,7 +1,7 @@
 """The injection pump: pump map, governors and the smoke limiter.
 
 The paper's only input is the pump position T, and its eq. (3) says the fuel flow is a
-function of T and the speed R. Our assumption for that map (VIRTUAL_ENGINE.md) is the
+function of T and the speed R. Our assumption for that map (docs/ENGINE.md) is the
 simplest one: fuel per cycle and cylinder proportional to travel,
 ``u_f = u_f_max * T``, so ``mdot_f = 1e-6 u_f w n_cyl / (4 pi)`` grows with speed through
 the number of injections per second.
@@ -14,7 +14,7 @@ what the virtual engine injects; :func:`fuel_mass_flow` is the pump map alone, w
 the same between the idle and the breakaway speeds (about T = 0.12 to 0.95 with the fan
 load).
 
-The smoke limiter is the production-ECU baseline (VIRTUAL_ENGINE.md): the most fuel the
+The smoke limiter is the production-ECU baseline (docs/ENGINE.md): the most fuel the
 air in the cylinders can burn at ``lambda_min``, from speed and boost.
 """
 
@@ -153,7 +153,7 @@ def smoke_limited_pump_position(
 
     From the cylinder air flow ``eta_vol p_im w V_D / (4 pi R_a T_im)`` at this speed and
     boost, the fuel limit is ``u_f,max = 4 pi 1e6 mdot_ci / (w AFs lambda_min n_cyl)``
-    (VIRTUAL_ENGINE.md), divided by the pump map's full-travel fuel.
+    (docs/ENGINE.md), divided by the pump map's full-travel fuel.
     """
     if not lambda_min > 0.0:
         raise ValueError(f"lambda_min must be > 0, got {lambda_min!r}")

@@ -33,7 +33,7 @@ from diesel_ros.engine.params import EngineConfig, EngineError, EngineParams
 from diesel_ros.engine.plant import PlantOutput
 from diesel_ros.engine.pump import RPM_TO_RAD_S, fuel_constants, make_fuel_law
 
-#: The published steady point at 800 rpm (VIRTUAL_ENGINE.md), the steady-state solver's
+#: The published steady point at 800 rpm (docs/ENGINE.md), the steady-state solver's
 #: last-resort starting guess.
 _IDLE_GUESS = State(800.0 * RPM_TO_RAD_S, 101.43e3, 109.75e3, 2050.2)
 #: Steady states remembered (pump position and load -> state) before the cache restarts.

@@ -1,6 +1,6 @@
 """Benchmark of the output-error Levenberg-Marquardt fit, for ``make bench``.
 
-The problem is the one MEASURED.md times NNSYSID's ``nnoe`` on (GNU Octave: 10.8 s): the
+The problem is the one docs/BENCHMARKS.md times NNSYSID's ``nnoe`` on (GNU Octave: 10.8 s): the
 second-order system of Narendra and Parthasarathy (1990),
 
     y(t) = y(t-1) y(t-2) (y(t-1) + 2.5) / (1 + y(t-1)^2 + y(t-2)^2) + u(t-1),

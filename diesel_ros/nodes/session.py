@@ -27,7 +27,7 @@ class LocalSession:
     """A context, an executor and the nodes on them; ``with`` shuts everything down.
 
     ``executor="events"`` uses rclpy's EventsExecutor (about 10x fewer microseconds per
-    callback in one process, MEASURED.md); ``"single"`` the SingleThreadedExecutor.
+    callback in one process, docs/BENCHMARKS.md); ``"single"`` the SingleThreadedExecutor.
     """
 
     def __init__(self, executor: str = "single") -> None:

@@ -31,7 +31,7 @@ def _point(w: float, p_im: float, p_em: float, w_tc: float, u_f: float, **kw) ->
 
 
 def test_published_steady_point_balances() -> None:
-    """800 rpm, p_im 101.43 kPa, p_em 109.75 kPa, w_tc 2050.2 rad/s (VIRTUAL_ENGINE.md).
+    """800 rpm, p_im 101.43 kPa, p_em 109.75 kPa, w_tc 2050.2 rad/s (docs/ENGINE.md).
 
     With the fuel that balances the exhaust manifold, the compressor delivers what the
     cylinders draw and the turbine drives the compressor, both to well under 1 %: the

@@ -48,7 +48,7 @@ def test_is_a_plant(engine: VirtualEngine) -> None:
 def test_reset_starts_at_rest_at_the_initial_pump_position(engine: VirtualEngine) -> None:
     first = engine.reset()
     assert first == engine.steady_state(0.3)
-    assert first.speed == pytest.approx(1387.5, abs=1.0)  # VIRTUAL_ENGINE.md: 1390 rpm
+    assert first.speed == pytest.approx(1387.5, abs=1.0)  # docs/ENGINE.md: 1390 rpm
     assert first.intake_pressure == pytest.approx(141.3, abs=0.5)  # 141 kPa
     held = _run(engine, [0.3] * 20)
     assert np.allclose(held, first.as_tuple(), rtol=1e-7, atol=1e-9)
