@@ -69,5 +69,5 @@ def parse_qos_yaml(text: str) -> list[dict[str, object]]:
     return loaded
 
 
-#: What every diesel_ros sample topic offers (SAMPLE_QOS in nodes/_common.py).
+#: What every diesel_ros sample topic offers (SAMPLE_QOS in nodes/qos.py).
 SAMPLE_QOS_YAML = qos_yaml([Qos()])

@@ -69,10 +69,11 @@ def main() -> None:
     from diesel_ros.ros_env import localhost_environment
 
     localhost_environment(claim=True)
-    from diesel_ros.bag.bench import bench_recorder
-    from diesel_ros.benchmarks import dds, realtime
     from diesel_ros.control import bench_control_step
     from diesel_ros.identification.bench import bench_nnoe
+    from diesel_ros.system import bench_dds as dds
+    from diesel_ros.system import bench_realtime as realtime
+    from diesel_ros.system.bench_recorder import bench_recorder
 
     results: dict[str, Any] = {}
     _run("physics core", _physics_compiled_vs_interpreted, results)

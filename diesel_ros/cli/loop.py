@@ -9,14 +9,17 @@ from __future__ import annotations
 
 import argparse
 import json
-import signal
-import subprocess
-import sys
-import time
 from pathlib import Path
 
-from diesel_ros.cli._loop import LoopSpec, at_rest, load_profile, run_loop
 from diesel_ros.cli._run import CommandError, guarded
+from diesel_ros.system.loop import (
+    DEFAULT_DELAY,
+    LoopSpec,
+    at_rest,
+    load_profile,
+    model_timing,
+    run_loop,
+)
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -41,18 +44,14 @@ def run(args: argparse.Namespace) -> int:
     if (args.controller == "neural" or args.plant == "neural") and args.model is None:
         raise CommandError("--model is needed for the neural controller or plant")
     profile = load_profile(args.profile)
-    delay = 4
-    if args.model is not None:
-        from diesel_ros.identification import load_model
-
-        delay = int(load_model(args.model).delay)
+    delay = DEFAULT_DELAY if args.model is None else model_timing(args.model)[0]
     spec = LoopSpec(
         n_samples=profile.n_samples * max(args.passes, 1), controller=args.controller,
         plant=args.plant, model=args.model, eta_op=args.eta_op, learning=not args.no_learning,
         weights=args.weights, save_weights=args.save_weights, profile_file=args.profile,
         repeat=args.passes > 1, bag=args.bag, sample_time=profile.sample_time,
         delay=delay, **at_rest(profile, args.controller))
-    signals = run_processes(spec) if args.processes else run_loop(spec).signals
+    signals = _run_processes(spec) if args.processes else run_loop(spec).signals
     n = len(signals["speed"])
     from diesel_ros.control import closed_loop_metrics
 
@@ -71,64 +70,10 @@ def _repeated(values: object, n: int) -> object:
     return np.resize(arr, n)
 
 
-def _exe(name: str) -> str:
-    return str(Path(sys.prefix) / "lib" / "diesel_ros" / name)
+def _run_processes(spec: LoopSpec) -> dict:
+    from diesel_ros.system.processes import NodeProcessError, run_processes
 
-
-def _args(**params: object) -> list[str]:
-    out = ["--ros-args"]
-    for key, value in params.items():
-        text = str(value).lower() if isinstance(value, bool) else str(value)
-        out += ["-p", f"{key}:={text or repr('')}"]  # '' is YAML's empty string
-    return out
-
-
-def run_processes(spec: LoopSpec, timeout: float = 60.0) -> dict:
-    """Each node its own process; a probe here collects the samples until the last one."""
-    from diesel_ros.cli._loop import Probe
-    from diesel_ros.nodes.session import LocalSession
-
-    ctrl: dict[str, object] = {"sample_time": spec.sample_time, **spec.controller_params}
-    if spec.controller == "neural":
-        ctrl.update(model=spec.model, eta_op=spec.eta_op, learning=spec.learning,
-                    weights=spec.weights or "", save_weights=spec.save_weights or "")
-    commands = [
-        [_exe("reference"), *_args(profile_file=spec.profile_file or "",
-                                   sample_time=spec.sample_time, opacity_lead=spec.delay,
-                                   repeat=spec.repeat)],
-        [_exe("controller" if spec.controller == "neural" else "baseline"), *_args(**ctrl)],
-    ]
-    subscribers = 2
-    if spec.bag is not None:
-        commands.insert(0, [_exe("recorder"), *_args(output=spec.bag,
-                                                      sample_time=spec.sample_time)])
-        subscribers += 1
-    engine_cmd = [_exe("engine"), *_args(mode="lockstep", plant=spec.plant,
-                                         model=spec.model or "", max_samples=spec.n_samples,
-                                         sample_time=spec.sample_time,
-                                         initial_pump_position=spec.initial_pump_position,
-                                         wait_for_subscribers=subscribers, start_delay=1.0)]
-    procs: list[subprocess.Popen[bytes]] = []
     try:
-        with LocalSession() as session:
-            probe = session.add(Probe)
-            for cmd in commands:
-                procs.append(subprocess.Popen(cmd))
-            time.sleep(1.0)  # let the subscribers come up before the engine counts them
-            procs.append(subprocess.Popen(engine_cmd))
-            session.spin_until(lambda: probe.samples_seen(spec.sample_time) >= spec.n_samples or
-                               any(p.poll() not in (None, 0) for p in procs),
-                               timeout=timeout, what="multi-process loop")
-            failed = [p.args[0] for p in procs if p.poll() not in (None, 0)]
-            if failed:
-                raise CommandError(f"node process(es) failed: {failed}")
-            return probe.signals()
-    finally:
-        for p in reversed(procs):
-            if p.poll() is None:
-                p.send_signal(signal.SIGINT)
-        for p in procs:
-            try:
-                p.wait(timeout=15)
-            except subprocess.TimeoutExpired:
-                p.kill()
+        return run_processes(spec)
+    except NodeProcessError as exc:
+        raise CommandError(str(exc)) from exc

@@ -16,8 +16,8 @@ from pathlib import Path
 
 import numpy as np
 
-from diesel_ros.cli._loop import LoopSpec, at_rest, load_profile, run_loop
 from diesel_ros.cli._run import CommandError, guarded
+from diesel_ros.system.loop import LoopSpec, at_rest, load_profile, run_loop
 
 
 def register(sub: argparse._SubParsersAction) -> None:

@@ -15,7 +15,10 @@ from std_msgs.msg import Float64
 
 from diesel_ros import topics
 from diesel_ros.control import BaselineConfig, BaselineController
-from diesel_ros.nodes import _common as c
+from diesel_ros.nodes.gate import SampleGate
+from diesel_ros.nodes.parameters import declare_dataclass, node_kwargs
+from diesel_ros.nodes.qos import SAMPLE_QOS
+from diesel_ros.nodes.runtime import run_node
 
 INPUTS = (topics.SPEED, topics.INTAKE_PRESSURE, topics.REFERENCE_SPEED)
 
@@ -24,10 +27,10 @@ class BaselineNode(Node):
     """Wires a :class:`BaselineController` to the engine and reference topics."""
 
     def __init__(self, **kwargs: object) -> None:
-        super().__init__("baseline", **c.node_kwargs(kwargs))
-        self.controller = BaselineController(c.declare_dataclass(self, BaselineConfig))
-        self.pub = self.create_publisher(Float64, topics.PUMP_POSITION, c.SAMPLE_QOS)
-        self.gate = c.SampleGate(self, INPUTS, self.on_sample)
+        super().__init__("baseline", **node_kwargs(kwargs))
+        self.controller = BaselineController(declare_dataclass(self, BaselineConfig))
+        self.pub = self.create_publisher(Float64, topics.PUMP_POSITION, SAMPLE_QOS)
+        self.gate = SampleGate(self, INPUTS, self.on_sample)
         self.command = self.controller.config.initial_integral
         self.rejected = 0
         self.get_logger().info("baseline started")
@@ -42,7 +45,7 @@ class BaselineNode(Node):
 
 
 def main(args: list[str] | None = None) -> None:
-    sys.exit(c.run_node(BaselineNode, args))
+    sys.exit(run_node(BaselineNode, args))
 
 
 if __name__ == "__main__":

@@ -29,7 +29,18 @@ from diesel_ros.control import (
     NeuralDirectModel,
     ReferenceWindow,
 )
-from diesel_ros.nodes import _common as c
+from diesel_ros.nodes.gate import SampleGate
+from diesel_ros.nodes.parameters import (
+    ParameterError,
+    declare_bool,
+    declare_dataclass,
+    declare_float,
+    declare_int,
+    declare_str,
+    node_kwargs,
+)
+from diesel_ros.nodes.qos import SAMPLE_QOS
+from diesel_ros.nodes.runtime import run_node
 
 INPUTS = (topics.SPEED, topics.INTAKE_PRESSURE, topics.AIRFLOW, topics.OPACITY,
           topics.REFERENCE_SPEED, topics.REFERENCE_OPACITY)
@@ -41,23 +52,23 @@ class ControllerNode(Node):
     """Wires a :class:`NeuralController` to the engine, reference and diagnostic topics."""
 
     def __init__(self, **kwargs: object) -> None:
-        super().__init__("controller", **c.node_kwargs(kwargs))
-        model_dir = c.declare_str(self, "model", "", "identified model directory (required)")
-        weights = c.declare_str(self, "weights", "", "controller directory to start from")
-        self.save_to = c.declare_str(self, "save_weights", "", "save weights here on exit")
-        eta_op = c.declare_float(self, "eta_op", 0.0, 0.0, 1e6, "opacity weighting eta_Op")
-        learning = c.declare_bool(self, "learning", True, "update the weights online")
-        ts = c.declare_float(self, "sample_time", 0.1, 1e-4, 10.0, "engine sample period, s")
-        stale = c.declare_int(self, "stale_periods", 10, 1, 10**6,
+        super().__init__("controller", **node_kwargs(kwargs))
+        model_dir = declare_str(self, "model", "", "identified model directory (required)")
+        weights = declare_str(self, "weights", "", "controller directory to start from")
+        self.save_to = declare_str(self, "save_weights", "", "save weights here on exit")
+        eta_op = declare_float(self, "eta_op", 0.0, 0.0, 1e6, "opacity weighting eta_Op")
+        learning = declare_bool(self, "learning", True, "update the weights online")
+        ts = declare_float(self, "sample_time", 0.1, 1e-4, 10.0, "engine sample period, s")
+        stale = declare_int(self, "stale_periods", 10, 1, 10**6,
                               "inputs older than this many periods are stale")
-        net = c.declare_dataclass(self, NetworkConfig, prefix="network.")
-        law = c.declare_dataclass(self, LearningConfig, prefix="learning.")
+        net = declare_dataclass(self, NetworkConfig, prefix="network.")
+        law = declare_dataclass(self, LearningConfig, prefix="learning.")
         self.controller = _build(model_dir, weights, ControllerConfig(
             network=net, learning=law, eta_op=eta_op, learning_enabled=learning))
-        self.pub = self.create_publisher(Float64, topics.PUMP_POSITION, c.SAMPLE_QOS)
-        self.diag_pubs = {n: self.create_publisher(Float64, f"/controller/{n}", c.SAMPLE_QOS)
+        self.pub = self.create_publisher(Float64, topics.PUMP_POSITION, SAMPLE_QOS)
+        self.diag_pubs = {n: self.create_publisher(Float64, f"/controller/{n}", SAMPLE_QOS)
                           for n in DIAGNOSTICS}
-        self.gate = c.SampleGate(self, INPUTS, self.on_sample)
+        self.gate = SampleGate(self, INPUTS, self.on_sample)
         self.command = self.controller.config.network.init_command
         self.prev_refs: tuple[float, float] | None = None
         self.rejected = 0
@@ -122,7 +133,7 @@ class ControllerNode(Node):
 def _build(model_dir: str, weights: str, config: ControllerConfig) -> NeuralController:
     """Load the direct model (and optionally saved weights); errors become parameter errors."""
     if not model_dir:
-        raise c.ParameterError("controller needs model:=MODEL_DIR (from `diesel-ros identify`)")
+        raise ParameterError("controller needs model:=MODEL_DIR (from `diesel-ros identify`)")
     from diesel_ros.identification import IdentificationError, load_model
 
     try:
@@ -133,11 +144,11 @@ def _build(model_dir: str, weights: str, config: ControllerConfig) -> NeuralCont
             return loaded
         return NeuralController(direct, config)
     except (IdentificationError, ControlError) as exc:
-        raise c.ParameterError(str(exc)) from exc
+        raise ParameterError(str(exc)) from exc
 
 
 def main(args: list[str] | None = None) -> None:
-    sys.exit(c.run_node(ControllerNode, args, finalize=lambda n: n.close()))
+    sys.exit(run_node(ControllerNode, args, finalize=lambda n: n.close()))
 
 
 if __name__ == "__main__":

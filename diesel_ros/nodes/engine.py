@@ -18,39 +18,48 @@ from std_msgs.msg import Float64
 
 from diesel_ros import topics
 from diesel_ros.engine import EngineConfig, EngineError, PlantOutput
-from diesel_ros.nodes import _common as c
+from diesel_ros.nodes.gate import CommandGuard
+from diesel_ros.nodes.parameters import (
+    declare_dataclass,
+    declare_float,
+    declare_int,
+    declare_str,
+    node_kwargs,
+)
 from diesel_ros.nodes.plant_factory import build_plant
+from diesel_ros.nodes.qos import SAMPLE_QOS
+from diesel_ros.nodes.runtime import declare_executor, run_node
 
 
 class EngineNode(Node):
     """Owns sample time: sample k is published with /clock = k*Ts, then its outputs."""
 
     def __init__(self, **kwargs: object) -> None:
-        super().__init__("engine", **c.node_kwargs(kwargs))
-        self.mode = c.declare_str(self, "mode", "lockstep", "how samples advance",
+        super().__init__("engine", **node_kwargs(kwargs))
+        self.mode = declare_str(self, "mode", "lockstep", "how samples advance",
                                   ("lockstep", "realtime"))
-        plant_kind = c.declare_str(self, "plant", "physics", "plant behind the topics",
+        plant_kind = declare_str(self, "plant", "physics", "plant behind the topics",
                                    ("physics", "neural"))
-        model = c.declare_str(self, "model", "", "model directory for plant:=neural")
-        self.max_samples = c.declare_int(self, "max_samples", 0, 0, 10**9,
+        model = declare_str(self, "model", "", "model directory for plant:=neural")
+        self.max_samples = declare_int(self, "max_samples", 0, 0, 10**9,
                                          "stop advancing after this many samples (0: never)")
-        republish = c.declare_float(self, "republish_period", 1.0, 0.01, 60.0,
+        republish = declare_float(self, "republish_period", 1.0, 0.01, 60.0,
                                     "lockstep: wall seconds between re-sends of sample 0")
-        self.wait_for = c.declare_int(self, "wait_for_subscribers", 1, 0, 100,
+        self.wait_for = declare_int(self, "wait_for_subscribers", 1, 0, 100,
                                       "lockstep: send sample 0 once this many subscribe")
-        self.start_delay = c.declare_float(self, "start_delay", 0.5, 0.0, 60.0,
+        self.start_delay = declare_float(self, "start_delay", 0.5, 0.0, 60.0,
                                            "lockstep: wall s from ready to sample 0")
-        c.declare_executor(self)
+        declare_executor(self)
         self._ready_at: float | None = None
-        config = c.declare_dataclass(self, EngineConfig)
+        config = declare_dataclass(self, EngineConfig)
         self.plant = build_plant(plant_kind, model, config)
         ts = self.plant.sample_time
 
-        self.out_pubs = {t: self.create_publisher(Float64, t, c.SAMPLE_QOS)
+        self.out_pubs = {t: self.create_publisher(Float64, t, SAMPLE_QOS)
                          for t in topics.ENGINE_OUTPUTS}
-        self.clock_pub = self.create_publisher(ClockMsg, topics.CLOCK, c.CLOCK_QOS)
-        self.create_subscription(Float64, topics.PUMP_POSITION, self.on_command, c.SAMPLE_QOS)
-        self.guard = c.CommandGuard(self, "pump_position", 0.0, 1.0)
+        self.clock_pub = self.create_publisher(ClockMsg, topics.CLOCK, SAMPLE_QOS)
+        self.create_subscription(Float64, topics.PUMP_POSITION, self.on_command, SAMPLE_QOS)
+        self.guard = CommandGuard(self, "pump_position", 0.0, 1.0)
         self.k = 0
         self.command = config.initial_pump_position  # held until a valid command arrives
         self.overruns = 0
@@ -148,7 +157,7 @@ def _values(out: PlantOutput) -> tuple[float, ...]:
 
 
 def main(args: list[str] | None = None) -> None:
-    sys.exit(c.run_node(EngineNode, args))
+    sys.exit(run_node(EngineNode, args))
 
 
 if __name__ == "__main__":

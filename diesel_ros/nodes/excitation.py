@@ -13,7 +13,17 @@ from rclpy.node import Node
 from std_msgs.msg import Float64
 
 from diesel_ros import topics
-from diesel_ros.nodes import _common as c
+from diesel_ros.nodes.gate import SampleGate
+from diesel_ros.nodes.parameters import (
+    ParameterError,
+    declare_float,
+    declare_float_list,
+    declare_int,
+    declare_str,
+    node_kwargs,
+)
+from diesel_ros.nodes.qos import SAMPLE_QOS
+from diesel_ros.nodes.runtime import run_node
 from diesel_ros.signals.excitation import ExcitationError, ExcitationGenerator
 
 
@@ -21,36 +31,36 @@ class ExcitationNode(Node):
     """Publishes one pump position per engine sample."""
 
     def __init__(self, **kwargs: object) -> None:
-        super().__init__("excitation", **c.node_kwargs(kwargs))
-        kind = c.declare_str(self, "signal", "aprbs", "excitation signal",
+        super().__init__("excitation", **node_kwargs(kwargs))
+        kind = declare_str(self, "signal", "aprbs", "excitation signal",
                              ("aprbs", "prbs", "steps", "chirp"))
-        seed = c.declare_int(self, "seed", 0, 0, 2**31 - 1, "random seed of the signal")
-        ts = c.declare_float(self, "sample_time", 0.1, 1e-4, 10.0, "engine sample period, s")
+        seed = declare_int(self, "seed", 0, 0, 2**31 - 1, "random seed of the signal")
+        ts = declare_float(self, "sample_time", 0.1, 1e-4, 10.0, "engine sample period, s")
         params = {
-            "low": c.declare_float(self, "low", 0.1, 0.0, 1.0, "lowest pump position"),
-            "high": c.declare_float(self, "high", 0.8, 0.0, 1.0, "highest pump position"),
+            "low": declare_float(self, "low", 0.1, 0.0, 1.0, "lowest pump position"),
+            "high": declare_float(self, "high", 0.8, 0.0, 1.0, "highest pump position"),
         }
         if kind in ("aprbs", "prbs"):
-            params["min_hold"] = c.declare_float(self, "min_hold", 0.5, 0.0, 3600.0,
+            params["min_hold"] = declare_float(self, "min_hold", 0.5, 0.0, 3600.0,
                                                  "shortest hold, s")
-            params["max_hold"] = c.declare_float(self, "max_hold", 5.0, 0.0, 3600.0,
+            params["max_hold"] = declare_float(self, "max_hold", 5.0, 0.0, 3600.0,
                                                  "longest hold, s")
         elif kind == "steps":
-            params = {"levels": c.declare_float_list(self, "levels", [0.2, 0.5, 0.3, 0.7],
+            params = {"levels": declare_float_list(self, "levels", [0.2, 0.5, 0.3, 0.7],
                                                      "pump positions, held in turn"),
-                      "hold": c.declare_float(self, "hold", 5.0, 0.0, 3600.0, "hold, s")}
+                      "hold": declare_float(self, "hold", 5.0, 0.0, 3600.0, "hold, s")}
         else:
             params.update(
-                f0=c.declare_float(self, "f0", 0.01, 0.0, 100.0, "start frequency, Hz"),
-                f1=c.declare_float(self, "f1", 1.0, 0.0, 100.0, "end frequency, Hz"),
-                duration=c.declare_float(self, "duration", 600.0, 0.0, 1e6, "sweep length, s"),
+                f0=declare_float(self, "f0", 0.01, 0.0, 100.0, "start frequency, Hz"),
+                f1=declare_float(self, "f1", 1.0, 0.0, 100.0, "end frequency, Hz"),
+                duration=declare_float(self, "duration", 600.0, 0.0, 1e6, "sweep length, s"),
             )
         try:
             self.signal = ExcitationGenerator(kind, ts, seed, **params)
         except ExcitationError as exc:
-            raise c.ParameterError(str(exc)) from exc
-        self.pub = self.create_publisher(Float64, topics.PUMP_POSITION, c.SAMPLE_QOS)
-        self.gate = c.SampleGate(self, (topics.SPEED,), self.on_sample)
+            raise ParameterError(str(exc)) from exc
+        self.pub = self.create_publisher(Float64, topics.PUMP_POSITION, SAMPLE_QOS)
+        self.gate = SampleGate(self, (topics.SPEED,), self.on_sample)
         self.k = 0
         self.get_logger().info(f"excitation started: {kind}, seed {seed}")
 
@@ -60,7 +70,7 @@ class ExcitationNode(Node):
 
 
 def main(args: list[str] | None = None) -> None:
-    sys.exit(c.run_node(ExcitationNode, args))
+    sys.exit(run_node(ExcitationNode, args))
 
 
 if __name__ == "__main__":

@@ -5,7 +5,7 @@ from __future__ import annotations
 from pathlib import Path
 
 from diesel_ros.engine import EngineConfig, Plant, VirtualEngine
-from diesel_ros.nodes._common import ParameterError
+from diesel_ros.nodes.parameters import ParameterError
 
 
 def build_plant(kind: str, model_dir: str, config: EngineConfig) -> Plant:

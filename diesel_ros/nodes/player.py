@@ -26,16 +26,15 @@ from rosgraph_msgs.msg import Clock as ClockMsg
 from std_msgs.msg import Float64
 
 from diesel_ros.bag import BagError, bag_info, encode_clock, iter_raw
-from diesel_ros.nodes._common import (
-    CLOCK_QOS,
-    SAMPLE_QOS,
+from diesel_ros.nodes.parameters import (
     ParameterError,
     declare_bool,
     declare_float,
     declare_str,
-    run_node,
     use_sim_time_overrides,
 )
+from diesel_ros.nodes.qos import SAMPLE_QOS
+from diesel_ros.nodes.runtime import run_node
 from diesel_ros.topics import CLOCK, SPEED
 
 Sample = tuple[int, list[tuple[str, bytes]]]
@@ -73,7 +72,7 @@ class Player(Node):
         }
         self._clock_pub = None
         if clock and self._mode != "lockstep" and CLOCK not in replayed:
-            self._clock_pub = self.create_publisher(ClockMsg, CLOCK, CLOCK_QOS)
+            self._clock_pub = self.create_publisher(ClockMsg, CLOCK, SAMPLE_QOS)
         if self._mode == "lockstep":
             self.create_subscription(Float64, pace, self._on_pace, SAMPLE_QOS, raw=True)
         self._messages = iter_raw(bag, replayed)

@@ -29,16 +29,16 @@ from diesel_ros.bag import BagError, BagWriter, Qos, qos_yaml
 from diesel_ros.bag.cdr import decode_clock
 from diesel_ros.bag.metadata import LOST_KEY, UNPLACED_KEY
 from diesel_ros.bag.stamp import PublicationStamper
-from diesel_ros.nodes._common import (
+from diesel_ros.nodes.parameters import (
     ParameterError,
     declare_bool,
     declare_float,
     declare_int,
     declare_str,
     declare_str_list,
-    run_node,
     use_sim_time_overrides,
 )
+from diesel_ros.nodes.runtime import run_node
 from diesel_ros.topics import CLOCK, SIGNAL_OF_TOPIC
 
 PREFIXES = ("/engine/", "/reference/", "/controller/")

@@ -15,7 +15,16 @@ from rosgraph_msgs.msg import Clock as ClockMsg
 from std_msgs.msg import Float64
 
 from diesel_ros import topics
-from diesel_ros.nodes import _common as c
+from diesel_ros.nodes.parameters import (
+    ParameterError,
+    declare_bool,
+    declare_float,
+    declare_int,
+    declare_str,
+    node_kwargs,
+)
+from diesel_ros.nodes.qos import SAMPLE_QOS
+from diesel_ros.nodes.runtime import run_node
 from diesel_ros.signals.reference import ProfileError, ReferenceProfile, acceleration_profile
 
 
@@ -23,25 +32,25 @@ class ReferenceNode(Node):
     """Publishes the reference previews of each engine sample."""
 
     def __init__(self, **kwargs: object) -> None:
-        super().__init__("reference", **c.node_kwargs(kwargs))
-        path = c.declare_str(self, "profile_file", "", "profile YAML (empty: paper Fig. 11)")
-        ts = c.declare_float(self, "sample_time", 0.1, 1e-4, 10.0, "engine sample period Ts, s")
-        self.speed_lead = c.declare_int(self, "speed_lead", 1, 0, 100, "R_ref preview, samples")
-        self.opacity_lead = c.declare_int(self, "opacity_lead", 4, 0, 100,
+        super().__init__("reference", **node_kwargs(kwargs))
+        path = declare_str(self, "profile_file", "", "profile YAML (empty: paper Fig. 11)")
+        ts = declare_float(self, "sample_time", 0.1, 1e-4, 10.0, "engine sample period Ts, s")
+        self.speed_lead = declare_int(self, "speed_lead", 1, 0, 100, "R_ref preview, samples")
+        self.opacity_lead = declare_int(self, "opacity_lead", 4, 0, 100,
                                           "Op_ref preview, samples (the delay d)")
-        self.repeat = c.declare_bool(self, "repeat", False, "start the profile over at its end")
+        self.repeat = declare_bool(self, "repeat", False, "start the profile over at its end")
         try:
             self.profile = (ReferenceProfile.from_yaml(path) if path
                             else acceleration_profile(sample_time=ts))
         except ProfileError as exc:
-            raise c.ParameterError(f"profile_file '{path}': {exc}") from exc
+            raise ParameterError(f"profile_file '{path}': {exc}") from exc
         if abs(self.profile.sample_time - ts) > 1e-9:
-            raise c.ParameterError(f"profile sample_time {self.profile.sample_time} s differs "
+            raise ParameterError(f"profile sample_time {self.profile.sample_time} s differs "
                                    f"from the node's sample_time {ts} s")
         self.ts = ts
-        self.speed_pub = self.create_publisher(Float64, topics.REFERENCE_SPEED, c.SAMPLE_QOS)
-        self.opacity_pub = self.create_publisher(Float64, topics.REFERENCE_OPACITY, c.SAMPLE_QOS)
-        self.create_subscription(ClockMsg, topics.CLOCK, self.on_clock, c.CLOCK_QOS)
+        self.speed_pub = self.create_publisher(Float64, topics.REFERENCE_SPEED, SAMPLE_QOS)
+        self.opacity_pub = self.create_publisher(Float64, topics.REFERENCE_OPACITY, SAMPLE_QOS)
+        self.create_subscription(ClockMsg, topics.CLOCK, self.on_clock, SAMPLE_QOS)
         self.get_logger().info(
             f"reference started: {self.profile.n_samples} samples, repeat={self.repeat}")
 
@@ -58,7 +67,7 @@ class ReferenceNode(Node):
 
 
 def main(args: list[str] | None = None) -> None:
-    sys.exit(c.run_node(ReferenceNode, args))
+    sys.exit(run_node(ReferenceNode, args))
 
 
 if __name__ == "__main__":

@@ -10,9 +10,10 @@ from rclpy.parameter import Parameter
 from std_msgs.msg import Float64
 
 from diesel_ros import topics
-from diesel_ros.nodes import _common as c
 from diesel_ros.nodes.baseline import BaselineNode
 from diesel_ros.nodes.controller import ControllerNode
+from diesel_ros.nodes.parameters import ParameterError, overrides
+from diesel_ros.nodes.qos import SAMPLE_QOS
 
 
 class FakeLoop:
@@ -20,12 +21,12 @@ class FakeLoop:
 
     def __init__(self, ctx: object) -> None:
         self.node = Node("fake_loop", context=ctx)
-        self.pubs = {t: self.node.create_publisher(Float64, t, c.SAMPLE_QOS)
+        self.pubs = {t: self.node.create_publisher(Float64, t, SAMPLE_QOS)
                      for t in (*topics.ENGINE_OUTPUTS, topics.REFERENCE_SPEED,
                                topics.REFERENCE_OPACITY)}
         self.commands: list[float] = []
         self.node.create_subscription(Float64, topics.PUMP_POSITION,
-                                      lambda m: self.commands.append(m.data), c.SAMPLE_QOS)
+                                      lambda m: self.commands.append(m.data), SAMPLE_QOS)
 
     def send(self, speed: float = 1000.0, ref: float = 1200.0, opacity: float = 0.0) -> None:
         values = {topics.SPEED: speed, topics.INTAKE_PRESSURE: 110.0, topics.AIRFLOW: 0.07,
@@ -42,7 +43,7 @@ def _matched(loop: FakeLoop) -> bool:
 
 @pytest.fixture
 def controller_loop(executor, spin, ros_context, engine_model_dir):
-    node = ControllerNode(context=ros_context, parameter_overrides=c.overrides(
+    node = ControllerNode(context=ros_context, parameter_overrides=overrides(
         model=str(engine_model_dir), eta_op=0.2))
     loop = FakeLoop(ros_context)
     executor.add_node(node)
@@ -82,7 +83,7 @@ def test_eta_op_settable_live(controller_loop) -> None:
 
 
 def test_stale_inputs_hold_the_command(executor, spin, ros_context, engine_model_dir) -> None:
-    node = ControllerNode(context=ros_context, parameter_overrides=c.overrides(
+    node = ControllerNode(context=ros_context, parameter_overrides=overrides(
         model=str(engine_model_dir), sample_time=0.01, stale_periods=5))
     loop = FakeLoop(ros_context)
     executor.add_node(node)
@@ -96,11 +97,11 @@ def test_stale_inputs_hold_the_command(executor, spin, ros_context, engine_model
 
 
 def test_controller_without_model_is_a_clear_error(ros_context, tmp_path) -> None:
-    with pytest.raises(c.ParameterError, match="model"):
+    with pytest.raises(ParameterError, match="model"):
         ControllerNode(context=ros_context)
     (tmp_path / "model.json").write_text("{not json")
-    with pytest.raises(c.ParameterError):
-        ControllerNode(context=ros_context, parameter_overrides=c.overrides(model=str(tmp_path)))
+    with pytest.raises(ParameterError):
+        ControllerNode(context=ros_context, parameter_overrides=overrides(model=str(tmp_path)))
 
 
 def test_baseline_node_limits_smoke(executor, spin, ros_context) -> None:

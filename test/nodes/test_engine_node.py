@@ -11,8 +11,10 @@ from std_msgs.msg import Float64
 
 from diesel_ros import topics
 from diesel_ros.engine import EngineConfig, VirtualEngine
-from diesel_ros.nodes import _common as c
 from diesel_ros.nodes.engine import EngineNode
+from diesel_ros.nodes.gate import SampleGate
+from diesel_ros.nodes.parameters import ParameterError, overrides
+from diesel_ros.nodes.qos import SAMPLE_QOS
 
 
 class Driver:
@@ -23,11 +25,11 @@ class Driver:
         self.commands = list(commands)
         self.samples: list[dict[str, float]] = []
         self.clock: list[float] = []
-        self.pub = self.node.create_publisher(Float64, topics.PUMP_POSITION, c.SAMPLE_QOS)
-        c.SampleGate(self.node, topics.ENGINE_OUTPUTS, self.on_sample)
+        self.pub = self.node.create_publisher(Float64, topics.PUMP_POSITION, SAMPLE_QOS)
+        SampleGate(self.node, topics.ENGINE_OUTPUTS, self.on_sample)
         self.node.create_subscription(
             ClockMsg, topics.CLOCK,
-            lambda m: self.clock.append(m.clock.sec + m.clock.nanosec * 1e-9), c.CLOCK_QOS)
+            lambda m: self.clock.append(m.clock.sec + m.clock.nanosec * 1e-9), SAMPLE_QOS)
 
     def on_sample(self, values: dict[str, float], valid: bool) -> None:
         self.samples.append(values)
@@ -36,7 +38,7 @@ class Driver:
 
 
 def _run(executor, spin, ctx, commands, **params):
-    engine = EngineNode(context=ctx, parameter_overrides=c.overrides(mode="lockstep", **params))
+    engine = EngineNode(context=ctx, parameter_overrides=overrides(mode="lockstep", **params))
     driver = Driver(ctx, commands)
     executor.add_node(engine)
     executor.add_node(driver.node)
@@ -70,19 +72,19 @@ def test_bad_commands_rejected_and_counted(executor, spin, ros_context, bad) -> 
 
 
 def test_bad_parameter_is_a_clear_error(ros_context) -> None:
-    with pytest.raises(c.ParameterError, match="sample_time"):
-        EngineNode(context=ros_context, parameter_overrides=c.overrides(sample_time=-1.0))
-    with pytest.raises(c.ParameterError, match="mode"):
-        EngineNode(context=ros_context, parameter_overrides=c.overrides(mode="fast"))
-    with pytest.raises(c.ParameterError, match="executor"):
-        EngineNode(context=ros_context, parameter_overrides=c.overrides(executor="multi"))
-    with pytest.raises(c.ParameterError, match="model"):
-        EngineNode(context=ros_context, parameter_overrides=c.overrides(plant="neural"))
+    with pytest.raises(ParameterError, match="sample_time"):
+        EngineNode(context=ros_context, parameter_overrides=overrides(sample_time=-1.0))
+    with pytest.raises(ParameterError, match="mode"):
+        EngineNode(context=ros_context, parameter_overrides=overrides(mode="fast"))
+    with pytest.raises(ParameterError, match="executor"):
+        EngineNode(context=ros_context, parameter_overrides=overrides(executor="multi"))
+    with pytest.raises(ParameterError, match="model"):
+        EngineNode(context=ros_context, parameter_overrides=overrides(plant="neural"))
 
 
 def test_late_driver_gets_sample_zero(executor, spin, ros_context) -> None:
     engine = EngineNode(context=ros_context,
-                        parameter_overrides=c.overrides(republish_period=0.5))
+                        parameter_overrides=overrides(republish_period=0.5))
     executor.add_node(engine)
     spin(executor, lambda: False, timeout=0.2)  # sample 0 went out before anyone listened
     driver = Driver(ros_context, [0.4, 0.4])

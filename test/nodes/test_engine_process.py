@@ -14,7 +14,8 @@ from std_msgs.msg import Float64
 
 from diesel_ros import topics
 from diesel_ros.engine import EngineConfig, VirtualEngine
-from diesel_ros.nodes import _common as c
+from diesel_ros.nodes.gate import SampleGate
+from diesel_ros.nodes.qos import SAMPLE_QOS
 
 
 def _engine_exe() -> str:
@@ -34,7 +35,7 @@ def test_engine_subprocess_lockstep(
     )
     try:
         node = Node("test_driver", context=ros_context)
-        pub = node.create_publisher(Float64, topics.PUMP_POSITION, c.SAMPLE_QOS)
+        pub = node.create_publisher(Float64, topics.PUMP_POSITION, SAMPLE_QOS)
         samples: list[dict[str, float]] = []
         commands = [0.35] * 10 + [0.6] * 10
 
@@ -43,7 +44,7 @@ def test_engine_subprocess_lockstep(
             if len(samples) <= len(commands):
                 pub.publish(Float64(data=commands[len(samples) - 1]))
 
-        c.SampleGate(node, topics.ENGINE_OUTPUTS, on_sample)
+        SampleGate(node, topics.ENGINE_OUTPUTS, on_sample)
         executor.add_node(node)
         assert spin(executor, lambda: len(samples) > len(commands) or proc.poll() is not None,
                     timeout=30.0) and proc.poll() is None, (

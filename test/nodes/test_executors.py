@@ -9,14 +9,14 @@ import pytest
 import rclpy
 from rclpy.node import Node
 
-from diesel_ros.nodes import _common as c
-from diesel_ros.nodes.session import LocalSession
+from diesel_ros.nodes.runtime import EXECUTORS, make_executor, spin
+from diesel_ros.system.session import LocalSession
 
 
-@pytest.mark.parametrize("kind", c.EXECUTORS)
+@pytest.mark.parametrize("kind", EXECUTORS)
 def test_spin_dispatches_and_returns_on_shutdown(ros_context, kind: str) -> None:
     """``EventsExecutor.spin()`` in these wheels dispatches nothing; our loop must."""
-    executor = c.make_executor(kind, ros_context)
+    executor = make_executor(kind, ros_context)
     node = Node("spin_probe", context=ros_context)
     ticks: list[float] = []
 
@@ -32,7 +32,7 @@ def test_spin_dispatches_and_returns_on_shutdown(ros_context, kind: str) -> None
     safety.start()
     t0 = time.monotonic()
     try:
-        c.spin(executor, ros_context)
+        spin(executor, ros_context)
     finally:
         safety.cancel()
     assert len(ticks) == 3
@@ -43,6 +43,6 @@ def test_spin_dispatches_and_returns_on_shutdown(ros_context, kind: str) -> None
 
 def test_unknown_executor_is_a_clear_error() -> None:
     with pytest.raises(ValueError, match="executor"):
-        c.make_executor("multi")
+        make_executor("multi")
     with pytest.raises(ValueError, match="executor"):
         LocalSession("multi")

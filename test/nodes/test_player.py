@@ -14,8 +14,9 @@ from std_msgs.msg import Float64
 
 from diesel_ros import topics
 from diesel_ros.bag import write_signals
-from diesel_ros.nodes import _common as c
+from diesel_ros.nodes.parameters import ParameterError, overrides
 from diesel_ros.nodes.player import Player
+from diesel_ros.nodes.qos import SAMPLE_QOS
 
 REPO = Path(__file__).resolve().parents[2]
 N = 60
@@ -40,13 +41,13 @@ class Listener:
         self.got: dict[str, list[float]] = {name: [] for name in names}
         for name in names:
             self.node.create_subscription(
-                Float64, name, lambda m, name=name: self.got[name].append(m.data), c.SAMPLE_QOS
+                Float64, name, lambda m, name=name: self.got[name].append(m.data), SAMPLE_QOS
             )
         self.clock: list[int] = []
         if with_clock:
             self.node.create_subscription(
                 Clock, topics.CLOCK,
-                lambda m: self.clock.append(m.clock.sec * 10**9 + m.clock.nanosec), c.CLOCK_QOS,
+                lambda m: self.clock.append(m.clock.sec * 10**9 + m.clock.nanosec), SAMPLE_QOS,
             )
 
     def count(self) -> int:
@@ -54,7 +55,7 @@ class Listener:
 
 
 def _player(ctx: object, bag: Path, **params: object) -> Player:
-    return Player(context=ctx, parameter_overrides=c.overrides(
+    return Player(context=ctx, parameter_overrides=overrides(
         bag=str(bag), exit_on_end=False, **params))
 
 
@@ -92,10 +93,10 @@ class FakeEngine:
 
     def __init__(self, ctx: object) -> None:
         self.node = Node("fake_engine", context=ctx)
-        self.speed = self.node.create_publisher(Float64, topics.SPEED, c.SAMPLE_QOS)
+        self.speed = self.node.create_publisher(Float64, topics.SPEED, SAMPLE_QOS)
         self.k = 0
         self.commands: list[tuple[int, float]] = []  # (sample it was applied to, value)
-        self.node.create_subscription(Float64, topics.PUMP_POSITION, self.on_pump, c.SAMPLE_QOS)
+        self.node.create_subscription(Float64, topics.PUMP_POSITION, self.on_pump, SAMPLE_QOS)
 
     def on_pump(self, msg: Float64) -> None:
         self.commands.append((self.k, msg.data))
@@ -107,7 +108,7 @@ def test_lockstep_paces_on_the_engine(executor, spin, ros_context, bag) -> None:
     engine = FakeEngine(ros_context)
     opacity: list[tuple[int, float]] = []
     engine.node.create_subscription(
-        Float64, topics.OPACITY, lambda m: opacity.append((engine.k, m.data)), c.SAMPLE_QOS)
+        Float64, topics.OPACITY, lambda m: opacity.append((engine.k, m.data)), SAMPLE_QOS)
     player = _player(ros_context, bag, mode="lockstep")
     executor.add_node(engine.node)
     executor.add_node(player)
@@ -120,13 +121,13 @@ def test_lockstep_paces_on_the_engine(executor, spin, ros_context, bag) -> None:
 
 
 def test_bad_parameters_say_which(ros_context, bag, tmp_path) -> None:
-    with pytest.raises(c.ParameterError, match=r"'bag'.*does not exist"):
+    with pytest.raises(ParameterError, match=r"'bag'.*does not exist"):
         _player(ros_context, tmp_path / "missing")
-    with pytest.raises(c.ParameterError, match="'bag' is required"):
+    with pytest.raises(ParameterError, match="'bag' is required"):
         _player(ros_context, "")
-    with pytest.raises(c.ParameterError, match="'topics'"):
+    with pytest.raises(ParameterError, match="'topics'"):
         _player(ros_context, bag, topics=["/engine/nothing"])
-    with pytest.raises(c.ParameterError, match="'remap'"):
+    with pytest.raises(ParameterError, match="'remap'"):
         _player(ros_context, bag, remap=["/engine/speed"])
 
 

@@ -16,7 +16,8 @@ from std_msgs.msg import Float64, Float64MultiArray, Int64
 
 from diesel_ros import topics
 from diesel_ros.bag import bag_info, iter_raw, read_signals
-from diesel_ros.nodes import _common as c
+from diesel_ros.nodes.parameters import ParameterError, overrides
+from diesel_ros.nodes.qos import SAMPLE_QOS
 from diesel_ros.nodes.recorder import Recorder
 
 TS_NS = 100_000_000
@@ -28,8 +29,8 @@ class FakeEngine:
 
     def __init__(self, ctx: object) -> None:
         self.node = Node("fake_engine", context=ctx)
-        self.clock = self.node.create_publisher(Clock, topics.CLOCK, c.CLOCK_QOS)
-        self.pubs = [self.node.create_publisher(Float64, t, c.SAMPLE_QOS) for t in ORDER]
+        self.clock = self.node.create_publisher(Clock, topics.CLOCK, SAMPLE_QOS)
+        self.pubs = [self.node.create_publisher(Float64, t, SAMPLE_QOS) for t in ORDER]
 
     def matched(self) -> bool:
         return all(p.get_subscription_count() for p in (self.clock, *self.pubs))
@@ -47,7 +48,7 @@ def value(k: int, i: int) -> float:
 
 
 def _start(executor, spin, ctx, out: Path, **params: object) -> tuple[Recorder, FakeEngine]:
-    recorder = Recorder(context=ctx, parameter_overrides=c.overrides(output=str(out), **params))
+    recorder = Recorder(context=ctx, parameter_overrides=overrides(output=str(out), **params))
     engine = FakeEngine(ctx)
     executor.add_node(recorder)
     executor.add_node(engine.node)
@@ -110,8 +111,8 @@ def test_controller_topics_are_discovered_and_others_ignored(
     recorder, engine = _start(
         executor, spin, ros_context, tmp_path / "bag", discovery_period=0.05, sample_time=0.1
     )
-    diag = engine.node.create_publisher(Float64MultiArray, "/controller/weights", c.SAMPLE_QOS)
-    other = engine.node.create_publisher(Float64, "/elsewhere/x", c.SAMPLE_QOS)
+    diag = engine.node.create_publisher(Float64MultiArray, "/controller/weights", SAMPLE_QOS)
+    other = engine.node.create_publisher(Float64, "/elsewhere/x", SAMPLE_QOS)
     assert spin(executor, lambda: diag.get_subscription_count() > 0)
     for k in range(3):
         engine.publish(k)
@@ -162,5 +163,5 @@ def test_events_executor_records_with_reception_stamps(ros_context, spin, tmp_pa
 def test_an_existing_output_is_a_parameter_error(ros_context, tmp_path) -> None:
     (tmp_path / "bag").mkdir()
     (tmp_path / "bag" / "something").write_text("x")
-    with pytest.raises(c.ParameterError, match="output"):
-        Recorder(context=ros_context, parameter_overrides=c.overrides(output=str(tmp_path / "bag")))
+    with pytest.raises(ParameterError, match="output"):
+        Recorder(context=ros_context, parameter_overrides=overrides(output=str(tmp_path / "bag")))

@@ -15,7 +15,7 @@ from std_msgs.msg import Float64, Int64
 
 from diesel_ros import topics
 from diesel_ros.bag import TruncatedBagError, read_signals, recover
-from diesel_ros.nodes import _common as c
+from diesel_ros.nodes.qos import SAMPLE_QOS
 
 REPO = Path(__file__).resolve().parents[2]
 TS_NS = 100_000_000
@@ -37,8 +37,8 @@ def _start_recorder(ros_env: dict[str, str], out: Path) -> subprocess.Popen[str]
 def _feed(executor, spin, ctx, proc: subprocess.Popen[str]) -> None:
     """Publish N samples in the engine's order; return once the recorder counted them all."""
     node = Node("fake_engine", context=ctx)
-    clock = node.create_publisher(Clock, topics.CLOCK, c.CLOCK_QOS)
-    pubs = [node.create_publisher(Float64, t, c.SAMPLE_QOS) for t in ORDER]
+    clock = node.create_publisher(Clock, topics.CLOCK, SAMPLE_QOS)
+    pubs = [node.create_publisher(Float64, t, SAMPLE_QOS) for t in ORDER]
     received: list[int] = []
     node.create_subscription(Int64, "/recorder/received", lambda m: received.append(m.data), 10)
     executor.add_node(node)
@@ -65,7 +65,7 @@ def test_clean_stop_loses_nothing(executor, spin, ros_context, ros_env, tmp_path
         proc.send_signal(stop)
         out, _ = proc.communicate(timeout=20)
     assert "closed" in out and "lost (" not in out, out
-    # run_node (nodes/_common.py) lets an RCLError escape when the signal shuts the context
+    # run_node (nodes/runtime.py) lets an RCLError escape when the signal shuts the context
     # down while the executor builds its wait set (about 1 run in 10); the bag is closed by
     # then. Reported to the lead; everything else must end cleanly.
     race = "RCLError: failed to initialize wait set" in out

@@ -7,7 +7,8 @@ import sys
 from rclpy.node import Node
 from std_msgs.msg import Float64
 
-from diesel_ros.nodes import _common as c
+from diesel_ros.nodes.qos import SAMPLE_QOS
+from diesel_ros.nodes.runtime import declare_executor, run_node
 
 
 class Echo(Node):
@@ -15,14 +16,14 @@ class Echo(Node):
 
     def __init__(self, **kwargs: object) -> None:
         super().__init__("bench_echo", **kwargs)
-        c.declare_executor(self)
-        self.pub = self.create_publisher(Float64, "/bench/pong", c.SAMPLE_QOS)
-        self.create_subscription(Float64, "/bench/ping", self.pub.publish, c.SAMPLE_QOS)
+        declare_executor(self)
+        self.pub = self.create_publisher(Float64, "/bench/pong", SAMPLE_QOS)
+        self.create_subscription(Float64, "/bench/ping", self.pub.publish, SAMPLE_QOS)
         self.get_logger().info("echo started")
 
 
 def main(args: list[str] | None = None) -> None:
-    sys.exit(c.run_node(Echo, args))
+    sys.exit(run_node(Echo, args))
 
 
 if __name__ == "__main__":

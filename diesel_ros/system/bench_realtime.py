@@ -4,15 +4,15 @@ from __future__ import annotations
 
 import numpy as np
 
-from diesel_ros.nodes import _common as c
 from diesel_ros.nodes.engine import EngineNode
-from diesel_ros.nodes.session import LocalSession
+from diesel_ros.nodes.parameters import overrides
+from diesel_ros.system.session import LocalSession
 
 
 def run(rate_hz: float = 100.0, seconds: float = 60.0) -> dict[str, object]:
     """Run the engine alone in realtime mode; lateness of each tick vs its ideal time."""
     with LocalSession() as session:
-        engine = session.add(EngineNode, parameter_overrides=c.overrides(
+        engine = session.add(EngineNode, parameter_overrides=overrides(
             mode="realtime", sample_time=1.0 / rate_hz))
         n = int(rate_hz * seconds)
         session.spin_until(lambda: len(engine.tick_lateness) >= n, timeout=seconds * 3,

@@ -15,7 +15,7 @@ import rclpy
 from rclpy.executors import Executor
 from rclpy.node import Node
 
-from diesel_ros.nodes._common import make_executor
+from diesel_ros.nodes.runtime import make_executor
 from diesel_ros.ros_env import localhost_environment
 
 
@@ -58,7 +58,13 @@ class LocalSession:
             if time.monotonic() > deadline:
                 raise SessionTimeoutError(f"{what} did not finish within {timeout} s")
 
+    def drain(self, rounds: int = 50) -> None:
+        """Serve what is still queued (the recorder's last messages) before closing."""
+        for _ in range(rounds):
+            self.executor.spin_once(timeout_sec=0.0)
+
     def close(self) -> None:
+        """Close every node (the recorder's bag first of all), then the context."""
         for node in reversed(self.nodes):
             closer = getattr(node, "close", None)
             if callable(closer):

@@ -26,12 +26,12 @@ from typing import Any
 from mcap.writer import CompressionType
 from mcap.writer import Writer as McapWriter
 
-from ..topics import ENGINE_OUTPUTS, PUMP_POSITION
-from .cdr import encode_clock, encode_float64
-from .errors import SampleError
-from .msgtypes import KNOWN_TYPES
-from .reader import iter_raw
-from .signals import read_signals
+from diesel_ros.bag.cdr import encode_clock, encode_float64
+from diesel_ros.bag.errors import SampleError
+from diesel_ros.bag.msgtypes import KNOWN_TYPES
+from diesel_ros.bag.reader import iter_raw
+from diesel_ros.bag.signals import read_signals
+from diesel_ros.topics import ENGINE_OUTPUTS, PUMP_POSITION
 
 TOPICS = (*ENGINE_OUTPUTS, PUMP_POSITION)
 TS_NS = 100_000_000
@@ -97,8 +97,8 @@ def _through_ros(
     from rosgraph_msgs.msg import Clock
     from std_msgs.msg import Float64
 
-    from ..nodes._common import CLOCK_QOS, SAMPLE_QOS
-    from ..nodes.recorder import Recorder
+    from diesel_ros.nodes.qos import SAMPLE_QOS
+    from diesel_ros.nodes.recorder import Recorder
 
     context = rclpy.Context()
     rclpy.init(context=context)
@@ -107,7 +107,7 @@ def _through_ros(
             context=context
         )
         source = Node("bench_source", context=context)
-        clock = source.create_publisher(Clock, "/clock", CLOCK_QOS)
+        clock = source.create_publisher(Clock, "/clock", SAMPLE_QOS)
         pubs = [source.create_publisher(Float64, t, SAMPLE_QOS) for t in TOPICS]
         sink: Any
         if record:
@@ -186,7 +186,7 @@ def _spin_until(executor: Any, done: Any, timeout: float = 60.0) -> None:
 
 
 def main() -> None:
-    """``python -m diesel_ros.bag.bench``: print the figures as JSON."""
+    """``python -m diesel_ros.system.bench_recorder``: print the figures as JSON."""
     json.dump(bench_recorder(), sys.stdout, indent=2)
     print()
 

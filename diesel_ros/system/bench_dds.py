@@ -24,8 +24,10 @@ from rclpy.node import Node
 from std_msgs.msg import Float64
 
 from diesel_ros import topics
-from diesel_ros.nodes import _common as c
-from diesel_ros.nodes.session import LocalSession
+from diesel_ros.nodes.gate import SampleGate
+from diesel_ros.nodes.qos import SAMPLE_QOS
+from diesel_ros.nodes.runtime import EXECUTORS
+from diesel_ros.system.session import LocalSession
 
 
 @contextmanager
@@ -46,14 +48,14 @@ def _partner(cmd: list[str], executor: str = "single") -> Iterator[LocalSession]
 
 def ping_pong(n: int = 3000, executor: str = "single", echo_executor: str = "single") -> float:
     """Round trips per second to a bare echo node in another process."""
-    cmd = [sys.executable, "-m", "diesel_ros.benchmarks.echo",
+    cmd = [sys.executable, "-m", "diesel_ros.nodes.echo",
            "--ros-args", "-p", f"executor:={echo_executor}"]
     with _partner(cmd, executor) as session:
         node = session.add(lambda **kw: Node("bench_ping", **kw))
         got = [0]
-        pub = node.create_publisher(Float64, "/bench/ping", c.SAMPLE_QOS)
+        pub = node.create_publisher(Float64, "/bench/ping", SAMPLE_QOS)
         node.create_subscription(Float64, "/bench/pong",
-                                 lambda _m: got.__setitem__(0, got[0] + 1), c.SAMPLE_QOS)
+                                 lambda _m: got.__setitem__(0, got[0] + 1), SAMPLE_QOS)
         session.spin_until(lambda: pub.get_subscription_count() > 0 and
                            node.count_publishers("/bench/pong") > 0, 30, "echo discovery")
         while got[0] == 0:  # the first answer proves the echo's own subscription matched
@@ -73,14 +75,14 @@ def lockstep(n: int = 2000, executor: str = "single", engine_executor: str = "si
     cmd = [str(exe), "--ros-args", "-p", "mode:=lockstep", "-p", f"executor:={engine_executor}"]
     with _partner(cmd, executor) as session:
         node = session.add(lambda **kw: Node("bench_driver", **kw))
-        pub = node.create_publisher(Float64, topics.PUMP_POSITION, c.SAMPLE_QOS)
+        pub = node.create_publisher(Float64, topics.PUMP_POSITION, SAMPLE_QOS)
         count = [0]
 
         def on_sample(_values: dict[str, float], _valid: bool) -> None:
             count[0] += 1
             pub.publish(Float64(data=0.3 + 0.4 * ((count[0] // 50) % 2)))
 
-        c.SampleGate(node, topics.ENGINE_OUTPUTS, on_sample)
+        SampleGate(node, topics.ENGINE_OUTPUTS, on_sample)
         session.spin_until(lambda: count[0] >= 20, 60, "engine start")
         start_count, t0 = count[0], time.perf_counter()
         session.spin_until(lambda: count[0] >= start_count + n, 120, "lockstep run")
@@ -95,8 +97,8 @@ def run() -> dict[str, float]:
     hit both figures alike.
     """
     out: dict[str, float] = {}
-    for driver in c.EXECUTORS:
-        for answering in c.EXECUTORS:
+    for driver in EXECUTORS:
+        for answering in EXECUTORS:
             key = f"{driver}_{answering}"
             pp = ping_pong(executor=driver, echo_executor=answering)
             ls = lockstep(executor=driver, engine_executor=answering)

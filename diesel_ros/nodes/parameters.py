@@ -1,0 +1,184 @@
+"""Declaring node parameters: ranged, typed, validated, with descriptors.
+
+A node's parameters are its user interface (``ros2 param``, YAML files, launch), so every
+one is declared with a descriptor that says what it means and, for numbers, the range ROS
+itself enforces; the checks here add what ROS does not (finite values, choices, pairs).
+A value a node cannot run with raises :class:`ParameterError`, which the executables turn
+into one ``error: bad parameter: ...`` line and exit code 2.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from collections.abc import Sequence
+from typing import Any
+
+from rcl_interfaces.msg import (
+    FloatingPointRange,
+    IntegerRange,
+    ParameterDescriptor,
+    ParameterType,
+)
+from rclpy.exceptions import ParameterUninitializedException
+from rclpy.node import Node
+from rclpy.parameter import Parameter
+
+__all__ = [
+    "ParameterError",
+    "declare_bool",
+    "declare_dataclass",
+    "declare_float",
+    "declare_float_list",
+    "declare_int",
+    "declare_str",
+    "declare_str_list",
+    "node_kwargs",
+    "overrides",
+    "use_sim_time_overrides",
+]
+
+
+class ParameterError(ValueError):
+    """A node parameter has a value the node cannot run with."""
+
+
+def declare_float(
+    node: Node, name: str, default: float, lo: float, hi: float, description: str
+) -> float:
+    """Declare a ranged double parameter; ROS itself rejects values outside [lo, hi]."""
+    desc = ParameterDescriptor(
+        description=description,
+        type=ParameterType.PARAMETER_DOUBLE,
+        floating_point_range=[FloatingPointRange(from_value=lo, to_value=hi, step=0.0)],
+    )
+    value = node.declare_parameter(name, float(default), desc).value
+    return _checked_float(name, value, lo, hi)
+
+
+def declare_int(
+    node: Node, name: str, default: int, lo: int, hi: int, description: str
+) -> int:
+    """Declare a ranged integer parameter."""
+    desc = ParameterDescriptor(
+        description=description,
+        type=ParameterType.PARAMETER_INTEGER,
+        integer_range=[IntegerRange(from_value=lo, to_value=hi, step=1)],
+    )
+    value = node.declare_parameter(name, int(default), desc).value
+    if not isinstance(value, int) or not lo <= value <= hi:
+        raise ParameterError(
+            f"parameter '{name}' must be an integer in [{lo}, {hi}], got {value!r}")
+    return value
+
+
+def declare_str(
+    node: Node, name: str, default: str, description: str, choices: Sequence[str] | None = None
+) -> str:
+    """Declare a string parameter, optionally restricted to ``choices``."""
+    text = description + (f" (one of: {', '.join(choices)})" if choices else "")
+    desc = ParameterDescriptor(description=text, type=ParameterType.PARAMETER_STRING)
+    value = node.declare_parameter(name, default, desc).value
+    if not isinstance(value, str):
+        raise ParameterError(f"parameter '{name}' must be a string, got {value!r}")
+    if choices is not None and value not in choices:
+        raise ParameterError(f"parameter '{name}' must be one of {list(choices)}, got {value!r}")
+    return value
+
+
+def declare_bool(node: Node, name: str, default: bool, description: str) -> bool:
+    """Declare a boolean parameter."""
+    desc = ParameterDescriptor(description=description, type=ParameterType.PARAMETER_BOOL)
+    value = node.declare_parameter(name, bool(default), desc).value
+    if not isinstance(value, bool):
+        raise ParameterError(f"parameter '{name}' must be a boolean, got {value!r}")
+    return value
+
+
+def declare_str_list(node: Node, name: str, default: Sequence[str], description: str) -> list[str]:
+    """Declare a string-array parameter (an empty default needs the explicit type)."""
+    desc = ParameterDescriptor(description=description, type=ParameterType.PARAMETER_STRING_ARRAY)
+    # An empty list would be declared as a byte array; declare the type explicitly then.
+    initial = list(default) if default else Parameter.Type.STRING_ARRAY
+    try:
+        value = node.declare_parameter(name, initial, desc).value
+    except ParameterUninitializedException:
+        value = []
+    return [str(v) for v in (value or [])]
+
+
+def declare_float_list(node: Node, name: str, default: Sequence[float],
+                       description: str) -> list[float]:
+    """Declare a double-array parameter; every element must be finite."""
+    desc = ParameterDescriptor(description=description, type=ParameterType.PARAMETER_DOUBLE_ARRAY)
+    value = [float(v) for v in (node.declare_parameter(name, list(default), desc).value or [])]
+    if not all(math.isfinite(v) for v in value):
+        raise ParameterError(f"parameter '{name}' must hold finite numbers, got {value}")
+    return value
+
+
+def _checked_float(name: str, value: Any, lo: float, hi: float) -> float:
+    if isinstance(value, bool) or not isinstance(value, (int, float)):
+        raise ParameterError(f"parameter '{name}' must be a number, got {value!r}")
+    value = float(value)
+    if not math.isfinite(value) or not lo <= value <= hi:
+        raise ParameterError(f"parameter '{name}' must be finite in [{lo}, {hi}], got {value!r}")
+    return value
+
+
+def declare_dataclass(node: Node, cls: type, prefix: str = "") -> Any:
+    """Declare one ROS parameter per field of a config dataclass; build and validate it.
+
+    Scalars keep their type; a tuple of pairs (e.g. load steps) travels as a flat double
+    array ``[t1, v1, t2, v2, ...]``. The dataclass's own validation has the last word, and
+    its message reaches the user as a :class:`ParameterError`.
+    """
+    values: dict[str, Any] = {}
+    defaults = cls()
+    for f in dataclasses.fields(cls):
+        if f.name.startswith("_"):
+            continue
+        default = getattr(defaults, f.name)
+        name = prefix + f.name
+        if isinstance(default, tuple):
+            desc = ParameterDescriptor(description=f"{f.name} as a flat list of pairs",
+                                       type=ParameterType.PARAMETER_DOUBLE_ARRAY)
+            flat = [float(x) for pair in default for x in pair]
+            raw = node.declare_parameter(name, flat, desc).value or []
+            if len(raw) % 2:
+                raise ParameterError(f"parameter '{name}' needs pairs, got {len(raw)} numbers")
+            values[f.name] = tuple(
+                (float(raw[i]), float(raw[i + 1])) for i in range(0, len(raw), 2))
+            continue
+        ptype = (ParameterType.PARAMETER_BOOL if isinstance(default, bool)
+                 else ParameterType.PARAMETER_INTEGER if isinstance(default, int)
+                 else ParameterType.PARAMETER_DOUBLE)
+        desc = ParameterDescriptor(description=f"{cls.__name__}.{f.name}", type=ptype)
+        values[f.name] = node.declare_parameter(name, default, desc).value
+    try:
+        return cls.from_mapping(values) if hasattr(cls, "from_mapping") else cls(**values)
+    except (TypeError, ValueError) as exc:
+        raise ParameterError(str(exc)) from exc
+
+
+def use_sim_time_overrides() -> list[Parameter]:
+    """All nodes run on sim time so that sample k carries time k*Ts (INTERFACE.md)."""
+    return [Parameter("use_sim_time", Parameter.Type.BOOL, True)]
+
+
+def node_kwargs(kwargs: dict[str, Any]) -> dict[str, Any]:
+    """Node keyword arguments with ``use_sim_time`` added to any ``parameter_overrides``.
+
+    Node classes take ``**kwargs`` for Node (``context=``, ``parameter_overrides=``...)
+    so tests and the in-process commands build them on an isolated context with their
+    own parameters; sim time is forced on (INTERFACE.md: every node runs on sim time).
+    """
+    out = dict(kwargs)
+    overrides = [p for p in out.pop("parameter_overrides", []) if p.name != "use_sim_time"]
+    out["parameter_overrides"] = overrides + use_sim_time_overrides()
+    return out
+
+
+def overrides(**values: Any) -> list[Parameter]:
+    """``overrides(mode="lockstep", max_samples=10)`` -> a Parameter list for a node."""
+    return [Parameter(name, value=value) for name, value in values.items()]
