@@ -1,40 +1,55 @@
-"""The closed loop on a ROS 2 install: engine, reference, controller and recorder.
+"""The closed loop on a ROS 2 install: engine, reference, a controller and a recorder.
 
-    ros2 launch diesel_ros closed_loop.launch.py model:=runs/demo/model bag:=runs/loop_bag
+    ros2 launch diesel_ros closed_loop.launch.py
+    ros2 launch diesel_ros closed_loop.launch.py controller:=baseline bag:=runs/loop_bag
+    ros2 launch diesel_ros closed_loop.launch.py --show-args
 
-Each node reads its parameters from config/<node>.yaml of this package; ``model`` is the
-identified model the controller learns through (and the engine runs, with plant:=neural).
-Without ``ros2 launch``, ``diesel-ros loop`` runs the same set in one process.
+With no argument the engine runs in real time (one sample per Ts of wall time) on the
+physics plant, and the neural controller learns through the identified model that ships
+with the package. Each node reads config/<node>.yaml of this package first; what the loop
+decides (mode, model, d and Ts of the model, who waits for whom) comes from
+``diesel_ros.system.loop.loop_parameters``, the same function ``diesel-ros loop`` uses.
 """
 
 from pathlib import Path
 
 from ament_index_python.packages import get_package_share_directory
-from launch.actions import DeclareLaunchArgument
+from launch.actions import DeclareLaunchArgument, OpaqueFunction
+from launch.launch_context import LaunchContext
 from launch.substitutions import LaunchConfiguration
 from launch_ros.actions import Node
 
 from launch import LaunchDescription
 
+ARGUMENTS = {
+    "model": ("", "identified model directory ('': the default model shipped in the package)"),
+    "controller": ("neural", "who drives the pump: neural (NN_U, eq. (21)) or baseline (PI)"),
+    "plant": ("physics", "engine plant: physics (virtual engine) or neural (the model)"),
+    "mode": ("realtime", "engine pacing: realtime (one sample per Ts) or lockstep"),
+    "eta_op": ("0.2", "opacity weighting eta_Op of the neural controller"),
+    "learning": ("true", "update the neural controller's weights online (eq. (21))"),
+    "weights": ("", "controller directory to start from ('': a fresh network)"),
+    "save_weights": ("", "controller directory to save the weights to at the end"),
+    "profile": ("", "reference profile YAML ('': the accelerations of the paper's Fig. 11)"),
+    "repeat": ("false", "start the reference profile over at its end"),
+    "bag": ("", "bag directory to record to ('': rosbag2_<date>_<time>)"),
+}
+
 
 def generate_launch_description() -> LaunchDescription:
+    """Declare the arguments; the nodes are made once their values are known."""
+    declared = [DeclareLaunchArgument(name, default_value=default, description=text)
+                for name, (default, text) in ARGUMENTS.items()]
+    return LaunchDescription([*declared, OpaqueFunction(function=_nodes)])
+
+
+def _nodes(context: LaunchContext) -> list[Node]:
+    from diesel_ros.system.launching import closed_loop_spec
+    from diesel_ros.system.loop import loop_parameters
+
+    values = {name: LaunchConfiguration(name).perform(context) for name in ARGUMENTS}
+    spec = closed_loop_spec(values)
     config = Path(get_package_share_directory("diesel_ros")) / "config"
-    model = LaunchConfiguration("model")
-    plant = LaunchConfiguration("plant")
-    bag = LaunchConfiguration("bag")
-    eta_op = LaunchConfiguration("eta_op")
-
-    def node(name: str, **params: object) -> Node:
-        return Node(package="diesel_ros", executable=name, name=name, output="screen",
-                    parameters=[str(config / f"{name}.yaml"), params])
-
-    return LaunchDescription([
-        DeclareLaunchArgument("model", description="identified model directory"),
-        DeclareLaunchArgument("plant", default_value="physics", description="physics|neural"),
-        DeclareLaunchArgument("bag", default_value="closed_loop_bag"),
-        DeclareLaunchArgument("eta_op", default_value="0.2"),
-        node("engine", plant=plant, model=model),
-        node("reference"),
-        node("controller", model=model, eta_op=eta_op),
-        node("recorder", output=bag),
-    ])
+    return [Node(package="diesel_ros", executable=name, name=name, output="screen",
+                 parameters=[str(config / f"{name}.yaml"), params])
+            for name, params in loop_parameters(spec).items()]
