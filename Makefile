@@ -41,8 +41,16 @@ demo: install
 bench: install
 	$(ROS) $(PY) -m diesel_ros.benchmarks --out docs/BENCHMARKS.md
 
+# Style (ruff.toml) over the tree and types (mypy.ini) over the ROS-free core; both run
+# before the target fails, so one pass shows every finding.
+MYPY_CORE := diesel_ros/engine diesel_ros/signals diesel_ros/bag diesel_ros/identification \
+	diesel_ros/control diesel_ros/topics.py diesel_ros/ros_env.py $(wildcard diesel_ros/fileformat.py)
+
 lint: $(STAMP)
-	$(PY) -m ruff check .
+	@status=0; \
+	echo "$(PY) -m ruff check ."; $(PY) -m ruff check . || status=1; \
+	echo "$(PY) -m mypy $(MYPY_CORE)"; $(PY) -m mypy $(MYPY_CORE) || status=1; \
+	exit $$status
 
 clean:
 	rm -rf build *.egg-info runs .pytest_cache

@@ -29,7 +29,8 @@ def decode_float64(raw: bytes) -> float:
     """Deserialize a std_msgs/msg/Float64; raises ``ValueError`` on a malformed buffer."""
     if len(raw) < FLOAT64_SIZE or raw[0] != 0 or raw[1] not in (0, 1):
         raise ValueError(f"not a CDR std_msgs/msg/Float64 ({len(raw)} bytes)")
-    return (_FLOAT64_LE if raw[1] else _FLOAT64_BE).unpack_from(raw)[0]
+    value: float = (_FLOAT64_LE if raw[1] else _FLOAT64_BE).unpack_from(raw)[0]
+    return value
 
 
 def encode_clock(time_ns: int) -> bytes:
@@ -42,5 +43,7 @@ def decode_clock(raw: bytes) -> int:
     """Deserialize a rosgraph_msgs/msg/Clock to nanoseconds; ``ValueError`` when malformed."""
     if len(raw) < 12 or raw[0] != 0 or raw[1] not in (0, 1):
         raise ValueError(f"not a CDR rosgraph_msgs/msg/Clock ({len(raw)} bytes)")
+    sec: int
+    nanosec: int
     sec, nanosec = (_CLOCK_LE if raw[1] else _CLOCK_BE).unpack_from(raw)
     return sec * 1_000_000_000 + nanosec

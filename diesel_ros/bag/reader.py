@@ -9,7 +9,7 @@ see one clear line naming the bag and what to do.
 from __future__ import annotations
 
 import os
-from collections.abc import Collection, Iterator
+from collections.abc import Collection, Generator, Iterator
 from contextlib import contextmanager, suppress
 from pathlib import Path
 from typing import NamedTuple
@@ -97,7 +97,7 @@ def _reason(exc: BaseException) -> str:
 
 def iter_raw(
     path: str | os.PathLike[str], topics: Collection[str] | None = None
-) -> Iterator[RawMessage]:
+) -> Generator[RawMessage, None, None]:
     """Yield a bag's messages in log-time order (file order for equal times), undecoded.
 
     ``topics`` restricts to those topics; asking for a topic the bag lacks is a

@@ -22,7 +22,7 @@ from typing import BinaryIO
 import yaml
 from mcap.data_stream import ReadDataStream
 from mcap.opcode import Opcode
-from mcap.records import Channel, Chunk, Message, Metadata, Schema
+from mcap.records import Channel, Chunk, McapRecord, Message, Metadata, Schema
 from mcap.stream_reader import breakup_chunk
 
 from .errors import BagError, CorruptBagError, ReaderError
@@ -185,21 +185,10 @@ def _rebuild(stream: BinaryIO, size: int, target: Path, report: RecoverReport) -
     good_end = stream.tell()
     for opcode, body in _records(stream, size, report):
         try:
-            if opcode == Opcode.CHUNK:
-                chunk = Chunk.read(ReadDataStream(io.BytesIO(body)))
-                if len(chunk.data) != len(body) - 40 - len(chunk.compression):
-                    raise ValueError("chunk data is shorter than its record")
-                for record in breakup_chunk(chunk, validate_crc=True):
-                    rebuild.add(record, chunk.compression)
-                report.chunks += 1
-            elif opcode in (Opcode.DATA_END, Opcode.FOOTER):
+            if _take(rebuild, opcode, body):
                 report.intact = True
                 good_end = size
                 break
-            else:
-                record = _read_plain(opcode, body)
-                if record is not None:
-                    rebuild.add(record)
         except BagError:
             raise
         except Exception as exc:  # a damaged record: everything from here on is lost
@@ -211,6 +200,29 @@ def _rebuild(stream: BinaryIO, size: int, target: Path, report: RecoverReport) -
     for key, value in rebuild.custom.items():
         writer.set_custom_data(key, value)
     writer.close()
+
+
+def _take(rebuild: _Rebuild, opcode: int, body: bytes) -> bool:
+    """Feed one whole record to ``rebuild``; True once the data section has ended.
+
+    Kept apart from the walk in :func:`_rebuild` so that what counts as damage (any
+    exception raised here, a chunk that fails its checksum included) is decided in one
+    place there, while the record kinds are told apart here.
+    """
+    if opcode == Opcode.CHUNK:
+        chunk = Chunk.read(ReadDataStream(io.BytesIO(body)))
+        if len(chunk.data) != len(body) - 40 - len(chunk.compression):
+            raise ValueError("chunk data is shorter than its record")
+        for record in breakup_chunk(chunk, validate_crc=True):
+            rebuild.add(record, chunk.compression)
+        rebuild.report.chunks += 1
+        return False
+    if opcode in (Opcode.DATA_END, Opcode.FOOTER):
+        return True
+    plain = _read_plain(opcode, body)
+    if plain is not None:
+        rebuild.add(plain)
+    return False
 
 
 def _records(stream: BinaryIO, size: int, report: RecoverReport) -> Iterator[tuple[int, bytes]]:
@@ -233,15 +245,18 @@ def _records(stream: BinaryIO, size: int, report: RecoverReport) -> Iterator[tup
         yield opcode, body
 
 
-def _read_plain(opcode: int, body: bytes) -> object | None:
+def _read_plain(opcode: int, body: bytes) -> McapRecord | None:
     """Parse a record found outside chunks; only the ones a bag's content needs."""
     data = ReadDataStream(io.BytesIO(body))
+    record: McapRecord  # mcap's read() methods are unannotated
     if opcode == Opcode.SCHEMA:
-        return Schema.read(data)
-    if opcode == Opcode.CHANNEL:
-        return Channel.read(data)
-    if opcode == Opcode.MESSAGE:
-        return Message.read(data, len(body))
-    if opcode == Opcode.METADATA:
-        return Metadata.read(data)
-    return None
+        record = Schema.read(data)
+    elif opcode == Opcode.CHANNEL:
+        record = Channel.read(data)
+    elif opcode == Opcode.MESSAGE:
+        record = Message.read(data, len(body))
+    elif opcode == Opcode.METADATA:
+        record = Metadata.read(data)
+    else:
+        return None
+    return record

@@ -108,11 +108,11 @@ def read_signals(
         for topic, stamps in times.items()
     }
     first, last = _common_range(bag, ranges)
-    signals = {}
+    signals: dict[str, np.ndarray] = {}
     for topic, indices in ranges.items():
-        values = _decode(bag, topic, payloads[topic])
+        decoded = _decode(bag, topic, payloads[topic])
         keep = (indices >= first) & (indices <= last)
-        signals[signal_name(topic)] = values[keep]
+        signals[signal_name(topic)] = decoded[keep]
     return BagSignals(bag, signals, ts_ns / _NS, int(first), int(last - first + 1), resent)
 
 
@@ -174,7 +174,7 @@ def _common_range(bag: Path, ranges: Mapping[str, np.ndarray]) -> tuple[int, int
     """The samples every topic has; the edges may differ by one sample, no more."""
     starts = {topic: int(k[0]) for topic, k in ranges.items()}
     ends = {topic: int(k[-1]) for topic, k in ranges.items()}
-    late, early = max(starts, key=starts.get), min(starts, key=starts.get)
+    late, early = max(starts, key=starts.__getitem__), min(starts, key=starts.__getitem__)
     if starts[late] - starts[early] > 1:
         raise SampleError(
             f"bag {bag}, topic {late} starts at sample {starts[late]} but {early} at sample "
@@ -182,7 +182,7 @@ def _common_range(bag: Path, ranges: Mapping[str, np.ndarray]) -> tuple[int, int
             f"pass topics= that were recorded together",
             bag=str(bag), topic=late, sample=starts[early],
         )
-    short, long = min(ends, key=ends.get), max(ends, key=ends.get)
+    short, long = min(ends, key=ends.__getitem__), max(ends, key=ends.__getitem__)
     if ends[long] - ends[short] > 1:
         raise SampleError(
             f"bag {bag}, topic {short} ends at sample {ends[short]} but {long} at sample "

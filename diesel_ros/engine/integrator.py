@@ -17,7 +17,7 @@ from __future__ import annotations
 
 import os
 from collections.abc import Callable
-from typing import Any, TypeVar
+from typing import Any, TypeVar, cast
 
 import numpy as np
 
@@ -33,7 +33,8 @@ def _compiler() -> Callable[[_F], _F]:
         import numba
     except ImportError:  # pragma: no cover - numba is a requirement; keep working without
         return lambda fn: fn
-    return numba.njit(cache=True)  # type: ignore[no-any-return]
+    # a dispatcher calls like the function it compiles; its stubs say Dispatcher[_F]
+    return cast("Callable[[_F], _F]", numba.njit(cache=True))
 
 
 _compile = _compiler()

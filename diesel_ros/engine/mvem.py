@@ -123,7 +123,13 @@ class Rhs(Protocol):
         load_b: float,
         load_c: float,
         full: bool = False,
-    ) -> tuple[float, float, float, float, float] | OperatingPoint: ...
+    ) -> tuple[float, float, float, float, float] | OperatingPoint:
+        """Evaluate at the state (``w``, ``p_im``, ``p_em``, ``w_tc``) and the inputs.
+
+        The arguments are flat floats, the load ``M = load_a + load_b w + load_c w^2``
+        as three coefficients, so that the steady-state solver and the integrator can
+        splat a :class:`State` and a :data:`Load` without building objects per call.
+        """
 
 
 def linear_sqrt(x: float, x0: float) -> float:
@@ -446,7 +452,9 @@ def solve_steady_state(
     x = np.array(guess, dtype=float) / s
 
     def f(z: np.ndarray) -> np.ndarray:
-        return np.array(rhs(*(z * s), pump_position, *load)[:4]) / s
+        w, p_im, p_em, w_tc = z * s
+        scaled: np.ndarray = np.array(rhs(w, p_im, p_em, w_tc, pump_position, *load)[:4]) / s
+        return scaled
 
     fx = f(x)
     for _ in range(max_iter):

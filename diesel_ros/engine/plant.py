@@ -25,6 +25,7 @@ class PlantOutput:
         return {f.name: getattr(self, f.name) for f in fields(self)}
 
     def as_tuple(self) -> tuple[float, ...]:
+        """The five values in field order, for arrays and hashing without the names."""
         return astuple(self)
 
 

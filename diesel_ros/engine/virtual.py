@@ -318,7 +318,7 @@ class VirtualEngine:
         )
 
     @staticmethod
-    def _finite(value: float) -> float:
+    def _finite(value: object) -> float:
         if isinstance(value, bool) or not isinstance(value, numbers.Real):
             raise EngineInputError(f"pump position must be a number, got {value!r}")
         number = float(value)

@@ -26,7 +26,7 @@ from __future__ import annotations
 import bisect
 import math
 from collections.abc import Callable, Iterator, Mapping, Sequence
-from typing import Any
+from typing import Any, Protocol
 
 import numpy as np
 
@@ -127,6 +127,14 @@ def chirp(
 
 
 # -- signal shapes ------------------------------------------------------------------
+
+
+class _Signal(Protocol):
+    """What every shape offers, so the generator reads any kind the same way."""
+
+    def value(self, k: int) -> float: ...
+
+    def values(self, n: int) -> np.ndarray: ...
 
 
 class _PiecewiseConstant:
@@ -279,7 +287,7 @@ def _build_chirp(sample_time: float, seed: int, params: Mapping[str, Any]) -> _C
     return _Chirp(sample_time, mean, amplitude, p["f0"], p["f1"], duration)
 
 
-_BUILDERS: dict[str, Callable[[float, int, Mapping[str, Any]], Any]] = {
+_BUILDERS: dict[str, Callable[[float, int, Mapping[str, Any]], _Signal]] = {
     "aprbs": _build_aprbs,
     "prbs": _build_prbs,
     "steps": _build_steps,

@@ -68,8 +68,8 @@ class Segment:
         return out
 
 
-def _number(where: str, value: Any, *, positive: bool = False, minimum: float | None = None
-            ) -> float:
+def _number(where: str, value: object, *, positive: bool = False,
+            minimum: float | None = None) -> float:
     if isinstance(value, bool) or not isinstance(value, int | float):
         raise ProfileError(f"{where}: expected a number, got {value!r}")
     value = float(value)
@@ -215,13 +215,14 @@ class ReferenceProfile:
         """Build from a YAML file path or YAML text (safe_load: no code is executed)."""
         import yaml
 
-        text = source
         if isinstance(source, Path) or ("\n" not in source and (
                 source.endswith((".yaml", ".yml")) or Path(source).is_file())):
             try:
                 text = Path(source).read_text()
             except OSError as exc:
                 raise ProfileError(f"cannot read profile {source}: {exc.strerror}") from None
+        else:
+            text = source
         try:
             data = yaml.safe_load(text)
         except yaml.YAMLError as exc:
