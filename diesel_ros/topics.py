@@ -15,6 +15,9 @@ OPACITY = "/engine/opacity"
 REFERENCE_SPEED = "/reference/speed"
 REFERENCE_OPACITY = "/reference/opacity"
 CLOCK = "/clock"
+#: std_msgs/Int64: sim time (ns) of the newest sample the recorder holds completely;
+#: a lockstep engine with ``wait_for_recorder`` advances only past acknowledged samples.
+RECORDER_ACK = "/recorder/ack"
 
 #: Engine output topics in publication order (pump position is the input).
 ENGINE_OUTPUTS: tuple[str, ...] = (SPEED, INTAKE_PRESSURE, AIRFLOW, FUEL_FLOW, OPACITY)

@@ -14,12 +14,13 @@ from collections import deque
 from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
 from rosgraph_msgs.msg import Clock as ClockMsg
-from std_msgs.msg import Float64
+from std_msgs.msg import Float64, Int64
 
 from diesel_ros import topics
 from diesel_ros.engine import EngineConfig, EngineError, PlantOutput
 from diesel_ros.nodes.gate import CommandGuard
 from diesel_ros.nodes.parameters import (
+    declare_bool,
     declare_dataclass,
     declare_float,
     declare_int,
@@ -49,6 +50,9 @@ class EngineNode(Node):
                                       "lockstep: send sample 0 once this many subscribe")
         self.start_delay = declare_float(self, "start_delay", 0.5, 0.0, 60.0,
                                            "lockstep: wall s from ready to sample 0")
+        self.wait_for_recorder = declare_bool(
+            self, "wait_for_recorder", False,
+            "lockstep: advance only past samples the recorder acknowledged (/recorder/ack)")
         declare_executor(self)
         self._ready_at: float | None = None
         config = declare_dataclass(self, EngineConfig)
@@ -59,6 +63,10 @@ class EngineNode(Node):
                          for t in topics.ENGINE_OUTPUTS}
         self.clock_pub = self.create_publisher(ClockMsg, topics.CLOCK, SAMPLE_QOS)
         self.create_subscription(Float64, topics.PUMP_POSITION, self.on_command, SAMPLE_QOS)
+        self.acked_ns = -1  # newest sample the recorder acknowledged (sim ns)
+        self._commanded = False  # a command for the current sample has arrived
+        if self.wait_for_recorder:
+            self.create_subscription(Int64, topics.RECORDER_ACK, self.on_ack, SAMPLE_QOS)
         self.guard = CommandGuard(self, "pump_position", 0.0, 1.0)
         self.k = 0
         self.command = config.initial_pump_position  # held until a valid command arrives
@@ -81,15 +89,33 @@ class EngineNode(Node):
             self._resend = self.create_timer(0.01, self.on_resend, clock=steady)
 
     def on_command(self, msg: Float64) -> None:
+        """Take the pump position; in lockstep it also completes the current sample."""
         if not self.started:
             self.get_logger().debug(f"first command {msg.data}")
         if self.guard.accept(msg.data):
             self.command = float(msg.data)
         if self.mode == "lockstep":
-            if not self.started:
-                self.started = True
-                self._resend.cancel()
-            self.advance()
+            self._commanded = True
+            self._try_advance()
+
+    def on_ack(self, msg: Int64) -> None:
+        """The recorder holds every output of the sample at ``msg.data`` ns."""
+        self.acked_ns = max(self.acked_ns, int(msg.data))
+        if self.mode == "lockstep":
+            self._try_advance()
+
+    def _try_advance(self) -> None:
+        # Lockstep: sample k+1 goes out once sample k has its command and, with
+        # wait_for_recorder, the recorder's acknowledgment; until then sample 0 is
+        # re-sent, so a recorder that missed it still gets it.
+        if not self._commanded or (self.wait_for_recorder and
+                                   self.acked_ns < self._sample_ns(self.k)):
+            return
+        if not self.started:
+            self.started = True
+            self._resend.cancel()
+        self._commanded = False
+        self.advance()
 
     def on_resend(self) -> None:
         # Sample 0 goes out once the driver (a pump_position publisher) and enough
@@ -142,9 +168,12 @@ class EngineNode(Node):
         self.k += 1
         self.publish_sample(self.output)
 
+    def _sample_ns(self, k: int) -> int:
+        return round(k * self.plant.sample_time * 1e9)
+
     def publish_sample(self, out: PlantOutput) -> None:
         stamp = ClockMsg()
-        ns = round(self.k * self.plant.sample_time * 1e9)
+        ns = self._sample_ns(self.k)
         stamp.clock.sec, stamp.clock.nanosec = divmod(ns, 1_000_000_000)
         self.clock_pub.publish(stamp)
         for topic, value in zip(topics.ENGINE_OUTPUTS, _values(out), strict=True):

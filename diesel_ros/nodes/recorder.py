@@ -38,8 +38,9 @@ from diesel_ros.nodes.parameters import (
     declare_str_list,
     use_sim_time_overrides,
 )
+from diesel_ros.nodes.qos import SAMPLE_QOS
 from diesel_ros.nodes.runtime import run_node
-from diesel_ros.topics import CLOCK, SIGNAL_OF_TOPIC
+from diesel_ros.topics import CLOCK, ENGINE_OUTPUTS, RECORDER_ACK, SIGNAL_OF_TOPIC
 
 PREFIXES = ("/engine/", "/reference/", "/controller/")
 FLOAT64 = "std_msgs/msg/Float64"
@@ -70,6 +71,10 @@ class Recorder(Node):
         interval = declare_float(self, "chunk_interval", 10.0, 0.0, 1e6, "sim s per chunk")
         ts = declare_float(self, "sample_time", 0.0, 0.0, 3600.0, "Ts in s (0: infer)")
         fsync = declare_bool(self, "fsync", False, "fsync each chunk (survives power loss)")
+        acknowledge = declare_bool(self, "acknowledge", False,
+                                   "publish /recorder/ack per complete sample (lockstep)")
+        if acknowledge and self._stamp != "publication":
+            raise ParameterError("acknowledge needs stamp:=publication (message source times)")
         try:
             self._writer = BagWriter(
                 output or time.strftime("rosbag2_%Y_%m_%d-%H_%M_%S"),
@@ -90,6 +95,9 @@ class Recorder(Node):
         self._stamper: PublicationStamper[str] = PublicationStamper(self._write, self._now_ns)
         if self._stamp == "publication":
             self.create_subscription(ClockMsg, CLOCK, self._on_clock, self._qos(RELIABLE), raw=True)
+        self._ack = _SampleAck(self.create_publisher(Int64, RECORDER_ACK, SAMPLE_QOS),
+                               [t for t in ENGINE_OUTPUTS if t in self._topics]
+                               ) if acknowledge else None
         self._received_pub = self.create_publisher(Int64, "~/received", 10)
         self._lost_pub = self.create_publisher(Int64, "~/lost", 10)
         steady = Clock(clock_type=ClockType.STEADY_TIME)  # sim time may stand still
@@ -148,7 +156,10 @@ class Recorder(Node):
         )
 
     def _on_clock(self, raw: bytes, info: dict[str, Any]) -> None:
-        self._stamper.clock(info["source_timestamp"], decode_clock(raw))
+        sim_ns = decode_clock(raw)
+        self._stamper.clock(info["source_timestamp"], sim_ns)
+        if self._ack is not None:
+            self._ack.clock(info["source_timestamp"], sim_ns)
 
     def _on_message(self, topic: str, raw: bytes, info: dict[str, Any]) -> None:
         self.received += 1
@@ -161,6 +172,8 @@ class Recorder(Node):
                 self._count_lost(topic, seq - last - 1, "publication sequence gap")
             self._last_seq[key] = seq
         self._stamper.message(topic, info["source_timestamp"], raw)
+        if self._ack is not None:
+            self._ack.message(topic, info["source_timestamp"])
 
     def _on_message_received(self, topic: str, raw: bytes) -> None:
         self.received += 1
@@ -224,8 +237,48 @@ class Recorder(Node):
         )
 
     def destroy_node(self) -> None:
+        """Close the bag before the node goes: destroying never loses what was received."""
         self.close()
         super().destroy_node()
+
+
+class _SampleAck:
+    """Acknowledges each engine sample once every output of it has been received.
+
+    A lockstep engine with ``wait_for_recorder`` sends sample k+1 only after this ack of
+    sample k, so the engine can never be more than one sample ahead of the recorder and
+    no DDS history overflows, however slow the disk. Membership is decided by source
+    times: the engine publishes /clock k before the outputs of k and nothing of k+1
+    before the ack, so an output sent at or after /clock k's source time is of sample k,
+    whatever order the executor serves the subscriptions in (and repeats of sample 0
+    before the loop starts are harmless).
+    """
+
+    def __init__(self, publisher: Any, topics: list[str]) -> None:
+        self._pub = publisher
+        self._latest: dict[str, int] = dict.fromkeys(topics, -1)
+        self._clock_source = -1
+        self._clock_sim = -1
+        self._acked = -1
+
+    def clock(self, source_ns: int, sim_ns: int) -> None:
+        """A /clock arrived: the outputs that follow belong to ``sim_ns``."""
+        if source_ns >= self._clock_source:
+            self._clock_source, self._clock_sim = source_ns, sim_ns
+            self._check()
+
+    def message(self, topic: str, source_ns: int) -> None:
+        """An engine output arrived (other topics are ignored)."""
+        if topic in self._latest and source_ns > self._latest[topic]:
+            self._latest[topic] = source_ns
+            self._check()
+
+    def _check(self) -> None:
+        if self._clock_sim <= self._acked:
+            return
+        if all(s >= self._clock_source for s in self._latest.values()):
+            self._acked = self._clock_sim
+            self._pub.publish(Int64(data=self._clock_sim))
 
 
 def _offered(qos: QoSProfile) -> Qos:
@@ -244,6 +297,7 @@ def _offered(qos: QoSProfile) -> Qos:
 
 
 def main(args: list[str] | None = None) -> None:
+    """``ros2 run diesel_ros recorder``: the bag is closed on every kind of stop."""
     sys.exit(run_node(Recorder, args, finalize=lambda node: node.close()))
 
 

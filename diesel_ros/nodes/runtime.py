@@ -7,18 +7,22 @@ malformed ``--ros-args`` is one error line with exit code 2, never a traceback.
 
 from __future__ import annotations
 
+import signal
 import sys
 from collections.abc import Callable
+from types import FrameType
+from typing import Any
 
 import rclpy
 from rclpy._rclpy_pybind11 import RCLError
 from rclpy.exceptions import ParameterException
 from rclpy.executors import Executor, ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
+from rclpy.signals import SignalHandlerOptions
 
 from diesel_ros.nodes.parameters import ParameterError, declare_str
 
-__all__ = ["EXECUTORS", "declare_executor", "make_executor", "run_node", "spin"]
+__all__ = ["EXECUTORS", "StopSignals", "declare_executor", "make_executor", "run_node", "spin"]
 
 #: Executors an executable can spin on (the ``executor`` parameter of a node that offers it).
 EXECUTORS = ("single", "events")
@@ -47,16 +51,55 @@ def make_executor(kind: str, context: rclpy.Context | None = None) -> Executor:
     raise ValueError(f"executor must be one of {list(EXECUTORS)}, got {kind!r}")
 
 
-def spin(executor: Executor, context: rclpy.Context | None = None) -> None:
-    """Spin until the context shuts down (Ctrl-C, SIGTERM, launch shutdown).
+class StopSignals:
+    """SIGINT and SIGTERM ask the node to stop; the first one counts, the rest are ignored.
+
+    Ctrl-C in a terminal under ``ros2 launch`` reaches every node twice (from the terminal,
+    then forwarded by launch), and launch at its current versions forwards no SIGTERM at
+    all. rclpy's own handlers shut the context down on the first signal and raise
+    KeyboardInterrupt on the second, possibly in the middle of the recorder closing its
+    bag. So the executables install these handlers instead (rclpy's are off): a signal
+    only sets :attr:`requested`, the spin loop ends, and the node is finalized and
+    destroyed on a live context, whatever arrives meanwhile.
+    """
+
+    SIGNALS = (signal.SIGINT, signal.SIGTERM)
+
+    def __init__(self) -> None:
+        self.requested: int | None = None  #: the first signal received
+        self.count = 0
+        self._previous: dict[int, Any] = {}
+
+    def _handle(self, signum: int, _frame: FrameType | None) -> None:
+        self.count += 1
+        if self.requested is None:
+            self.requested = signum
+
+    def __enter__(self) -> StopSignals:
+        for sig in self.SIGNALS:
+            self._previous[sig] = signal.signal(sig, self._handle)
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        for sig, handler in self._previous.items():
+            signal.signal(sig, handler)
+
+
+def spin(
+    executor: Executor,
+    context: rclpy.Context | None = None,
+    stop: Callable[[], bool] | None = None,
+) -> None:
+    """Spin until the context shuts down or ``stop()`` says so.
 
     A loop of ``spin_once`` rather than ``spin()``: in these rclpy wheels
     ``EventsExecutor.spin()`` busy-waits at full CPU, dispatches no callback and ignores
-    SIGINT (measured), while its ``spin_once`` works; the loop serves both executors.
+    SIGINT (measured), while its ``spin_once`` works; the loop serves both executors, and
+    its 0.1 s wait bounds how long a stop request waits to be seen.
     """
     ok = (context or rclpy.get_default_context()).ok
     try:
-        while ok():
+        while ok() and not (stop is not None and stop()):
             executor.spin_once(timeout_sec=0.1)
     except ExternalShutdownException:  # the EventsExecutor's way to say the context ended
         pass
@@ -70,16 +113,19 @@ def run_node(
 ) -> int:
     """Start an executable's node, spin it, end quietly; returns the process exit code.
 
-    ``finalize`` runs once after spinning ends (Ctrl-C, SIGTERM, launch shutdown), before
-    the node is destroyed: the recorder closes its bag there so nothing is lost.
+    ``finalize`` runs once after spinning ends (Ctrl-C, SIGTERM, launch shutdown, or the
+    node shutting its context down itself), before the node is destroyed and while the
+    context still works: the recorder closes its bag there, the controller saves its
+    weights, and either may still log. Exit code 0 for every such stop, 2 for a bad
+    parameter or malformed ``--ros-args``.
     """
-    try:
-        context = rclpy.init(args=args)
-    except RCLError as exc:
-        # A malformed --params-file or bad --ros-args: say so, without a traceback.
-        print(f"error: could not start ROS: {exc}", file=sys.stderr)
-        return 2
-    try:
+    with StopSignals() as stop:
+        try:
+            context = rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
+        except RCLError as exc:
+            # A malformed --params-file or bad --ros-args: say so, without a traceback.
+            print(f"error: could not start ROS: {exc}", file=sys.stderr)
+            return 2
         with context:
             try:
                 node = factory()
@@ -89,19 +135,11 @@ def run_node(
             executor = make_executor(getattr(node, "spin_executor", "single"))
             executor.add_node(node)
             try:
-                spin(executor)  # returns when the context shuts down
-            except KeyboardInterrupt:
-                pass
-            except RCLError:
-                # A signal can shut the context down while the executor builds its wait
-                # set; that is a normal stop, anything else is a real error.
-                if rclpy.ok():
-                    raise
+                spin(executor, stop=lambda: stop.requested is not None)
             finally:
                 if finalize is not None:
                     finalize(node)
                 executor.remove_node(node)
                 node.destroy_node()
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
+                executor.shutdown(timeout_sec=1.0)
     return 0

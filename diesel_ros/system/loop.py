@@ -81,6 +81,10 @@ def loop_parameters(spec: LoopSpec) -> dict[str, dict[str, object]]:
     recorder and ``spec.observers`` before it sends sample 0.
     """
     subscribers = 1 + (spec.bag is not None) + spec.observers
+    # In lockstep the engine waits for the recorder's per-sample ack, so the bag holds
+    # every sample however slow the disk (an EventsExecutor session cannot ack: it gives
+    # callbacks no source times).
+    ack = spec.bag is not None and spec.mode == "lockstep" and spec.executor != "events"
     params: dict[str, dict[str, object]] = {
         "reference": {"profile_file": spec.profile_file, "sample_time": spec.sample_time,
                       "opacity_lead": spec.delay, "repeat": spec.repeat},
@@ -89,11 +93,11 @@ def loop_parameters(spec: LoopSpec) -> dict[str, dict[str, object]]:
                    "max_samples": spec.n_samples, "sample_time": spec.sample_time,
                    "initial_pump_position": spec.initial_pump_position,
                    "wait_for_subscribers": subscribers, "start_delay": spec.start_delay,
-                   "executor": spec.executor},
+                   "executor": spec.executor, "wait_for_recorder": ack},
     }
     if spec.bag is not None:
         params["recorder"] = {"output": str(spec.bag), "sample_time": spec.sample_time,
-                              "topics": list(RECORDED)}
+                              "topics": list(RECORDED), "acknowledge": ack}
     return params
 
 
