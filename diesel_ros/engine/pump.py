@@ -131,7 +131,7 @@ def make_fuel_law(config: EngineConfig) -> Callable[[float, float], float]:
 
 
 def fuel_mass_flow(
-    pump_position: float, speed_rpm: float, u_f_max_mg: float, n_cyl: int = 6
+    pump_position: float, speed_rpm: float, u_f_max_mg: float, n_cyl: int = _DEFAULT_PARAMS.n_cyl
 ) -> float:
     """Fuel mass flow of the pump map, kg/s: ``1e-6 u_f w n_cyl / (4 pi)``, eq. (3).
 

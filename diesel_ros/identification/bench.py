@@ -19,6 +19,8 @@ from typing import Any
 
 import numpy as np
 
+from .problems import OutputErrorProblem
+
 
 def narendra_system(u: np.ndarray) -> np.ndarray:
     """Simulate the Narendra-Parthasarathy second-order system from rest."""
@@ -44,12 +46,18 @@ def bench_nnoe(
 ) -> dict[str, Any]:
     """Seconds and final simulation MSE of one NNOE fit, ours against MINPACK's LM.
 
-    Returns a dict with ``ours`` (whole ``NNOE.fit``: NARX start + OE LM), ``ours_lm``
-    (the OE LM alone), ``ours_lm_sequential`` (the same with the per-sample recursion
-    instead of the Newton trajectory solve) and ``scipy_minpack_lm``; times in seconds.
-    """
-    from scipy.optimize import least_squares
+    Args:
+        n_samples: length of the Narendra record.
+        hidden: tanh units of the network.
+        max_iter: LM iterations (criterion evaluations) of every run.
+        seed: data and initial weights.
 
+    Returns:
+        A dict with ``ours`` (whole ``NNOE.fit``: NARX start + OE LM), ``ours_lm`` (the
+        OE LM alone), ``ours_lm_sequential`` (the same with the per-sample recursion
+        instead of the Newton trajectory solve) and ``scipy_minpack_lm``; times in seconds.
+    """
+    from . import mlp
     from .marquardt import marquardt
     from .nnoe import NNOE
 
@@ -63,14 +71,28 @@ def bench_nnoe(
     u_chk, y_chk = model._as_inputs(u), model._as_output(y, len(y))
     oe, narx, scaling = model._problems(u_chk, y_chk)
     var = float(scaling["y_std"]) ** 2
-    from . import mlp
-
     theta0 = mlp.init_params(np.random.default_rng([seed, 0]), model.n_regressors, hidden)
     t0 = time.perf_counter()
     theta0 = marquardt(narx, theta0, max_iter=model.narx_iter).theta
     t_narx = time.perf_counter() - t0
-    M = oe.target.size
+    results = _our_lm_runs(oe, theta0, max_iter, var)
+    results["scipy_minpack_lm"] = _minpack_run(oe, theta0, max_iter, var)
+    return {
+        "problem": f"Narendra 2nd order, N={n_samples}, hidden={hidden}, NN=[2 2 1], "
+        f"{max_iter} LM iterations, 1 start",
+        "ours": {"seconds": t_fit, "mse": model.mse_, "narx_start_seconds": t_narx},
+        **results,
+        "nnsysid_octave_seconds_measured": 10.8,
+    }
 
+
+def _our_lm_runs(
+    oe: OutputErrorProblem, theta0: np.ndarray, max_iter: int, var: float
+) -> dict[str, Any]:
+    """Our OE LM from ``theta0``, with the Newton trajectory solve and without it."""
+    from .marquardt import marquardt
+
+    M = oe.target.size
     results: dict[str, Any] = {}
     for name, newton in (("ours_lm", True), ("ours_lm_sequential", False)):
         oe.newton = newton
@@ -85,6 +107,15 @@ def bench_nnoe(
         }
     oe.newton = True
     oe.forget_reference()
+    return results
+
+
+def _minpack_run(
+    oe: OutputErrorProblem, theta0: np.ndarray, max_iter: int, var: float
+) -> dict[str, Any]:
+    """MINPACK's LM on the same residual and Jacobian, with the same evaluation budget."""
+    from scipy.optimize import least_squares
+
     memo: dict[str, Any] = {}
 
     def fun(theta: np.ndarray) -> np.ndarray:
@@ -93,24 +124,17 @@ def bench_nnoe(
         return e
 
     def jac(theta: np.ndarray) -> np.ndarray:
-        if not np.array_equal(memo.get("theta"), theta):
+        if "theta" not in memo or not np.array_equal(memo["theta"], theta):
             fun(theta)
         return -oe.jacobian(theta, memo["cache"])  # d e / d theta
 
     t0 = time.perf_counter()
     s = least_squares(fun, theta0, jac=jac, method="lm", max_nfev=max_iter)
-    results["scipy_minpack_lm"] = {
+    return {
         "seconds": time.perf_counter() - t0,
         "mse": float(np.mean(s.fun**2)) * var,
         "evaluations": int(s.nfev),
         "jacobians": int(s.njev),
-    }
-    return {
-        "problem": f"Narendra 2nd order, N={n_samples}, hidden={hidden}, NN=[2 2 1], "
-        f"{max_iter} LM iterations, 1 start",
-        "ours": {"seconds": t_fit, "mse": model.mse_, "narx_start_seconds": t_narx},
-        **results,
-        "nnsysid_octave_seconds_measured": 10.8,
     }
 
 

@@ -21,12 +21,23 @@ from typing import Any
 
 import numpy as np
 
+from ..engine.params import EngineConfig, EngineParams
 from .errors import IdentificationError
 from .nnoe import NNOE
 
 PUMP = "pump_position"
 SIGNALS = ("pump_position", "speed", "intake_pressure", "airflow", "fuel_flow", "opacity")
-N_CYL = 6
+#: Cylinders the pump map's fuel per cycle and cylinder is counted over: the engine's.
+N_CYL = EngineParams().n_cyl
+
+
+def engine_default_u_f_max_mg() -> float:
+    """Full-travel fuel of the virtual engine's pump map (``EngineConfig.u_f_max``), mg.
+
+    The last resort for fuel_flow when neither the caller nor the data give the
+    constant: the value a record of the virtual engine was made with by default.
+    """
+    return float(EngineConfig().u_f_max)
 
 
 def pump_fuel_flow(
@@ -206,17 +217,7 @@ class DieselEngineModel:
         if not np.all(np.isfinite(T)):
             raise IdentificationError("pump_position contains NaN or infinite values")
         N = T.size
-        series: dict[str, list[float]] = {PUMP: T.tolist()}
-        start: dict[str, int] = {}
-        for name, sub in self.submodels.items():
-            y0 = np.atleast_1d(np.asarray(initial.get(name, ()), dtype=float))
-            n0 = y0.size
-            if n0 < sub.net.na or n0 > N or not np.all(np.isfinite(y0)):
-                raise IdentificationError(
-                    f"initial[{name!r}] must hold {sub.net.na}..{N} finite samples, got {n0}"
-                )
-            start[name] = n0
-            series[name] = y0.tolist() + [0.0] * (N - n0)
+        series, start = self._initial_series(T, initial)
         limits = (
             self.output_limits(clip_margin)
             if clip_margin is not None
@@ -242,6 +243,27 @@ class DieselEngineModel:
         if self.u_f_max_mg is not None and "speed" in out and "fuel_flow" not in out:
             out["fuel_flow"] = pump_fuel_flow(T, out["speed"], self.u_f_max_mg)
         return out
+
+    def _initial_series(
+        self, T: np.ndarray, initial: Mapping[str, np.ndarray]
+    ) -> tuple[dict[str, list[float]], dict[str, int]]:
+        """Per signal, its series to fill (T whole, outputs from their initial samples).
+
+        Also, per sub-model output, the first sample the model computes.
+        """
+        N = T.size
+        series: dict[str, list[float]] = {PUMP: T.tolist()}
+        start: dict[str, int] = {}
+        for name, sub in self.submodels.items():
+            y0 = np.atleast_1d(np.asarray(initial.get(name, ()), dtype=float))
+            n0 = y0.size
+            if n0 < sub.net.na or n0 > N or not np.all(np.isfinite(y0)):
+                raise IdentificationError(
+                    f"initial[{name!r}] must hold {sub.net.na}..{N} finite samples, got {n0}"
+                )
+            start[name] = n0
+            series[name] = y0.tolist() + [0.0] * (N - n0)
+        return series, start
 
     def __repr__(self) -> str:
         parts = ", ".join(

@@ -7,13 +7,19 @@ message, which always says what to fix.
 
 from __future__ import annotations
 
+from ..fileformat import FileFormatError
+
 
 class IdentificationError(ValueError):
     """Bad data, bad options or a failed identification step."""
 
 
-class ModelFileError(IdentificationError):
-    """A model directory is missing, incomplete, corrupt or from another format version."""
+class ModelFileError(IdentificationError, FileFormatError):
+    """A model directory is missing, incomplete, corrupt or from another format version.
+
+    Also a :class:`~diesel_ros.fileformat.FileFormatError`, like the controller's file
+    errors, so a caller can catch every file problem at once.
+    """
 
 
 class NotFittedError(IdentificationError):

@@ -25,7 +25,8 @@ from typing import Any
 import numpy as np
 
 from .. import __version__
-from .engine_model import PUMP, DieselEngineModel, SubModel
+from ..fileformat import json_safe
+from .engine_model import N_CYL, PUMP, DieselEngineModel, SubModel, engine_default_u_f_max_mg
 from .errors import IdentificationError
 from .nnoe import NNOE
 from .parallel import FitJob, FitPool
@@ -112,7 +113,7 @@ class IdentificationOptions:
 
     def candidates(self) -> dict[str, list[StructureSpec]]:
         """Structure candidates per sub-model (opacity: every order x delay)."""
-        opacity = [
+        opacity: list[StructureSpec] = [
             (na, (1, 1, 1), (d, d, d)) for d in self.opacity_delays for na in self.opacity_orders
         ]
         return {
@@ -178,11 +179,18 @@ def _initial(model: DieselEngineModel, record: Mapping[str, np.ndarray]) -> dict
     return {name: record[name][:n0] for name in model.submodels}
 
 
-def _fits(
-    model: DieselEngineModel, record: Mapping[str, np.ndarray]
-) -> tuple[dict, dict, dict, dict]:
-    """Interconnected free-run FIT, each sub-model's own OE FIT (measured inputs), and
-    how many samples of the interconnected run were clipped to the training range."""
+@dataclass
+class _Fits:
+    """How the identified model reproduces one record (step 2 of the module docstring)."""
+
+    complete: dict[str, float]  #: FIT % of the interconnected free run, driven by T alone
+    own: dict[str, float]  #: FIT % of each sub-model simulated on measured inputs
+    simulated: dict[str, np.ndarray]  #: the interconnected free run
+    clips: dict[str, int]  #: samples of that run clipped to the training range
+
+
+def _fits(model: DieselEngineModel, record: Mapping[str, np.ndarray]) -> _Fits:
+    """Free-run FITs of the complete model and of each sub-model on ``record``."""
     n0 = model.max_lag
     sim = model.simulate(record[PUMP], _initial(model, record))
     clips = dict(model.last_clips)
@@ -192,7 +200,7 @@ def _fits(
         u = np.column_stack([record[s] for s in sub.inputs])
         ys = sub.net.simulate(u, record[name][: sub.net.max_lag])
         own[name] = fit_percent(record[name][n0:], ys[n0:])
-    return complete, own, sim, clips
+    return _Fits(complete, own, sim, clips)
 
 
 def _final_restarts(
@@ -263,8 +271,11 @@ def _structure_report(sel: StructureSelection, sub: SubModel) -> dict[str, Any]:
 def _paper_comparison(
     name: str, paper: list[str], sel: StructureSelection, chosen: dict[str, Any]
 ) -> dict[str, Any]:
-    """The paper's regressors against the selected ones, with both FPEs when the paper's
-    structure was among the candidates (stage 1, same hidden count)."""
+    """The paper's regressors against the selected ones.
+
+    Both FPEs are given when the paper's structure was among the candidates (stage 1,
+    same hidden count).
+    """
     inputs = SUBMODEL_INPUTS[name]
     out: dict[str, Any] = {
         "paper": paper,
@@ -308,19 +319,150 @@ def estimate_u_f_max(record: Mapping[str, np.ndarray]) -> float | None:
     ok = (T > 0.05) & (w > 0)
     if np.count_nonzero(ok) < 10:
         return None
-    ratio = mf[ok] * 4.0 * np.pi / (1e-6 * T[ok] * w[ok] * 6)
+    ratio = mf[ok] * 4.0 * np.pi / (1e-6 * T[ok] * w[ok] * N_CYL)
     value = float(np.median(ratio))
     return value if np.isfinite(value) and value > 0 else None
 
 
-def _default_u_f_max() -> float | None:
-    try:
-        from diesel_ros.engine.params import EngineConfig
-    except ImportError:
-        return None
-    cfg = EngineConfig()
-    value = getattr(cfg, "u_f_max_mg", getattr(cfg, "u_f_max", None))
-    return None if value is None else float(value)
+def _pump_map_constant(
+    opts: IdentificationOptions, train: Mapping[str, np.ndarray]
+) -> tuple[float, str]:
+    """u_f_max for fuel_flow and its source: given > estimated from the record > engine's."""
+    if opts.u_f_max_mg is not None:
+        return opts.u_f_max_mg, "options.u_f_max_mg"
+    estimated = estimate_u_f_max(train)
+    if estimated is not None:
+        return estimated, "estimated from fuel_flow (eq. (3))"
+    return engine_default_u_f_max_mg(), "EngineConfig default (assumed)"
+
+
+def _selection_problems(
+    train: Mapping[str, np.ndarray], opts: IdentificationOptions
+) -> dict[str, SelectionProblem]:
+    """Each sub-model's data (its output on *measured* inputs) and search space."""
+    candidates = opts.candidates()
+    return {
+        name: SelectionProblem(
+            np.column_stack([train[s] for s in SUBMODEL_INPUTS[name]]),
+            train[name],
+            candidates[name],
+            opts.hidden_for_order,
+            list(opts.hidden_candidates),
+        )
+        for name in SUBMODEL_INPUTS
+    }
+
+
+def _fit_settings(opts: IdentificationOptions) -> FitSettings:
+    return FitSettings(
+        weight_decay=opts.weight_decay,
+        restarts=opts.restarts,
+        max_iter=opts.max_iter,
+        narx_iter=opts.narx_iter,
+        rel_tol=opts.rel_tol,
+        seed=opts.seed,
+    )
+
+
+def _select(
+    problems: Mapping[str, SelectionProblem],
+    opts: IdentificationOptions,
+    say: Progress,
+    timings: dict[str, float],
+) -> tuple[dict[str, StructureSelection], dict[str, list[dict[str, Any]]]]:
+    """Step 1 of the module docstring: select every sub-model, then refit from more seeds."""
+    settings = _fit_settings(opts)
+    n_fits = sum(len(p.candidates) for p in problems.values())
+    n_fits += len(problems) * len(opts.hidden_candidates)
+    say(f"structure selection: up to {n_fits} output-error fits on {opts.n_workers} worker(s)")
+    t0 = time.perf_counter()
+    with FitPool(opts.n_workers) as pool:
+        selections = select_structures(problems, settings, pool, say)
+        timings["selection_s"] = time.perf_counter() - t0
+        t0 = time.perf_counter()
+        restarts_table = _final_restarts(problems, selections, settings, opts, pool, say)
+        timings["final_restarts_s"] = time.perf_counter() - t0
+    return selections, restarts_table
+
+
+def _assemble(
+    selections: Mapping[str, StructureSelection],
+    train: Mapping[str, np.ndarray],
+    sample_time: float,
+    opts: IdentificationOptions,
+) -> tuple[DieselEngineModel, str]:
+    """Step 2: the selected sub-models connected as eq. (6); also the u_f_max source."""
+    subs = [
+        SubModel(name, SUBMODEL_INPUTS[name], selections[name].model) for name in SUBMODEL_INPUTS
+    ]
+    u_f_max, u_f_source = _pump_map_constant(opts, train)
+    ranges = {s: [float(np.min(train[s])), float(np.max(train[s]))] for s in train}
+    model = DieselEngineModel(
+        subs,
+        sample_time,
+        u_f_max_mg=u_f_max,
+        signal_ranges=ranges,
+        info={"options": json_safe(asdict(opts)), "train_samples": int(train[PUMP].size)},
+    )
+    return model, u_f_source
+
+
+def _report(
+    model: DieselEngineModel,
+    selections: Mapping[str, StructureSelection],
+    restarts_table: dict[str, list[dict[str, Any]]],
+    fits: Mapping[str, _Fits],
+    records: Mapping[str, Mapping[str, np.ndarray]],
+    u_f_source: str,
+    opts: IdentificationOptions,
+) -> dict[str, Any]:
+    """report.json without figures and timings (see :func:`identify_engine`)."""
+    structure = {
+        name: _structure_report(selections[name], model.submodels[name]) for name in selections
+    }
+    paper = {
+        name: _paper_comparison(name, regs, selections[name], structure[name])
+        for name, regs in PAPER_REGRESSORS.items()
+    }
+    train, validation = records["train"], records["validation"]
+    return {
+        "structure": structure,
+        "fpe": {name: sel.to_dict() for name, sel in selections.items()},
+        "final_restarts": restarts_table,
+        "fit": {split: f.complete for split, f in fits.items()},
+        "fit_submodels": {split: f.own for split, f in fits.items()},
+        "clipped_samples": {split: f.clips for split, f in fits.items()},
+        "delay": {
+            "d": model.delay,
+            "method": "FPE over the opacity candidates (order x delay)",
+            "cross_correlation": opacity_delay_xcorr(train),
+        },
+        "paper_structure": paper,
+        "u_f_max_mg": {"value": model.u_f_max_mg, "source": u_f_source},
+        "data": {
+            "sample_time": model.sample_time,
+            "train_samples": int(train[PUMP].size),
+            "validation_samples": int(validation[PUMP].size),
+        },
+        "options": json_safe(asdict(opts)),
+        "versions": _versions(),
+    }
+
+
+def _figures(
+    out_dir: Path,
+    sample_time: float,
+    records: Mapping[str, Mapping[str, np.ndarray]],
+    fits: Mapping[str, _Fits],
+) -> list[str]:
+    """Figures 3-8 (and airflow): measured against the free run, per data set."""
+    from .figures import write_figures
+
+    names = {"identification": "train", "validation": "validation"}
+    measured = {label: records[split] for label, split in names.items()}
+    simulated = {label: fits[split].simulated for label, split in names.items()}
+    fit_values = {label: fits[split].complete for label, split in names.items()}
+    return write_figures(out_dir, sample_time, measured, simulated, fit_values)
 
 
 def identify_engine(
@@ -345,130 +487,42 @@ def identify_engine(
 
     Returns:
         The report (also written as ``report.json``).
+
+    Raises:
+        IdentificationError: bad records, sample time or options, or every candidate
+            fit of a sub-model failed.
     """
     started = time.perf_counter()
     opts = options or IdentificationOptions()
     say = progress or (lambda _msg: None)
     if not sample_time > 0:
         raise IdentificationError(f"sample_time must be > 0, got {sample_time}")
-    train = _check_record(train, "identification")
-    validation = _check_record(validation, "validation")
+    records = {
+        "train": _check_record(train, "identification"),
+        "validation": _check_record(validation, "validation"),
+    }
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
     timings: dict[str, float] = {}
-
-    candidates = opts.candidates()
-    problems = {
-        name: SelectionProblem(
-            np.column_stack([train[s] for s in SUBMODEL_INPUTS[name]]),
-            train[name],
-            candidates[name],
-            opts.hidden_for_order,
-            list(opts.hidden_candidates),
-        )
-        for name in SUBMODEL_INPUTS
-    }
-    settings = FitSettings(
-        weight_decay=opts.weight_decay,
-        restarts=opts.restarts,
-        max_iter=opts.max_iter,
-        narx_iter=opts.narx_iter,
-        rel_tol=opts.rel_tol,
-        seed=opts.seed,
-    )
-    n_fits = sum(len(c) for c in candidates.values()) + 4 * len(opts.hidden_candidates)
-    say(f"structure selection: up to {n_fits} output-error fits on {opts.n_workers} worker(s)")
-    t0 = time.perf_counter()
-    with FitPool(opts.n_workers) as pool:
-        selections = select_structures(problems, settings, pool, say)
-        timings["selection_s"] = time.perf_counter() - t0
-        t0 = time.perf_counter()
-        restarts_table = _final_restarts(problems, selections, settings, opts, pool, say)
-        timings["final_restarts_s"] = time.perf_counter() - t0
-
-    subs = [
-        SubModel(name, SUBMODEL_INPUTS[name], selections[name].model) for name in SUBMODEL_INPUTS
-    ]
-    # Pump map constant for fuel_flow: given > estimated from the record > engine default.
-    u_f_max, u_f_source = opts.u_f_max_mg, "options.u_f_max_mg"
-    if u_f_max is None:
-        u_f_max, u_f_source = estimate_u_f_max(train), "estimated from fuel_flow (eq. (3))"
-    if u_f_max is None:
-        u_f_max, u_f_source = _default_u_f_max(), "EngineConfig default (assumed)"
-    ranges = {s: [float(np.min(train[s])), float(np.max(train[s]))] for s in train}
-    model = DieselEngineModel(
-        subs,
-        sample_time,
-        u_f_max_mg=u_f_max,
-        signal_ranges=ranges,
-        info={"options": _jsonable(asdict(opts)), "train_samples": int(train[PUMP].size)},
-    )
+    problems = _selection_problems(records["train"], opts)
+    selections, restarts_table = _select(problems, opts, say, timings)
+    model, u_f_source = _assemble(selections, records["train"], sample_time, opts)
 
     t0 = time.perf_counter()
-    fit_train, own_train, sim_train, clips_train = _fits(model, train)
-    fit_val, own_val, sim_val, clips_val = _fits(model, validation)
+    fits = {split: _fits(model, record) for split, record in records.items()}
     timings["simulation_s"] = time.perf_counter() - t0
     say(
         "FIT validation (free-run, complete model): "
-        + ", ".join(f"{k} {v:.1f} %" for k, v in fit_val.items())
+        + ", ".join(f"{k} {v:.1f} %" for k, v in fits["validation"].complete.items())
     )
     save_model(model, out_dir)
-
-    structure = {
-        name: _structure_report(selections[name], model.submodels[name]) for name in selections
-    }
-    paper = {
-        name: _paper_comparison(name, regs, selections[name], structure[name])
-        for name, regs in PAPER_REGRESSORS.items()
-    }
-    report: dict[str, Any] = {
-        "structure": structure,
-        "fpe": {name: sel.to_dict() for name, sel in selections.items()},
-        "final_restarts": restarts_table,
-        "fit": {"train": fit_train, "validation": fit_val},
-        "fit_submodels": {"train": own_train, "validation": own_val},
-        "clipped_samples": {"train": clips_train, "validation": clips_val},
-        "delay": {
-            "d": model.delay,
-            "method": "FPE over the opacity candidates (order x delay)",
-            "cross_correlation": opacity_delay_xcorr(train),
-        },
-        "paper_structure": paper,
-        "u_f_max_mg": {"value": u_f_max, "source": u_f_source if u_f_max is not None else None},
-        "data": {
-            "sample_time": float(sample_time),
-            "train_samples": int(train[PUMP].size),
-            "validation_samples": int(validation[PUMP].size),
-        },
-        "options": _jsonable(asdict(opts)),
-        "versions": _versions(),
-    }
+    report = _report(model, selections, restarts_table, fits, records, u_f_source, opts)
     if opts.figures:
         t0 = time.perf_counter()
-        measured = {"identification": train, "validation": validation}
-        simulated = {"identification": sim_train, "validation": sim_val}
-        from .figures import write_figures
-
-        fits = {"identification": fit_train, "validation": fit_val}
-        report["figures"] = write_figures(out_dir, sample_time, measured, simulated, fits)
+        report["figures"] = _figures(out_dir, sample_time, records, fits)
         timings["figures_s"] = time.perf_counter() - t0
     timings["total_s"] = time.perf_counter() - started
     report["timings"] = {k: round(v, 3) for k, v in timings.items()}
-    (out_dir / "report.json").write_text(json.dumps(_jsonable(report), indent=2) + "\n")
+    (out_dir / "report.json").write_text(json.dumps(json_safe(report), indent=2) + "\n")
     say(f"identification done in {timings['total_s']:.1f} s -> {out_dir}")
     return report
-
-
-def _jsonable(value: Any) -> Any:
-    """Tuples to lists, numpy scalars to floats, non-finite floats to None."""
-    if isinstance(value, Mapping):
-        return {str(k): _jsonable(v) for k, v in value.items()}
-    if isinstance(value, (list, tuple)):
-        return [_jsonable(v) for v in value]
-    if isinstance(value, np.ndarray):
-        return _jsonable(value.tolist())
-    if isinstance(value, (np.floating, float)):
-        return float(value) if np.isfinite(value) else None
-    if isinstance(value, np.integer):
-        return int(value)
-    return value

@@ -54,6 +54,65 @@ class MarquardtResult:
     history: list[float] = field(default_factory=list)  #: W after each accepted step
 
 
+@dataclass
+class _Point:
+    """theta with its residuals, the reusable cache and the criterion W(theta)."""
+
+    theta: np.ndarray
+    e: np.ndarray
+    cache: Any
+    sse: float
+    crit: float
+
+
+def _evaluate(problem: LeastSquaresProblem, theta: np.ndarray, D: np.ndarray) -> _Point:
+    """One criterion evaluation: W(theta) = 1/(2M) [e'e + theta' D theta]."""
+    e, cache = problem.residuals(theta)
+    sse = float(e @ e)
+    crit = 0.5 * (sse + float(theta @ (D * theta))) / e.size
+    return _Point(theta, e, cache, sse, crit)
+
+
+class _Step:
+    """The damped Gauss-Newton system at an accepted point, diagonalised once.
+
+    R = (J'J + D)/M and G = (J'e - D theta)/M; with R = Q diag(S) Q', the step of any
+    damping is h = Q (Q'G / (S + lambda)), so a rejected trial needs no factorisation.
+    """
+
+    def __init__(self, J: np.ndarray, point: _Point, D: np.ndarray) -> None:
+        M = point.e.size
+        self.R = (J.T @ J + np.diag(D)) / M  # eq. R = (J'J + D)/M
+        self.G = (J.T @ point.e - D * point.theta) / M  # eq. G = (J'e - D theta)/M
+        self._eig: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None
+
+    def solve(self, lam: float) -> tuple[np.ndarray, float]:
+        """Solve (R + lambda I) h = G; returns h and the predicted decrease L(0) - L(h)."""
+        if self._eig is None:  # first trial from this point: diagonalise R
+            S, Q = np.linalg.eigh(self.R)
+            self._eig = (S, Q, Q.T @ self.G)
+        S, Q, QG = self._eig
+        h = Q @ (QG / (S + lam))  # (R + lambda I) h = G
+        predicted = 0.5 * (float(h @ self.G) + lam * float(h @ h))  # L(0) - L(h)
+        return h, predicted
+
+
+def _gain_ratio(crit: float, crit_new: float, predicted: float) -> float:
+    """Actual over predicted decrease of W; -inf for a non-finite or useless trial."""
+    if not np.isfinite(crit_new):
+        return -np.inf
+    return (crit - crit_new) / predicted if predicted > 0 else -np.inf
+
+
+def _damping(lam: float, ratio: float) -> float:
+    """Marquardt's schedule: ratio > 0.75 halves lambda, ratio < 0.25 doubles it."""
+    if ratio > 0.75:
+        return lam * 0.5
+    if ratio < 0.25:
+        return lam * 2.0
+    return lam
+
+
 def marquardt(
     problem: LeastSquaresProblem,
     theta0: np.ndarray,
@@ -81,73 +140,62 @@ def marquardt(
         rel_tol: stop after ``patience`` consecutive accepted steps each decreasing W by
             less than ``rel_tol * W`` (the fit has converged for practical purposes).
         patience: see ``rel_tol``.
+
+    Returns:
+        The last accepted point, its Jacobian, the work done and why it stopped.
+
+    Raises:
+        FloatingPointError: W is not finite at ``theta0``.
     """
     theta = np.array(theta0, dtype=float)
-    p = theta.size
-    D = np.broadcast_to(np.asarray(decay, dtype=float), (p,)).copy()
-    e, cache = problem.residuals(theta)
-    M = e.size
-    sse = float(e @ e)
-    crit = 0.5 * (sse + float(theta @ (D * theta))) / M
-    if not np.isfinite(crit):
+    D = np.broadcast_to(np.asarray(decay, dtype=float), (theta.size,)).copy()
+    point = _evaluate(problem, theta, D)
+    if not np.isfinite(point.crit):
         raise FloatingPointError("criterion is not finite at the starting point")
-    J = problem.jacobian(theta, cache)
+    J = problem.jacobian(point.theta, point.cache)
     lam = float(lambda0)
-    history = [crit]
+    history = [point.crit]
     n_iter = n_accepted = slow = 0
-    stop = "max_iter"
-    need_factor = True
+    step: _Step | None = None
     while True:
-        if need_factor:
-            R = (J.T @ J + np.diag(D)) / M  # eq. R = (J'J + D)/M
-            G = (J.T @ e - D * theta) / M  # eq. G = (J'e - D theta)/M
-            if float(np.max(np.abs(G))) < grad_tol:
+        if step is None:
+            step = _Step(J, point, D)
+            if float(np.max(np.abs(step.G))) < grad_tol:
                 stop = "gradient"
                 break
-            S, Q = np.linalg.eigh(R)
-            QG = Q.T @ G
-            need_factor = False
-        if crit <= crit_tol:
-            stop = "criterion"
-            break
-        if n_iter >= max_iter:
-            break
-        if lam > lambda_max:
-            stop = "damping"
+        stop = _limit_reached(point.crit <= crit_tol, n_iter >= max_iter, lam > lambda_max)
+        if stop:
             break
         n_iter += 1
-        h = Q @ (QG / (S + lam))  # (R + lambda I) h = G
-        predicted = 0.5 * (float(h @ G) + lam * float(h @ h))  # L(0) - L(h)
-        theta_new = theta + h
-        e_new, cache_new = problem.residuals(theta_new)
-        sse_new = float(e_new @ e_new)
-        crit_new = 0.5 * (sse_new + float(theta_new @ (D * theta_new))) / M
-        if not np.isfinite(crit_new):
-            ratio = -np.inf
-        else:
-            ratio = (crit - crit_new) / predicted if predicted > 0 else -np.inf
-        if ratio > 0.75:
-            lam *= 0.5
-        elif ratio < 0.25:
-            lam *= 2.0
-        if np.isfinite(crit_new) and crit_new < crit:
-            slow = slow + 1 if crit - crit_new < rel_tol * crit else 0
-            theta, e, cache, sse, crit = theta_new, e_new, cache_new, sse_new, crit_new
-            J = problem.jacobian(theta, cache)
-            need_factor = True
+        h, predicted = step.solve(lam)
+        trial = _evaluate(problem, point.theta + h, D)
+        lam = _damping(lam, _gain_ratio(point.crit, trial.crit, predicted))
+        if np.isfinite(trial.crit) and trial.crit < point.crit:  # accept the step
+            slow = slow + 1 if point.crit - trial.crit < rel_tol * point.crit else 0
+            point, step = trial, None
+            J = problem.jacobian(point.theta, point.cache)
             n_accepted += 1
-            history.append(crit)
+            history.append(point.crit)
             if slow >= patience:
                 stop = "relative_decrease"
                 break
     return MarquardtResult(
-        theta=theta,
-        criterion=crit,
-        sse=sse,
-        residuals=e,
+        theta=point.theta,
+        criterion=point.crit,
+        sse=point.sse,
+        residuals=point.e,
         jacobian=J,
         n_iter=n_iter,
         n_accepted=n_accepted,
         stop_reason=stop,
         history=history,
     )
+
+
+def _limit_reached(criterion: bool, iterations: bool, damping: bool) -> str:
+    """The stop reason of the first limit reached, in the order they are tested; or ""."""
+    if criterion:
+        return "criterion"
+    if iterations:
+        return "max_iter"
+    return "damping" if damping else ""

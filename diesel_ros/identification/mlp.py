@@ -34,7 +34,8 @@ def init_params(rng: np.random.Generator, n_inputs: int, hidden: int) -> np.ndar
 def hidden_activations(theta: np.ndarray, X: np.ndarray, hidden: int) -> np.ndarray:
     """``tanh(X W1[:, :n]^T + W1[:, n])`` for all rows of ``X`` (M x n) -> (M x H)."""
     W1, _ = unpack(theta, X.shape[1], hidden)
-    return np.tanh(X @ W1[:, :-1].T + W1[:, -1])
+    Hh: np.ndarray = np.tanh(X @ W1[:, :-1].T + W1[:, -1])
+    return Hh
 
 
 def forward(theta: np.ndarray, X: np.ndarray, hidden: int) -> tuple[np.ndarray, np.ndarray]:
@@ -68,4 +69,5 @@ def param_gradient_t(theta: np.ndarray, X: np.ndarray, Hh: np.ndarray) -> np.nda
 def input_gradient(theta: np.ndarray, Hh: np.ndarray, n_inputs: int) -> np.ndarray:
     """dF/dx for every row: ``(w2 (1 - h^2)) W1[:, :n]`` -> (M x n)."""
     W1, w2 = unpack(theta, n_inputs, Hh.shape[1])
-    return ((1.0 - Hh * Hh) * w2[:-1]) @ W1[:, :-1]
+    grad: np.ndarray = ((1.0 - Hh * Hh) * w2[:-1]) @ W1[:, :-1]
+    return grad

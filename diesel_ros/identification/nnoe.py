@@ -174,13 +174,24 @@ class NNOE:
         """Train on inputs ``u`` (N x n_u) and output ``y`` (N,) by output-error LM.
 
         The first ``max_lag`` measured outputs start the simulation; the criterion covers
-        the remaining ``N - max_lag`` samples. Returns ``self``.
+        the remaining ``N - max_lag`` samples. The restart of lowest criterion is kept.
+
+        Args:
+            u: inputs, one column per input (a 1-D array for a single input).
+            y: the measured output.
+            max_iter: LM trial steps of the output-error fit, per restart.
+
+        Returns:
+            ``self``, with the weights and the fit's statistics (``mse_``, ``fpe_``, ...).
+
+        Raises:
+            IdentificationError: bad data, fewer residuals than parameters, or a
+                negative ``max_iter``.
         """
         started = time.perf_counter()
         u = self._as_inputs(u)
         y = self._as_output(y, u.shape[0])
-        L = self.max_lag
-        M = y.shape[0] - L
+        M = y.shape[0] - self.max_lag
         p = self.n_params
         if p >= M:
             raise IdentificationError(
@@ -190,32 +201,50 @@ class NNOE:
         if max_iter < 0:
             raise IdentificationError(f"max_iter must be >= 0, got {max_iter}")
         oe, narx, scaling = self._problems(u, y)
-        y_std = float(scaling["y_std"])
-        decay = self.weight_decay
         best: MarquardtResult | None = None
         runs = []
         for r in range(self.restarts):
-            rng = np.random.default_rng([self.seed, r])
-            theta0 = mlp.init_params(rng, self.n_regressors, self.hidden)
-            narx_iters = 0
-            if self.init == "narx" and self.na > 0 and self.narx_iter > 0:
-                start = marquardt(narx, theta0, max_iter=self.narx_iter, decay=decay)
-                theta0, narx_iters = start.theta, start.n_iter
-            oe.forget_reference()
-            result = marquardt(oe, theta0, max_iter=max_iter, decay=decay, rel_tol=self.rel_tol)
-            runs.append(
-                {
-                    "restart": r,
-                    "criterion": result.criterion,
-                    "mse": result.sse / M * y_std**2,
-                    "narx_iter": narx_iters,
-                    "oe_iter": result.n_iter,
-                    "stop": result.stop_reason,
-                }
-            )
+            result, run = self._restart(r, oe, narx, max_iter, float(scaling["y_std"]))
+            runs.append(run)
             if best is None or result.criterion < best.criterion:
                 best = result
         assert best is not None
+        self._keep(best, scaling, M)
+        self.restarts_ = runs
+        self.fit_seconds_ = time.perf_counter() - started
+        return self
+
+    def _restart(
+        self, r: int, oe: OutputErrorProblem, narx: NarxProblem, max_iter: int, y_std: float
+    ) -> tuple[MarquardtResult, dict[str, Any]]:
+        """Restart ``r``: random weights, the NARX start, then output-error LM.
+
+        ``y_std`` (the output's scale) gives the restart's MSE in output units.
+        """
+        decay = self.weight_decay
+        rng = np.random.default_rng([self.seed, r])
+        theta0 = mlp.init_params(rng, self.n_regressors, self.hidden)
+        narx_iters = 0
+        if self.init == "narx" and self.na > 0 and self.narx_iter > 0:
+            start = marquardt(narx, theta0, max_iter=self.narx_iter, decay=decay)
+            theta0, narx_iters = start.theta, start.n_iter
+        oe.forget_reference()
+        result = marquardt(oe, theta0, max_iter=max_iter, decay=decay, rel_tol=self.rel_tol)
+        run = {
+            "restart": r,
+            "criterion": result.criterion,
+            "mse": result.sse / oe.target.size * y_std**2,
+            "narx_iter": narx_iters,
+            "oe_iter": result.n_iter,
+            "stop": result.stop_reason,
+        }
+        return result, run
+
+    def _keep(self, best: MarquardtResult, scaling: dict[str, np.ndarray], M: int) -> None:
+        """Install the best restart's weights and its statistics (FPE, history, ...)."""
+        decay = self.weight_decay
+        y_std = float(scaling["y_std"])
+        p = self.n_params
         gamma = effective_parameters(best.jacobian, decay) if decay > 0 else None
         self.theta_ = best.theta
         W1, w2 = mlp.unpack(self.theta_, self.n_regressors, self.hidden)
@@ -230,10 +259,7 @@ class NNOE:
         self.history_ = [2.0 * h * y_std**2 for h in best.history]
         self.n_iter_ = best.n_iter
         self.stop_reason_ = best.stop_reason
-        self.restarts_ = runs
-        self.fit_seconds_ = time.perf_counter() - started
         self._raw = None
-        return self
 
     def _problems(
         self, u: np.ndarray, y: np.ndarray
@@ -358,10 +384,11 @@ class NNOE:
         return float(w2 @ np.tanh(W1 @ phi + b1) + b2)
 
     def regressor_gradient(self, phi: np.ndarray) -> np.ndarray:
-        """d y(t) / d phi(t) in raw units, in phi's order."""
+        """The gradient d y(t) / d phi(t) in raw units, in phi's order."""
         W1, b1, w2, _ = self._raw_weights()
         h = np.tanh(W1 @ phi + b1)
-        return (w2 * (1.0 - h * h)) @ W1
+        grad: np.ndarray = (w2 * (1.0 - h * h)) @ W1
+        return grad
 
     def __repr__(self) -> str:
         return (

@@ -12,34 +12,15 @@ from __future__ import annotations
 
 import math
 from collections import deque
-from typing import Any
 
 import numpy as np
 
 from ..engine.plant import PlantOutput
-from .engine_model import PUMP, DieselEngineModel, pump_fuel_flow
+from ..engine.pump import fuel_mass_flow
+from .engine_model import PUMP, DieselEngineModel, engine_default_u_f_max_mg
 from .errors import IdentificationError
 
 _OUTPUTS = ("speed", "intake_pressure", "airflow", "opacity")
-
-
-def _fuel_flow_function() -> Any:
-    """The pump map of the engine package, or the identical local formula without it."""
-    try:
-        from diesel_ros.engine.pump import fuel_mass_flow
-    except ImportError:  # the engine package is optional for the identification core
-        return lambda T, speed, u_f_max: float(pump_fuel_flow(T, speed, u_f_max))
-    return lambda T, speed, u_f_max: float(fuel_mass_flow(T, speed, u_f_max, n_cyl=6))
-
-
-def _default_u_f_max() -> float:
-    try:
-        from diesel_ros.engine.params import EngineConfig
-
-        cfg = EngineConfig()
-        return float(getattr(cfg, "u_f_max_mg", getattr(cfg, "u_f_max", 150.0)))
-    except ImportError:
-        return 150.0
 
 
 class NeuralEnginePlant:
@@ -50,7 +31,7 @@ class NeuralEnginePlant:
         sample_time: Ts of the node; must equal the model's (its dynamics are per sample).
         initial_pump_position: T held before sample 0; ``reset`` starts at its steady state.
         u_f_max_mg: pump map's full-travel fuel for fuel_flow; default the model's, else
-            the engine package's ``EngineConfig`` default.
+            the engine's ``EngineConfig.u_f_max``.
         clip_margin: outputs are clipped to [min - m (max - min), max + m (max - min)] of
             the training data.
         settle_steps: at most this many samples are iterated to find the steady state.
@@ -82,17 +63,18 @@ class NeuralEnginePlant:
         self._ts = float(sample_time)
         self.initial_pump_position = float(initial_pump_position)
         self.u_f_max_mg = float(
-            u_f_max_mg if u_f_max_mg is not None else model.u_f_max_mg or _default_u_f_max()
+            u_f_max_mg
+            if u_f_max_mg is not None
+            else model.u_f_max_mg or engine_default_u_f_max_mg()
         )
-        self._fuel = _fuel_flow_function()
         self._limits = model.output_limits(clip_margin)
         self._settle_steps = int(settle_steps)
         self._plans = [
             (name, model.submodels[name].net, model.submodels[name].entries) for name in model.order
         ]
-        depth = model.max_lag + 1
+        self._depth = model.max_lag + 1
         self._hist: dict[str, deque[float]] = {
-            s: deque(maxlen=depth) for s in (PUMP, *model.submodels)
+            s: deque(maxlen=self._depth) for s in (PUMP, *model.submodels)
         }
         self._steady_cache: dict[float, dict[str, float]] = {}
         self.clamped_inputs = 0
@@ -144,9 +126,9 @@ class NeuralEnginePlant:
         scale = {}
         for name, sub in self.model.submodels.items():
             mean, std = float(sub.net.scaling_["y_mean"]), float(sub.net.scaling_["y_std"])
-            self._hist[name].extend([mean] * self._hist[name].maxlen)
+            self._hist[name].extend([mean] * self._depth)
             scale[name] = std
-        self._hist[PUMP].extend([T] * self._hist[PUMP].maxlen)
+        self._hist[PUMP].extend([T] * self._depth)
         self.settled = False
         new: dict[str, float] = {}
         for _ in range(self._settle_steps):
@@ -166,7 +148,7 @@ class NeuralEnginePlant:
             speed=float(speed),
             intake_pressure=float(h["intake_pressure"][-1]),
             airflow=float(h["airflow"][-1]),
-            fuel_flow=self._fuel(T, speed, self.u_f_max_mg),
+            fuel_flow=float(fuel_mass_flow(T, speed, self.u_f_max_mg)),
             opacity=float(h["opacity"][-1]),
         )
 
@@ -175,8 +157,8 @@ class NeuralEnginePlant:
         T = self.initial_pump_position
         state = self._steady_state(T)
         for name, value in state.items():
-            self._hist[name].extend([value] * self._hist[name].maxlen)
-        self._hist[PUMP].extend([T] * self._hist[PUMP].maxlen)
+            self._hist[name].extend([value] * self._depth)
+        self._hist[PUMP].extend([T] * self._depth)
         self.clamped_inputs = 0
         self.clipped_outputs = dict.fromkeys(_OUTPUTS, 0)
         self._T = T

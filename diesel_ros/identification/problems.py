@@ -51,6 +51,8 @@ def nnoe_sensitivities(dF_dtheta_t: np.ndarray, dF_dy: np.ndarray) -> np.ndarray
     band[0] = 1.0
     for k in range(1, na + 1):
         band[k, : M - k] = -dF_dy[k:, k - 1]  # entry (t, t-k) of I - A
+    psi: np.ndarray
+    info: int
     psi, info = dtbtrs(band, dF_dtheta_t.T, uplo="L", diag="U", overwrite_b=1)
     if info != 0:  # unit diagonal: cannot be singular; guard against misuse
         raise FloatingPointError(f"dtbtrs failed with info={info}")
@@ -92,10 +94,12 @@ class NarxProblem:
         self.X, self.target, self.hidden = X, target, hidden
 
     def residuals(self, theta: np.ndarray) -> tuple[np.ndarray, Any]:
+        """One-step prediction errors; the hidden activations are the Jacobian's cache."""
         yhat, Hh = mlp.forward(theta, self.X, self.hidden)
         return self.target - yhat, Hh
 
     def jacobian(self, theta: np.ndarray, cache: Any) -> np.ndarray:
+        """dF/dtheta row by row: the regressor does not depend on theta."""
         return mlp.param_gradient_t(theta, self.X, cache).T
 
 
@@ -136,7 +140,8 @@ class OutputErrorProblem:
         """Normalised OE simulation: Newton from the predicted trajectory, else sequential."""
         C, Wy, w2 = self._input_part(theta)
         if self.na == 0:
-            return np.tanh(C) @ w2[:-1] + w2[-1]
+            y_static: np.ndarray = np.tanh(C) @ w2[:-1] + w2[-1]
+            return y_static
         if self.newton and self._ref is not None:
             theta_ref, y_ref, psi_ref = self._ref
             y, sweeps = newton_trajectory(
@@ -150,14 +155,20 @@ class OutputErrorProblem:
         return simulate_recursion(C, Wy, w2[:-1], float(w2[-1]), self.y_init[::-1])
 
     def regressors(self, yhat: np.ndarray) -> np.ndarray:
+        """phi(t) of every residual sample, the past outputs taken from ``yhat``."""
         y_full = np.concatenate([self.y_init, yhat])
         return np.hstack([output_lags(y_full, self.na, self.na), self.Xu])
 
     def residuals(self, theta: np.ndarray) -> tuple[np.ndarray, Any]:
+        """Simulation errors; the simulated trajectory is the Jacobian's cache."""
         yhat = self.simulate(theta)
         return self.target - yhat, yhat
 
     def jacobian(self, theta: np.ndarray, cache: Any) -> np.ndarray:
+        """The forward sensitivities through the recursion (:func:`nnoe_sensitivities`).
+
+        The point becomes the reference the next trial trajectories start from.
+        """
         X = self.regressors(cache)
         Hh = mlp.hidden_activations(theta, X, self.hidden)
         G = mlp.param_gradient_t(theta, X, Hh)

@@ -13,7 +13,7 @@ busy even when one output has few candidates.
 from __future__ import annotations
 
 import math
-from collections.abc import Callable, Mapping, Sequence
+from collections.abc import Callable, Iterator, Mapping, Sequence
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -122,14 +122,11 @@ def _label(structure: Structure) -> str:
     return f"na={na} nb={list(nb)} nk={list(nk)}"
 
 
-def select_structures(
-    problems: Mapping[str, SelectionProblem],
-    settings: FitSettings,
-    pool: FitPool,
-    progress: Progress | None = None,
-) -> dict[str, StructureSelection]:
-    """Figure 2 for several outputs at once (see the module docstring)."""
-    say = progress or (lambda _msg: None)
+def _checked_structures(problems: Mapping[str, SelectionProblem]) -> dict[str, list[Structure]]:
+    """Every search space normalised and checked, and the data checked, before any fit.
+
+    The problems' ``u`` and ``y`` are replaced by their checked float arrays.
+    """
     structures: dict[str, list[Structure]] = {}
     for name, prob in problems.items():
         if not prob.candidates:
@@ -142,9 +139,32 @@ def select_structures(
         probe = NNOE(*structures[name][0], hidden=1)
         prob.u = probe._as_inputs(prob.u, f"{name}: u")
         prob.y = probe._as_output(prob.y, prob.u.shape[0], f"{name}: y")
+    return structures
 
-    def job(name: str, structure: Structure, hidden: int, stage: str) -> FitJob:
-        prob = problems[name]
+
+@dataclass
+class _Stage:
+    """One stage of Figure 2 for one output: the fits it made, in candidate order."""
+
+    rows: list[dict[str, Any]]
+    models: list[NNOE | None]
+
+    def best(self) -> int:
+        """Index of the minimum-FPE fit."""
+        return _best(self.rows)
+
+
+class _Fitter:
+    """Builds the fits of a selection and reports each one as it ends."""
+
+    def __init__(
+        self, problems: Mapping[str, SelectionProblem], settings: FitSettings, say: Progress
+    ) -> None:
+        self.problems, self.settings, self.say = problems, settings, say
+
+    def job(self, name: str, structure: Structure, hidden: int, stage: str) -> FitJob:
+        """One fit of output ``name``; the tag carries what the report needs."""
+        prob, st = self.problems[name], self.settings
         return FitJob(
             prob.u,
             prob.y,
@@ -152,72 +172,120 @@ def select_structures(
             structure[1],
             structure[2],
             int(hidden),
-            weight_decay=settings.weight_decay,
-            seed=settings.seed,
-            restarts=settings.restarts,
-            max_iter=settings.max_iter,
-            narx_iter=settings.narx_iter,
-            rel_tol=settings.rel_tol,
+            weight_decay=st.weight_decay,
+            seed=st.seed,
+            restarts=st.restarts,
+            max_iter=st.max_iter,
+            narx_iter=st.narx_iter,
+            rel_tol=st.rel_tol,
             tag=(stage, name, structure, int(hidden)),
         )
 
-    def reporter(total: int) -> Callable[[FitOutcome], None]:
+    def run(self, pool: FitPool, jobs: list[FitJob]) -> Iterator[FitOutcome]:
+        """The outcomes of ``jobs``, in job order, with one progress line per fit."""
         done = [0]
 
         def on_done(outcome: FitOutcome) -> None:
             done[0] += 1
             stage, name, structure, hidden = outcome.tag
             result = f"FPE {outcome.model.fpe_:.4g}" if outcome.model else outcome.error
-            say(
-                f"{name}: {stage} {_label(structure)} hidden={hidden}: {result} ({done[0]}/{total})"
+            self.say(
+                f"{name}: {stage} {_label(structure)} hidden={hidden}: {result} "
+                f"({done[0]}/{len(jobs)})"
             )
 
-        return on_done
+        return iter(pool.map(jobs, on_done))
 
-    # Stage 1: regressor structure at a generous hidden count.
+
+def _order_stage(
+    fitter: _Fitter, structures: Mapping[str, list[Structure]], pool: FitPool
+) -> dict[str, _Stage]:
+    """Stage 1: every regressor structure at the generous hidden count."""
+    problems = fitter.problems
     jobs = [
-        job(name, s, problems[name].hidden_for_order, "order")
+        fitter.job(name, s, problems[name].hidden_for_order, "order")
         for name in problems
         for s in structures[name]
     ]
-    outcomes = iter(pool.map(jobs, reporter(len(jobs))))
-    order_rows: dict[str, list[dict[str, Any]]] = {}
-    order_models: dict[str, list[NNOE | None]] = {}
+    outcomes = fitter.run(pool, jobs)
+    stages: dict[str, _Stage] = {}
     for name, prob in problems.items():
-        order_rows[name], order_models[name] = [], []
+        stage = stages[name] = _Stage([], [])
         for s in structures[name]:
             outcome = next(outcomes)
-            order_rows[name].append(_row(s, prob.hidden_for_order, outcome))
-            order_models[name].append(outcome.model)
-    chosen = {name: structures[name][_best(order_rows[name])] for name in problems}
+            stage.rows.append(_row(s, prob.hidden_for_order, outcome))
+            stage.models.append(outcome.model)
+    return stages
 
-    # Stage 2: hidden units at the chosen structure (the stage-1 fit is reused when the
-    # generous count is itself a candidate: same job, same seed, same model).
+
+def _hidden_stage(
+    fitter: _Fitter, chosen: Mapping[str, Structure], reused: Mapping[str, NNOE | None],
+    pool: FitPool,
+) -> dict[str, _Stage]:
+    """Stage 2: the hidden-unit counts at each chosen structure.
+
+    The stage-1 fit is reused where the generous count is itself a candidate (same job,
+    same seed: the same model).
+    """
+    problems = fitter.problems
     jobs = [
-        job(name, chosen[name], h, "hidden")
+        fitter.job(name, chosen[name], h, "hidden")
         for name, prob in problems.items()
         for h in prob.hidden_candidates
         if int(h) != prob.hidden_for_order
     ]
-    fresh = iter(pool.map(jobs, reporter(len(jobs))))
-    result: dict[str, StructureSelection] = {}
+    fresh = fitter.run(pool, jobs)
+    stages: dict[str, _Stage] = {}
     for name, prob in problems.items():
-        rows: list[dict[str, Any]] = []
-        models: list[NNOE | None] = []
+        stage = stages[name] = _Stage([], [])
         for h in prob.hidden_candidates:
             if int(h) == prob.hidden_for_order:
-                i = structures[name].index(chosen[name])
-                outcome = FitOutcome(None, order_models[name][i])
+                outcome = FitOutcome(None, reused[name])
             else:
                 outcome = next(fresh)
-            rows.append(_row(chosen[name], int(h), outcome))
-            models.append(outcome.model)
-        best = _best(rows)
-        model = models[best]
+            stage.rows.append(_row(chosen[name], int(h), outcome))
+            stage.models.append(outcome.model)
+    return stages
+
+
+def select_structures(
+    problems: Mapping[str, SelectionProblem],
+    settings: FitSettings,
+    pool: FitPool,
+    progress: Progress | None = None,
+) -> dict[str, StructureSelection]:
+    """Figure 2 for several outputs at once (see the module docstring).
+
+    Args:
+        problems: per output, its data and search space (``u``, ``y`` are replaced by
+            their checked arrays).
+        settings: training settings of every fit.
+        pool: the workers; the order fits of all outputs share it, then the hidden fits.
+        progress: called with a one-line message after each fit.
+
+    Returns:
+        Per output, both tables and the model trained at the chosen structure.
+
+    Raises:
+        IdentificationError: an empty or invalid search space, bad data, or every fit of
+            a stage failed.
+    """
+    fitter = _Fitter(problems, settings, progress or (lambda _msg: None))
+    structures = _checked_structures(problems)
+    order = _order_stage(fitter, structures, pool)
+    best = {name: stage.best() for name, stage in order.items()}
+    chosen = {name: structures[name][best[name]] for name in problems}
+    reused = {name: order[name].models[best[name]] for name in problems}
+    hidden = _hidden_stage(fitter, chosen, reused, pool)
+    result: dict[str, StructureSelection] = {}
+    for name, stage in hidden.items():
+        i = stage.best()
+        model = stage.models[i]
         assert model is not None
         na, nb, nk = chosen[name]
         result[name] = StructureSelection(
-            order_rows[name], rows, na, list(nb), list(nk), int(rows[best]["hidden"]), model
+            order[name].rows, stage.rows, na, list(nb), list(nk), int(stage.rows[i]["hidden"]),
+            model,
         )
     return result
 

@@ -1,88 +1,105 @@
 """Model files: ``model.json`` (structure, scaling, delay, versions) + ``weights.safetensors``.
 
-safetensors holds only named arrays behind a JSON header, so loading it never runs code
-from the file (unlike pickle or ``torch.load``). Every check a corrupt or foreign file
-could fail is made here, with a :class:`ModelFileError` that names the file and the
-problem, so the engine node and the CLI can print it as is.
+The directory layout, the header's identity (``format``, ``format_version``) and the
+tensor checks are :mod:`diesel_ros.fileformat`'s, shared with the controller files;
+loading never runs code from the files. What is specific to a model is checked here:
+the sub-models' structures, scalings and the tensors they imply. Every problem raises a
+:class:`ModelFileError` that names the file and the problem, so the engine node and the
+CLI can print it as is. Files written before the format was shared (format
+``diesel_ros.identification.model``, version 1) have the same layout and still load.
 """
 
 from __future__ import annotations
 
-import json
 import math
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
 from .. import __version__
-from .engine_model import SIGNALS, DieselEngineModel, SubModel
+from ..fileformat import FileFormat, read_header, read_tensors, write_directory
+from .engine_model import N_CYL, SIGNALS, DieselEngineModel, SubModel
 from .errors import IdentificationError, ModelFileError
 from .nnoe import NNOE
 
-FORMAT = "diesel_ros.identification.model"
-FORMAT_VERSION = 1
-MODEL_JSON = "model.json"
-WEIGHTS = "weights.safetensors"
+MODEL_FORMAT = FileFormat(
+    name="diesel_ros.model",
+    version=1,
+    header_file="model.json",
+    error=ModelFileError,
+    legacy=(("diesel_ros.identification.model", "format_version"),),
+)
+MODEL_JSON = MODEL_FORMAT.header_file
+WEIGHTS = MODEL_FORMAT.weights_file
 
 
 def _weights_key(output: str, part: str) -> str:
     return f"{output}.{part}"
 
 
-def _finite_or_none(value: Any) -> float | None:
-    """JSON has no inf/NaN: an FPE that is not finite (p >~ N) is stored as null."""
-    return float(value) if isinstance(value, (int, float)) and math.isfinite(value) else None
+def _weight_shapes(output: str, net: NNOE) -> dict[str, tuple[int, ...]]:
+    """The tensors of one sub-model: hidden layer (bias last column), output layer."""
+    return {
+        _weights_key(output, "W1"): (net.hidden, net.n_regressors + 1),
+        _weights_key(output, "w2"): (net.hidden + 1,),
+    }
+
+
+def _submodel_header(sub: SubModel) -> dict[str, Any]:
+    """What model.json says about one sub-model (its weights go to the tensors)."""
+    net = sub.net
+    sc = net.scaling_
+    return {
+        "inputs": list(sub.inputs),
+        "regressors": sub.regressor_names(),
+        "structure": net.structure(),
+        "n_params": net.n_params,
+        "scaling": {
+            "y_mean": float(sc["y_mean"]),
+            "y_std": float(sc["y_std"]),
+            "u_mean": [float(v) for v in sc["u_mean"]],
+            "u_std": [float(v) for v in sc["u_std"]],
+        },
+        "fpe": getattr(net, "fpe_", None),
+    }
 
 
 def save_model(model: DieselEngineModel, directory: Path | str) -> Path:
-    """Write ``model`` into ``directory`` (created if needed); returns the directory."""
-    from safetensors.numpy import save_file
+    """Write ``model`` into ``directory`` (created if needed).
 
-    directory = Path(directory)
-    directory.mkdir(parents=True, exist_ok=True)
+    Args:
+        model: a model whose sub-models all have weights.
+        directory: the model directory; its model.json and weights are replaced.
+
+    Returns:
+        The directory.
+    """
     tensors: dict[str, np.ndarray] = {}
     subs: dict[str, Any] = {}
     for name, sub in model.submodels.items():
-        net = sub.net
-        net._check_fitted()
-        tensors[_weights_key(name, "W1")] = np.ascontiguousarray(net.weights_["W1"])
-        tensors[_weights_key(name, "w2")] = np.ascontiguousarray(net.weights_["w2"])
-        sc = net.scaling_
-        subs[name] = {
-            "inputs": list(sub.inputs),
-            "regressors": sub.regressor_names(),
-            "structure": net.structure(),
-            "n_params": net.n_params,
-            "scaling": {
-                "y_mean": float(sc["y_mean"]),
-                "y_std": float(sc["y_std"]),
-                "u_mean": [float(v) for v in sc["u_mean"]],
-                "u_std": [float(v) for v in sc["u_std"]],
-            },
-            "fpe": _finite_or_none(getattr(net, "fpe_", None)),
-        }
-    doc = {
-        "format": FORMAT,
-        "format_version": FORMAT_VERSION,
+        sub.net._check_fitted()
+        tensors[_weights_key(name, "W1")] = sub.net.weights_["W1"]
+        tensors[_weights_key(name, "w2")] = sub.net.weights_["w2"]
+        subs[name] = _submodel_header(sub)
+    header = {
         "diesel_ros_version": __version__,
         "numpy_version": np.__version__,
         "sample_time": model.sample_time,
         "delay": model.delay if "opacity" in model.submodels else None,
         "u_f_max_mg": model.u_f_max_mg,
-        "n_cyl": 6,
+        "n_cyl": N_CYL,
         "order": model.order,
         "signal_ranges": {k: list(v) for k, v in model.signal_ranges.items()},
         "submodels": subs,
-        "weights_file": WEIGHTS,
         "info": model.info,
     }
-    save_file(tensors, str(directory / WEIGHTS), metadata={"format": FORMAT})
-    (directory / MODEL_JSON).write_text(json.dumps(doc, indent=2, allow_nan=False) + "\n")
-    return directory
+    return write_directory(MODEL_FORMAT, directory, header, tensors)
 
 
 def _need(doc: dict[str, Any], key: str, kind: type | tuple[type, ...], where: str) -> Any:
+    """``doc[key]``, refused when absent or not of ``kind`` (a bool is not a number)."""
     if key not in doc:
         raise ModelFileError(f"{where}: missing key {key!r}")
     value = doc[key]
@@ -92,6 +109,7 @@ def _need(doc: dict[str, Any], key: str, kind: type | tuple[type, ...], where: s
 
 
 def _finite_list(value: Any, n: int, what: str, where: str, positive: bool = False) -> np.ndarray:
+    """``value`` as ``n`` finite (and, if asked, positive) floats, or a ModelFileError."""
     try:
         arr = np.asarray(value, dtype=float).reshape(-1)
     except (TypeError, ValueError):
@@ -103,43 +121,21 @@ def _finite_list(value: Any, n: int, what: str, where: str, positive: bool = Fal
     return arr
 
 
-def load_model(directory: Path | str) -> DieselEngineModel:
-    """Read a model written by :func:`save_model`.
-
-    Raises:
-        ModelFileError: a file is missing, not valid JSON/safetensors, has missing keys,
-            wrong shapes, non-finite weights, or comes from another format version.
-    """
-    directory = Path(directory)
-    json_path = directory / MODEL_JSON
-    if not directory.is_dir():
-        raise ModelFileError(f"{directory}: model directory not found")
-    if not json_path.is_file():
-        raise ModelFileError(f"{json_path}: missing (is {directory} a model directory?)")
-    where = str(json_path)
-    try:
-        doc = json.loads(json_path.read_text())
-    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
-        raise ModelFileError(f"{where}: not valid JSON ({exc})") from None
-    if not isinstance(doc, dict):
-        raise ModelFileError(f"{where}: expected a JSON object at the top level")
-    if doc.get("format") != FORMAT:
-        raise ModelFileError(f"{where}: not a diesel_ros model file (format {doc.get('format')!r})")
-    version = doc.get("format_version")
-    if version != FORMAT_VERSION:
-        raise ModelFileError(
-            f"{where}: model format version {version!r}, this diesel_ros reads version "
-            f"{FORMAT_VERSION}; identify the model again with this version"
-        )
-    sample_time = _need(doc, "sample_time", (int, float), where)
-    if not (math.isfinite(sample_time) and sample_time > 0):
+def _sample_time(doc: dict[str, Any], where: str) -> float:
+    value = _need(doc, "sample_time", (int, float), where)
+    if not (math.isfinite(value) and value > 0):
         raise ModelFileError(f"{where}: sample_time must be a positive number")
-    u_f_max = doc.get("u_f_max_mg")
-    if u_f_max is not None and (not isinstance(u_f_max, (int, float)) or not u_f_max > 0):
+    return float(value)
+
+
+def _u_f_max(doc: dict[str, Any], where: str) -> float | None:
+    value = doc.get("u_f_max_mg")
+    if value is not None and (not isinstance(value, (int, float)) or not value > 0):
         raise ModelFileError(f"{where}: u_f_max_mg must be a positive number or null")
-    subs_doc = _need(doc, "submodels", dict, where)
-    if not subs_doc:
-        raise ModelFileError(f"{where}: no sub-models")
+    return None if value is None else float(value)
+
+
+def _signal_ranges(doc: dict[str, Any], where: str) -> dict[str, tuple[float, float]]:
     ranges_doc = doc.get("signal_ranges", {})
     if not isinstance(ranges_doc, dict):
         raise ModelFileError(f"{where}: signal_ranges must be an object")
@@ -149,75 +145,99 @@ def load_model(directory: Path | str) -> DieselEngineModel:
         if not lo <= hi:
             raise ModelFileError(f"{where}: signal_ranges[{name!r}] has min > max")
         ranges[name] = (float(lo), float(hi))
+    return ranges
 
-    weights_path = directory / str(doc.get("weights_file", WEIGHTS))
-    if not weights_path.is_file():
-        raise ModelFileError(f"{weights_path}: missing weights file")
+
+def _network(st: dict[str, Any], where: str) -> NNOE:
+    """An untrained NNOE of the structure stored in model.json."""
     try:
-        from safetensors import SafetensorError
-        from safetensors.numpy import load_file
+        return NNOE(
+            _need(st, "na", int, where),
+            _need(st, "nb", list, where),
+            _need(st, "nk", list, where),
+            _need(st, "hidden", int, where),
+            float(st.get("weight_decay", 0.0)),
+            int(st.get("seed", 0)),
+            restarts=int(st.get("restarts", 1)),
+            init=str(st.get("init", "narx")),
+            narx_iter=int(st.get("narx_iter", 50)),
+            rel_tol=float(st.get("rel_tol", 1e-7)),
+        )
+    except (IdentificationError, TypeError, ValueError) as exc:
+        raise ModelFileError(f"{where}: bad structure ({exc})") from None
 
-        tensors = load_file(str(weights_path))
-    except (SafetensorError, OSError, ValueError) as exc:
-        raise ModelFileError(f"{weights_path}: not a valid safetensors file ({exc})") from None
 
-    submodels = []
-    for name, sd in subs_doc.items():
-        w = f"{where}: sub-model {name!r}"
-        if name not in SIGNALS or not isinstance(sd, dict):
-            raise ModelFileError(f"{w}: unknown signal or not an object")
-        inputs = _need(sd, "inputs", list, w)
-        st = _need(sd, "structure", dict, w)
-        sc = _need(sd, "scaling", dict, w)
-        try:
-            net = NNOE(
-                _need(st, "na", int, w),
-                _need(st, "nb", list, w),
-                _need(st, "nk", list, w),
-                _need(st, "hidden", int, w),
-                float(st.get("weight_decay", 0.0)),
-                int(st.get("seed", 0)),
-                restarts=int(st.get("restarts", 1)),
-                init=str(st.get("init", "narx")),
-                narx_iter=int(st.get("narx_iter", 50)),
-                rel_tol=float(st.get("rel_tol", 1e-7)),
-            )
-        except (IdentificationError, TypeError, ValueError) as exc:
-            raise ModelFileError(f"{w}: bad structure ({exc})") from None
-        n_u = net.n_inputs
-        scaling = {
-            "y_mean": _finite_list(sc.get("y_mean"), 1, "scaling.y_mean", w).reshape(()),
-            "y_std": _finite_list(sc.get("y_std"), 1, "scaling.y_std", w, True).reshape(()),
-            "u_mean": _finite_list(sc.get("u_mean"), n_u, "scaling.u_mean", w),
-            "u_std": _finite_list(sc.get("u_std"), n_u, "scaling.u_std", w, True),
-        }
-        parts = []
-        for part, shape in (("W1", (net.hidden, net.n_regressors + 1)), ("w2", (net.hidden + 1,))):
-            key = _weights_key(name, part)
-            if key not in tensors:
-                raise ModelFileError(f"{weights_path}: missing tensor {key!r}")
-            arr = np.asarray(tensors[key], dtype=float)
-            if arr.shape != shape:
-                raise ModelFileError(
-                    f"{weights_path}: tensor {key!r} has shape {arr.shape}, the structure in "
-                    f"{MODEL_JSON} needs {shape}"
-                )
-            if not np.all(np.isfinite(arr)):
-                raise ModelFileError(f"{weights_path}: tensor {key!r} holds NaN or inf values")
-            parts.append(arr.ravel())
-        net.set_weights(np.concatenate(parts), scaling)
-        fpe = sd.get("fpe")
-        if isinstance(fpe, (int, float)) and not isinstance(fpe, bool):
-            net.fpe_ = float(fpe)
-        try:
-            submodels.append(SubModel(name, tuple(str(s) for s in inputs), net))
-        except IdentificationError as exc:
-            raise ModelFileError(f"{w}: {exc}") from None
+def _scaling(sc: dict[str, Any], n_inputs: int, where: str) -> dict[str, np.ndarray]:
+    """The normalisation of one sub-model; standard deviations must be positive."""
+    return {
+        "y_mean": _finite_list(sc.get("y_mean"), 1, "scaling.y_mean", where).reshape(()),
+        "y_std": _finite_list(sc.get("y_std"), 1, "scaling.y_std", where, True).reshape(()),
+        "u_mean": _finite_list(sc.get("u_mean"), n_inputs, "scaling.u_mean", where),
+        "u_std": _finite_list(sc.get("u_std"), n_inputs, "scaling.u_std", where, True),
+    }
+
+
+@dataclass
+class _StoredSubModel:
+    """One sub-model read from model.json, waiting for its tensors."""
+
+    sub: SubModel
+    scaling: dict[str, np.ndarray]
+    fpe: float | None
+
+
+def _stored_submodel(name: str, sd: Any, where: str) -> _StoredSubModel:
+    """Parse and check the model.json entry of sub-model ``name``."""
+    w = f"{where}: sub-model {name!r}"
+    if name not in SIGNALS or not isinstance(sd, dict):
+        raise ModelFileError(f"{w}: unknown signal or not an object")
+    inputs = _need(sd, "inputs", list, w)
+    net = _network(_need(sd, "structure", dict, w), w)
+    scaling = _scaling(_need(sd, "scaling", dict, w), net.n_inputs, w)
+    fpe = sd.get("fpe")
+    try:
+        sub = SubModel(name, tuple(str(s) for s in inputs), net)
+    except IdentificationError as exc:
+        raise ModelFileError(f"{w}: {exc}") from None
+    if not isinstance(fpe, (int, float)) or isinstance(fpe, bool):
+        fpe = None  # not stored, or not finite when it was written (null)
+    return _StoredSubModel(sub, scaling, None if fpe is None else float(fpe))
+
+
+def load_model(directory: Path | str) -> DieselEngineModel:
+    """Read a model written by :func:`save_model`.
+
+    Args:
+        directory: the model directory.
+
+    Returns:
+        The model, its sub-models ready to simulate.
+
+    Raises:
+        ModelFileError: a file is missing, not valid JSON/safetensors, has missing keys,
+            wrong shapes, non-finite weights, or comes from another format version.
+    """
+    doc = read_header(MODEL_FORMAT, directory)
+    where = str(Path(directory) / MODEL_JSON)
+    sample_time = _sample_time(doc, where)
+    u_f_max = _u_f_max(doc, where)
+    subs_doc = _need(doc, "submodels", dict, where)
+    if not subs_doc:
+        raise ModelFileError(f"{where}: no sub-models")
+    ranges = _signal_ranges(doc, where)
+    stored = [_stored_submodel(name, sd, where) for name, sd in subs_doc.items()]
+    shapes = {k: v for s in stored for k, v in _weight_shapes(s.sub.output, s.sub.net).items()}
+    tensors = read_tensors(MODEL_FORMAT, directory, shapes)
+    for s in stored:
+        keys = _weight_shapes(s.sub.output, s.sub.net)
+        s.sub.net.set_weights(np.concatenate([tensors[k].ravel() for k in keys]), s.scaling)
+        if s.fpe is not None:
+            s.sub.net.fpe_ = s.fpe
     try:
         return DieselEngineModel(
-            submodels,
-            float(sample_time),
-            u_f_max_mg=None if u_f_max is None else float(u_f_max),
+            [s.sub for s in stored],
+            sample_time,
+            u_f_max_mg=u_f_max,
             signal_ranges=ranges,
             info=doc.get("info") if isinstance(doc.get("info"), dict) else {},
         )

@@ -52,7 +52,8 @@ def _edit_json(path: Path, change) -> None:
     [
         (lambda d: d.pop("submodels"), "missing key 'submodels'"),
         (lambda d: d.update(format_version=99), "format version 99"),
-        (lambda d: d.update(format="something else"), "not a diesel_ros model"),
+        (lambda d: d.update(format="something else"), "not a diesel_ros.model file"),
+        (lambda d: d.update(format_version=True), "format version True"),
         (lambda d: d.update(sample_time=-1), "sample_time"),
         (lambda d: d["submodels"]["speed"]["structure"].update(hidden=4), "shape"),
         (lambda d: d["submodels"]["speed"]["structure"].update(na="two"), "wrong type"),
@@ -102,8 +103,40 @@ def test_corrupt_or_nan_weights_are_refused(saved):
         load_model(path)
     del tensors["speed.W1"]
     save_file(tensors, str(weights))
-    with pytest.raises(ModelFileError, match=r"missing tensor 'speed\.W1'"):
+    with pytest.raises(ModelFileError, match=r"missing tensor\(s\) 'speed\.W1'"):
+        load_model(path)
+    tensors["speed.W1"] = np.zeros((3, 5))
+    save_file(tensors, str(weights))
+    with pytest.raises(ModelFileError, match=r"'speed\.W1' has shape \(3, 5\).*needs \(3, 4\)"):
+        load_model(path)
+    tensors["speed.W1"] = np.zeros((3, 4))
+    tensors["speed.bias"] = np.zeros(3)
+    save_file(tensors, str(weights))
+    with pytest.raises(ModelFileError, match=r"unexpected tensor\(s\) 'speed\.bias'"):
         load_model(path)
     weights.write_bytes(b"\x00garbage" * 10)
     with pytest.raises(ModelFileError, match="not a valid safetensors"):
         load_model(path)
+
+
+def test_files_written_before_the_shared_format_still_load(saved):
+    """Version 1 files of the old writer: format name of its own, a weights_file key."""
+    path, model = saved
+    doc = json.loads((path / "model.json").read_text())
+    assert doc["format"] == "diesel_ros.model" and doc["format_version"] == 1
+    _edit_json(path, lambda d: d.update(format="diesel_ros.identification.model",
+                                        weights_file="weights.safetensors"))
+    loaded = load_model(path)
+    rec = engine_record(model, 100, seed=5)
+    a, b = _simulate(model, rec), _simulate(loaded, rec)
+    for name in a:
+        np.testing.assert_array_equal(a[name], b[name])
+
+
+def test_a_model_file_error_is_a_file_format_error(tmp_path):
+    from diesel_ros.fileformat import FileFormatError
+    from diesel_ros.identification import IdentificationError
+
+    with pytest.raises(FileFormatError) as info:
+        load_model(tmp_path / "nowhere")
+    assert isinstance(info.value, IdentificationError)
