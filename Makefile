@@ -15,7 +15,7 @@ export MPLBACKEND := Agg
 # Runs a command on a freshly locked, localhost-only ROS domain.
 ROS := $(PY) -m diesel_ros.ros_env --
 
-.PHONY: venv install test pytest demo bench lint clean
+.PHONY: venv install test pytest demo bench lint model clean
 
 $(STAMP): requirements.txt requirements.lock
 	test -x $(PY) || $(PYTHON) -m venv $(VENV)
@@ -34,6 +34,13 @@ test: install
 # Tests of the working tree without reinstalling: make pytest T=test/identification
 pytest: $(STAMP)
 	$(ROS) $(PY) -m pytest -q $(T)
+
+# The default model that ships in the package (share/diesel_ros/models/default):
+# identified from the shipped bags, written aside and swapped in only when complete.
+model: install
+	rm -rf models/default.tmp
+	$(ROS) $(PY) -m diesel_ros identify bags/identification --validation bags/validation --out models/default.tmp --no-figures
+	rm -rf models/default && mv models/default.tmp models/default
 
 demo: install
 	$(ROS) $(PY) -m diesel_ros demo --out runs/demo

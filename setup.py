@@ -29,6 +29,8 @@ data_files = [
     (f"share/{PACKAGE}", ["package.xml"]),
     (f"share/{PACKAGE}/config", sorted(glob("config/*.yaml"))),
     (f"share/{PACKAGE}/launch", sorted(glob("launch/*.launch.py"))),
+    # the default identified model (make model), used when no model is given
+    (f"share/{PACKAGE}/models/default", sorted(glob("models/default/*"))),
 ]
 if any(cmd in sys.argv for cmd in ("bdist_wheel", "editable_wheel")):
     shims = sorted(str(p) for p in Path("resource/shims").glob("*"))
@@ -39,7 +41,32 @@ setup(
     version="0.1.0",
     packages=find_packages(exclude=["test", "test.*"]),
     data_files=data_files,
-    install_requires=["setuptools"],
+    # Compatible ranges; requirements.lock pins the exact versions `make` installs.
+    install_requires=[
+        "numpy>=1.26,<3",
+        "scipy>=1.11,<2",
+        "numba>=0.59",
+        "matplotlib>=3.7,<4",
+        "PyYAML>=6.0,<7",
+        "safetensors>=0.4,<1",
+        "mcap>=1.1,<2",
+        "mcap-ros2-support>=0.5,<1",
+        "rosbags>=0.10,<1",
+        "zstandard>=0.22",
+        "lz4>=4.0,<5",
+    ],
+    extras_require={
+        # The ROS 2 (Kilted) wheels from PyPI, for a venv without a ROS 2 install; on a
+        # ROS 2 install rclpy and the messages come from ROS (package.xml, rosdep).
+        "ros": [
+            "ros-rclpy>=9.1,<10",
+            "ros-std-msgs>=5.5,<6",
+            "ros-rosgraph-msgs>=2.3,<3",
+            "ros-rmw-fastrtps-cpp>=9.3,<10",
+            "ros-ament-index-python>=1.11,<2",
+        ],
+        "test": ["pytest>=8", "pytest-timeout>=2.3"],
+    },
     zip_safe=True,
     maintainer="diesel_ros developers",
     maintainer_email="diesel-ros@example.invalid",

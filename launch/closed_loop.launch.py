@@ -21,33 +21,21 @@ from launch_ros.actions import Node
 
 from launch import LaunchDescription
 
-ARGUMENTS = {
-    "model": ("", "identified model directory ('': the default model shipped in the package)"),
-    "controller": ("neural", "who drives the pump: neural (NN_U, eq. (21)) or baseline (PI)"),
-    "plant": ("physics", "engine plant: physics (virtual engine) or neural (the model)"),
-    "mode": ("realtime", "engine pacing: realtime (one sample per Ts) or lockstep"),
-    "eta_op": ("0.2", "opacity weighting eta_Op of the neural controller"),
-    "learning": ("true", "update the neural controller's weights online (eq. (21))"),
-    "weights": ("", "controller directory to start from ('': a fresh network)"),
-    "save_weights": ("", "controller directory to save the weights to at the end"),
-    "profile": ("", "reference profile YAML ('': the accelerations of the paper's Fig. 11)"),
-    "repeat": ("false", "start the reference profile over at its end"),
-    "bag": ("", "bag directory to record to ('': rosbag2_<date>_<time>)"),
-}
-
 
 def generate_launch_description() -> LaunchDescription:
     """Declare the arguments; the nodes are made once their values are known."""
+    from diesel_ros.system.launching import CLOSED_LOOP_ARGUMENTS
+
     declared = [DeclareLaunchArgument(name, default_value=default, description=text)
-                for name, (default, text) in ARGUMENTS.items()]
+                for name, (default, text) in CLOSED_LOOP_ARGUMENTS.items()]
     return LaunchDescription([*declared, OpaqueFunction(function=_nodes)])
 
 
 def _nodes(context: LaunchContext) -> list[Node]:
-    from diesel_ros.system.launching import closed_loop_spec
+    from diesel_ros.system.launching import CLOSED_LOOP_ARGUMENTS, closed_loop_spec
     from diesel_ros.system.loop import loop_parameters
 
-    values = {name: LaunchConfiguration(name).perform(context) for name in ARGUMENTS}
+    values = {name: LaunchConfiguration(name).perform(context) for name in CLOSED_LOOP_ARGUMENTS}
     spec = closed_loop_spec(values)
     config = Path(get_package_share_directory("diesel_ros")) / "config"
     return [Node(package="diesel_ros", executable=name, name=name, output="screen",

@@ -26,7 +26,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("loop", help="run the closed loop (engine, reference, controller)",
                        description=__doc__)
     p.add_argument("--model", type=Path, default=None,
-                   help="identified model (needed by the neural controller and plant)")
+                   help="identified model (default: the model shipped in the package)")
     p.add_argument("--controller", default="neural", choices=("neural", "baseline"))
     p.add_argument("--plant", default="physics", choices=("physics", "neural"))
     p.add_argument("--eta-op", type=float, default=0.2)
@@ -42,7 +42,12 @@ def register(sub: argparse._SubParsersAction) -> None:
 
 def run(args: argparse.Namespace) -> int:
     if (args.controller == "neural" or args.plant == "neural") and args.model is None:
-        raise CommandError("--model is needed for the neural controller or plant")
+        from diesel_ros.system.share import default_model
+
+        try:
+            args.model = default_model()
+        except FileNotFoundError as exc:
+            raise CommandError(f"no --model given and {exc}") from exc
     profile = load_profile(args.profile)
     delay = DEFAULT_DELAY if args.model is None else model_timing(args.model)[0]
     spec = LoopSpec(

@@ -47,9 +47,11 @@ class EngineNode(Node):
         republish = declare_float(self, "republish_period", 1.0, 0.01, 60.0,
                                     "lockstep: wall seconds between re-sends of sample 0")
         self.wait_for = declare_int(self, "wait_for_subscribers", 1, 0, 100,
-                                      "lockstep: send sample 0 once this many subscribe")
+                                    "send sample 0 once this many subscribe to the outputs")
+        self.wait_for_clock = declare_int(self, "wait_for_clock_subscribers", 0, 0, 100,
+                                          "and this many to /clock (the reference, ...)")
         self.start_delay = declare_float(self, "start_delay", 0.5, 0.0, 60.0,
-                                           "lockstep: wall s from ready to sample 0")
+                                         "wall s from ready to sample 0")
         self.wait_for_recorder = declare_bool(
             self, "wait_for_recorder", False,
             "lockstep: advance only past samples the recorder acknowledged (/recorder/ack)")
@@ -81,12 +83,39 @@ class EngineNode(Node):
         # which must not delay the realtime timer's first tick.
         self.get_logger().info(
             f"engine started: plant={plant_kind} mode={self.mode} Ts={ts} s")
+        self._steady = steady
         if self.mode == "realtime":
-            self.publish_sample(self.output)
-            self.create_timer(ts, self.on_tick, clock=steady)
-            self._next_deadline = time.monotonic() + ts  # the timer's own grid starts now
+            self._waiting = self.create_timer(0.01, self.on_waiting, clock=steady)
         else:
             self._resend = self.create_timer(0.01, self.on_resend, clock=steady)
+
+    def _ready(self, now: float, driver: bool) -> bool:
+        """Whether the loop is matched: subscribers (and a driver), then start_delay."""
+        ready = (self.out_pubs[topics.SPEED].get_subscription_count() >= self.wait_for and
+                 self.clock_pub.get_subscription_count() >= self.wait_for_clock and
+                 (not driver or self.count_publishers(topics.PUMP_POSITION) > 0))
+        if not ready:
+            self._ready_at = None
+            return False
+        # Each topic is matched on its own: give the others start_delay to follow.
+        self._ready_at = self._ready_at or now
+        return now - self._ready_at >= self.start_delay
+
+    def on_waiting(self) -> None:
+        """Realtime: start the wall-clock timer once the subscribers are there.
+
+        So the reference, the controller and the recorder all see sample 0: the profile
+        starts at the engine's first sample and the bag holds the run from its start. No
+        driver is needed: without commands the engine holds its initial pump position.
+        """
+        if not self._ready(time.monotonic(), driver=False):
+            return
+        self._waiting.cancel()
+        self.started = True
+        ts = self.plant.sample_time
+        self.publish_sample(self.output)
+        self.create_timer(ts, self.on_tick, clock=self._steady)
+        self._next_deadline = time.monotonic() + ts  # the timer's own grid starts now
 
     def on_command(self, msg: Float64) -> None:
         """Take the pump position; in lockstep it also completes the current sample."""
@@ -125,14 +154,7 @@ class EngineNode(Node):
             return
         now = time.monotonic()
         if self._sent_zero_at is None:
-            ready = (self.count_publishers(topics.PUMP_POSITION) > 0 and
-                     self.out_pubs[topics.SPEED].get_subscription_count() >= self.wait_for)
-            if not ready:
-                self._ready_at = None
-                return
-            # Each topic is matched on its own: give the others start_delay to follow.
-            self._ready_at = self._ready_at or now
-            if now - self._ready_at < self.start_delay:
+            if not self._ready(now, driver=True):
                 return
         elif now - self._sent_zero_at < self._republish:
             return

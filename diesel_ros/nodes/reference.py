@@ -48,6 +48,7 @@ class ReferenceNode(Node):
             raise ParameterError(f"profile sample_time {self.profile.sample_time} s differs "
                                    f"from the node's sample_time {ts} s")
         self.ts = ts
+        self.first_sample: int | None = None
         self.speed_pub = self.create_publisher(Float64, topics.REFERENCE_SPEED, SAMPLE_QOS)
         self.opacity_pub = self.create_publisher(Float64, topics.REFERENCE_OPACITY, SAMPLE_QOS)
         self.create_subscription(ClockMsg, topics.CLOCK, self.on_clock, SAMPLE_QOS)
@@ -55,12 +56,21 @@ class ReferenceNode(Node):
             f"reference started: {self.profile.n_samples} samples, repeat={self.repeat}")
 
     def sample(self, k: int) -> int:
+        """Profile index of engine sample ``k``: the profile starts at our first sample."""
+        k -= self.first_sample or 0
         return k % self.profile.n_samples if self.repeat else k
 
     def on_clock(self, msg: ClockMsg) -> None:
+        """Publish the previews of the sample that /clock just announced."""
         # A repeated k (the engine re-sends sample 0 until someone answers) is answered
         # again: a driver that missed the first previews may be what the engine waits for.
         k = round((msg.clock.sec + msg.clock.nanosec * 1e-9) / self.ts)
+        if self.first_sample is None:
+            # A reference that joins a running engine starts its profile there, not
+            # part-way through it (lockstep always starts at 0).
+            self.first_sample = k
+            if k:
+                self.get_logger().info(f"profile starts at engine sample {k}")
         self.speed_pub.publish(Float64(data=self.profile.speed(self.sample(k + self.speed_lead))))
         self.opacity_pub.publish(
             Float64(data=self.profile.opacity(self.sample(k + self.opacity_lead))))

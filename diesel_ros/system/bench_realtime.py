@@ -13,7 +13,8 @@ def run(rate_hz: float = 100.0, seconds: float = 60.0) -> dict[str, object]:
     """Run the engine alone in realtime mode; lateness of each tick vs its ideal time."""
     with LocalSession() as session:
         engine = session.add(EngineNode, parameter_overrides=overrides(
-            mode="realtime", sample_time=1.0 / rate_hz))
+            mode="realtime", sample_time=1.0 / rate_hz, wait_for_subscribers=0,
+            start_delay=0.0))
         n = int(rate_hz * seconds)
         session.spin_until(lambda: len(engine.tick_lateness) >= n, timeout=seconds * 3,
                            what="realtime run")

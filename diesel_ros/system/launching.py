@@ -11,20 +11,76 @@ import math
 import time
 from pathlib import Path
 
-from diesel_ros.system.loop import DEFAULT_DELAY, LoopSpec, model_timing
+from diesel_ros.system.loop import DEFAULT_DELAY, LoopSpec, loop_parameters, model_timing
+from diesel_ros.system.share import default_model
 
-__all__ = ["LaunchArgumentError", "closed_loop_spec", "default_model", "parse_bool"]
+__all__ = [
+    "CLOSED_LOOP_ARGUMENTS",
+    "RECORD_ARGUMENTS",
+    "REPLAY_ARGUMENTS",
+    "LaunchArgumentError",
+    "closed_loop_spec",
+    "parse_bool",
+    "record_parameters",
+    "replay_parameters",
+]
+
+#: name -> (default, description) of closed_loop.launch.py's arguments.
+CLOSED_LOOP_ARGUMENTS: dict[str, tuple[str, str]] = {
+    "model": ("", "identified model directory ('': the default model shipped in the package)"),
+    "controller": ("neural", "who drives the pump: neural (NN_U, eq. (21)) or baseline (PI)"),
+    "plant": ("physics", "engine plant: physics (virtual engine) or neural (the model)"),
+    "mode": ("realtime", "engine pacing: realtime (one sample per Ts) or lockstep"),
+    "eta_op": ("0.2", "opacity weighting eta_Op of the neural controller (settable live)"),
+    "learning": ("true", "update the neural controller's weights online (eq. (21))"),
+    "weights": ("", "controller directory to start from ('': a fresh network)"),
+    "save_weights": ("", "controller directory to save the weights to at the end"),
+    "profile": ("", "reference profile YAML ('': the accelerations of the paper's Fig. 11)"),
+    "repeat": ("false", "start the reference profile over at its end"),
+    "bag": ("", "bag directory to record to ('': rosbag2_<date>-<time>)"),
+}
+
+#: name -> (default, description) of record.launch.py's arguments.
+RECORD_ARGUMENTS: dict[str, tuple[str, str]] = {
+    "bag": ("", "bag directory to create ('': rosbag2_<date>-<time>)"),
+    "duration": ("600", "engine time to record, s (the engine then stops stepping)"),
+    "mode": ("lockstep", "engine pacing: lockstep (as fast as the recorder allows) or realtime"),
+    "signal": ("aprbs", "excitation signal: aprbs, prbs, steps or chirp"),
+    "seed": ("0", "seed of the excitation (and of the noise)"),
+    "low": ("0.1", "lowest pump position of the excitation"),
+    "high": ("0.8", "highest pump position of the excitation"),
+    "noise": ("false", "add the measurement noise of the sample bags"),
+}
+
+#: name -> (default, description) of replay.launch.py's arguments.
+REPLAY_ARGUMENTS: dict[str, tuple[str, str]] = {
+    "bag": ("", "bag to replay (required): its engine outputs drive the controller"),
+    "controller": ("neural", "controller fed by the bag: neural or baseline"),
+    "model": ("", "identified model for the neural controller ('': the shipped default)"),
+    "eta_op": ("0.2", "opacity weighting eta_Op of the neural controller"),
+    "learning": ("false", "let the neural controller learn from the replayed samples"),
+    "profile": ("", "reference profile YAML ('': the accelerations of the paper's Fig. 11)"),
+    "rate": ("1.0", "replay speed-up (timed mode); see docs/ROS.md for lossless rates"),
+    "out": ("", "bag to record the replay and the controller's commands to ('': none)"),
+}
 
 
 class LaunchArgumentError(ValueError):
     """A launch argument has a value the loop cannot run with."""
 
 
-def default_model() -> Path:
-    """The identified model shipped in the package (share/diesel_ros/models/default)."""
-    from ament_index_python.packages import get_package_share_directory
+def _default_bag(text: str) -> Path:
+    return Path(text or time.strftime("rosbag2_%Y_%m_%d-%H_%M_%S"))
 
-    return Path(get_package_share_directory("diesel_ros")) / "models" / "default"
+
+def _number(name: str, text: str, lo: float, hi: float) -> float:
+    try:
+        value = float(text)
+    except ValueError:
+        value = math.nan
+    if not (math.isfinite(value) and lo <= value <= hi):
+        raise LaunchArgumentError(f"{name} must be a number in [{lo}, {hi}], got {text!r}")
+    return value
 
 
 def parse_bool(name: str, text: str) -> bool:
@@ -44,25 +100,24 @@ def _choice(name: str, text: str, choices: tuple[str, ...]) -> str:
 
 
 def _eta(text: str) -> float:
-    try:
-        value = float(text)
-    except ValueError:
-        value = math.nan
-    if not math.isfinite(value) or value < 0:
-        raise LaunchArgumentError(f"eta_op must be a finite number >= 0, got {text!r}")
-    return value
+    return _number("eta_op", text, 0.0, 1e6)
+
+
+def _model(text: str, needed: bool) -> Path | None:
+    """The model directory named, else the shipped default; None if neither is needed."""
+    model = Path(text) if text else default_model()
+    if (model / "model.json").is_file():
+        return model
+    if needed:
+        raise LaunchArgumentError(f"model {model} is not a model directory (no model.json)")
+    return None
 
 
 def closed_loop_spec(values: dict[str, str]) -> LoopSpec:
     """The :class:`LoopSpec` of closed_loop.launch.py's argument values (all strings)."""
     controller = _choice("controller", values["controller"], ("neural", "baseline"))
     plant = _choice("plant", values["plant"], ("physics", "neural"))
-    model: Path | None = Path(values["model"]) if values["model"] else default_model()
-    needs_model = controller == "neural" or plant == "neural"
-    if model is not None and not (model / "model.json").is_file():
-        if needs_model:
-            raise LaunchArgumentError(f"model {model} is not a model directory (no model.json)")
-        model = None
+    model = _model(values["model"], needed=controller == "neural" or plant == "neural")
     delay, sample_time = model_timing(model) if model is not None else (DEFAULT_DELAY, 0.1)
     return LoopSpec(
         controller=controller, plant=plant, model=model,
@@ -71,4 +126,59 @@ def closed_loop_spec(values: dict[str, str]) -> LoopSpec:
         weights=Path(values["weights"]) if values["weights"] else None,
         save_weights=Path(values["save_weights"]) if values["save_weights"] else None,
         profile_file=values["profile"], repeat=parse_bool("repeat", values["repeat"]),
-        bag=Path(values["bag"] or time.strftime("rosbag2_%Y_%m_%d-%H_%M_%S")), delay=delay, sample_time=sample_time, start_delay=0.5)
+        bag=_default_bag(values["bag"]), delay=delay, sample_time=sample_time, start_delay=0.5)
+
+
+def record_parameters(values: dict[str, str]) -> dict[str, dict[str, object]]:
+    """Node name -> parameters of record.launch.py (engine, excitation, recorder)."""
+    from diesel_ros.system.record import REALISTIC_NOISE
+
+    mode = _choice("mode", values["mode"], ("lockstep", "realtime"))
+    duration = _number("duration", values["duration"], 0.1, 1e7)
+    seed = int(_number("seed", values["seed"], 0, 2**31 - 1))
+    lockstep = mode == "lockstep"
+    engine: dict[str, object] = {
+        "mode": mode, "max_samples": round(duration / 0.1) + 1, "wait_for_subscribers": 2,
+        "wait_for_clock_subscribers": 1, "wait_for_recorder": lockstep}
+    if parse_bool("noise", values["noise"]):
+        engine.update(REALISTIC_NOISE, noise_seed=seed + 1000)
+    return {
+        "recorder": {"output": str(_default_bag(values["bag"])), "acknowledge": lockstep},
+        "excitation": {"signal": _choice("signal", values["signal"],
+                                         ("aprbs", "prbs", "steps", "chirp")),
+                       "seed": seed, "low": _number("low", values["low"], 0.0, 1.0),
+                       "high": _number("high", values["high"], 0.0, 1.0)},
+        "engine": engine,
+    }
+
+
+def replay_parameters(values: dict[str, str]) -> dict[str, dict[str, object]]:
+    """Node name -> parameters of replay.launch.py (player, reference, a controller).
+
+    The player replays the bag's engine outputs with its /clock, the reference node
+    answers each replayed sample with its previews, and the controller computes the
+    command it would have sent; the bag's own /engine/pump_position is not replayed, so
+    the recorded commands (with ``out``) are the controller's.
+    """
+    from diesel_ros import topics
+
+    if not values["bag"]:
+        raise LaunchArgumentError("bag:=DIR is required: the bag to replay")
+    controller = _choice("controller", values["controller"], ("neural", "baseline"))
+    model = _model(values["model"], needed=controller == "neural")
+    delay, sample_time = model_timing(model) if model is not None else (DEFAULT_DELAY, 0.1)
+    spec = LoopSpec(controller=controller, model=model, eta_op=_eta(values["eta_op"]),
+                    learning=parse_bool("learning", values["learning"]),
+                    profile_file=values["profile"], delay=delay, sample_time=sample_time,
+                    bag=Path(values["out"]) if values["out"] else None)
+    loop = loop_parameters(spec)
+    params: dict[str, dict[str, object]] = {
+        "player": {"bag": values["bag"], "mode": "timed",
+                   "rate": _number("rate", values["rate"], 1e-3, 1e3),
+                   "topics": list(topics.ENGINE_OUTPUTS), "publish_clock": True},
+        "reference": loop["reference"],
+        spec.controller_node: loop[spec.controller_node],
+    }
+    if "recorder" in loop:
+        params["recorder"] = {**loop["recorder"], "acknowledge": False}
+    return params

@@ -93,6 +93,7 @@ def loop_parameters(spec: LoopSpec) -> dict[str, dict[str, object]]:
                    "max_samples": spec.n_samples, "sample_time": spec.sample_time,
                    "initial_pump_position": spec.initial_pump_position,
                    "wait_for_subscribers": subscribers, "start_delay": spec.start_delay,
+                   "wait_for_clock_subscribers": 1 + (spec.bag is not None),
                    "executor": spec.executor, "wait_for_recorder": ack},
     }
     if spec.bag is not None:
