@@ -56,9 +56,15 @@ def _sample_bag() -> Path:
     return Path(__file__).resolve().parent.parent / "bags" / "validation"
 
 
+STOPS = {"sigint": (signal.SIGINT,), "sigint-twice": (signal.SIGINT, signal.SIGINT),
+         "sigterm": (signal.SIGTERM,)}
+
+
+@pytest.mark.parametrize("stop", list(STOPS))
 @pytest.mark.parametrize("name", EXECUTABLES)
-def test_each_executable_starts_and_stops(name: str, ros_env: dict[str, str],
+def test_each_executable_starts_and_stops(name: str, stop: str, ros_env: dict[str, str],
                                           tmp_path: Path, engine_model_dir: Path) -> None:
+    """Ctrl-C, Ctrl-C under ros2 launch (two SIGINTs), SIGTERM: exit 0, no traceback."""
     if name == "player" and not _sample_bag().exists():
         pytest.skip("no sample bag shipped yet")
     exe = _prefix() / "lib" / "diesel_ros" / name
@@ -81,11 +87,17 @@ def test_each_executable_starts_and_stops(name: str, ros_env: dict[str, str],
                 time.sleep(0.05)
         assert any("started" in line for line in lines), "".join(lines)
     finally:
-        if proc.poll() is None:
-            proc.send_signal(signal.SIGINT)
+        for sig in STOPS[stop]:
+            if proc.poll() is None:
+                proc.send_signal(sig)
+                time.sleep(0.05)
         try:
             rest, _ = proc.communicate(timeout=15)
         except subprocess.TimeoutExpired:
             proc.kill()
             rest, _ = proc.communicate()
-    assert proc.returncode == 0, "".join(lines) + (rest or "")
+    out = "".join(lines) + (rest or "")
+    assert proc.returncode == 0, out
+    assert "Traceback" not in out and "Failed to publish" not in out, out
+    if name == "recorder":
+        assert (tmp_path / "bag" / "metadata.yaml").is_file(), out

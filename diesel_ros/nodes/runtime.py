@@ -81,8 +81,10 @@ class StopSignals:
         return self
 
     def __exit__(self, *exc: object) -> None:
+        # Once a stop was asked for, the process is on its way out: later signals (the
+        # second Ctrl-C of a terminal under launch) must not turn into KeyboardInterrupt.
         for sig, handler in self._previous.items():
-            signal.signal(sig, handler)
+            signal.signal(sig, signal.SIG_IGN if self.requested is not None else handler)
 
 
 def spin(

@@ -56,21 +56,26 @@ def _feed(executor, spin, ctx, proc: subprocess.Popen[str]) -> None:
                         timeout=30.0), f"recorder counted {received[-1:]} of {sent}"
 
 
-@pytest.mark.parametrize("stop", [signal.SIGINT, signal.SIGTERM], ids=["sigint", "sigterm"])
-def test_clean_stop_loses_nothing(executor, spin, ros_context, ros_env, tmp_path, stop) -> None:
+@pytest.mark.parametrize("stops", [(signal.SIGINT,), (signal.SIGTERM,),
+                                   (signal.SIGINT, signal.SIGINT), (signal.SIGTERM, signal.SIGINT)],
+                         ids=["sigint", "sigterm", "sigint-twice", "sigterm-then-sigint"])
+def test_clean_stop_loses_nothing(executor, spin, ros_context, ros_env, tmp_path,
+                                  stops) -> None:
+    """One signal or two in a row (Ctrl-C under ros2 launch): exit 0, bag closed, complete."""
+    import time
+
     proc = _start_recorder(ros_env, tmp_path / "bag")
     try:
         _feed(executor, spin, ros_context, proc)
     finally:
-        proc.send_signal(stop)
+        for stop in stops:
+            proc.send_signal(stop)
+            time.sleep(0.05)
         out, _ = proc.communicate(timeout=20)
     assert "closed" in out and "lost (" not in out, out
-    # run_node (nodes/runtime.py) lets an RCLError escape when the signal shuts the context
-    # down while the executor builds its wait set (about 1 run in 10); the bag is closed by
-    # then. Reported to the lead; everything else must end cleanly.
-    race = "RCLError: failed to initialize wait set" in out
-    assert proc.returncode == 0 or race, out
-    assert "Traceback" not in out or race, out
+    assert proc.returncode == 0, out
+    assert "Traceback" not in out and "Failed to publish" not in out, out
+    assert (tmp_path / "bag" / "metadata.yaml").is_file()
     got = read_signals(tmp_path / "bag")
     assert (got.start_index, got.n_samples, got.sample_time) == (0, N, 0.1)
     np.testing.assert_array_equal(got["speed"], np.arange(N, dtype=float))
