@@ -7,7 +7,8 @@ Jacobians taken from a direct model (:class:`DirectModel`; :class:`NeuralDirectM
 adapts the identified :class:`~diesel_ros.identification.DieselEngineModel`).
 :class:`BaselineController` is the production-style PI governor under a smoke-limiter
 map. :func:`run_closed_loop` and :func:`closed_loop_metrics` run and score either one
-without ROS; :func:`bench_control_step` times the learning law. ROS-free: the nodes wrap
+without ROS; :func:`save_controller` and :func:`load_controller` keep a trained controller
+on disk; :func:`bench_control_step` times the learning law. ROS-free: the nodes wrap
 these objects. Errors derive from :class:`ControlError`.
 """
 
@@ -34,6 +35,7 @@ from .metrics import (
     speed_rmse_transient,
 )
 from .network import ControllerNetwork, NetworkConfig
+from .persistence import load_controller, save_controller
 from .runner import ClosedLoopController, run_closed_loop, train_online
 from .surrogate import fit_surrogate, paper_structure_model
 
@@ -62,10 +64,12 @@ __all__ = [
     "bench_control_step",
     "closed_loop_metrics",
     "fit_surrogate",
+    "load_controller",
     "opacity_excess",
     "opacity_peak",
     "paper_structure_model",
     "run_closed_loop",
+    "save_controller",
     "speed_rmse",
     "speed_rmse_transient",
     "train_online",

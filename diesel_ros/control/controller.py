@@ -32,8 +32,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field, replace
-from pathlib import Path
-from typing import Any
+from typing import Any, NamedTuple
 
 import numpy as np
 
@@ -184,6 +183,14 @@ class NeuralController:
         """A copy of the flat weight vector W."""
         return self.net.w.copy()
 
+    @property
+    def history(self) -> SignalHistory:
+        """What the controller knows at the current sample (measurements, past commands).
+
+        The live object, for diagnostics and tests: read it, do not push to it.
+        """
+        return self._history
+
     def reset(self) -> None:
         """Start a new run: forget the histories, keep the learned weights and P."""
         self._history.clear()
@@ -204,7 +211,44 @@ class NeuralController:
         refs: ReferenceWindow,
         intake_pressure: float | None = None,
     ) -> tuple[float, StepDiagnostics]:
-        """Learn from T(k-1), then return T(k) and the diagnostics (module docstring)."""
+        """Learn from T(k-1) (part (a) of the module docstring), then command T(k) (b).
+
+        Args:
+            speed: R(k), rpm.
+            airflow: airflow(k), kg/s.
+            opacity: Op(k), %.
+            refs: the references of this sample.
+            intake_pressure: P(k), kPa; needed when the direct model reads it.
+
+        Returns:
+            T(k), saturated to the pump limits, and what the sample did.
+
+        Raises:
+            ControlInputError: a measurement or reference is not a finite number, or
+                the model needs intake_pressure and none was given; nothing changed.
+        """
+        self._check_inputs(speed, airflow, opacity, refs, intake_pressure)
+        k = self._k
+        self._record(k, speed, airflow, opacity, intake_pressure)
+        op_hat, d_op = float(opacity), 0.0
+        learned = _NOT_LEARNED
+        if k > 0:
+            op_hat, d_op = self._predicted_opacity(opacity)
+            if self.learning:
+                learned = self._learn(speed, op_hat, d_op, refs)
+        command, u_raw, saturated = self._command(k, speed, op_hat, refs)
+        self._k = k + 1
+        diag = StepDiagnostics(
+            k, command, u_raw, saturated, learned.updated, learned.speed_error_sq,
+            learned.opacity_error_sq_weighted, learned.speed_sensitivity, op_hat, d_op,
+            learned.update_norm, self._trace_p, self.skipped_updates, self.model_faults,
+        )
+        self.last_diagnostics = diag
+        return command, diag
+
+    def _check_inputs(self, speed: float, airflow: float, opacity: float,
+                      refs: ReferenceWindow, intake_pressure: float | None) -> None:
+        """Refuse a sample before any state changes (one chain of tests: the hot path)."""
         try:
             ok = (math.isfinite(speed) and math.isfinite(airflow) and math.isfinite(opacity)
                   and math.isfinite(refs.speed) and math.isfinite(refs.speed_next)
@@ -217,53 +261,68 @@ class NeuralController:
         if intake_pressure is None and "intake_pressure" in self._required:
             raise ControlInputError("the direct model reads intake_pressure: pass it to step()")
 
-        k, hist = self._k, self._history
+    def _record(self, k: int, speed: float, airflow: float, opacity: float,
+                intake_pressure: float | None) -> None:
+        """Push the measurements of sample k."""
+        hist = self._history
         hist.push("speed", k, speed)
         hist.push("airflow", k, airflow)
         hist.push("opacity", k, opacity)
         if intake_pressure is not None:
             hist.push("intake_pressure", k, intake_pressure)
 
-        op_hat, d_op, d_speed = float(opacity), 0.0, 0.0
-        e_y2 = e_z2w = update_norm = 0.0
-        updated = refused_saturated = False
-        if k > 0:
-            op_hat, d_op = self.model.predict_opacity(hist)
-            if not (math.isfinite(op_hat) and math.isfinite(d_op)):
-                self.model_faults += 1
-                op_hat, d_op = float(opacity), 0.0
-            if self.learning and k > 0:
-                d_speed = float(self.model.speed_sensitivity(hist))
-                if not math.isfinite(d_speed):
-                    self.model_faults += 1
-                    d_speed = 0.0
-                e_y = (refs.speed - speed) * self._inv_speed
-                e_z = (refs.opacity - op_hat) * self._inv_opacity
-                if self._excess_only and e_z > 0.0:
-                    e_z = 0.0
-                g = self._grad_prev
-                psi_y = (-d_speed * self._inv_speed) * g
-                psi_z = (-d_op * self._inv_opacity) * g
-                result = update_eq21(self.net.w, self.P, e_y, psi_y, e_z, psi_z,
-                                     1.0, self._eta_op, self.config.learning)
-                e_y2, e_z2w = e_y * e_y, self._eta_op * e_z * e_z
-                # saturated T(k-1): keep the update only if it moves U(k-1) inward
-                if result is not None and self._sat_prev and \
-                        self._sat_prev * float(g @ (result[0] - self.net.w)) >= 0.0:
-                    result, refused_saturated = None, True
-                if result is None:
-                    if not refused_saturated:
-                        self.skipped_updates += 1
-                else:
-                    w_new, self.P = result
-                    dw = w_new - self.net.w
-                    update_norm = math.sqrt(float(dw @ dw))
-                    self.net.w[:] = w_new
-                    self._trace_p = float(np.trace(self.P))
-                    updated = True
+    def _predicted_opacity(self, opacity: float) -> tuple[float, float]:
+        """Op_hat(k+d-1) and dOp_hat(k+d-1)/dT(k-1); the measurement if the model fails."""
+        op_hat, d_op = self.model.predict_opacity(self._history)
+        if not (math.isfinite(op_hat) and math.isfinite(d_op)):
+            self.model_faults += 1
+            return float(opacity), 0.0
+        return op_hat, d_op
 
-        speed_prev = hist.value("speed", k - 1)
-        x = (refs.speed_next, speed, speed_prev, refs.opacity_next, op_hat)
+    def _learn(self, speed: float, op_hat: float, d_op: float,
+               refs: ReferenceWindow) -> _Learning:
+        """Part (a): eq. (21) for T(k-1), with the errors and Jacobians of sample k."""
+        d_speed = float(self.model.speed_sensitivity(self._history))
+        if not math.isfinite(d_speed):
+            self.model_faults += 1
+            d_speed = 0.0
+        e_y = (refs.speed - speed) * self._inv_speed
+        e_z = (refs.opacity - op_hat) * self._inv_opacity
+        if self._excess_only and e_z > 0.0:
+            e_z = 0.0
+        g = self._grad_prev  # dU(k-1)/dW
+        psi_y = (-d_speed * self._inv_speed) * g  # Psi_y = -dR(k)/dT(k-1) dU(k-1)/dW
+        psi_z = (-d_op * self._inv_opacity) * g  # Psi_z = -dOp_hat/dT(k-1) dU(k-1)/dW
+        result = update_eq21(self.net.w, self.P, e_y, psi_y, e_z, psi_z,
+                             1.0, self._eta_op, self.config.learning)
+        update_norm, updated = self._apply(result, g)
+        return _Learning(d_speed, e_y * e_y, self._eta_op * e_z * e_z, update_norm, updated)
+
+    def _apply(self, result: tuple[np.ndarray, np.ndarray] | None,
+               g: np.ndarray) -> tuple[float, bool]:
+        """Install an eq. (21) update; returns ||W^k - W^{k-1}|| and whether it was kept.
+
+        A non-finite update (None) is counted in ``skipped_updates``. After a saturated
+        T(k-1) the update is kept only if it moves U(k-1) back toward the pump range
+        (module docstring); a refused one is not counted.
+        """
+        if result is not None and self._sat_prev and \
+                self._sat_prev * float(g @ (result[0] - self.net.w)) >= 0.0:
+            return 0.0, False
+        if result is None:
+            self.skipped_updates += 1
+            return 0.0, False
+        w_new, self.P = result
+        dw = w_new - self.net.w
+        self.net.w[:] = w_new
+        self._trace_p = float(np.trace(self.P))
+        return math.sqrt(float(dw @ dw)), True
+
+    def _command(self, k: int, speed: float, op_hat: float,
+                 refs: ReferenceWindow) -> tuple[float, float, bool]:
+        """Part (b): T(k) = NN_U(...) of eq. (23), saturated; keeps dU(k)/dW for k+1."""
+        hist = self._history
+        x = (refs.speed_next, speed, hist.value("speed", k - 1), refs.opacity_next, op_hat)
         u_raw, grad = self.net.output_and_gradient(x)
         cfg = self.config
         command = min(max(u_raw, cfg.pump_min), cfg.pump_max)
@@ -271,13 +330,7 @@ class NeuralController:
         self._grad_prev = grad
         self._sat_prev = 0 if not saturated else (1 if u_raw > command else -1)
         hist.push("pump_position", k, command)
-        self._k = k + 1
-        diag = StepDiagnostics(
-            k, command, u_raw, saturated, updated, e_y2, e_z2w, d_speed, op_hat, d_op,
-            update_norm, self._trace_p, self.skipped_updates, self.model_faults,
-        )
-        self.last_diagnostics = diag
-        return command, diag
+        return command, u_raw, saturated
 
     @staticmethod
     def _raise_bad_input(speed: Any, airflow: Any, opacity: Any, refs: ReferenceWindow,
@@ -296,22 +349,30 @@ class NeuralController:
 
         ``k`` indexes the profile (the runner's sample number); the references are read
         ahead as the timing convention needs (R_ref(k+1), Op_ref(k+d-1), Op_ref(k+d)).
+
+        Args:
+            k: the profile's sample number.
+            output: the plant's outputs at k (``speed``, ``airflow``, ``opacity``,
+                ``intake_pressure``).
+            profile: anything with ``speed(k)`` and ``opacity(k)``.
+
+        Returns:
+            T(k).
         """
         refs = ReferenceWindow.from_profile(profile, k, self.delay)
         command, _ = self.step(output.speed, output.airflow, output.opacity, refs,
                                output.intake_pressure)
         return command
 
-    # -- persistence -----------------------------------------------------------------
-    def save(self, directory: str | Path) -> Path:
-        """Write weights + P (safetensors) and the configuration (JSON) to ``directory``."""
-        from .persistence import save_controller
 
-        return save_controller(self, directory)
+class _Learning(NamedTuple):
+    """What part (a) of a sample computed (zeros where it did not run)."""
 
-    @classmethod
-    def load(cls, directory: str | Path, direct_model: DirectModel) -> NeuralController:
-        """Read a controller saved by :meth:`save`; never executes code from the files."""
-        from .persistence import load_controller
+    speed_sensitivity: float
+    speed_error_sq: float
+    opacity_error_sq_weighted: float
+    update_norm: float
+    updated: bool
 
-        return load_controller(directory, direct_model)
+
+_NOT_LEARNED = _Learning(0.0, 0.0, 0.0, 0.0, False)

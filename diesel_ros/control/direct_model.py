@@ -118,7 +118,7 @@ class NeuralDirectModel:
 
     @property
     def delay(self) -> int:
-        """d of the identified model."""
+        """The delay d of the identified model, in samples."""
         return self._delay
 
     @property
@@ -148,7 +148,7 @@ class NeuralDirectModel:
         return plan is not None and bool(plan.pump_lag1)
 
     def _one_step_sensitivity(self, name: str, history: SignalHistory) -> float:
-        """d name(k) / d T(k-1) through ``name``'s own sub-model (0 without one)."""
+        """The sensitivity d name(k) / d T(k-1) through ``name``'s sub-model (0 if none)."""
         plan = self._plans.get(name)
         if plan is None or not plan.pump_lag1:
             return 0.0

@@ -7,6 +7,8 @@ parameter). Nothing internal (numpy, safetensors, json) leaks past the public AP
 
 from __future__ import annotations
 
+from ..fileformat import FileFormatError
+
 
 class ControlError(Exception):
     """Base of every error the ``diesel_ros.control`` area raises on purpose."""
@@ -27,8 +29,11 @@ class ModelInterfaceError(ControlError, TypeError):
     """The direct model does not offer what the controller needs (sub-model, input)."""
 
 
-class ControllerFileError(ControlError):
-    """Base of the errors on saving or loading a controller."""
+class ControllerFileError(ControlError, FileFormatError):
+    """Base of the errors on saving or loading a controller.
+
+    Also a :class:`~diesel_ros.fileformat.FileFormatError`, like the model file errors.
+    """
 
 
 class ControllerFileNotFoundError(ControllerFileError, FileNotFoundError):

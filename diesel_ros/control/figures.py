@@ -31,7 +31,9 @@ def sweep_figures(out_dir: Path, runs: list[dict[str, Any]], profile: Any) -> li
             for r, s in data:
                 label = ("baseline (PI + smoke map)" if r["controller"] == "baseline"
                          else f"neural, eta_Op = {r['eta_op']:g}")
-                style = {"color": "0.5", "lw": 1.5} if r["controller"] == "baseline" else {}
+                style: dict[str, Any] = (
+                    {"color": "0.5", "lw": 1.5} if r["controller"] == "baseline" else {}
+                )
                 ax.plot(t, s[signal][:n], label=label, **style)
             ax.set_xlabel("time (s)")
             ax.set_ylabel(f"{signal} ({unit})")

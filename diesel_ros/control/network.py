@@ -77,8 +77,7 @@ class ControllerNetwork:
 
     def __init__(self, config: NetworkConfig | None = None, w: np.ndarray | None = None):
         self.config = config or NetworkConfig()
-        h, n = self.config.hidden, self.n_inputs
-        self.n_weights = h * n + 2 * h + 1
+        self.n_weights = self.weight_count(self.config.hidden)
         c = self.config
         self._centre = np.array([c.speed_centre] * 3 + [c.opacity_centre] * 2)
         self._inv_scale = 1.0 / np.array([c.speed_scale] * 3 + [c.opacity_scale] * 2)
@@ -91,6 +90,11 @@ class ControllerNetwork:
         # views into w and the gradient buffer, made once (w is only ever updated in place)
         self._W1, self._b1, self._w2, self._b2 = self._views(self.w)
         self._gW1, self._gb1, self._gw2, self._gb2 = self._views(self._grad)
+
+    @classmethod
+    def weight_count(cls, hidden: int) -> int:
+        """Length of ``w`` for ``hidden`` units: W1, b1, w2 and b2 (what a file must hold)."""
+        return hidden * cls.n_inputs + 2 * hidden + 1
 
     # -- weights ---------------------------------------------------------------------
     def _views(self, w: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
@@ -132,7 +136,8 @@ class ControllerNetwork:
     # -- evaluation ------------------------------------------------------------------
     def normalise(self, inputs: Sequence[float] | np.ndarray) -> np.ndarray:
         """Engineering-unit inputs (order of :data:`INPUT_NAMES`) -> network inputs."""
-        return (np.asarray(inputs, dtype=float) - self._centre) * self._inv_scale
+        x: np.ndarray = (np.asarray(inputs, dtype=float) - self._centre) * self._inv_scale
+        return x
 
     def output(self, inputs: Sequence[float] | np.ndarray) -> float:
         """Unsaturated network output for engineering-unit ``inputs``."""

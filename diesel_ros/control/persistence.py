@@ -1,57 +1,60 @@
-"""Save and load a NeuralController: safetensors for the arrays, JSON for the rest.
+"""Save and load a NeuralController: the controller directory of :mod:`diesel_ros.fileformat`.
 
-Both formats are data only, so loading a controller file never executes code (unlike
-pickle or ``torch.load``). A directory holds ``weights.safetensors`` (``w``, ``P``) and
-``controller.json`` (format tag, version, network and learning configuration, eta_Op,
-pump limits, the direct model's delay it was trained with). Any problem surfaces as a
-:class:`ControllerFileError` subclass naming the file.
+A directory holds ``controller.json`` (format, format_version, network and learning
+configuration, eta_Op, pump limits, the direct model's delay it was trained with) and
+``weights.safetensors`` (``w``, ``P``). Both are data only, so loading a controller never
+executes code from the files. Any problem surfaces as a :class:`ControllerFileError`
+subclass naming the file. Files written before the format was shared (format
+``diesel_ros.control.NeuralController`` with a ``version`` key, version 1) have the same
+layout and still load.
+
+These are free functions rather than methods so that the controller knows nothing of
+files: this module imports :mod:`.controller`, never the other way round.
 """
 
 from __future__ import annotations
 
-import json
 import math
+import warnings
 from dataclasses import asdict, fields
 from pathlib import Path
-from typing import TYPE_CHECKING, Any
+from typing import Any, TypeVar
 
-import numpy as np
-
-from .errors import (
-    ControlError,
-    ControllerFileNotFoundError,
-    CorruptControllerFileError,
-)
+from ..fileformat import FileFormat, read_header, read_tensors, write_directory
+from .controller import ControllerConfig, NeuralController
+from .direct_model import DirectModel
+from .errors import ControlError, ControllerFileNotFoundError, CorruptControllerFileError
 from .learning import LearningConfig
-from .network import NetworkConfig
+from .network import ControllerNetwork, NetworkConfig
 
-if TYPE_CHECKING:
-    from .controller import NeuralController
-    from .direct_model import DirectModel
+CONTROLLER_FORMAT = FileFormat(
+    name="diesel_ros.controller",
+    version=1,
+    header_file="controller.json",
+    error=CorruptControllerFileError,
+    missing_error=ControllerFileNotFoundError,
+    legacy=(("diesel_ros.control.NeuralController", "version"),),
+)
+CONFIG_FILE = CONTROLLER_FORMAT.header_file
+WEIGHTS_FILE = CONTROLLER_FORMAT.weights_file
 
-FORMAT = "diesel_ros.control.NeuralController"
-VERSION = 1
-WEIGHTS_FILE = "weights.safetensors"
-CONFIG_FILE = "controller.json"
-
-
-def _json_safe(d: dict[str, Any]) -> dict[str, Any]:
-    # JSON has no infinity: an unbounded guard is written as null.
-    return {k: (None if isinstance(v, float) and math.isinf(v) else v) for k, v in d.items()}
+_Config = TypeVar("_Config", NetworkConfig, LearningConfig)
 
 
 def save_controller(controller: NeuralController, directory: str | Path) -> Path:
-    """Write ``controller`` into ``directory`` (created if needed); returns the directory."""
-    from safetensors.numpy import save_file
+    """Write ``controller``'s weights, P and live configuration into ``directory``.
 
-    path = Path(directory)
-    path.mkdir(parents=True, exist_ok=True)
+    Args:
+        controller: the controller, with its current eta_Op and learning switch.
+        directory: created if needed; its two files are replaced.
+
+    Returns:
+        The directory.
+    """
     cfg = controller.snapshot_config()
-    meta = {
-        "format": FORMAT,
-        "version": VERSION,
+    header = {
         "network": asdict(cfg.network),
-        "learning": _json_safe(asdict(cfg.learning)),
+        "learning": asdict(cfg.learning),  # an unbounded guard (inf) is written as null
         "eta_op": cfg.eta_op,
         "pump_min": cfg.pump_min,
         "pump_max": cfg.pump_max,
@@ -60,52 +63,30 @@ def save_controller(controller: NeuralController, directory: str | Path) -> Path
         "delay": controller.delay,
         "n_weights": controller.net.n_weights,
     }
-    save_file({"w": np.ascontiguousarray(controller.net.w),
-               "P": np.ascontiguousarray(controller.P)}, str(path / WEIGHTS_FILE))
-    (path / CONFIG_FILE).write_text(json.dumps(meta, indent=2) + "\n")
-    return path
+    tensors = {"w": controller.net.w, "P": controller.P}
+    return write_directory(CONTROLLER_FORMAT, directory, header, tensors)
 
 
-def _build(cls: type, data: Any, where: str) -> Any:
+def _build(cls: type[_Config], data: Any, where: str) -> _Config:
+    """A config dataclass from its JSON object; null stands for infinity (no bound)."""
     if not isinstance(data, dict):
         raise CorruptControllerFileError(f"{where}: expected an object")
-    names = {f.name for f in fields(cls)}
-    unknown = set(data) - names
+    unknown = set(data) - {f.name for f in fields(cls)}
     if unknown:
         raise CorruptControllerFileError(f"{where}: unknown fields {sorted(unknown)}")
-    kwargs = {k: (math.inf if v is None else v) for k, v in data.items()}
+    kwargs: dict[str, Any] = {k: (math.inf if v is None else v) for k, v in data.items()}
     try:
         return cls(**kwargs)
     except (ControlError, TypeError, ValueError) as exc:
         raise CorruptControllerFileError(f"{where}: {exc}") from None
 
 
-def load_controller(directory: str | Path, direct_model: DirectModel) -> NeuralController:
-    """Rebuild a controller saved by :func:`save_controller`, on ``direct_model``."""
-    from safetensors import SafetensorError
-    from safetensors.numpy import load_file
-
-    from .controller import ControllerConfig, NeuralController
-
-    path = Path(directory)
-    cfg_path, w_path = path / CONFIG_FILE, path / WEIGHTS_FILE
-    for p in (cfg_path, w_path):
-        if not p.is_file():
-            raise ControllerFileNotFoundError(f"controller file missing: {p}")
+def _config(meta: dict[str, Any], where: str) -> ControllerConfig:
+    """The ControllerConfig stored in controller.json."""
     try:
-        meta = json.loads(cfg_path.read_text())
-    except (json.JSONDecodeError, UnicodeDecodeError) as exc:
-        raise CorruptControllerFileError(f"{cfg_path}: not valid JSON ({exc})") from None
-    if not isinstance(meta, dict) or meta.get("format") != FORMAT:
-        raise CorruptControllerFileError(f"{cfg_path}: not a {FORMAT} file")
-    if meta.get("version") != VERSION:
-        raise CorruptControllerFileError(
-            f"{cfg_path}: version {meta.get('version')!r}, this code reads {VERSION}"
-        )
-    try:
-        config = ControllerConfig(
-            network=_build(NetworkConfig, meta.get("network"), f"{cfg_path} network"),
-            learning=_build(LearningConfig, meta.get("learning"), f"{cfg_path} learning"),
+        return ControllerConfig(
+            network=_build(NetworkConfig, meta.get("network"), f"{where} network"),
+            learning=_build(LearningConfig, meta.get("learning"), f"{where} learning"),
             eta_op=meta["eta_op"],
             pump_min=meta["pump_min"],
             pump_max=meta["pump_max"],
@@ -113,26 +94,65 @@ def load_controller(directory: str | Path, direct_model: DirectModel) -> NeuralC
             opacity_penalty=meta.get("opacity_penalty", "two_sided"),
         )
     except KeyError as exc:
-        raise CorruptControllerFileError(f"{cfg_path}: missing field {exc}") from None
-    except ControlError as exc:
-        if isinstance(exc, CorruptControllerFileError):
-            raise
-        raise CorruptControllerFileError(f"{cfg_path}: {exc}") from None
-    try:
-        arrays = load_file(str(w_path))
-    except (SafetensorError, OSError, ValueError) as exc:
-        raise CorruptControllerFileError(f"{w_path}: not a safetensors file ({exc})") from None
-    if set(arrays) != {"w", "P"}:
-        raise CorruptControllerFileError(
-            f"{w_path}: expected tensors w and P, got {sorted(arrays)}"
-        )
+        raise CorruptControllerFileError(f"{where}: missing field {exc}") from None
+    except CorruptControllerFileError:
+        raise
+    except (ControlError, TypeError) as exc:
+        raise CorruptControllerFileError(f"{where}: {exc}") from None
+
+
+def load_controller(directory: str | Path, direct_model: DirectModel) -> NeuralController:
+    """Rebuild a controller saved by :func:`save_controller`, on ``direct_model``.
+
+    Args:
+        directory: the controller directory.
+        direct_model: the model the controller runs on; its delay d must be the one the
+            controller was trained with.
+
+    Returns:
+        The controller, with the saved weights, P and configuration.
+
+    Raises:
+        ControllerFileNotFoundError: the directory or one of its files is missing.
+        CorruptControllerFileError: a file cannot be read back (JSON, format, version,
+            fields, tensors, shapes), or the delay differs from the model's.
+    """
+    path = Path(directory)
+    meta = read_header(CONTROLLER_FORMAT, path)
+    where = str(path / CONFIG_FILE)
+    config = _config(meta, where)
     if int(direct_model.delay) != meta.get("delay"):
         raise CorruptControllerFileError(
-            f"{cfg_path}: trained with delay d={meta.get('delay')}, the model has "
+            f"{where}: trained with delay d={meta.get('delay')}, the model has "
             f"d={direct_model.delay}"
         )
+    n = ControllerNetwork.weight_count(config.network.hidden)
+    arrays = read_tensors(CONTROLLER_FORMAT, path, {"w": (n,), "P": (n, n)})
     try:
-        return NeuralController(direct_model, config, weights=arrays["w"].astype(float),
-                                P=arrays["P"].astype(float))
+        return NeuralController(direct_model, config, weights=arrays["w"], P=arrays["P"])
     except ControlError as exc:
-        raise CorruptControllerFileError(f"{w_path}: {exc}") from None
+        raise CorruptControllerFileError(f"{path / WEIGHTS_FILE}: {exc}") from None
+
+
+# -- compatibility ----------------------------------------------------------------------
+# ``controller.save(path)`` and ``NeuralController.load(path, model)`` were methods until
+# the controller stopped importing this module. Callers outside the control package that
+# still use them (the controller node) keep working through these shims, which warn;
+# they go once those callers call the functions above.
+def _save_method(self: NeuralController, directory: str | Path) -> Path:
+    """Deprecated: :func:`save_controller`."""
+    warnings.warn("NeuralController.save() is deprecated: use "
+                  "diesel_ros.control.save_controller()", DeprecationWarning, stacklevel=2)
+    return save_controller(self, directory)
+
+
+def _load_method(directory: str | Path, direct_model: DirectModel) -> NeuralController:
+    """Deprecated: :func:`load_controller`."""
+    warnings.warn("NeuralController.load() is deprecated: use "
+                  "diesel_ros.control.load_controller()", DeprecationWarning, stacklevel=2)
+    return load_controller(directory, direct_model)
+
+
+# setattr, not assignment: the class deliberately declares no such methods.
+setattr(NeuralController, "save", _save_method)  # noqa: B010
+setattr(NeuralController, "load", staticmethod(_load_method))  # noqa: B010

@@ -66,7 +66,7 @@ def run_closed_loop(
         out["speed_ref"][k] = profile.speed(k)
         out["opacity_ref"][k] = profile.opacity(k)
         if has_diag:
-            diag = controller.last_diagnostics
+            diag = getattr(controller, "last_diagnostics", None)
             for key in diag_keys:
                 out[key][k] = getattr(diag, key)
         if k + 1 < n:

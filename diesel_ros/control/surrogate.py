@@ -62,9 +62,10 @@ class RegressorNet:
         return float(self._v @ np.tanh(self._A @ phi + self._b) + self._a @ phi + self._c)
 
     def regressor_gradient(self, phi: np.ndarray) -> np.ndarray:
-        """d predict_step / d phi, raw units."""
+        """The gradient d predict_step / d phi, raw units."""
         h = np.tanh(self._A @ phi + self._b)
-        return (self._v * (1.0 - h * h)) @ self._A + self._a
+        grad: np.ndarray = (self._v * (1.0 - h * h)) @ self._A + self._a
+        return grad
 
 
 @dataclass

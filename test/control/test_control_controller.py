@@ -20,8 +20,8 @@ from diesel_ros.signals.reference import ReferenceProfile
 REFS = ReferenceWindow(speed=1250.0, speed_next=1260.0, opacity=1.0, opacity_next=1.0)
 
 
-def _controller(eta_op=0.5, **kw):
-    model = NeuralDirectModel(paper_like_model(delay=4, q=0.05))
+def _controller(eta_op=0.5, fake=None, **kw):
+    model = NeuralDirectModel(fake or paper_like_model(delay=4, q=0.05))
     cfg = ControllerConfig(network=NetworkConfig(init_command=0.3), eta_op=eta_op, **kw)
     return NeuralController(model, cfg), model
 
@@ -33,16 +33,18 @@ def _drive(ctrl, n, seed=0):
 
 
 def test_update_uses_psi_equal_to_finite_differences_through_the_model():
-    ctrl, model = _controller()
+    fake = paper_like_model(delay=4, q=0.05)  # the nets behind the direct model
+    ctrl, model = _controller(fake=fake)
     _drive(ctrl, 8)
     # state before sample k: weights, P, the input x(k-1) the last command came from
-    hist = ctrl._history
+    hist = ctrl.history
     w0, P0 = ctrl.net.w.copy(), ctrl.P.copy()
-    k = ctrl._k
+    k = ctrl.last_diagnostics.k + 1  # the sample about to come
+    assert hist.latest("speed") == k - 1 and hist.latest("pump_position") == k - 1
     x_prev = (REFS.speed_next, hist.value("speed", k - 1), hist.value("speed", k - 2),
               REFS.opacity_next, ctrl.last_diagnostics.opacity_predicted)
     speed, airflow, opacity = 1210.0, 0.105, 2.5
-    sub = model._plans["speed"]
+    sub = fake.submodels["speed"]
 
     def errors(w):
         """e_y, e_z (normalised) as functions of W through U(k-1) and the direct model."""

@@ -27,17 +27,28 @@ def test_eq21_equals_direct_solve_of_eq16(two_outputs):
 
 
 def test_weighted_hessian_variant_matches_weighted_eq16():
-    n, eta_y, eta_z = 6, 1.0, 0.5
+    """weighted_hessian: the Gauss-Newton step of the weighted criterion (20).
+
+    With J = eta_y e_y^2 + eta_z e_z^2, R_t = R_{t-1} + eta_y Psi_y Psi_y^T + eta_z Psi_z Psi_z^T
+    and the gradient eta_y e_y Psi_y + eta_z e_z Psi_z: eq. (16) on sqrt(eta) e and
+    sqrt(eta) Psi with unit weights. Weights and P must both follow it.
+    """
+    n, eta_y, eta_z = 6, 0.7, 0.5
     cfg = LearningConfig(p0=5.0, weighted_hessian=True)
     w, P = np.zeros(n), initial_p(n, cfg)
     w16, R = np.zeros(n), np.eye(n) / 5.0
+    plain_w = np.zeros(n)
+    plain_P = initial_p(n, cfg)
     for e_y, psi_y, e_z, psi_z in _sequence(n, 20, seed=2):
         w, P = update_eq21(w, P, e_y, psi_y, e_z, psi_z, eta_y, eta_z, cfg)
-        w16, R = update_eq16(w16, R, e_y, np.sqrt(eta_y) * psi_y, e_z, np.sqrt(eta_z) * psi_z,
-                             1.0, 1.0)
-        # eq. (16) with scaled Psi gives eta * e * psi / sqrt(eta): undo the sqrt on the step
-    # compare P only (the gradient term differs by the sqrt scaling on purpose)
+        sy, sz = np.sqrt(eta_y), np.sqrt(eta_z)
+        w16, R = update_eq16(w16, R, sy * e_y, sy * psi_y, sz * e_z, sz * psi_z, 1.0, 1.0)
+        plain_w, plain_P = update_eq21(plain_w, plain_P, e_y, psi_y, e_z, psi_z, eta_y, eta_z,
+                                       LearningConfig(p0=5.0))
+    np.testing.assert_allclose(w, w16, rtol=1e-8, atol=1e-10)
     np.testing.assert_allclose(P, np.linalg.inv(R), rtol=1e-7, atol=1e-12)
+    # and it is a different law from the paper's (unweighted P updates)
+    assert not np.allclose(P, plain_P) and not np.allclose(w, plain_w)
 
 
 def test_inputs_are_not_modified():

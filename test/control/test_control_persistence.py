@@ -4,6 +4,7 @@ import numpy as np
 import pytest
 from control_fakes import paper_like_model
 
+from diesel_ros.control import load_controller, save_controller
 from diesel_ros.control.controller import ControllerConfig, NeuralController, ReferenceWindow
 from diesel_ros.control.direct_model import NeuralDirectModel
 from diesel_ros.control.errors import (
@@ -12,6 +13,7 @@ from diesel_ros.control.errors import (
     CorruptControllerFileError,
 )
 from diesel_ros.control.learning import LearningConfig
+from diesel_ros.fileformat import FileFormatError
 
 
 @pytest.fixture
@@ -22,51 +24,102 @@ def trained(tmp_path):
     for i in range(6):
         ctrl.step(1200.0 + i, 0.1, 3.0, ReferenceWindow(1300.0, 1300.0, 1.0, 1.0))
     ctrl.eta_op = 0.4
-    ctrl.save(tmp_path / "ctrl")
+    save_controller(ctrl, tmp_path / "ctrl")
     return ctrl, model, tmp_path / "ctrl"
 
 
 def test_round_trip(trained):
     ctrl, model, path = trained
-    back = NeuralController.load(path, model)
+    back = load_controller(path, model)
     np.testing.assert_array_equal(back.weights, ctrl.weights)
     np.testing.assert_array_equal(back.P, ctrl.P)
     assert back.eta_op == 0.4 and back.config.learning.step_max == 2.0
     assert back.config.learning.trace_max == float("inf")
     assert back.config.opacity_penalty == "excess"
-    json.loads((path / "controller.json").read_text())  # strict JSON (no Infinity)
+    assert back.config == ctrl.snapshot_config()
+    meta = json.loads((path / "controller.json").read_text())  # strict JSON (no Infinity)
     assert "Infinity" not in (path / "controller.json").read_text()
+    assert meta["format"] == "diesel_ros.controller" and meta["format_version"] == 1
+    # the same commands from here on, learning included
+    refs = ReferenceWindow(1300.0, 1310.0, 1.0, 1.0)
+    for c in (ctrl, back):
+        c.reset()
+    for i in range(5):
+        a, b = ctrl.step(1250.0 + i, 0.1, 2.0, refs), back.step(1250.0 + i, 0.1, 2.0, refs)
+        assert a == b
+
+
+def test_files_written_before_the_shared_format_still_load(trained):
+    ctrl, model, path = trained
+    cfg = path / "controller.json"
+    meta = json.loads(cfg.read_text())
+    del meta["format_version"]
+    meta.update(format="diesel_ros.control.NeuralController", version=1)
+    cfg.write_text(json.dumps(meta))
+    np.testing.assert_array_equal(load_controller(path, model).P, ctrl.P)
+    meta["version"] = 2
+    cfg.write_text(json.dumps(meta))
+    with pytest.raises(CorruptControllerFileError, match="version 2"):
+        load_controller(path, model)
+
+
+def test_the_old_methods_still_work_and_say_they_are_deprecated(trained, tmp_path):
+    ctrl, model, _ = trained
+    with pytest.deprecated_call():
+        path = ctrl.save(tmp_path / "old")
+    with pytest.deprecated_call():
+        back = NeuralController.load(path, model)
+    np.testing.assert_array_equal(back.weights, ctrl.weights)
 
 
 def test_missing_files(trained, tmp_path):
     _, model, path = trained
     with pytest.raises(ControllerFileNotFoundError):
-        NeuralController.load(tmp_path / "nowhere", model)
+        load_controller(tmp_path / "nowhere", model)
     (path / "weights.safetensors").unlink()
     with pytest.raises(ControllerFileNotFoundError, match="weights"):
-        NeuralController.load(path, model)
+        load_controller(path, model)
+    (path / "controller.json").unlink()
+    with pytest.raises(ControllerFileNotFoundError, match=r"controller\.json") as info:
+        load_controller(path, model)
+    assert isinstance(info.value, FileNotFoundError | FileFormatError)
 
 
-@pytest.mark.parametrize("damage", ["json", "format", "field", "tensors", "shape", "delay"])
-def test_corrupt_files(trained, damage):
-    _, model, path = trained
+def _edit_meta(path, change):
     cfg = path / "controller.json"
     meta = json.loads(cfg.read_text())
-    if damage == "json":
-        cfg.write_text("{not json")
-    elif damage == "format":
-        cfg.write_text(json.dumps({**meta, "format": "pickle"}))
-    elif damage == "field":
-        meta["network"]["hidden"] = -3
-        cfg.write_text(json.dumps(meta))
-    elif damage == "tensors":
-        (path / "weights.safetensors").write_bytes(b"\x00garbage" * 10)
-    elif damage == "shape":
-        meta["network"]["hidden"] = 4
-        cfg.write_text(json.dumps(meta))
-    elif damage == "delay":
-        meta["delay"] = 7
-        cfg.write_text(json.dumps(meta))
+    change(meta)
+    cfg.write_text(json.dumps(meta))
+
+
+def _edit_tensors(path, change):
+    from safetensors.numpy import load_file, save_file
+
+    arrays = load_file(str(path / "weights.safetensors"))
+    change(arrays)
+    save_file(arrays, str(path / "weights.safetensors"))
+
+
+DAMAGE = {
+    "json": lambda p: (p / "controller.json").write_text("{not json"),
+    "format": lambda p: _edit_meta(p, lambda m: m.update(format="pickle")),
+    "field": lambda p: _edit_meta(p, lambda m: m["network"].update(hidden=-3)),
+    "unknown field": lambda p: _edit_meta(p, lambda m: m["learning"].update(bogus=1)),
+    "tensors": lambda p: (p / "weights.safetensors").write_bytes(b"\x00garbage" * 10),
+    "shape": lambda p: _edit_meta(p, lambda m: m["network"].update(hidden=4)),
+    "delay": lambda p: _edit_meta(p, lambda m: m.update(delay=7)),
+    "missing": lambda p: _edit_meta(p, lambda m: m.pop("pump_max")),
+    "type": lambda p: _edit_meta(p, lambda m: m.update(pump_min="low")),
+    "extra": lambda p: _edit_tensors(p, lambda a: a.update(bias=np.zeros(2))),
+    "nan": lambda p: _edit_tensors(p, lambda a: a["P"].__setitem__((0, 0), np.nan)),
+}
+
+
+@pytest.mark.parametrize("damage", sorted(DAMAGE))
+def test_corrupt_files(trained, damage):
+    _, model, path = trained
+    DAMAGE[damage](path)
     with pytest.raises(CorruptControllerFileError) as info:
-        NeuralController.load(path, model)
-    assert isinstance(info.value, ControlError)
+        load_controller(path, model)
+    assert isinstance(info.value, ControlError) and isinstance(info.value, FileFormatError)
+    assert str(path) in str(info.value)  # the message names the file

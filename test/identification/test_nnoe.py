@@ -7,16 +7,19 @@ import pytest
 from ident_synthetic import aprbs_like, known_nnoe
 
 from diesel_ros.identification import NNOE, IdentificationError, NotFittedError
-from diesel_ros.identification._kernels import simulate_recursion
+from diesel_ros.identification.problems import OutputErrorProblem, input_regressors
 
 
-def _oe_problem(na, nb, nk, hidden, n=300, seed=0):
+def _oe_problem(na, nb, nk, hidden, n=300, seed=0, newton=True):
+    """The output-error problem NNOE.fit solves, built from the public parts (data ~ 1)."""
     net = NNOE(na, nb, nk, hidden)
     u = aprbs_like(n, len(nb), seed=seed)
     y = np.sin(np.cumsum(u[:, 0])) + 0.1 * np.random.default_rng(seed).normal(size=n)
-    oe, narx, _ = net._problems(u, y)
+    L = net.max_lag
+    Xu = input_regressors(u, L, nb, nk, 0)
+    oe = OutputErrorProblem(Xu, y[L:], y[L - na : L], na, hidden, newton=newton)
     theta = np.random.default_rng(seed + 1).uniform(-0.7, 0.7, size=net.n_params)
-    return oe, narx, theta
+    return oe, theta
 
 
 @pytest.mark.parametrize(
@@ -24,8 +27,7 @@ def _oe_problem(na, nb, nk, hidden, n=300, seed=0):
     [(2, [2], [1]), (1, [1, 1], [0, 2]), (3, [1], [1]), (0, [2, 1], [0, 1])],
 )
 def test_sensitivities_match_finite_differences(na, nb, nk):
-    oe, _, theta = _oe_problem(na, nb, nk, hidden=4)
-    oe.newton = False
+    oe, theta = _oe_problem(na, nb, nk, hidden=4, newton=False)
     _, yhat = oe.residuals(theta)
     J = oe.jacobian(theta, yhat)
     eps = 1e-6
@@ -38,14 +40,15 @@ def test_sensitivities_match_finite_differences(na, nb, nk):
 
 
 def test_newton_trajectory_equals_the_recursion():
-    oe, _, theta = _oe_problem(2, [2], [1], hidden=5, n=500)
+    oe, theta = _oe_problem(2, [2], [1], hidden=5, n=500)
+    sequential, _ = _oe_problem(2, [2], [1], hidden=5, n=500, newton=False)
     _, yhat = oe.residuals(theta)
     oe.jacobian(theta, yhat)  # sets the reference point
     step = 0.01 * np.random.default_rng(3).normal(size=theta.size)
     y_newton = oe.simulate(theta + step)
-    assert oe.stats["newton"] == 1
-    C, Wy, w2 = oe._input_part(theta + step)
-    y_seq = simulate_recursion(C, Wy, w2[:-1], float(w2[-1]), oe.y_init[::-1])
+    assert oe.stats["newton"] == 1 and oe.stats["sequential"] == 1  # the reference run
+    y_seq = sequential.simulate(theta + step)
+    assert sequential.stats["newton"] == 0
     np.testing.assert_allclose(y_newton, y_seq, atol=1e-10)
 
 
