@@ -286,18 +286,3 @@ def acceleration_profile(sample_time: float = 0.1, opacity_limit: float = 1.0
         "segments": [{"hold": 4.0}, {"step": 1600.0, "hold": 6.0}, {"step": 2000.0, "hold": 6.0}],
         "opacity": {"limit": opacity_limit},
     })
-
-
-def training_profile(sample_time: float = 0.1, opacity_limit: float = 1.0) -> ReferenceProfile:
-    """Steps up and down between 1000 and 2000 rpm, 3 s holds: one online-training pass.
-
-    Used to train NN_U before it is judged on :func:`acceleration_profile`: accelerations
-    of several sizes from several speeds, so the network sees more than the test steps.
-    """
-    speeds = (1000, 1300, 1600, 2000, 1200, 1800, 1000, 1600, 2000, 1400, 1700, 1000)
-    return ReferenceProfile.from_dict({
-        "sample_time": sample_time,
-        "initial_speed": 1000.0,
-        "segments": [{"hold": 3.0}] + [{"step": float(r), "hold": 3.0} for r in speeds],
-        "opacity": {"limit": opacity_limit},
-    })
