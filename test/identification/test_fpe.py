@@ -49,18 +49,46 @@ def _resonant_system() -> NNOE:
     return net
 
 
-def test_fpe_picks_the_true_order_and_delay():
-    u = aprbs_like(1500, seed=10)
+def _resonant_record(seed: int, n: int = 1500) -> tuple[np.ndarray, np.ndarray]:
+    """APRBS input and the resonant system's output with 5 % white noise."""
+    u = aprbs_like(n, seed=10 + seed)
     y_clean = _resonant_system().simulate(u, [0.0, 0.0])
-    y = y_clean + 0.05 * y_clean.std() * np.random.default_rng(0).normal(size=y_clean.size)
+    y = y_clean + 0.05 * y_clean.std() * np.random.default_rng(seed).normal(size=y_clean.size)
+    return u, y
+
+
+def test_fpe_rejects_too_low_an_order_and_wrong_delays():
+    u, y = _resonant_record(seed=0)
     candidates = [(1, [1], [2]), (2, [1], [2]), (3, [3], [2]), (2, [1], [1]), (2, [1], [3])]
     sel = select_structure(u, y, candidates, 3, [3], restarts=2, max_iter=150, n_workers=1)
-    assert (sel.na, sel.nb, sel.nk) == (2, [1], [2])
     by = {(r["na"], tuple(r["nb"]), tuple(r["nk"])): r["fpe"] for r in sel.order_table}
     best = by[(2, (1,), (2,))]
-    # Too low an order or a wrong delay cost far more than noise could explain; the
-    # over-parameterised candidate is close (FPE, like AIC, picks it for some noise
-    # realisations: about 1 in 4 here, so this realisation is fixed by its seed).
+    # Too low an order or a wrong delay cost far more than noise could explain (6 to 17
+    # times the true structure's FPE on each of the 12 noise seeds tried, 0..11); the
+    # over-parameterised candidate is close (see the next test for which one wins).
     assert by[(1, (1,), (2,))] > 5 * best
     assert by[(2, (1,), (1,))] > 5 * best and by[(2, (1,), (3,))] > 5 * best
     assert by[(3, (3,), (2,))] < 1.1 * best
+    assert sel.nk == [2] and sel.na >= 2
+    assert by[(sel.na, tuple(sel.nb), tuple(sel.nk))] == min(by.values())
+
+
+def test_fpe_prefers_the_true_order_to_a_larger_one_in_most_noise_realisations():
+    """FPE against the over-parameterised (3, [3], [2]) on 12 noise seeds.
+
+    The larger model always fits the noise a little better (lower MSE), and FPE, like
+    AIC, is not consistent: it still picks the larger one for some realisations (here
+    seeds 3 and 6, 2 of 12; about 1 in 6 over the seeds tried). Any single seed is
+    therefore a coin that numerics could flip; the majority is the property.
+    """
+    true_wins = mse_favours_larger = 0
+    for seed in range(12):
+        u, y = _resonant_record(seed)
+        sel = select_structure(
+            u, y, [(2, [1], [2]), (3, [3], [2])], 3, [3], restarts=1, max_iter=150, n_workers=1
+        )
+        true_row, larger_row = sel.order_table
+        true_wins += (sel.na, sel.nb, sel.nk) == (2, [1], [2])
+        mse_favours_larger += larger_row["mse"] < true_row["mse"]
+    assert true_wins >= 9
+    assert mse_favours_larger >= 9  # what FPE corrects for: the raw MSE picks the larger
