@@ -56,7 +56,7 @@ class ControllerNode(Node):
         model_dir = declare_str(self, "model", "", "identified model directory (required)")
         weights = declare_str(self, "weights", "", "controller directory to start from")
         self.save_to = declare_str(self, "save_weights", "", "save weights here on exit")
-        eta_op = declare_float(self, "eta_op", 0.0, 0.0, 1e6, "opacity weighting eta_Op")
+        eta_op = declare_float(self, "eta_op", 0.2, 0.0, 1e6, "opacity weighting eta_Op")
         learning = declare_bool(self, "learning", True, "update the weights online")
         ts = declare_float(self, "sample_time", 0.1, 1e-4, 10.0, "engine sample period, s")
         stale = declare_int(self, "stale_periods", 10, 1, 10**6,

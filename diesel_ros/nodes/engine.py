@@ -52,6 +52,9 @@ class EngineNode(Node):
                                           "and this many to /clock (the reference, ...)")
         self.start_delay = declare_float(self, "start_delay", 0.5, 0.0, 60.0,
                                          "wall s from ready to sample 0")
+        self.wait_for_driver = declare_bool(
+            self, "wait_for_driver", False,
+            "realtime: start only once a /engine/pump_position publisher exists")
         self.wait_for_recorder = declare_bool(
             self, "wait_for_recorder", False,
             "lockstep: advance only past samples the recorder acknowledged (/recorder/ack)")
@@ -105,10 +108,11 @@ class EngineNode(Node):
         """Realtime: start the wall-clock timer once the subscribers are there.
 
         So the reference, the controller and the recorder all see sample 0: the profile
-        starts at the engine's first sample and the bag holds the run from its start. No
-        driver is needed: without commands the engine holds its initial pump position.
+        starts at the engine's first sample and the bag holds the run from its start. A
+        driver is waited for only with ``wait_for_driver``: without commands the engine
+        holds its initial pump position.
         """
-        if not self._ready(time.monotonic(), driver=False):
+        if not self._ready(time.monotonic(), driver=self.wait_for_driver):
             return
         self._waiting.cancel()
         self.started = True

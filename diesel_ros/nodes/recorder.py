@@ -73,6 +73,8 @@ class Recorder(Node):
         fsync = declare_bool(self, "fsync", False, "fsync each chunk (survives power loss)")
         acknowledge = declare_bool(self, "acknowledge", False,
                                    "publish /recorder/ack per complete sample (lockstep)")
+        ack_topics = declare_str_list(self, "ack_topics", list(ENGINE_OUTPUTS),
+                                      "topics a sample needs before it is acknowledged")
         if acknowledge and self._stamp != "publication":
             raise ParameterError("acknowledge needs stamp:=publication (message source times)")
         try:
@@ -95,9 +97,10 @@ class Recorder(Node):
         self._stamper: PublicationStamper[str] = PublicationStamper(self._write, self._now_ns)
         if self._stamp == "publication":
             self.create_subscription(ClockMsg, CLOCK, self._on_clock, self._qos(RELIABLE), raw=True)
+        if acknowledge and (missing := sorted(set(ack_topics) - set(self._topics))):
+            raise ParameterError(f"ack_topics {missing} are not in 'topics'")
         self._ack = _SampleAck(self.create_publisher(Int64, RECORDER_ACK, SAMPLE_QOS),
-                               [t for t in ENGINE_OUTPUTS if t in self._topics]
-                               ) if acknowledge else None
+                               ack_topics) if acknowledge else None
         self._received_pub = self.create_publisher(Int64, "~/received", 10)
         self._lost_pub = self.create_publisher(Int64, "~/lost", 10)
         steady = Clock(clock_type=ClockType.STEADY_TIME)  # sim time may stand still
@@ -243,7 +246,7 @@ class Recorder(Node):
 
 
 class _SampleAck:
-    """Acknowledges each engine sample once every output of it has been received.
+    """Acknowledges each engine sample once all of its messages have been received.
 
     A lockstep engine with ``wait_for_recorder`` sends sample k+1 only after this ack of
     sample k, so the engine can never be more than one sample ahead of the recorder and
@@ -251,7 +254,9 @@ class _SampleAck:
     times: the engine publishes /clock k before the outputs of k and nothing of k+1
     before the ack, so an output sent at or after /clock k's source time is of sample k,
     whatever order the executor serves the subscriptions in (and repeats of sample 0
-    before the loop starts are harmless).
+    before the loop starts are harmless). The same holds for what other nodes send in
+    answer to sample k (its command, its reference previews): with them in
+    ``ack_topics`` the engine waits until the bag holds the whole sample.
     """
 
     def __init__(self, publisher: Any, topics: list[str]) -> None:

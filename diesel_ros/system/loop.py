@@ -94,11 +94,13 @@ def loop_parameters(spec: LoopSpec) -> dict[str, dict[str, object]]:
                    "initial_pump_position": spec.initial_pump_position,
                    "wait_for_subscribers": subscribers, "start_delay": spec.start_delay,
                    "wait_for_clock_subscribers": 1 + (spec.bag is not None),
-                   "executor": spec.executor, "wait_for_recorder": ack},
+                   "executor": spec.executor, "wait_for_recorder": ack,
+                   "wait_for_driver": True},
     }
     if spec.bag is not None:
         params["recorder"] = {"output": str(spec.bag), "sample_time": spec.sample_time,
-                              "topics": list(RECORDED), "acknowledge": ack}
+                              "topics": list(RECORDED), "acknowledge": ack,
+                              "ack_topics": list(RECORDED)}
     return params
 
 
