@@ -19,6 +19,31 @@ from diesel_ros.cli import main
 ROOT = Path(__file__).resolve().parents[2]
 BAGS = ROOT / "bags"
 
+# What the pipeline gives on the shipped bags with ``identify --quick`` (measured; the
+# README's figures come from the full search, a bigger model). The code is deterministic,
+# so these only move when a result does: the tolerances allow for other BLAS builds,
+# not for a different structure or a different controller.
+#: free-run FIT (%) of the complete model driven by T alone
+QUICK_FIT = {
+    "train": {"speed": 98.53, "intake_pressure": 97.37, "airflow": 96.56, "opacity": 87.34},
+    "validation": {"speed": 98.56, "intake_pressure": 97.33, "airflow": 96.50,
+                   "opacity": 87.56},
+}
+FIT_POINTS = 0.5
+#: the sweep on the physics engine (``--eta-op 0 0.8 --max-passes 4``)
+SWEEP = {
+    ("neural", 0.0): {"speed_rmse": 27.54, "speed_rmse_transient": 53.91,
+                      "opacity_peak": 45.68, "opacity_excess": 22.48},
+    ("neural", 0.8): {"speed_rmse": 71.43, "speed_rmse_transient": 137.03,
+                      "opacity_peak": 1.087, "opacity_excess": 0.0087},
+    # PI + smoke map on the physics engine: no model in it, the README's 51.8 / 101.4
+    ("baseline", None): {"speed_rmse": 51.77, "speed_rmse_transient": 101.36,
+                         "opacity_peak": 34.16, "opacity_excess": 17.26},
+}
+SWEEP_REL = 0.03
+#: the baseline on the neural plant (``loop --plant neural --controller baseline``)
+NEURAL_PLANT_BASELINE_RMSE = 51.53
+
 
 @pytest.fixture(scope="module")
 def model_dir(tmp_path_factory: pytest.TempPathFactory) -> Path:
@@ -50,13 +75,43 @@ def test_record_is_deterministic(tmp_path: Path) -> None:
         np.testing.assert_array_equal(a[key], b[key])
 
 
-def test_identify_report(model_dir: Path) -> None:
+def test_identify_report_fit(model_dir: Path) -> None:
     report = json.loads((model_dir / "report.json").read_text())
-    assert set(report["structure"]) >= {"speed", "intake_pressure", "opacity"}
-    for part in ("train", "validation"):
-        fit = report["fit"][part]
-        assert fit["speed"] > 90 and fit["intake_pressure"] > 85 and fit["opacity"] > 60
-    assert report["fpe"]
+    for part, expected in QUICK_FIT.items():
+        assert report["fit"][part] == pytest.approx(expected, abs=FIT_POINTS), part
+
+
+def _candidates(options: dict, name: str) -> list[tuple]:
+    """The structures the options told the selection to compare for ``name``."""
+    if name == "opacity":
+        return [(na, (1, 1, 1), (d,) * 3) for d in options["opacity_delays"]
+                for na in options["opacity_orders"]]
+    return [(na, tuple(nb), tuple(nk)) for na, nb, nk in options[f"{name}_candidates"]]
+
+
+def _key(row: dict) -> tuple:
+    return row["na"], tuple(row["nb"]), tuple(row["nk"])
+
+
+def test_identify_report_fpe_tables(model_dir: Path) -> None:
+    """Figure 2 as the report tells it: every candidate scored, the minimum chosen."""
+    report = json.loads((model_dir / "report.json").read_text())
+    options = report["options"]
+    assert set(report["fpe"]) == {"speed", "intake_pressure", "airflow", "opacity"}
+    for name, table in report["fpe"].items():
+        order, hidden, chosen = table["order"], table["hidden"], table["selected"]
+        assert [_key(r) for r in order] == _candidates(options, name), name
+        assert all(r["hidden"] == options["hidden_for_order"] for r in order)
+        assert all(r["fpe"] is not None and r["fpe"] > 0 for r in order + hidden), name
+        best = min(order, key=lambda r: r["fpe"])
+        assert (chosen["na"], tuple(chosen["nb"]), tuple(chosen["nk"])) == _key(best), name
+        assert [r["hidden"] for r in hidden] == options["hidden_candidates"]
+        assert all(_key(r) == _key(best) for r in hidden)
+        assert chosen["hidden"] == min(hidden, key=lambda r: r["fpe"])["hidden"], name
+        structure = report["structure"][name]
+        assert (structure["na"], structure["hidden"]) == (chosen["na"], chosen["hidden"])
+    # the delay is the opacity candidate FPE chose: d = 4 samples on these bags
+    assert report["delay"]["d"] == report["fpe"]["opacity"]["selected"]["nk"][0] == 4
 
 
 def test_identify_bad_bag(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
@@ -73,13 +128,13 @@ def test_sweep_reproduces_the_papers_trend(model_dir: Path, tmp_path: Path) -> N
                  "--eta-op", "0", "0.8", "--max-passes", "4"]) == 0
     runs = json.loads((out / "metrics.json").read_text())["runs"]
     by = {(r["controller"], r["eta_op"]): r for r in runs}
-    keys = {"controller", "eta_op", "speed_rmse", "speed_rmse_transient", "opacity_peak",
-            "opacity_excess", "plant"}
-    assert all(keys <= set(r) for r in runs)
+    assert set(by) == set(SWEEP) and all(r["plant"] == "physics" for r in runs)
+    for key, expected in SWEEP.items():
+        got = {m: by[key][m] for m in expected}
+        assert got == pytest.approx(expected, rel=SWEEP_REL, abs=0.01), key
     low, high = by[("neural", 0.0)], by[("neural", 0.8)]
     assert high["opacity_peak"] < low["opacity_peak"]
     assert high["speed_rmse_transient"] > low["speed_rmse_transient"]
-    assert ("baseline", None) in by
     assert (out / "physics_speed.png").stat().st_size > 10_000
     assert (out / "physics_opacity.png").stat().st_size > 10_000
 
@@ -104,4 +159,5 @@ def test_neural_plant_loop(model_dir: Path, capsys: pytest.CaptureFixture[str]) 
                  "--controller", "baseline"]) == 0
     out = capsys.readouterr().out
     result = json.loads(out[out.index("{"):])
-    assert np.isfinite(result["speed_rmse"]) and result["speed_rmse"] < 200
+    assert result["samples"] == 161
+    assert result["speed_rmse"] == pytest.approx(NEURAL_PLANT_BASELINE_RMSE, rel=SWEEP_REL)
