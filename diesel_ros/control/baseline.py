@@ -27,7 +27,13 @@ from .errors import ControlConfigError, ControlInputError
 
 
 class SmokeLimiterMap:
-    """T_max on a (speed, intake pressure) grid, bilinear in between, clamped outside."""
+    """T_max on a (speed, intake pressure) grid, bilinear in between, clamped outside.
+
+    Args:
+        speeds_rpm: the speed grid, strictly increasing, at least 2 points.
+        pressures_kpa: the intake pressure grid, strictly increasing, at least 2 points.
+        table: T_max at every (speed, pressure), shape (n_speeds, n_pressures).
+    """
 
     def __init__(self, speeds_rpm: np.ndarray, pressures_kpa: np.ndarray, table: np.ndarray):
         self.speeds = np.asarray(speeds_rpm, dtype=float)
@@ -106,7 +112,13 @@ class BaselineConfig:
 
 
 class BaselineController:
-    """PI governor with conditional-integration anti-windup, capped by the smoke map."""
+    """PI governor with conditional-integration anti-windup, capped by the smoke map.
+
+    Args:
+        config: gains and limits (default: :class:`BaselineConfig`).
+        smoke_map: T_max(speed, pressure); default the engine's pump map tabulated at
+            the config's lambda_min.
+    """
 
     def __init__(self, config: BaselineConfig | None = None,
                  smoke_map: SmokeLimiterMap | Callable[[float, float], float] | None = None):

@@ -133,7 +133,14 @@ class StepDiagnostics:
 
 
 class NeuralController:
-    """NN_U, its P matrix, the direct model and the signal histories; see module doc."""
+    """NN_U, its P matrix, the direct model and the signal histories; see module doc.
+
+    Args:
+        direct_model: supplies the Jacobians and the opacity prediction (eq. (19)).
+        config: network, learning law, eta_Op, pump limits (default: the defaults).
+        weights: initial W (default: the network's seeded initial law).
+        P: initial P (default: P0 = p0 I); a finite n x n matrix.
+    """
 
     def __init__(
         self,

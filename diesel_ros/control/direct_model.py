@@ -92,6 +92,9 @@ class NeuralDirectModel:
     ``regressor_gradient``). The speed sub-model must have ``pump_position`` among its
     inputs with nk = 1 (else dR(k)/dT(k-1) is zero or non-causal and eq. (19) has nothing
     to work with); the opacity sub-model must exist.
+
+    Args:
+        model: the identified model (or a stand-in of the same shape).
     """
 
     def __init__(self, model: Any):

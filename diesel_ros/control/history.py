@@ -25,6 +25,10 @@ class SignalHistory:
     ``latest(name)`` is the last sample number pushed for ``name``; ``value(name, t)``
     returns the value at sample ``t``, or the oldest value kept for earlier samples (the
     first-ever value until ``depth`` samples have been pushed).
+
+    Args:
+        depth: values kept per signal (>= 1).
+        signals: the signal names that can be pushed.
     """
 
     def __init__(self, depth: int, signals: tuple[str, ...] = SIGNALS):

@@ -71,6 +71,10 @@ class ControllerNetwork:
 
     ``w`` layout: W1 (hidden x 5, row-major), b1 (hidden), w2 (hidden), b2 (1); for 10
     hidden units that is 71 weights, the size docs/BENCHMARKS.md timed.
+
+    Args:
+        config: shape, scaling and initial law (default: :class:`NetworkConfig`).
+        w: the weights to start from (default: drawn and fitted as the config says).
     """
 
     n_inputs = len(INPUT_NAMES)

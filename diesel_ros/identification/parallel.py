@@ -101,6 +101,9 @@ class FitPool:
 
     Use as a context manager; :meth:`map` may be called several times (the selection's
     two phases reuse the same workers).
+
+    Args:
+        n_workers: processes (1: fits run in this process, no pool is started).
     """
 
     def __init__(self, n_workers: int = 2) -> None:

@@ -88,7 +88,13 @@ def output_lags(y_full: np.ndarray, t_start: int, na: int) -> np.ndarray:
 
 
 class NarxProblem:
-    """One-step-ahead fit: measured outputs in the regressor, so F is a static map."""
+    """One-step-ahead fit: measured outputs in the regressor, so F is a static map.
+
+    Args:
+        X: (M x n) regressors, measured outputs included.
+        target: (M,) outputs to predict.
+        hidden: tanh units of the network.
+    """
 
     def __init__(self, X: np.ndarray, target: np.ndarray, hidden: int) -> None:
         self.X, self.target, self.hidden = X, target, hidden
@@ -109,6 +115,15 @@ class OutputErrorProblem:
     Trial points of LM lie close to the last accepted one, whose trajectory and
     sensitivities are known; there the trajectory is found by Newton's method instead of
     the sample-by-sample recursion (see :meth:`simulate`).
+
+    Args:
+        Xu: (M x sum(nb)) input part of the regressors.
+        target: (M,) outputs to simulate.
+        y_init: the na outputs before the first residual, oldest first.
+        na: past outputs in the regressor.
+        hidden: tanh units of the network.
+        newton: solve trial trajectories by Newton's method near the last accepted
+            point (False: always the recursion).
     """
 
     def __init__(
