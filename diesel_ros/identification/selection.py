@@ -219,7 +219,9 @@ def _order_stage(
 
 
 def _hidden_stage(
-    fitter: _Fitter, chosen: Mapping[str, Structure], reused: Mapping[str, NNOE | None],
+    fitter: _Fitter,
+    chosen: Mapping[str, Structure],
+    reused: Mapping[str, NNOE | None],
     pool: FitPool,
 ) -> dict[str, _Stage]:
     """Stage 2: the hidden-unit counts at each chosen structure.
@@ -283,9 +285,9 @@ def select_structures(
         model = stage.models[i]
         assert model is not None
         na, nb, nk = chosen[name]
+        hidden_units = int(stage.rows[i]["hidden"])
         result[name] = StructureSelection(
-            order[name].rows, stage.rows, na, list(nb), list(nk), int(stage.rows[i]["hidden"]),
-            model,
+            order[name].rows, stage.rows, na, list(nb), list(nk), hidden_units, model
         )
     return result
 
