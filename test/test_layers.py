@@ -17,7 +17,8 @@ import pytest
 
 ROOT = Path(__file__).resolve().parents[1] / "diesel_ros"
 CORE = ("engine", "signals", "bag", "identification", "control")
-LAYER = {**dict.fromkeys(CORE, 0), "nodes": 1, "system": 2, "cli": 3, "benchmarks": 3}
+LAYER = {**dict.fromkeys(CORE, 0), "nodes": 1, "system": 2, "cli": 3, "benchmarks": 3,
+         "testing": 3}
 ROS = ("rclpy", "rcl_interfaces", "std_msgs", "rosgraph_msgs", "builtin_interfaces",
        "launch", "launch_ros", "ament_index_python")
 

@@ -15,7 +15,6 @@ files: this module imports :mod:`.controller`, never the other way round.
 from __future__ import annotations
 
 import math
-import warnings
 from dataclasses import asdict, fields
 from pathlib import Path
 from typing import Any, TypeVar
@@ -132,27 +131,3 @@ def load_controller(directory: str | Path, direct_model: DirectModel) -> NeuralC
         return NeuralController(direct_model, config, weights=arrays["w"], P=arrays["P"])
     except ControlError as exc:
         raise CorruptControllerFileError(f"{path / WEIGHTS_FILE}: {exc}") from None
-
-
-# -- compatibility ----------------------------------------------------------------------
-# ``controller.save(path)`` and ``NeuralController.load(path, model)`` were methods until
-# the controller stopped importing this module. Callers outside the control package that
-# still use them (the controller node) keep working through these shims, which warn;
-# they go once those callers call the functions above.
-def _save_method(self: NeuralController, directory: str | Path) -> Path:
-    """Deprecated: :func:`save_controller`."""
-    warnings.warn("NeuralController.save() is deprecated: use "
-                  "diesel_ros.control.save_controller()", DeprecationWarning, stacklevel=2)
-    return save_controller(self, directory)
-
-
-def _load_method(directory: str | Path, direct_model: DirectModel) -> NeuralController:
-    """Deprecated: :func:`load_controller`."""
-    warnings.warn("NeuralController.load() is deprecated: use "
-                  "diesel_ros.control.load_controller()", DeprecationWarning, stacklevel=2)
-    return load_controller(directory, direct_model)
-
-
-# setattr, not assignment: the class deliberately declares no such methods.
-setattr(NeuralController, "save", _save_method)  # noqa: B010
-setattr(NeuralController, "load", staticmethod(_load_method))  # noqa: B010

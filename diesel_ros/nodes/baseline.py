@@ -20,7 +20,10 @@ from diesel_ros.nodes.parameters import declare_dataclass, node_kwargs
 from diesel_ros.nodes.qos import SAMPLE_QOS
 from diesel_ros.nodes.runtime import run_node
 
-INPUTS = (topics.SPEED, topics.INTAKE_PRESSURE, topics.REFERENCE_SPEED)
+# The opacity reference is not used, but waited for: a sample is then whole (its
+# previews published) when the command goes out, in a bag of a replay too.
+INPUTS = (topics.SPEED, topics.INTAKE_PRESSURE, topics.REFERENCE_SPEED,
+          topics.REFERENCE_OPACITY)
 
 
 class BaselineNode(Node):

@@ -28,6 +28,8 @@ from diesel_ros.control import (
     NeuralController,
     NeuralDirectModel,
     ReferenceWindow,
+    load_controller,
+    save_controller,
 )
 from diesel_ros.nodes.gate import SampleGate
 from diesel_ros.nodes.parameters import (
@@ -125,7 +127,7 @@ class ControllerNode(Node):
     def close(self) -> None:
         """Save the learned weights if ``save_weights`` is set (idempotent)."""
         if self.save_to:
-            path = self.controller.save(Path(self.save_to))
+            path = save_controller(self.controller, Path(self.save_to))
             self.get_logger().info(f"controller weights saved to {path}")
             self.save_to = ""
 
@@ -139,7 +141,7 @@ def _build(model_dir: str, weights: str, config: ControllerConfig) -> NeuralCont
     try:
         direct = NeuralDirectModel(load_model(Path(model_dir)))
         if weights:
-            loaded = NeuralController.load(Path(weights), direct)
+            loaded = load_controller(Path(weights), direct)
             loaded.eta_op, loaded.learning = config.eta_op, config.learning_enabled
             return loaded
         return NeuralController(direct, config)

@@ -2,10 +2,15 @@
 
 Messages are published raw, one sample (every message sharing a log time) at a time:
 ``mode:=timed`` at the recorded spacing divided by ``rate``, ``mode:=fast`` one sample
-per executor turn, ``mode:=lockstep`` the next sample each time the engine answers on
-``pace_topic`` (default /engine/speed), so an engine, physical or neural, sees the
-recorded input sequence sample by sample. /clock is published from the log times
-except in lockstep, where the engine owns it. The player ends when the bag is done and,
+per executor turn, ``mode:=lockstep`` the next sample each time ``pace_topic`` gets a
+message: /engine/speed (the default) so that an engine, physical or neural, sees the
+recorded input sequence sample by sample, /engine/pump_position so that a controller
+sees the recorded engine outputs sample by sample and nothing is lost however slow it
+is, or /recorder/ack so that, in addition, a recorder holds each whole sample (the
+controller's answer and the reference previews) before the next one goes out. /clock is published from the log times, except when an engine paces the replay.
+``timed`` and ``fast`` do not wait for subscribers: one slower than the player loses
+what exceeds its queue (docs/ROS.md); lockstep is the lossless mode.
+The player ends when the bag is done and,
 with ``exit_on_end`` (the default), ends the process too.
 """
 
@@ -23,7 +28,7 @@ from rclpy.duration import Duration
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rosgraph_msgs.msg import Clock as ClockMsg
-from std_msgs.msg import Float64
+from std_msgs.msg import Float64, Int64
 
 from diesel_ros.bag import BagError, bag_info, encode_clock, iter_raw
 from diesel_ros.nodes.parameters import (
@@ -35,7 +40,7 @@ from diesel_ros.nodes.parameters import (
 )
 from diesel_ros.nodes.qos import SAMPLE_QOS
 from diesel_ros.nodes.runtime import run_node
-from diesel_ros.topics import CLOCK, SPEED
+from diesel_ros.topics import CLOCK, PUMP_POSITION, RECORDER_ACK, SPEED
 
 Sample = tuple[int, list[tuple[str, bytes]]]
 
@@ -51,8 +56,11 @@ class Player(Node):
         self._rate = declare_float(self, "rate", 1.0, 1e-3, 1e3, "speed-up of mode timed")
         wanted = _declare_names(self, "topics", "topics to replay (unset: all)")
         remap = _declare_names(self, "remap", "topic renames, 'from:=to'")
-        clock = declare_bool(self, "publish_clock", True, "publish /clock (never in lockstep)")
-        pace = declare_str(self, "pace_topic", SPEED, "engine output that paces lockstep")
+        clock = declare_bool(self, "publish_clock", True,
+                             "publish /clock (in lockstep only when paced by the command)")
+        pace = declare_str(self, "pace_topic", SPEED, "topic whose messages pace lockstep")
+        self._start_delay = declare_float(self, "start_delay", 1.0, 0.0, 60.0,
+                                          "lockstep: wall s from all matched to sample 0")
         self._wait_s = declare_float(self, "wait_for_subscribers", 5.0, 0.0, 3600.0, "wall s")
         self._exit_on_end = declare_bool(self, "exit_on_end", True, "end the process when done")
         renames = _parse_remap(remap)
@@ -71,14 +79,22 @@ class Player(Node):
             for t in replayed
         }
         self._clock_pub = None
-        if clock and self._mode != "lockstep" and CLOCK not in replayed:
+        # Paced by an engine output, the player feeds an engine, which owns /clock; paced
+        # by the command, it plays the engine's part for a controller and owns /clock.
+        owns_clock = self._mode != "lockstep" or pace in (PUMP_POSITION, RECORDER_ACK)
+        if clock and owns_clock and CLOCK not in replayed:
             self._clock_pub = self.create_publisher(ClockMsg, CLOCK, SAMPLE_QOS)
         if self._mode == "lockstep":
-            self.create_subscription(Float64, pace, self._on_pace, SAMPLE_QOS, raw=True)
+            pace_type = Int64 if pace == RECORDER_ACK else Float64
+            self.create_subscription(pace_type, pace, self._on_pace, SAMPLE_QOS, raw=True)
         self._messages = iter_raw(bag, replayed)
         self._samples: Iterator[Sample] = _by_sample(self._messages)
         self._steady = Clock(clock_type=ClockType.STEADY_TIME)
         self._created_ns = self._steady.now().nanoseconds
+        self._matched_ns: int | None = None
+        self._pace = pace
+        self._resend: Any = None
+        self._first: Sample | None = None
         self._start_ns = 0
         self._first_log_ns: int | None = None
         self._next: Sample | None = None
@@ -90,9 +106,22 @@ class Player(Node):
         self.get_logger().info(f"started: replaying {len(replayed)} topics of {bag} ({self._mode})")
 
     def _ready(self) -> bool:
-        """Start once every replayed topic has a subscriber, or the wait is over."""
-        if all(p.get_subscription_count() for p in self._outputs.values()):
-            return True
+        """Start once every replayed topic (and /clock) has a subscriber, or the wait is over.
+
+        /clock counts too: a node paced by it (the reference) would otherwise miss the
+        first samples. In lockstep the pacing node must exist too, and everyone gets
+        ``start_delay`` more to match the topics among themselves (the reference's
+        previews to the controller), since the first sample is sent only once.
+        """
+        publishers = [*self._outputs.values(), *([self._clock_pub] if self._clock_pub else [])]
+        matched = all(p.get_subscription_count() for p in publishers)
+        if self._mode == "lockstep":
+            matched = matched and self.count_publishers(self._pace) > 0
+        now = self._steady.now().nanoseconds
+        if matched:
+            self._matched_ns = self._matched_ns or now
+            return self._mode != "lockstep" or now - self._matched_ns >= self._start_delay * 1e9
+        self._matched_ns = None
         waited = (self._steady.now().nanoseconds - self._created_ns) / 1e9
         if waited < self._wait_s:
             return False
@@ -107,7 +136,11 @@ class Player(Node):
             self._start_ns = self._steady.now().nanoseconds
             if self._mode == "lockstep":
                 self._timer.cancel()
-                self._publish_next()
+                self._first = self._publish_next()
+                # Until the first answer, re-send the first sample every second, as the
+                # engine does with its sample 0: a node whose inputs matched late still
+                # gets it (readers drop the identical repeats).
+                self._resend = self.create_timer(1.0, self._resend_first, clock=self._steady)
                 return
         if self._mode == "fast":
             self._publish_next()
@@ -117,8 +150,15 @@ class Player(Node):
                 self._publish_next()
 
     def _on_pace(self, _raw: bytes) -> None:
+        if self._resend is not None:
+            self._resend.cancel()
+            self._resend = None
         if self.started and not self.done:
             self._publish_next()
+
+    def _resend_first(self) -> None:
+        if self._resend is not None and self._first is not None:
+            self._send(self._first)
 
     def _peek(self) -> Sample | None:
         if self._next is None:
@@ -136,12 +176,16 @@ class Player(Node):
             self._first_log_ns = sample[0]
         return self._start_ns + round((sample[0] - self._first_log_ns) / self._rate)
 
-    def _publish_next(self) -> None:
+    def _publish_next(self) -> Sample | None:
         sample = self._peek()
         if sample is None:
             self._finish()
-            return
+            return None
         self._next = None
+        self._send(sample)
+        return sample
+
+    def _send(self, sample: Sample) -> None:
         log_time, messages = sample
         try:
             if self._clock_pub is not None:

@@ -60,7 +60,9 @@ REPLAY_ARGUMENTS: dict[str, tuple[str, str]] = {
     "eta_op": ("0.2", "opacity weighting eta_Op of the neural controller"),
     "learning": ("false", "let the neural controller learn from the replayed samples"),
     "profile": ("", "reference profile YAML ('': the accelerations of the paper's Fig. 11)"),
-    "rate": ("1.0", "replay speed-up (timed mode); see docs/ROS.md for lossless rates"),
+    "mode": ("lockstep", "lockstep: the next sample when the controller answered (lossless); "
+                         "timed: the recorded timing divided by rate"),
+    "rate": ("1.0", "replay speed-up in timed mode"),
     "out": ("", "bag to record the replay and the controller's commands to ('': none)"),
 }
 
@@ -176,9 +178,11 @@ def replay_parameters(values: dict[str, str]) -> dict[str, dict[str, object]]:
                     bag=Path(values["out"]) if values["out"] else None)
     loop = loop_parameters(spec)
     params: dict[str, dict[str, object]] = {
-        "player": {"bag": values["bag"], "mode": "timed",
+        "player": {"bag": values["bag"],
+                   "mode": _choice("mode", values["mode"], ("lockstep", "timed")),
                    "rate": _number("rate", values["rate"], 1e-3, 1e3),
-                   "topics": list(topics.ENGINE_OUTPUTS), "publish_clock": True},
+                   "topics": list(topics.ENGINE_OUTPUTS), "publish_clock": True,
+                   "pace_topic": topics.PUMP_POSITION},
         "reference": loop["reference"],
         spec.controller_node: loop[spec.controller_node],
     }

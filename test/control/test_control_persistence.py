@@ -63,15 +63,6 @@ def test_files_written_before_the_shared_format_still_load(trained):
         load_controller(path, model)
 
 
-def test_the_old_methods_still_work_and_say_they_are_deprecated(trained, tmp_path):
-    ctrl, model, _ = trained
-    with pytest.deprecated_call():
-        path = ctrl.save(tmp_path / "old")
-    with pytest.deprecated_call():
-        back = NeuralController.load(path, model)
-    np.testing.assert_array_equal(back.weights, ctrl.weights)
-
-
 def test_missing_files(trained, tmp_path):
     _, model, path = trained
     with pytest.raises(ControllerFileNotFoundError):
