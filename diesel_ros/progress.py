@@ -21,6 +21,10 @@ class Progress:
         self._finished = False
 
     def __call__(self, done: int) -> int:
+        """Report ``done`` if it crossed the next tenth (or is the end); return it.
+
+        Returning ``done`` lets a caller use the reporter inline, in an expression.
+        """
         if done >= self._next or (done >= self.total and not self._finished):
             self._finished = done >= self.total
             print(f"{self.label}: {done}/{self.total} ({100.0 * done / max(self.total, 1):.0f} %)",

@@ -62,6 +62,12 @@ def _run(name: str, fn: Callable[[], dict[str, Any]], results: dict[str, Any]) -
 
 
 def main() -> None:
+    """Run every benchmark and write the Markdown table (``make bench``).
+
+    The domain is claimed before rclpy is imported, so the DDS benchmarks never meet
+    another run's traffic; everything above the ``<!-- measured -->`` marker of the
+    output file is kept, so hand-written notes survive a rerun.
+    """
     parser = argparse.ArgumentParser(description=__doc__)
     parser.add_argument("--out", type=Path, default=Path("docs/BENCHMARKS.md"))
     parser.add_argument("--realtime-seconds", type=float, default=60.0)

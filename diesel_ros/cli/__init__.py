@@ -17,6 +17,11 @@ _COMMANDS = ("record", "identify", "sweep", "demo", "loop", "bag")
 
 
 def build_parser() -> argparse.ArgumentParser:
+    """The ``diesel-ros`` parser with one sub-command per module of this package.
+
+    A sub-command module that does not exist yet is skipped rather than breaking the
+    whole command; any other import error is a bug and propagates.
+    """
     parser = argparse.ArgumentParser(
         prog="diesel-ros",
         description="Neural modelling and control of a Diesel engine (ROS 2).",
@@ -38,6 +43,11 @@ def _interrupt(_signum: int, _frame: object) -> None:
 
 
 def main(argv: list[str] | None = None) -> int:
+    """Parse ``argv`` (default: ``sys.argv[1:]``), run the sub-command, return its exit code.
+
+    SIGTERM is turned into KeyboardInterrupt for the duration of the command, so a
+    killed run closes its bags and stops its child nodes as Ctrl-C would (exit 130).
+    """
     args = build_parser().parse_args(argv)
     # SIGTERM ends a command like Ctrl-C does: bags are closed, child nodes stopped.
     previous = signal.signal(signal.SIGTERM, _interrupt)

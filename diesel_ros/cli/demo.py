@@ -9,7 +9,8 @@ from pathlib import Path
 from diesel_ros.cli._run import CommandError, guarded
 
 
-def register(sub: argparse._SubParsersAction) -> None:
+def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
+    """Add the ``demo`` sub-command to the ``diesel-ros`` parser."""
     p = sub.add_parser("demo", help="record, identify and sweep, end to end")
     p.add_argument("--out", required=True, type=Path, help="output directory (replaced)")
     p.add_argument("--duration", type=float, default=1500.0,
@@ -20,6 +21,15 @@ def register(sub: argparse._SubParsersAction) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
+    """Run record, bag info, record, identify and sweep into ``args.out``, in that order.
+
+    Each step goes through :func:`diesel_ros.cli.main`, exactly as typed on the command
+    line, so the demo exercises the commands users run. ``args.out`` is replaced only if
+    an earlier demo made it (``demo.marker``), never a folder of the user's.
+
+    Returns:
+        0, or the exit code of the first step that failed.
+    """
     import shutil
 
     from diesel_ros.cli import main

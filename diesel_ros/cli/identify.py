@@ -7,14 +7,21 @@ import json
 import sys
 import time
 from pathlib import Path
+from typing import TYPE_CHECKING, Any
 
 from diesel_ros.cli._run import CommandError, guarded
+
+if TYPE_CHECKING:
+    import numpy as np
+
+    from diesel_ros.identification import IdentificationOptions
 
 #: Signals the Diesel model needs from each bag.
 NEEDED = ("pump_position", "speed", "intake_pressure", "airflow", "opacity")
 
 
-def register(sub: argparse._SubParsersAction) -> None:
+def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
+    """Add the ``identify`` sub-command to the ``diesel-ros`` parser."""
     p = sub.add_parser("identify", help="identify the neural engine model from bags",
                        description="Structure selection by FPE, Levenberg-Marquardt training "
                                    "of the three interconnected NNOE sub-models, validation.")
@@ -30,7 +37,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.set_defaults(func=guarded(run))
 
 
-def load_record(bag: Path) -> tuple[dict, float]:
+def load_record(bag: Path) -> tuple[dict[str, np.ndarray], float]:
     """The signals identification needs, on the sample grid, and the sample time."""
     from diesel_ros.bag import read_signals
 
@@ -43,6 +50,12 @@ def load_record(bag: Path) -> tuple[dict, float]:
 
 
 def run(args: argparse.Namespace) -> int:
+    """Identify the Diesel model from the two bags and write it to ``args.out``.
+
+    Both bags must share the sample time: the NNOE regressors count samples, so a model
+    validated on another grid would be validated on other dynamics. Progress goes to
+    stderr, the FIT summary to stdout as JSON.
+    """
     from diesel_ros.identification import IdentificationOptions, identify_engine
 
     train, ts = load_record(args.bag)
@@ -63,7 +76,7 @@ def run(args: argparse.Namespace) -> int:
     return 0
 
 
-def quick_options() -> object:
+def quick_options() -> IdentificationOptions:
     """A small search for smoke tests and CI: same pipeline, fewer candidates."""
     from diesel_ros.identification import IdentificationOptions
 
@@ -71,7 +84,7 @@ def quick_options() -> object:
                     opacity_orders=(1,), opacity_delays=(3, 4, 5), max_iter=30, narx_iter=20)
 
 
-def _replace(options: object, **changes: object) -> object:
+def _replace(options: IdentificationOptions, **changes: Any) -> IdentificationOptions:
     from dataclasses import replace
 
     return replace(options, **changes)

@@ -10,6 +10,7 @@ from __future__ import annotations
 import argparse
 import json
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 from diesel_ros.cli._run import CommandError, guarded
 from diesel_ros.system.loop import (
@@ -21,8 +22,12 @@ from diesel_ros.system.loop import (
     run_loop,
 )
 
+if TYPE_CHECKING:
+    import numpy as np
 
-def register(sub: argparse._SubParsersAction) -> None:
+
+def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
+    """Add the ``loop`` sub-command to the ``diesel-ros`` parser."""
     p = sub.add_parser("loop", help="run the closed loop (engine, reference, controller)",
                        description=__doc__)
     p.add_argument("--model", type=Path, default=None,
@@ -41,6 +46,12 @@ def register(sub: argparse._SubParsersAction) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
+    """Run the closed loop over the profile and print its metrics as JSON.
+
+    The neural controller and the neural plant need a model; without ``--model`` the one
+    shipped in the package is used. The controller delay comes from that model, so the
+    loop runs with the timing the model was identified with.
+    """
     if (args.controller == "neural" or args.plant == "neural") and args.model is None:
         from diesel_ros.system.share import default_model
 
@@ -68,14 +79,14 @@ def run(args: argparse.Namespace) -> int:
     return 0
 
 
-def _repeated(values: object, n: int) -> object:
+def _repeated(values: object, n: int) -> np.ndarray:
     import numpy as np
 
     arr = np.asarray(values)
     return np.resize(arr, n)
 
 
-def _run_processes(spec: LoopSpec) -> dict:
+def _run_processes(spec: LoopSpec) -> dict[str, np.ndarray]:
     from diesel_ros.system.processes import NodeProcessError, run_processes
 
     try:

@@ -8,7 +8,8 @@ from pathlib import Path
 from diesel_ros.cli._run import CommandError, guarded
 
 
-def register(sub: argparse._SubParsersAction) -> None:
+def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
+    """Add the ``record`` sub-command to the ``diesel-ros`` parser."""
     p = sub.add_parser("record", help="record an identification run to a bag",
                        description="Run engine, excitation and recorder in lockstep in one "
                                    "process, as fast as the machine allows.")
@@ -28,6 +29,11 @@ def register(sub: argparse._SubParsersAction) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
+    """Record ``args.duration`` engine seconds to a new bag and print its summary.
+
+    An existing ``args.out`` is refused rather than overwritten: a bag may be the only
+    copy of a long run.
+    """
     if not args.duration > 0 or not args.sample_time > 0:
         raise CommandError("--duration and --sample-time must be positive")
     if args.out.exists():

@@ -13,14 +13,20 @@ import argparse
 import json
 import sys
 from pathlib import Path
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
 from diesel_ros.cli._run import CommandError, guarded
 from diesel_ros.system.loop import LoopSpec, at_rest, load_profile, run_loop
 
+if TYPE_CHECKING:
+    from diesel_ros.identification import DieselEngineModel
+    from diesel_ros.signals.reference import ReferenceProfile
 
-def register(sub: argparse._SubParsersAction) -> None:
+
+def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
+    """Add the ``sweep`` sub-command to the ``diesel-ros`` parser."""
     p = sub.add_parser("sweep", help="train and evaluate the neural controller per eta_Op",
                        description=__doc__)
     p.add_argument("--model", required=True, type=Path, help="identified model directory")
@@ -38,6 +44,11 @@ def register(sub: argparse._SubParsersAction) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
+    """Run every plant x eta_Op pair plus the baseline, write metrics.json and figures.
+
+    The eta_Op values are checked before any run starts, so a typo does not surface
+    only after the first plant has been trained.
+    """
     from diesel_ros.identification import load_model
     model = load_model(args.model)
     if any(not np.isfinite(e) or e < 0 for e in args.eta_op):
@@ -58,16 +69,16 @@ def run(args: argparse.Namespace) -> int:
     return 0
 
 
-def _spec(args: argparse.Namespace, model: object, profile: object, plant: str,
-          **kw: object) -> LoopSpec:
+def _spec(args: argparse.Namespace, model: DieselEngineModel, profile: ReferenceProfile,
+          plant: str, **kw: Any) -> LoopSpec:
     return LoopSpec(n_samples=profile.n_samples, plant=plant, model=args.model,
                     profile_file=args.profile, sample_time=profile.sample_time,
                     delay=int(model.delay), executor=args.executor,
                     **at_rest(profile, str(kw["controller"])), **kw)
 
 
-def neural_run(args: argparse.Namespace, model: object, profile: object, plant: str,
-               eta: float) -> dict:
+def neural_run(args: argparse.Namespace, model: DieselEngineModel, profile: ReferenceProfile,
+               plant: str, eta: float) -> dict[str, Any]:
     """Train pass after pass until the pass criterion settles, then evaluate frozen."""
     run_dir = args.out / plant / f"neural_eta{eta:g}"
     weights: Path | None = None
@@ -89,8 +100,9 @@ def neural_run(args: argparse.Namespace, model: object, profile: object, plant: 
     return metrics
 
 
-def evaluate(args: argparse.Namespace, model: object, profile: object, plant: str,
-             controller: str, eta: float | None, weights: Path | None) -> dict:
+def evaluate(args: argparse.Namespace, model: DieselEngineModel, profile: ReferenceProfile,
+             plant: str, controller: str, eta: float | None,
+             weights: Path | None) -> dict[str, Any]:
     """One frozen-weights run recorded to a bag; metrics from that bag."""
     from diesel_ros.bag import read_signals
     from diesel_ros.control import closed_loop_metrics
@@ -111,7 +123,8 @@ def evaluate(args: argparse.Namespace, model: object, profile: object, plant: st
             **{k: float(v) for k, v in metrics.items()}}
 
 
-def format_table(runs: list[dict]) -> str:
+def format_table(runs: list[dict[str, Any]]) -> str:
+    """The sweep metrics as a fixed-width text table, one row per run, for the terminal."""
     head = (f"{'plant':8} {'controller':10} {'eta_op':>6} {'speed_rmse':>10} "
             f"{'transient':>10} {'op_peak':>8} {'op_excess':>9}")
     lines = [head]

@@ -39,6 +39,11 @@ class BaselineNode(Node):
         self.get_logger().info("baseline started")
 
     def on_sample(self, v: dict[str, float], valid: bool) -> None:
+        """Answer engine sample k with T(k); an invalid sample is answered too.
+
+        Holding the last command on a NaN or inf input, instead of staying silent, keeps
+        a lockstep engine advancing: it waits for one command per sample.
+        """
         if valid:
             self.command = self.controller.step(
                 v[topics.SPEED], v[topics.INTAKE_PRESSURE], v[topics.REFERENCE_SPEED])
@@ -48,6 +53,7 @@ class BaselineNode(Node):
 
 
 def main(args: list[str] | None = None) -> None:
+    """``ros2 run diesel_ros baseline``: exit code 2 for a bad parameter, else 0."""
     sys.exit(run_node(BaselineNode, args))
 
 

@@ -12,6 +12,7 @@ from __future__ import annotations
 import sys
 from collections import deque
 from pathlib import Path
+from typing import Any
 
 from rcl_interfaces.msg import SetParametersResult
 from rclpy.clock import Clock, ClockType
@@ -84,6 +85,13 @@ class ControllerNode(Node):
                                f"d = {self.controller.delay}")
 
     def on_sample(self, v: dict[str, float], valid: bool) -> None:
+        """Learn from the previous command, then answer engine sample k with T(k).
+
+        The previous sample's previews are kept: they are R_ref(k) and Op_ref(k+d-1), the
+        targets this sample's outputs are judged against (:class:`ReferenceWindow`). A
+        rejected input (NaN, inf, or one the controller refuses) holds the last command,
+        still published, so a lockstep engine never waits forever for this node.
+        """
         r_next, op_next = v[topics.REFERENCE_SPEED], v[topics.REFERENCE_OPACITY]
         r_now, op_now = self.prev_refs or (r_next, op_next)
         self.prev_refs = (r_next, op_next)
@@ -103,6 +111,11 @@ class ControllerNode(Node):
         self.pub.publish(Float64(data=self.command))
 
     def check_stale(self) -> None:
+        """Wall-clock watchdog: re-send the held command when a begun sample stalls.
+
+        Runs on the steady clock, not sim time, because sim time stops exactly when an
+        input is missing; the stalled sample is given up so the next one starts clean.
+        """
         if self.gate.samples == 0:
             return  # before the loop has started, a missing topic is only discovery
         stale = self.gate.stale_topics(self.max_age)
@@ -113,7 +126,12 @@ class ControllerNode(Node):
                                       throttle_duration_sec=2.0)
             self.pub.publish(Float64(data=self.command))
 
-    def on_set_parameters(self, params: list[Parameter]) -> SetParametersResult:
+    def on_set_parameters(self, params: list[Parameter[Any]]) -> SetParametersResult:
+        """Apply live changes of ``eta_op`` and ``learning`` (``ros2 param set``).
+
+        A value the controller refuses fails the whole set request with its reason,
+        rather than being stored as a parameter the controller does not use.
+        """
         for p in params:
             try:
                 if p.name == "eta_op":
@@ -150,6 +168,7 @@ def _build(model_dir: str, weights: str, config: ControllerConfig) -> NeuralCont
 
 
 def main(args: list[str] | None = None) -> None:
+    """``ros2 run diesel_ros controller``: ``save_weights`` is written on every kind of stop."""
     sys.exit(run_node(ControllerNode, args, finalize=lambda n: n.close()))
 
 

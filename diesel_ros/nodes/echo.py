@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import sys
+from typing import Any
 
 from rclpy.node import Node
 from std_msgs.msg import Float64
@@ -14,7 +15,7 @@ from diesel_ros.nodes.runtime import declare_executor, run_node
 class Echo(Node):
     """Answers every /bench/ping with the same value on /bench/pong."""
 
-    def __init__(self, **kwargs: object) -> None:
+    def __init__(self, **kwargs: Any) -> None:
         super().__init__("bench_echo", **kwargs)
         declare_executor(self)
         self.pub = self.create_publisher(Float64, "/bench/pong", SAMPLE_QOS)
@@ -23,6 +24,7 @@ class Echo(Node):
 
 
 def main(args: list[str] | None = None) -> None:
+    """``python -m diesel_ros.nodes.echo``: the other end of the DDS ping-pong benchmark."""
     sys.exit(run_node(Echo, args))
 
 

@@ -151,9 +151,12 @@ class EngineNode(Node):
         self.advance()
 
     def on_resend(self) -> None:
-        # Sample 0 goes out once the driver (a pump_position publisher) and enough
-        # subscribers are matched, and again every republish_period until the first
-        # command, so that a driver or recorder that joins late can still start the loop.
+        """Lockstep: send sample 0, and re-send it until the first command arrives.
+
+        Sample 0 goes out once the driver (a pump_position publisher) and enough
+        subscribers are matched, and again every republish_period until the first
+        command, so that a driver or recorder that joins late can still start the loop.
+        """
         if self.started:
             return
         now = time.monotonic()
@@ -171,6 +174,11 @@ class EngineNode(Node):
         self.publish_sample(self.output)
 
     def on_tick(self) -> None:
+        """Realtime: advance one sample per timer period, holding the last command.
+
+        The lateness of each tick is kept (``tick_lateness``) for the realtime benchmark;
+        a tick more than one period late counts as an overrun.
+        """
         ts = self.plant.sample_time
         late = time.monotonic() - self._next_deadline
         self.tick_lateness.append(late)
@@ -184,6 +192,11 @@ class EngineNode(Node):
         self.advance()
 
     def advance(self) -> None:
+        """Step the plant with the current command and publish sample k+1.
+
+        Stops at ``max_samples``. A plant fault is logged and the sample not advanced,
+        rather than raised out of the executor's callback.
+        """
         if self.max_samples and self.k + 1 >= self.max_samples:
             return
         try:
@@ -198,6 +211,11 @@ class EngineNode(Node):
         return round(k * self.plant.sample_time * 1e9)
 
     def publish_sample(self, out: PlantOutput) -> None:
+        """Publish /clock = k*Ts first, then the outputs of sample k.
+
+        /clock marks the start of sample k: the reference answers it with the previews
+        of sample k, which the drivers wait for together with the outputs.
+        """
         stamp = ClockMsg()
         ns = self._sample_ns(self.k)
         stamp.clock.sec, stamp.clock.nanosec = divmod(ns, 1_000_000_000)
@@ -212,6 +230,7 @@ def _values(out: PlantOutput) -> tuple[float, ...]:
 
 
 def main(args: list[str] | None = None) -> None:
+    """``ros2 run diesel_ros engine``: the plant, in lockstep or realtime."""
     sys.exit(run_node(EngineNode, args))
 
 

@@ -8,6 +8,7 @@ is reproducible sample for sample.
 from __future__ import annotations
 
 import sys
+from typing import Any
 
 from rclpy.node import Node
 from std_msgs.msg import Float64
@@ -36,7 +37,7 @@ class ExcitationNode(Node):
                              ("aprbs", "prbs", "steps", "chirp"))
         seed = declare_int(self, "seed", 0, 0, 2**31 - 1, "random seed of the signal")
         ts = declare_float(self, "sample_time", 0.1, 1e-4, 10.0, "engine sample period, s")
-        params = {
+        params: dict[str, Any] = {
             "low": declare_float(self, "low", 0.1, 0.0, 1.0, "lowest pump position"),
             "high": declare_float(self, "high", 0.8, 0.0, 1.0, "highest pump position"),
         }
@@ -65,11 +66,17 @@ class ExcitationNode(Node):
         self.get_logger().info(f"excitation started: {kind}, seed {seed}")
 
     def on_sample(self, _values: dict[str, float], _valid: bool) -> None:
+        """Answer each complete engine sample with the excitation's next value.
+
+        The engine outputs themselves are not used, only their arrival: counting samples
+        rather than reading /clock keeps the sequence the same whatever the timing.
+        """
         self.pub.publish(Float64(data=self.signal.value(self.k)))
         self.k += 1
 
 
 def main(args: list[str] | None = None) -> None:
+    """``ros2 run diesel_ros excitation``: the identification input, one value per sample."""
     sys.exit(run_node(ExcitationNode, args))
 
 

@@ -52,7 +52,7 @@ def declare_float(
         type=ParameterType.PARAMETER_DOUBLE,
         floating_point_range=[FloatingPointRange(from_value=lo, to_value=hi, step=0.0)],
     )
-    value = node.declare_parameter(name, float(default), desc).value
+    value: Any = node.declare_parameter(name, float(default), desc).value
     return _checked_float(name, value, lo, hi)
 
 
@@ -65,7 +65,7 @@ def declare_int(
         type=ParameterType.PARAMETER_INTEGER,
         integer_range=[IntegerRange(from_value=lo, to_value=hi, step=1)],
     )
-    value = node.declare_parameter(name, int(default), desc).value
+    value: Any = node.declare_parameter(name, int(default), desc).value
     if not isinstance(value, int) or not lo <= value <= hi:
         raise ParameterError(
             f"parameter '{name}' must be an integer in [{lo}, {hi}], got {value!r}")
@@ -78,7 +78,7 @@ def declare_str(
     """Declare a string parameter, optionally restricted to ``choices``."""
     text = description + (f" (one of: {', '.join(choices)})" if choices else "")
     desc = ParameterDescriptor(description=text, type=ParameterType.PARAMETER_STRING)
-    value = node.declare_parameter(name, default, desc).value
+    value: Any = node.declare_parameter(name, default, desc).value
     if not isinstance(value, str):
         raise ParameterError(f"parameter '{name}' must be a string, got {value!r}")
     if choices is not None and value not in choices:
@@ -89,7 +89,7 @@ def declare_str(
 def declare_bool(node: Node, name: str, default: bool, description: str) -> bool:
     """Declare a boolean parameter."""
     desc = ParameterDescriptor(description=description, type=ParameterType.PARAMETER_BOOL)
-    value = node.declare_parameter(name, bool(default), desc).value
+    value: Any = node.declare_parameter(name, bool(default), desc).value
     if not isinstance(value, bool):
         raise ParameterError(f"parameter '{name}' must be a boolean, got {value!r}")
     return value
@@ -101,7 +101,7 @@ def declare_str_list(node: Node, name: str, default: Sequence[str], description:
     # An empty list would be declared as a byte array; declare the type explicitly then.
     initial = list(default) if default else Parameter.Type.STRING_ARRAY
     try:
-        value = node.declare_parameter(name, initial, desc).value
+        value: Any = node.declare_parameter(name, initial, desc).value
     except ParameterUninitializedException:
         value = []
     return [str(v) for v in (value or [])]
@@ -144,7 +144,7 @@ def declare_dataclass(node: Node, cls: type, prefix: str = "") -> Any:
             desc = ParameterDescriptor(description=f"{f.name} as a flat list of pairs",
                                        type=ParameterType.PARAMETER_DOUBLE_ARRAY)
             flat = [float(x) for pair in default for x in pair]
-            raw = node.declare_parameter(name, flat, desc).value or []
+            raw: Any = node.declare_parameter(name, flat, desc).value or []
             if len(raw) % 2:
                 raise ParameterError(f"parameter '{name}' needs pairs, got {len(raw)} numbers")
             values[f.name] = tuple(
@@ -161,7 +161,7 @@ def declare_dataclass(node: Node, cls: type, prefix: str = "") -> Any:
         raise ParameterError(str(exc)) from exc
 
 
-def use_sim_time_overrides() -> list[Parameter]:
+def use_sim_time_overrides() -> list[Parameter[Any]]:
     """All nodes run on sim time so that sample k carries time k*Ts (INTERFACE.md)."""
     return [Parameter("use_sim_time", Parameter.Type.BOOL, True)]
 
@@ -179,6 +179,6 @@ def node_kwargs(kwargs: dict[str, Any]) -> dict[str, Any]:
     return out
 
 
-def overrides(**values: Any) -> list[Parameter]:
+def overrides(**values: Any) -> list[Parameter[Any]]:
     """``overrides(mode="lockstep", max_samples=10)`` -> a Parameter list for a node."""
     return [Parameter(name, value=value) for name, value in values.items()]

@@ -7,7 +7,8 @@ message: /engine/speed (the default) so that an engine, physical or neural, sees
 recorded input sequence sample by sample, /engine/pump_position so that a controller
 sees the recorded engine outputs sample by sample and nothing is lost however slow it
 is, or /recorder/ack so that, in addition, a recorder holds each whole sample (the
-controller's answer and the reference previews) before the next one goes out. /clock is published from the log times, except when an engine paces the replay.
+controller's answer and the reference previews) before the next one goes out. /clock is
+published from the log times, except when an engine paces the replay.
 ``timed`` and ``fast`` do not wait for subscribers: one slower than the player loses
 what exceeds its queue (docs/ROS.md); lockstep is the lossless mode.
 The player ends when the bag is done and,
@@ -208,6 +209,7 @@ class Player(Node):
             self.context.try_shutdown()
 
     def destroy_node(self) -> None:
+        """Close the bag file, then destroy the node as rclpy does."""
         self._messages.close()  # closes the bag file
         super().destroy_node()
 
@@ -233,7 +235,7 @@ def _declare_names(node: Node, name: str, description: str) -> list[str]:
     then refuses a list of strings.)
     """
     desc = ParameterDescriptor(description=description, type=ParameterType.PARAMETER_STRING_ARRAY)
-    value = node.declare_parameter(name, Parameter.Type.STRING_ARRAY, desc).value
+    value: list[str] | None = node.declare_parameter(name, Parameter.Type.STRING_ARRAY, desc).value
     return [str(v) for v in (value or [])]
 
 
@@ -256,6 +258,7 @@ def _message_class(msgtype: str) -> Any:
 
 
 def main(args: list[str] | None = None) -> None:
+    """``ros2 run diesel_ros player``: with ``exit_on_end`` it ends when the bag is done."""
     sys.exit(run_node(Player, args))
 
 

@@ -77,6 +77,7 @@ class ReferenceNode(Node):
 
 
 def main(args: list[str] | None = None) -> None:
+    """``ros2 run diesel_ros reference``: the reference previews, paced by /clock."""
     sys.exit(run_node(ReferenceNode, args))
 
 

@@ -11,7 +11,7 @@ import signal
 import sys
 from collections.abc import Callable
 from types import FrameType
-from typing import Any
+from typing import Any, TypeVar
 
 import rclpy
 from rclpy._rclpy_pybind11 import RCLError
@@ -23,6 +23,8 @@ from rclpy.signals import SignalHandlerOptions
 from diesel_ros.nodes.parameters import ParameterError, declare_str
 
 __all__ = ["EXECUTORS", "StopSignals", "declare_executor", "make_executor", "run_node", "spin"]
+
+NodeT = TypeVar("NodeT", bound=Node)
 
 #: Executors an executable can spin on (the ``executor`` parameter of a node that offers it).
 EXECUTORS = ("single", "events")
@@ -108,10 +110,10 @@ def spin(
 
 
 def run_node(
-    factory: Callable[..., Node],
+    factory: Callable[..., NodeT],
     args: list[str] | None = None,
     *,
-    finalize: Callable[[Node], None] | None = None,
+    finalize: Callable[[NodeT], None] | None = None,
 ) -> int:
     """Start an executable's node, spin it, end quietly; returns the process exit code.
 

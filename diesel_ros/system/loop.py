@@ -13,6 +13,7 @@ import functools
 import math
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -179,7 +180,7 @@ def load_profile(path: str) -> ReferenceProfile:
     return ReferenceProfile.from_yaml(path) if path else acceleration_profile()
 
 
-def at_rest(profile: ReferenceProfile, controller: str) -> dict[str, object]:
+def at_rest(profile: ReferenceProfile, controller: str) -> dict[str, Any]:
     """LoopSpec fields that start a run at rest at the profile's first speed.
 
     The engine and the controller (the baseline's integrator, NN_U's initial law) both

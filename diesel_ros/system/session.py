@@ -10,6 +10,7 @@ from __future__ import annotations
 import time
 from collections.abc import Callable
 from types import TracebackType
+from typing import TypeVar
 
 import rclpy
 from rclpy.executors import Executor
@@ -17,6 +18,8 @@ from rclpy.node import Node
 
 from diesel_ros.nodes.runtime import make_executor
 from diesel_ros.ros_env import localhost_environment
+
+NodeT = TypeVar("NodeT", bound=Node)
 
 
 class SessionTimeoutError(RuntimeError):
@@ -41,7 +44,7 @@ class LocalSession:
             raise
         self.nodes: list[Node] = []
 
-    def add(self, factory: Callable[..., Node], **kwargs: object) -> Node:
+    def add(self, factory: Callable[..., NodeT], **kwargs: object) -> NodeT:
         """Build a node on this session's context and add it to the executor."""
         node = factory(context=self.context, **kwargs)
         self.nodes.append(node)
