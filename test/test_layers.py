@@ -89,41 +89,44 @@ def test_private_modules_stay_in_their_package(module: str) -> None:
             pytest.fail(f"{module} imports the private {target}")
 
 
-def test_no_import_cycles() -> None:
-    """Tarjan's strongly connected components over the module graph: all singletons."""
+def _cycles(graph: dict[str, set[str]]) -> list[list[str]]:
+    """Tarjan's strongly connected components of ``graph`` with more than one module."""
     index: dict[str, int] = {}
     low: dict[str, int] = {}
     stack: list[str] = []
-    on_stack: set[str] = set()
     cycles: list[list[str]] = []
 
     def visit(v: str) -> None:
         index[v] = low[v] = len(index)
         stack.append(v)
-        on_stack.add(v)
-        for w in GRAPH.get(v, ()):
-            if w not in MODULES:
+        for w in graph.get(v, ()):
+            if w not in graph:
                 continue
             if w not in index:
                 visit(w)
                 low[v] = min(low[v], low[w])
-            elif w in on_stack:
+            elif w in stack:
                 low[v] = min(low[v], index[w])
         if low[v] == index[v]:
-            component = []
-            while True:
-                w = stack.pop()
-                on_stack.discard(w)
-                component.append(w)
-                if w == v:
-                    break
+            component = stack[stack.index(v):]
+            del stack[stack.index(v):]
             if len(component) > 1:
                 cycles.append(sorted(component))
 
-    for module in MODULES:
+    for module in graph:
         if module not in index:
             visit(module)
-    assert not cycles, f"import cycles: {cycles}"
+    return cycles
+
+
+def test_no_import_cycles() -> None:
+    """Every strongly connected component of the module graph is a single module."""
+    assert not _cycles(GRAPH), f"import cycles: {_cycles(GRAPH)}"
+
+
+def test_the_cycle_finder_sees_a_cycle() -> None:
+    graph = {"a": {"b"}, "b": {"c"}, "c": {"a"}, "d": {"a"}}
+    assert _cycles(graph) == [["a", "b", "c"]]
 
 
 def test_the_rule_sees_a_violation(tmp_path: Path) -> None:

@@ -85,7 +85,7 @@ def test_baseline_loop_needs_no_model(tmp_path: Path, monkeypatch: pytest.Monkey
     monkeypatch.setattr(launching, "default_model", lambda: tmp_path / "none")
     spec = closed_loop_spec(_defaults(CLOSED_LOOP_ARGUMENTS, controller="baseline"))
     assert spec.model is None and spec.delay == 4
-    with pytest.raises(LaunchArgumentError, match="no model.json"):
+    with pytest.raises(LaunchArgumentError, match=r"no model\.json"):
         closed_loop_spec(_defaults(CLOSED_LOOP_ARGUMENTS))
 
 
