@@ -11,33 +11,10 @@ decides (mode, model, d and Ts of the model, who waits for whom) comes from
 ``diesel_ros.system.loop.loop_parameters``, the same function ``diesel-ros loop`` uses.
 """
 
-from pathlib import Path
-
-from ament_index_python.packages import get_package_share_directory
-from launch.actions import DeclareLaunchArgument, OpaqueFunction
-from launch.launch_context import LaunchContext
-from launch.substitutions import LaunchConfiguration
-from launch_ros.actions import Node
-
-from launch import LaunchDescription
+from diesel_ros.system.launch_files import launch_description
+from diesel_ros.system.launching import CLOSED_LOOP_ARGUMENTS, closed_loop_parameters
 
 
-def generate_launch_description() -> LaunchDescription:
-    """Declare the arguments; the nodes are made once their values are known."""
-    from diesel_ros.system.launching import CLOSED_LOOP_ARGUMENTS
-
-    declared = [DeclareLaunchArgument(name, default_value=default, description=text)
-                for name, (default, text) in CLOSED_LOOP_ARGUMENTS.items()]
-    return LaunchDescription([*declared, OpaqueFunction(function=_nodes)])
-
-
-def _nodes(context: LaunchContext) -> list[Node]:
-    from diesel_ros.system.launching import CLOSED_LOOP_ARGUMENTS, closed_loop_spec
-    from diesel_ros.system.loop import loop_parameters
-
-    values = {name: LaunchConfiguration(name).perform(context) for name in CLOSED_LOOP_ARGUMENTS}
-    spec = closed_loop_spec(values)
-    config = Path(get_package_share_directory("diesel_ros")) / "config"
-    return [Node(package="diesel_ros", executable=name, name=name, output="screen",
-                 parameters=[str(config / f"{name}.yaml"), params])
-            for name, params in loop_parameters(spec).items()]
+def generate_launch_description() -> object:
+    """The arguments of CLOSED_LOOP_ARGUMENTS and the nodes that closed_loop_parameters gives."""
+    return launch_description(CLOSED_LOOP_ARGUMENTS, closed_loop_parameters)

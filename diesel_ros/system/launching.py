@@ -19,6 +19,7 @@ __all__ = [
     "RECORD_ARGUMENTS",
     "REPLAY_ARGUMENTS",
     "LaunchArgumentError",
+    "closed_loop_parameters",
     "closed_loop_spec",
     "parse_bool",
     "record_parameters",
@@ -132,6 +133,11 @@ def closed_loop_spec(values: dict[str, str]) -> LoopSpec:
         # real time cannot wait for a node that is still warming up (imports, first
         # callbacks): give every node a moment once all are matched
         start_delay=2.0)
+
+
+def closed_loop_parameters(values: dict[str, str]) -> dict[str, dict[str, object]]:
+    """Node name -> parameters of closed_loop.launch.py (through :func:`loop_parameters`)."""
+    return loop_parameters(closed_loop_spec(values))
 
 
 def record_parameters(values: dict[str, str]) -> dict[str, dict[str, object]]:

@@ -125,4 +125,4 @@ def test_replay_parameters_are_declared(tmp_path: Path) -> None:
 def test_launch_files_declare_the_shared_arguments(name: str) -> None:
     text = (Path(__file__).resolve().parents[2] / "launch" / f"{name}.launch.py").read_text()
     table = {"closed_loop": "CLOSED_LOOP", "record": "RECORD", "replay": "REPLAY"}[name]
-    assert f"{table}_ARGUMENTS" in text and "DeclareLaunchArgument" in text
+    assert f"launch_description({table}_ARGUMENTS" in text
