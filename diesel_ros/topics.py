@@ -14,6 +14,9 @@ FUEL_FLOW = "/engine/fuel_flow"
 OPACITY = "/engine/opacity"
 REFERENCE_SPEED = "/reference/speed"
 REFERENCE_OPACITY = "/reference/opacity"
+#: std_msgs/Float64: the pump position the engine actually applied over each sample (the
+#: controller's command, the held one, or the limp-home governor's while it is stale).
+APPLIED_PUMP_POSITION = "/engine/applied_pump_position"
 CLOCK = "/clock"
 #: std_msgs/Int64: sim time (ns) of the newest sample the recorder holds completely;
 #: a lockstep engine with ``wait_for_recorder`` advances only past acknowledged samples.
@@ -25,6 +28,7 @@ ENGINE_OUTPUTS: tuple[str, ...] = (SPEED, INTAKE_PRESSURE, AIRFLOW, FUEL_FLOW, O
 #: Topic -> signal name used by the ROS-free core (``/engine/speed`` -> ``speed``).
 SIGNAL_OF_TOPIC: dict[str, str] = {
     PUMP_POSITION: "pump_position",
+    APPLIED_PUMP_POSITION: "applied_pump_position",
     SPEED: "speed",
     INTAKE_PRESSURE: "intake_pressure",
     AIRFLOW: "airflow",

@@ -3,6 +3,12 @@
 Publishes /clock and the /engine/* outputs of each sample, takes /engine/pump_position.
 ``mode:=lockstep`` advances one sample per command (deterministic, as fast as messages
 flow); ``mode:=realtime`` advances on a wall-clock timer at 1/Ts holding the last command.
+
+In realtime a command watchdog guards the loop: once a command older than
+``command_timeout`` is all the engine has, it applies the limp-home governor of
+:mod:`diesel_ros.control.limp_home` (logged and counted per episode) until a fresh command
+arrives. Whatever it applied over sample k goes out on /engine/applied_pump_position in
+both modes, before sample k+1's /clock, so a bag files it under sample k.
 """
 
 from __future__ import annotations
@@ -17,6 +23,7 @@ from rosgraph_msgs.msg import Clock as ClockMsg
 from std_msgs.msg import Float64, Int64
 
 from diesel_ros import topics
+from diesel_ros.control.limp_home import LimpHome, LimpHomeConfig
 from diesel_ros.engine import EngineConfig, EngineError, PlantOutput
 from diesel_ros.nodes.gate import CommandGuard
 from diesel_ros.nodes.parameters import (
@@ -58,6 +65,10 @@ class EngineNode(Node):
         self.wait_for_recorder = declare_bool(
             self, "wait_for_recorder", False,
             "lockstep: advance only past samples the recorder acknowledged (/recorder/ack)")
+        self.command_timeout = declare_float(
+            self, "command_timeout", 0.5, 0.0, 3600.0,
+            "realtime: wall s after the last command before the limp-home governor "
+            "takes over (0: never)")
         declare_executor(self)
         self._ready_at: float | None = None
         config = declare_dataclass(self, EngineConfig)
@@ -75,6 +86,13 @@ class EngineNode(Node):
         self.guard = CommandGuard(self, "pump_position", 0.0, 1.0)
         self.k = 0
         self.command = config.initial_pump_position  # held until a valid command arrives
+        self.applied = self.command  # what the plant got over the current sample
+        self.applied_pub = self.create_publisher(Float64, topics.APPLIED_PUMP_POSITION,
+                                                 SAMPLE_QOS)
+        self._last_command_at: float | None = None  # monotonic s of the newest valid one
+        self.limp = LimpHome(LimpHomeConfig(sample_time=ts))
+        self.stale_episodes = 0
+        self.finished = False  # max_samples reached
         self.overruns = 0
         self.tick_lateness: deque[float] = deque(maxlen=1_000_000)  # realtime: s per tick
         self.started = False
@@ -127,8 +145,11 @@ class EngineNode(Node):
             self.get_logger().debug(f"first command {msg.data}")
         if self.guard.accept(msg.data):
             self.command = float(msg.data)
+            self._last_command_at = time.monotonic()
         if self.mode == "lockstep":
-            self._commanded = True
+            if not self._commanded:  # the first command of a sample is the one applied
+                self._commanded = True
+                self._apply(self.command)
             self._try_advance()
 
     def on_ack(self, msg: Int64) -> None:
@@ -189,18 +210,55 @@ class EngineNode(Node):
             self.get_logger().warning(f"realtime overrun ({self.overruns} so far)",
                                    throttle_duration_sec=2.0)
         self._next_deadline += ts
+        if not self.finished:
+            self._apply(self._watchdog_command())
         self.advance()
+
+    def _watchdog_command(self) -> float:
+        """Realtime: the controller's command while fresh, else the limp-home governor's.
+
+        Before the first command there is nothing to be stale: the engine holds its
+        initial pump position, as it always did.
+        """
+        if self.command_timeout <= 0.0 or self._last_command_at is None:
+            return self.command
+        age = time.monotonic() - self._last_command_at
+        log = self.get_logger()
+        if age <= self.command_timeout:
+            if self.limp.engaged:
+                self.limp.release()
+                log.info(f"pump command back (episode {self.stale_episodes}): applying "
+                         f"the controller's T = {self.command:.3f} again")
+            return self.command
+        if not self.limp.engaged:
+            self.stale_episodes += 1
+            held = self.limp.engage(self.output.speed, self.applied)
+            log.warning(
+                f"pump command stale ({age:.2f} s > command_timeout {self.command_timeout} "
+                f"s): limp-home governor holds {held:.0f} rpm "
+                f"(stale episode {self.stale_episodes})")
+        return self.limp.step(self.output.speed, self.output.intake_pressure)
+
+    def _apply(self, command: float) -> None:
+        """Fix the command of the current sample and publish it (before sample k+1)."""
+        self.applied = command
+        self.applied_pub.publish(Float64(data=command))
 
     def advance(self) -> None:
         """Step the plant with the current command and publish sample k+1.
 
-        Stops at ``max_samples``. A plant fault is logged and the sample not advanced,
-        rather than raised out of the executor's callback.
+        Stops at ``max_samples``, and says so once. A plant fault is logged and the
+        sample not advanced, rather than raised out of the executor's callback.
         """
         if self.max_samples and self.k + 1 >= self.max_samples:
+            if not self.finished:
+                self.finished = True
+                self.get_logger().info(
+                    f"reached max_samples = {self.max_samples} (last sample k = {self.k}): "
+                    "no further samples")
             return
         try:
-            self.output = self.plant.step(self.command)
+            self.output = self.plant.step(self.applied)
         except EngineError as exc:  # a plant fault must not kill the loop silently
             self.get_logger().error(f"plant step failed at sample {self.k}: {exc}")
             return

@@ -35,9 +35,10 @@ __all__ = [
     "run_loop",
 ]
 
-#: Topics the loop's recorder writes: the engine's outputs, the command and the references.
-RECORDED = (*topics.ENGINE_OUTPUTS, topics.PUMP_POSITION, topics.REFERENCE_SPEED,
-            topics.REFERENCE_OPACITY)
+#: Topics the loop's recorder writes: the engine's outputs, the command (asked for and
+#: applied: they differ while the engine's watchdog limps home) and the references.
+RECORDED = (*topics.ENGINE_OUTPUTS, topics.PUMP_POSITION, topics.APPLIED_PUMP_POSITION,
+            topics.REFERENCE_SPEED, topics.REFERENCE_OPACITY)
 
 #: d of the model when a loop runs without one (the baseline on the physics engine).
 DEFAULT_DELAY = 4
