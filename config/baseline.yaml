@@ -6,3 +6,4 @@ baseline:
     sample_time: 0.1
     initial_integral: 0.3
     lambda_min: 1.2      # smoke-limiter map: fuel <= air / (AFs * lambda_min)
+    stale_periods: 10    # a begun sample missing topics this long is given up

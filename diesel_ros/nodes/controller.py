@@ -5,11 +5,17 @@ R_ref(k+1) (/reference/speed) and Op_ref(k+d) (/reference/opacity, published d s
 ahead), learns from the previous command through the Jacobians of the identified model,
 and publishes T(k) on /engine/pump_position. ``eta_op`` and ``learning`` can be changed
 live (``ros2 param set /controller eta_op 0.5``). Diagnostics go to /controller/*.
+
+When engine samples stop (a cut link, a stopped engine) the controller holds: its last
+command stands, nothing is learned. When they come back after more than
+``stale_periods`` periods, the histories start over (the weights are kept), so the first
+update after the gap never pairs a command with outputs from the other side of it.
 """
 
 from __future__ import annotations
 
 import sys
+import time
 from collections import deque
 from pathlib import Path
 from typing import Any
@@ -76,6 +82,8 @@ class ControllerNode(Node):
         self.prev_refs: tuple[float, float] | None = None
         self.rejected = 0
         self.stale_events = 0
+        self.gaps = 0  # times engine samples came back after a silence > max_age
+        self._last_sample_at: float | None = None
         # e_y^2 + eta_Op e_z^2 of each sample (the newest term of criterion (22))
         self.criterion: deque[float] = deque(maxlen=1_000_000)
         self.max_age = stale * ts
@@ -92,6 +100,7 @@ class ControllerNode(Node):
         rejected input (NaN, inf, or one the controller refuses) holds the last command,
         still published, so a lockstep engine never waits forever for this node.
         """
+        self._after_gap()
         r_next, op_next = v[topics.REFERENCE_SPEED], v[topics.REFERENCE_OPACITY]
         r_now, op_now = self.prev_refs or (r_next, op_next)
         self.prev_refs = (r_next, op_next)
@@ -109,6 +118,19 @@ class ControllerNode(Node):
         if not valid:
             self.rejected += 1  # hold the last command; still answer so lockstep goes on
         self.pub.publish(Float64(data=self.command))
+
+    def _after_gap(self) -> None:
+        """Restart the histories when this sample follows a silence of the engine."""
+        now = time.monotonic()
+        last, self._last_sample_at = self._last_sample_at, now
+        if last is None or now - last <= self.max_age:
+            return
+        self.gaps += 1
+        self.controller.reset()
+        self.prev_refs = None
+        self.get_logger().warning(
+            f"engine samples back after {now - last:.1f} s (gap {self.gaps}): held "
+            f"T = {self.command:.3f} meanwhile; histories restarted, no update across the gap")
 
     def check_stale(self) -> None:
         """Wall-clock watchdog: re-send the held command when a begun sample stalls.

@@ -147,9 +147,8 @@ def run_loop(spec: LoopSpec) -> LoopResult:
     if spec.n_samples <= 0:
         raise ValueError("run_loop needs n_samples > 0")
     params = loop_parameters(_with_probe(spec))
-    if spec.controller == "neural":
-        # One executor serves every node in turn: a sample is never stale in one process.
-        params["controller"]["stale_periods"] = 10**6
+    # One executor serves every node in turn: a sample is never stale in one process.
+    params[spec.controller_node]["stale_periods"] = 10**6
     with LocalSession(spec.executor) as session:
         if "recorder" in params:
             session.add(Recorder, parameter_overrides=overrides(
