@@ -12,6 +12,7 @@ from __future__ import annotations
 import dataclasses
 import math
 from collections.abc import Sequence
+from pathlib import Path
 from typing import Any
 
 from rcl_interfaces.msg import (
@@ -26,6 +27,8 @@ from rclpy.parameter import Parameter
 
 __all__ = [
     "ParameterError",
+    "check_params_files",
+    "check_undeclared",
     "declare_bool",
     "declare_dataclass",
     "declare_float",
@@ -182,3 +185,64 @@ def node_kwargs(kwargs: dict[str, Any]) -> dict[str, Any]:
 def overrides(**values: Any) -> list[Parameter[Any]]:
     """``overrides(mode="lockstep", max_samples=10)`` -> a Parameter list for a node."""
     return [Parameter(name, value=value) for name, value in values.items()]
+
+
+def check_undeclared(node: Node) -> None:
+    """Refuse overrides of parameters the node never declared (a typo'd name).
+
+    rclpy keeps an override of an undeclared name (``-p modee:=realtime``, a ``load_cc:``
+    key of a params file) silently and the node runs on the default: call this after
+    the node declared everything, so the user learns of the typo instead.
+    """
+    declared = set(node._parameters)
+    unknown = sorted(set(node._parameter_overrides) - declared)
+    if unknown:
+        close = {n: _closest(n, declared) for n in unknown}
+        hints = ", ".join(f"'{n}'" + (f" (did you mean '{c}'?)" if c else "")
+                          for n, c in close.items())
+        raise ParameterError(f"node '{node.get_name()}' has no parameter {hints}")
+
+
+def _closest(name: str, declared: set[str]) -> str | None:
+    import difflib
+
+    found = difflib.get_close_matches(name, sorted(declared), n=1, cutoff=0.75)
+    return found[0] if found else None
+
+
+def params_files(argv: Sequence[str]) -> list[str]:
+    """The ``--params-file`` paths of the ``--ros-args`` sections of ``argv``."""
+    files, in_ros, it = [], False, iter(argv)
+    for arg in it:
+        if arg == "--ros-args":
+            in_ros = True
+        elif arg == "--":
+            in_ros = False
+        elif in_ros and arg == "--params-file":
+            files.append(next(it, ""))
+    return files
+
+
+def check_params_files(node: Node, argv: Sequence[str]) -> None:
+    """Refuse a params file section that names no node this one could be (``engin:``).
+
+    rcl applies a section to the nodes its key matches and ignores the rest, so a
+    misspelt section leaves every parameter of the file unapplied, without a word. A
+    key matches when its last component is the node's name or a wildcard (``/**``).
+    """
+    import yaml
+
+    name = node.get_name()
+    for path in params_files(argv):
+        try:
+            data = yaml.safe_load(Path(path).read_text(encoding="utf-8"))
+        except (OSError, yaml.YAMLError):
+            continue  # rcl itself reported an unreadable or malformed file already
+        if not isinstance(data, dict):
+            continue
+        for key in data:
+            last = [part for part in str(key).split("/") if part][-1:] or ["**"]
+            if last[0] not in (name, "*", "**"):
+                raise ParameterError(
+                    f"params file {path}: section '{key}' matches no node here (this "
+                    f"node is '{name}'; use '{name}:' or '/**:')")

@@ -20,7 +20,12 @@ from rclpy.executors import Executor, ExternalShutdownException, SingleThreadedE
 from rclpy.node import Node
 from rclpy.signals import SignalHandlerOptions
 
-from diesel_ros.nodes.parameters import ParameterError, declare_str
+from diesel_ros.nodes.parameters import (
+    ParameterError,
+    check_params_files,
+    check_undeclared,
+    declare_str,
+)
 
 __all__ = ["EXECUTORS", "StopSignals", "declare_executor", "make_executor", "run_node", "spin"]
 
@@ -135,6 +140,13 @@ def run_node(
                 node = factory()
             except (ParameterError, ParameterException) as exc:
                 print(f"error: bad parameter: {exc}", file=sys.stderr)
+                return 2
+            try:
+                check_undeclared(node)
+                check_params_files(node, sys.argv if args is None else args)
+            except ParameterError as exc:
+                print(f"error: bad parameter: {exc}", file=sys.stderr)
+                node.destroy_node()
                 return 2
             executor = make_executor(getattr(node, "spin_executor", "single"))
             executor.add_node(node)

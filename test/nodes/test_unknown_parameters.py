@@ -1,0 +1,99 @@
+"""Unknown parameters end the node: a typo'd key, a misspelt section, an undeclared -p."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import pytest
+
+from diesel_ros.nodes.baseline import BaselineNode
+from diesel_ros.nodes.engine import EngineNode
+from diesel_ros.nodes.parameters import params_files
+from diesel_ros.nodes.runtime import run_node
+
+CONFIG = Path(__file__).resolve().parents[2] / "config"
+
+
+def _fails(factory, argv, capsys, *needles: str) -> None:
+    assert run_node(factory, argv) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and err[0].startswith("error: bad parameter: "), err
+    for needle in needles:
+        assert needle in err[0]
+
+
+def test_undeclared_ros_arg_is_refused(capsys) -> None:
+    _fails(EngineNode, ["engine", "--ros-args", "-p", "modee:=realtime"], capsys,
+           "'modee'", "did you mean 'mode'")
+
+
+def test_typo_key_in_params_file_is_refused(tmp_path: Path, capsys) -> None:
+    path = tmp_path / "engine.yaml"
+    path.write_text("engine:\n  ros__parameters:\n    load_cc: 0.02\n")
+    _fails(EngineNode, ["engine", "--ros-args", "--params-file", str(path)], capsys,
+           "'load_cc'", "'load_c'")
+
+
+@pytest.mark.parametrize("section", ["engin", "/engin", "/ns/controller"])
+def test_misspelt_section_is_refused(tmp_path: Path, capsys, section: str) -> None:
+    path = tmp_path / "engine.yaml"
+    path.write_text(f"{section}:\n  ros__parameters:\n    mode: realtime\n")
+    _fails(EngineNode, ["engine", "--ros-args", "--params-file", str(path)], capsys,
+           f"section '{section}'", "matches no node")
+
+
+def test_wildcard_section_with_an_unknown_key_is_refused(tmp_path: Path, capsys) -> None:
+    path = tmp_path / "all.yaml"
+    path.write_text("/**:\n  ros__parameters:\n    kp: 0.001\n    k_p: 0.002\n")
+    _fails(BaselineNode, ["baseline", "--ros-args", "--params-file", str(path)], capsys,
+           "'k_p'")
+
+
+def test_params_files_are_found_in_ros_args_only() -> None:
+    argv = ["x", "--params-file", "no", "--ros-args", "--params-file", "a.yaml", "-p",
+            "k:=1", "--", "--params-file", "no2", "--ros-args", "--params-file", "b.yaml"]
+    assert params_files(argv) == ["a.yaml", "b.yaml"]
+
+
+def test_undeclared_controller_parameter_is_refused(capsys, engine_model_dir) -> None:
+    from diesel_ros.nodes.controller import ControllerNode
+
+    _fails(ControllerNode, ["controller", "--ros-args", "-p", f"model:={engine_model_dir}",
+                            "-p", "eta_opp:=0.9"], capsys, "'eta_opp'", "'eta_op'")
+
+
+def _factories(tmp_path: Path, model_dir: object) -> dict[str, tuple[object, dict]]:
+    from diesel_ros.nodes.controller import ControllerNode
+    from diesel_ros.nodes.excitation import ExcitationNode
+    from diesel_ros.nodes.player import Player
+    from diesel_ros.nodes.recorder import Recorder
+    from diesel_ros.nodes.reference import ReferenceNode
+
+    bag = Path(__file__).resolve().parents[2] / "bags" / "validation"
+    return {"engine": (EngineNode, {}), "baseline": (BaselineNode, {}),
+            "controller": (ControllerNode, {"model": str(model_dir)}),
+            "excitation": (ExcitationNode, {}), "reference": (ReferenceNode, {}),
+            "player": (Player, {"bag": str(bag)}),
+            "recorder": (Recorder, {"output": str(tmp_path / "bag")})}
+
+
+def test_every_shipped_config_file_is_accepted(tmp_path: Path, ros_context,
+                                               engine_model_dir) -> None:
+    import yaml
+
+    from diesel_ros.nodes.parameters import check_undeclared, overrides
+
+    factories = _factories(tmp_path, engine_model_dir)
+    files = sorted(CONFIG.glob("*.yaml"))
+    assert {f.stem for f in files} <= set(factories)
+    for path in files:
+        factory, extra = factories[path.stem]
+        section = yaml.safe_load(path.read_text())[path.stem]["ros__parameters"]
+        node = factory(context=ros_context, parameter_overrides=overrides(
+            **{**section, **extra}))
+        try:
+            check_undeclared(node)  # every key of the file is a parameter of the node
+        finally:
+            if hasattr(node, "close"):
+                node.close()
+            node.destroy_node()
