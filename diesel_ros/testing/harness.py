@@ -26,7 +26,7 @@ import tempfile
 import time
 from collections.abc import Callable, Iterator, Mapping
 from contextlib import contextmanager
-from dataclasses import dataclass, field, fields
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
@@ -59,7 +59,9 @@ SIGNALS = ("speed", "intake_pressure", "airflow", "fuel_flow", "opacity", "pump_
 
 #: Engine parameters the harness sets itself (the rest pass through ``**engine_params``).
 _OWNED = ("mode", "plant", "model", "max_samples", "wait_for_subscribers", "start_delay",
-          "wait_for_recorder")
+          "wait_for_recorder", "wait_for_clock_subscribers", "wait_for_driver")
+#: /clock subscribers the engine waits for: the reference node and the harness's recorder.
+_CLOCK_SUBSCRIBERS = 2
 _RECORDED = (*topics.ENGINE_OUTPUTS, topics.PUMP_POSITION, topics.REFERENCE_SPEED,
              topics.REFERENCE_OPACITY)
 
@@ -245,15 +247,17 @@ def _build_node(factory: Callable[..., Node], context: Any,
 
 
 def _check_engine_params(engine_params: Mapping[str, Any]) -> None:
-    from diesel_ros.engine import EngineConfig
-
-    allowed = {f.name for f in fields(EngineConfig) if not f.name.startswith("_")}
-    allowed |= {"republish_period", "executor"}
     for name in engine_params:
         if name in _OWNED:
             raise TypeError(f"engine parameter '{name}' is set by run_against_engine")
-        if name not in allowed:
-            raise TypeError(f"unknown engine parameter '{name}'; allowed: {sorted(allowed)}")
+
+
+def _check_declared(engine: Node, engine_params: Mapping[str, Any]) -> None:
+    """A parameter the engine did not declare would be ignored silently: refuse it."""
+    unknown = sorted(name for name in engine_params if not engine.has_parameter(name))
+    if unknown:
+        declared = sorted(n for n in engine.get_parameters_by_prefix("") if n not in _OWNED)
+        raise TypeError(f"unknown engine parameter(s) {unknown}; the engine has {declared}")
 
 
 def _profile_file(profile: str | Path | ReferenceProfile | None, tmp: Path) -> str:
@@ -354,9 +358,11 @@ def _run(spec: LoopSpec, params: dict[str, dict[str, object]], profile: Referenc
         session.executor.add_node(user)
         listens = any(s.topic_name == topics.SPEED for s in user.subscriptions)
         engine_values = {**params["engine"], **engine_params,
-                         "wait_for_subscribers": 1 + int(listens)}
+                         "wait_for_subscribers": 1 + int(listens),
+                         "wait_for_clock_subscribers": _CLOCK_SUBSCRIBERS}
         engine_values.pop("wait_for_recorder", None)
         engine = session.add(EngineNode, parameter_overrides=overrides(**engine_values))
+        _check_declared(engine, engine_params)
         started = _spin(session, recorder, engine, spec, timeout, listens)
         session.drain()
         wall = time.monotonic() - started
@@ -407,9 +413,11 @@ def _stall_message(recorder: _Recorder, engine: Any, spec: LoopSpec, timeout: fl
     if sent == 0:
         drivers = engine.count_publishers(topics.PUMP_POSITION)
         listeners = engine.out_pubs[topics.SPEED].get_subscription_count()
+        clocks = engine.clock_pub.get_subscription_count()
         return (f"the engine sent no sample {waited}: it waits for a /engine/pump_position "
-                f"publisher (found {drivers}) and {1 + int(listens)} /engine/speed "
-                f"subscribers (found {listeners})")
+                f"publisher (found {drivers}), {1 + int(listens)} /engine/speed "
+                f"subscribers (found {listeners}) and {_CLOCK_SUBSCRIBERS} /clock "
+                f"subscribers (found {clocks})")
     k = sent - 1
     for topic in (topics.REFERENCE_SPEED, topics.REFERENCE_OPACITY):
         if recorder.count(topic) < len(recorder.stamps):

@@ -110,7 +110,7 @@ def test_engine_parameters_profile_object_and_plain_callables(diesel_loop) -> No
     assert light.speed[0] == pytest.approx(VirtualEngine(EngineConfig(
         initial_pump_position=0.4)).reset().speed)
     assert heavy.speed[-1] < light.speed[-1] - 50  # same T = 0.4, more load torque
-    with pytest.raises(TypeError, match="unknown engine parameter 'load_x'"):
+    with pytest.raises(TypeError, match=r"unknown engine parameter\(s\) \['load_x'\]"):
         diesel_loop(Answers, 5, load_x=1.0)
     with pytest.raises(TypeError, match="'max_samples' is set by run_against_engine"):
         diesel_loop(Answers, 5, max_samples=3)
