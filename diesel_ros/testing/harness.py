@@ -38,7 +38,7 @@ from std_msgs.msg import Float64
 from diesel_ros import topics
 from diesel_ros.nodes.parameters import overrides
 from diesel_ros.nodes.qos import SAMPLE_QOS
-from diesel_ros.signals.reference import ReferenceProfile
+from diesel_ros.signals.reference import ReferenceProfile, acceleration_profile
 from diesel_ros.system.loop import LoopSpec, load_profile, loop_parameters, pump_for_speed
 from diesel_ros.system.session import LocalSession, SessionTimeoutError
 
@@ -331,6 +331,8 @@ def run_against_engine(
             from diesel_ros.system.loop import model_timing
 
             delay, sample_time = model_timing(model)
+            if not profile_file:  # the reference node samples Fig. 11 at the model's Ts
+                loaded = acceleration_profile(sample_time=sample_time)
         initial = engine_params.pop("initial_pump_position",
                                     pump_for_speed(loaded.speed(0), sample_time))
         spec = LoopSpec(n_samples=n_samples, controller="baseline", plant=plant,
