@@ -76,5 +76,7 @@ setup(
     entry_points={
         "console_scripts": [f"{name} = {target}" for name, target in EXECUTABLES.items()]
         + ["diesel-ros = diesel_ros.cli:main"],
+        # the fixtures users test their nodes with (docs/ROS.md): an in-process engine
+        "pytest11": ["diesel_ros.testing = diesel_ros.testing"],
     },
 )
