@@ -54,6 +54,11 @@ setup(
         "rosbags>=0.10,<1",
         "zstandard>=0.22",
         "lz4>=4.0,<5",
+        # the NMPC controller (IPOPT ships inside the wheel)
+        "casadi>=3.8,<3.9",
+        # diesel-ros compare --scheduler: fan the runs out to a Dask cluster
+        "dask>=2026.1",
+        "distributed>=2026.1",
     ],
     extras_require={
         # The ROS 2 (Kilted) wheels from PyPI, for a venv without a ROS 2 install; on a

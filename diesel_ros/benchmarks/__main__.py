@@ -76,10 +76,12 @@ def main() -> None:
 
     localhost_environment(claim=True)
     from diesel_ros.control import bench_control_step
+    from diesel_ros.control.bench_nmpc import bench_nmpc
     from diesel_ros.identification.bench import bench_nnoe
     from diesel_ros.system import bench_dds as dds
     from diesel_ros.system import bench_realtime as realtime
     from diesel_ros.system.bench_recorder import bench_recorder
+    from diesel_ros.system.share import default_model
 
     results: dict[str, Any] = {}
     _run("physics core", _physics_compiled_vs_interpreted, results)
@@ -87,6 +89,8 @@ def main() -> None:
     _run("recorder vs bare mcap writer", bench_recorder, results)
     _run("NNOE fit vs scipy MINPACK", bench_nnoe, results)
     _run("controller step vs bare eq. (21)", bench_control_step, results)
+    _run("NMPC solve per sample (shipped model, H = 10)", lambda: bench_nmpc(default_model()),
+         results)
     _run("realtime mode 100 Hz", lambda: realtime.run(100.0, args.realtime_seconds), results)
     args.out.parent.mkdir(parents=True, exist_ok=True)
     header = (f"<!-- written by `make bench` on {time.strftime('%Y-%m-%d %H:%M')} "
