@@ -13,7 +13,7 @@ import sys
 
 __all__ = ["main"]
 
-_COMMANDS = ("record", "identify", "sweep", "demo", "loop", "bag")
+_COMMANDS = ("record", "identify", "sweep", "demo", "loop", "bag", "fit", "simulate")
 
 
 def build_parser() -> argparse.ArgumentParser:

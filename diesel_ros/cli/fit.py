@@ -1,0 +1,115 @@
+"""``diesel-ros fit``: a MISO model of any system from CSV files or bags.
+
+Each DATA is one experiment (a CSV file or a bag directory). The structure is chosen by
+the free-run error on held-out data (the last quarter of a single record, or
+cross-validation over experiments); ``--na/--nb/--nk/--hidden`` fix parts of it. The
+model directory is written complete or not at all.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import time
+from dataclasses import replace
+from pathlib import Path
+from typing import Any
+
+from diesel_ros.cli._run import CommandError, guarded
+
+
+def columns(text: str) -> list[str]:
+    """``A,B`` as ``["A", "B"]`` (spaces around names dropped)."""
+    names = [n.strip() for n in text.split(",")]
+    if not all(names):
+        raise argparse.ArgumentTypeError(f"empty column name in {text!r}")
+    return names
+
+
+def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
+    """Add the ``fit`` sub-command to the ``diesel-ros`` parser."""
+    p = sub.add_parser("fit", help="fit a model of one output from CSV files or bags",
+                       description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("data", nargs="+", type=Path, help="CSV files or bag directories")
+    p.add_argument("--inputs", required=True, type=columns, help="input columns or topics, A,B")
+    p.add_argument("--output", required=True, help="output column or topic")
+    p.add_argument("--out", required=True, type=Path, help="model directory to write")
+    p.add_argument("--kind", choices=("auto", "nnoe", "deep"), default="nnoe",
+                   help="nnoe (default), deep (torch), or auto: both, the better held-out wins")
+    p.add_argument("--na", type=int, help="past outputs in the regressor (NNOE)")
+    p.add_argument("--nb", type=int, help="past samples of each input (NNOE)")
+    p.add_argument("--nk", type=int, help="delay of each input in samples (NNOE)")
+    p.add_argument("--hidden", type=int, help="hidden units (NNOE)")
+    p.add_argument("--holdout", type=float, default=0.25,
+                   help="held-out fraction of a single record (default 0.25)")
+    p.add_argument("--max-iter", type=int, default=None, help="LM iterations per NNOE fit")
+    p.add_argument("--deep-steps", type=int, default=None, help="Adam steps of the deep model")
+    p.add_argument("--deep-seconds", type=float, default=None,
+                   help="training time limit of the deep model")
+    p.add_argument("--device", choices=("auto", "cpu", "cuda"), default="auto",
+                   help="torch device of the deep model")
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--quiet", action="store_true", help="no progress lines")
+    p.set_defaults(func=guarded(run))
+
+
+def _check_args(args: argparse.Namespace) -> None:
+    for name, low in (("na", 0), ("nb", 1), ("nk", 0), ("hidden", 1), ("max_iter", 1),
+                      ("deep_steps", 1)):
+        value = getattr(args, name)
+        if value is not None and value < low:
+            raise CommandError(f"--{name.replace('_', '-')} must be >= {low}, got {value}")
+    if not 0 < args.holdout < 1:
+        raise CommandError(f"--holdout must be between 0 and 1, got {args.holdout}")
+    if args.output in args.inputs:
+        raise CommandError(f"{args.output!r} is both an input and the output")
+    if args.out.exists() and not args.out.is_dir():
+        raise CommandError(f"--out {args.out} exists and is not a directory")
+
+
+def _space(args: argparse.Namespace) -> Any:
+    from diesel_ros.identification.heldout import SearchSpace
+
+    space = replace(SearchSpace(), na=args.na, nb=args.nb, nk=args.nk, hidden=args.hidden,
+                    tail=args.holdout, seed=args.seed)
+    if args.max_iter is not None:
+        space = replace(space, max_iter=args.max_iter, final_max_iter=args.max_iter)
+    return space
+
+
+def _deep(args: argparse.Namespace) -> Any:
+    if args.kind == "nnoe":
+        return None
+    from diesel_ros.identification.deep import DeepSettings
+
+    settings = replace(DeepSettings(), seed=args.seed, device=args.device)
+    if args.deep_steps is not None:
+        settings = replace(settings, max_steps=args.deep_steps)
+    if args.deep_seconds is not None:
+        settings = replace(settings, max_seconds=args.deep_seconds)
+    return settings
+
+
+def run(args: argparse.Namespace) -> int:
+    """Load the experiments, fit, write the model; a JSON summary goes to stdout."""
+    from diesel_ros.identification.dataset import load_experiments
+    from diesel_ros.identification.generic import fit_model, save_model_dir
+
+    _check_args(args)
+    started = time.monotonic()
+    experiments = load_experiments(args.data, args.inputs, args.output)
+
+    def say(msg: str) -> None:
+        if not args.quiet:
+            print(msg, file=sys.stderr, flush=True)
+
+    say(f"fit: {len(experiments)} experiment(s), "
+        f"{sum(e.n_samples for e in experiments)} samples, kind {args.kind}")
+    model = fit_model(experiments, args.inputs, args.output, args.kind, _space(args),
+                      _deep(args), say)
+    model.report["fit_seconds"] = round(time.monotonic() - started, 2)
+    save_model_dir(model, args.out)
+    print(json.dumps({"kind": model.kind, "heldout_rmse": model.heldout_rmse,
+                      "seconds": model.report["fit_seconds"], "out": str(args.out)}, indent=2))
+    return 0

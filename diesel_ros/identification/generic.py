@@ -1,0 +1,309 @@
+"""Fit, simulate, save and load a single MISO model of any system (``diesel-ros fit``).
+
+:func:`fit_model` takes experiments (:mod:`.dataset`) and returns a :class:`FittedModel`:
+an NNOE chosen by held-out free-run error (:mod:`.heldout`), a deep SUBNET model
+(:mod:`.deep`), or with ``kind="auto"`` whichever of the two free-runs better on the
+same held-out data. Both are judged on the split :func:`.segments.make_folds` makes
+(the deep model on its last fold), so the comparison is on data neither was trained on.
+
+A model directory is ``model.json`` (kind, columns, structure, scaling, the selection
+report) and ``weights.safetensors``, format ``diesel_ros.generic_model``; loading runs
+no code from it. :func:`save_model_dir` writes into a temporary directory beside the
+target and renames it at the end, so a failed or interrupted fit leaves nothing behind.
+"""
+
+from __future__ import annotations
+
+import math
+import shutil
+import tempfile
+import time
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass, field, replace
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from .. import __version__
+from ..fileformat import FileFormat, read_header, read_tensors, write_directory
+from .dataset import Experiment
+from .errors import IdentificationError, ModelFileError
+from .heldout import SearchSpace, select_nnoe
+from .nnoe import NNOE
+from .segments import Segment, make_folds
+
+Progress = Callable[[str], None]
+KINDS = ("auto", "nnoe", "deep")
+GENERIC_FORMAT = FileFormat(
+    name="diesel_ros.generic_model", version=1, header_file="model.json", error=ModelFileError
+)
+
+
+@dataclass
+class FittedModel:
+    """One trained MISO model, its columns and how it was chosen."""
+
+    kind: str
+    inputs: list[str]
+    output: str
+    net: Any  # NNOE or deep.DeepModel
+    heldout_rmse: float
+    report: dict[str, Any] = field(default_factory=dict)
+    sample_time: float | None = None
+
+    @property
+    def max_lag(self) -> int:
+        """Measured outputs a free run starts from."""
+        return int(self.net.max_lag)
+
+    def simulate(self, u: np.ndarray, y: np.ndarray | None = None) -> np.ndarray:
+        """Free run over ``u``: from the first ``max_lag`` outputs of ``y`` when given.
+
+        Without ``y``, the NNOE starts from its training mean output and the deep
+        model from rest (its docstring); the first ``max_lag`` samples are that start.
+        """
+        u = np.asarray(u, dtype=float)
+        if u.ndim != 2 or u.shape[1] != len(self.inputs):
+            raise IdentificationError(
+                f"the model has {len(self.inputs)} input(s) ({', '.join(self.inputs)}), "
+                f"the data {u.shape[1] if u.ndim == 2 else '?'}"
+            )
+        if u.shape[0] <= self.max_lag:
+            raise IdentificationError(
+                f"{u.shape[0]} samples: the model needs more than {self.max_lag} to simulate"
+            )
+        if self.kind == "deep":
+            return np.asarray(self.net.simulate(u, y))
+        y0 = (np.full(self.max_lag, float(self.net.scaling_["y_mean"])) if y is None
+              else np.asarray(y, dtype=float)[: self.max_lag])
+        return np.asarray(self.net.simulate(u, y0))
+
+
+def check_experiments(experiments: Sequence[Experiment]) -> list[Segment]:
+    """The records as (u, y) pairs, refused when an input or the output never moves."""
+    segments = []
+    for e in experiments:
+        if e.y is None:
+            raise IdentificationError(f"{e.source}: the output column is needed to fit")
+        segments.append((e.u, e.y))
+    u = np.vstack([s[0] for s in segments])
+    y = np.concatenate([s[1] for s in segments])
+    for i in np.flatnonzero(np.ptp(u, axis=0) == 0):
+        raise IdentificationError(f"input {int(i) + 1} is constant over all the data: "
+                                  f"nothing can be learnt about its effect")
+    if np.ptp(y) == 0:
+        raise IdentificationError("the output is constant over all the data")
+    return segments
+
+
+def metrics(y: np.ndarray, yhat: np.ndarray, skip: int) -> dict[str, float]:
+    """RMSE, FIT (%, as ``identify`` reports it) and sample count after ``skip``."""
+    from .identify import fit_percent
+
+    y, yhat = np.asarray(y, dtype=float)[skip:], np.asarray(yhat, dtype=float)[skip:]
+    return {"rmse": float(np.sqrt(np.mean((y - yhat) ** 2))),
+            "fit": float(fit_percent(y, yhat)), "n": int(y.size)}
+
+
+def fit_model(
+    experiments: Sequence[Experiment],
+    inputs: Sequence[str],
+    output: str,
+    kind: str = "auto",
+    space: SearchSpace | None = None,
+    deep_settings: Any = None,
+    progress: Progress | None = None,
+) -> FittedModel:
+    """Fit a model of ``output`` from ``inputs`` over the experiments (module doc).
+
+    Raises:
+        IdentificationError: unknown kind, records too short, constant signals.
+    """
+    if kind not in KINDS:
+        raise IdentificationError(f"kind must be one of {', '.join(KINDS)}, got {kind!r}")
+    segments = check_experiments(experiments)
+    space = space or SearchSpace()
+    ts = experiments[0].sample_time
+    candidates = []
+    if kind in ("nnoe", "auto"):
+        candidates.append(_fit_nnoe(segments, space, progress))
+    if kind in ("deep", "auto"):
+        candidates.append(_fit_deep(segments, space, deep_settings, progress))
+    if kind == "auto":
+        _auto_scores(candidates, segments, space)
+    best = min(candidates, key=lambda c: c[2]) if kind == "auto" else candidates[0]
+    report = dict(best[3])
+    if kind == "auto":
+        report["auto"] = {c[0]: {"heldout_rmse": c[2], "seconds": c[3].get("seconds")}
+                          for c in candidates}
+    return FittedModel(best[0], list(inputs), output, best[1], best[2], report, ts)
+
+
+def _fit_nnoe(segments: list[Segment], space: SearchSpace, progress: Progress | None) -> Any:
+    selection = select_nnoe(segments, space, progress)
+    report = selection.to_dict()
+    report["last_fold_rmse"] = _last_fold_rmse(selection, segments, space)
+    return ["nnoe", selection.model, selection.heldout_rmse, report]
+
+
+def _last_fold_rmse(selection: Any, segments: list[Segment], space: SearchSpace) -> float:
+    """The chosen structure's held-out RMSE on the last fold (what the deep model sees)."""
+    folds = make_folds(segments, space.tail)
+    if len(folds) == 1:
+        return float(selection.heldout_rmse)
+    from .segments import fit_segments, free_run_errors
+
+    m = selection.model
+    probe = NNOE(m.na, m.nb, m.nk, m.hidden, weight_decay=m.weight_decay, seed=m.seed,
+                 restarts=space.restarts)
+    fit_segments(probe, folds[-1].train, space.max_iter)
+    e = free_run_errors(probe, folds[-1].held, _skip(space, segments))
+    return float(np.sqrt(np.mean(e**2)))
+
+
+def _skip(space: SearchSpace, segments: list[Segment]) -> int:
+    from .heldout import _max_lag
+
+    return _max_lag(space, segments[0][0].shape[1])
+
+
+def _fit_deep(
+    segments: list[Segment], space: SearchSpace, settings: Any, progress: Progress | None
+) -> Any:
+    from .deep import DeepSettings, fit_deep
+
+    settings = settings or DeepSettings(seed=space.seed)
+    fold = make_folds(segments, space.tail)[-1]
+    skip = max(_skip(space, segments), settings.n_lag)
+    model, report = fit_deep(fold.train, fold.held, settings, skip, progress)
+    return ["deep", model, report["heldout_rmse"], report]
+
+
+def _auto_scores(candidates: list[Any], segments: list[Segment], space: SearchSpace) -> None:
+    """Judge NNOE and deep on the same held-out data: the last fold."""
+    for cand in candidates:
+        if cand[0] == "nnoe":
+            cand[2] = cand[3]["last_fold_rmse"]
+
+
+# ----------------------------------------------------------------------- files
+def _header(model: FittedModel) -> dict[str, Any]:
+    net = model.net
+    if model.kind == "nnoe":
+        structure: dict[str, Any] = net.structure()
+        scaling = net.scaling_
+    else:
+        structure = {"n_u": net.n_u, **net.settings.structure()}
+        scaling = net.scaling
+    return {"kind": model.kind, "inputs": model.inputs, "output": model.output,
+            "sample_time": model.sample_time, "structure": structure,
+            "scaling": {k: np.asarray(v).tolist() for k, v in scaling.items()},
+            "heldout_rmse": model.heldout_rmse, "report": model.report,
+            "diesel_ros_version": __version__, "written": time.strftime("%Y-%m-%dT%H:%M:%S")}
+
+
+def save_model_dir(model: FittedModel, directory: Path | str) -> Path:
+    """Write the model; the directory appears complete or not at all (module doc)."""
+    target = Path(directory)
+    target.parent.mkdir(parents=True, exist_ok=True)
+    tmp = Path(tempfile.mkdtemp(prefix=f".{target.name}.", dir=target.parent))
+    try:
+        tensors = ({"theta": model.net.theta_} if model.kind == "nnoe" else model.net.tensors())
+        write_directory(GENERIC_FORMAT, tmp, _header(model), tensors)
+        _replace_dir(tmp, target)
+    except BaseException:
+        shutil.rmtree(tmp, ignore_errors=True)
+        raise
+    return target
+
+
+def _replace_dir(new: Path, target: Path) -> None:
+    """Put ``new`` in place of ``target`` (a model directory, or nothing)."""
+    if target.exists():
+        foreign = not target.is_dir() or (
+            any(target.iterdir()) and not (target / "model.json").exists()
+        )
+        if foreign:
+            raise IdentificationError(
+                f"{target} exists and is not a model directory: not replaced"
+            )
+        old = target.with_name(f".{target.name}.old")
+        shutil.rmtree(old, ignore_errors=True)
+        target.rename(old)
+        new.rename(target)
+        shutil.rmtree(old, ignore_errors=True)
+    else:
+        new.rename(target)
+
+
+def _need(doc: dict[str, Any], key: str, kind: type | tuple[type, ...], where: str) -> Any:
+    value = doc.get(key)
+    if not isinstance(value, kind) or isinstance(value, bool):
+        raise ModelFileError(f"{where}: {key!r} is missing or of the wrong type")
+    return value
+
+
+def _scaling(doc: dict[str, Any], n_u: int, where: str) -> dict[str, np.ndarray]:
+    sc = _need(doc, "scaling", dict, where)
+    try:
+        out = {k: np.asarray(sc[k], dtype=float) for k in ("u_mean", "u_std", "y_mean", "y_std")}
+    except (KeyError, TypeError, ValueError):
+        raise ModelFileError(f"{where}: 'scaling' lacks a field or holds a non-number") from None
+    if out["u_mean"].shape != (n_u,) or out["u_std"].shape != (n_u,) or not all(
+        np.all(np.isfinite(v)) for v in out.values()) or np.any(out["u_std"] <= 0) or not (
+            float(out["y_std"]) > 0):
+        raise ModelFileError(f"{where}: 'scaling' does not match {n_u} input(s)")
+    return out
+
+
+def load_model_dir(directory: Path | str) -> FittedModel:
+    """Read a model written by :func:`save_model_dir`, checking everything it needs.
+
+    Raises:
+        ModelFileError: missing, foreign (another format, e.g. an engine model), of
+            another version, or inconsistent.
+    """
+    doc = read_header(GENERIC_FORMAT, directory)
+    where = str(Path(directory) / GENERIC_FORMAT.header_file)
+    kind = doc.get("kind")
+    if kind not in ("nnoe", "deep"):
+        raise ModelFileError(
+            f"{where}: unknown model kind {kind!r} (this version reads nnoe, deep)"
+        )
+    inputs = [str(s) for s in _need(doc, "inputs", list, where)]
+    output = str(_need(doc, "output", str, where))
+    st = _need(doc, "structure", dict, where)
+    scaling = _scaling(doc, len(inputs), where)
+    try:
+        net = _nnoe_net(st, scaling, directory) if kind == "nnoe" else _deep_net(
+            st, scaling, len(inputs), directory, where)
+    except (TypeError, ValueError, KeyError) as exc:
+        raise ModelFileError(f"{where}: bad structure ({exc})") from None
+    rmse = doc.get("heldout_rmse")
+    ts = doc.get("sample_time")
+    return FittedModel(str(kind), inputs, output, net,
+                       float(rmse) if isinstance(rmse, (int, float)) else math.nan,
+                       doc.get("report") or {}, float(ts) if isinstance(ts, (int, float)) else None)
+
+
+def _nnoe_net(st: dict[str, Any], scaling: dict[str, np.ndarray], directory: Path | str) -> NNOE:
+    net = NNOE(st["na"], st["nb"], st["nk"], st["hidden"], weight_decay=st.get("weight_decay", 0.0))
+    if len(net.nb) != scaling["u_mean"].size:
+        raise ValueError("nb does not match the inputs")
+    theta = read_tensors(GENERIC_FORMAT, directory, {"theta": (net.n_params,)})["theta"]
+    net.set_weights(theta, scaling)
+    return net
+
+
+def _deep_net(st: dict[str, Any], scaling: dict[str, np.ndarray], n_u: int,
+              directory: Path | str, where: str) -> Any:
+    from .deep import DeepModel, DeepSettings
+
+    if int(st["n_u"]) != n_u or min(int(st[k]) for k in ("n_lag", "nx", "hidden")) < 1:
+        raise ValueError("n_u, n_lag, nx, hidden must be positive and match the inputs")
+    settings = replace(DeepSettings(), n_lag=int(st["n_lag"]), nx=int(st["nx"]),
+                       hidden=int(st["hidden"]))
+    model = DeepModel(n_u, settings, scaling, "cpu")
+    model.load_tensors(read_tensors(GENERIC_FORMAT, directory, model.tensor_shapes()))
+    return model
