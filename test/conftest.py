@@ -8,68 +8,37 @@ from __future__ import annotations
 
 import os
 import sys
-import time
-from collections.abc import Callable, Iterator
+from collections.abc import Callable
 
 import pytest
 
-from diesel_ros.ros_env import claim_domain_id
+from diesel_ros.testing import own_domain_id, spin_until
 
+# Our suite uses the fixtures we ship to users (diesel_ros.testing, loaded through its
+# pytest11 entry point): one locked, localhost-only domain per test process, exported so
+# that nodes started as subprocesses join it. The short names below are our own tests'.
+DOMAIN_ID = own_domain_id()
 os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
 os.environ.setdefault("RMW_IMPLEMENTATION", "rmw_fastrtps_cpp")
 os.environ.setdefault("AMENT_PREFIX_PATH", sys.prefix)
-# Each pytest process runs on a domain of its own: the one the Makefile's wrapper locked
-# for it, or else one it locks now, whatever ROS_DOMAIN_ID the caller had.
-_locked = os.environ.get("DIESEL_ROS_DOMAIN_LOCKED")
-if _locked and _locked == os.environ.get("ROS_DOMAIN_ID"):
-    DOMAIN_ID = int(_locked)
-else:
-    DOMAIN_ID = claim_domain_id()
 os.environ["ROS_DOMAIN_ID"] = str(DOMAIN_ID)
 
 
 @pytest.fixture
-def ros_context() -> Iterator[object]:
-    """A fresh rclpy Context on this process's domain, shut down after the test."""
-    import rclpy
-
-    context = rclpy.Context()
-    rclpy.init(context=context, domain_id=DOMAIN_ID)
-    try:
-        yield context
-    finally:
-        if context.ok():
-            rclpy.shutdown(context=context)
+def ros_context(diesel_context: object) -> object:
+    """A fresh rclpy Context on this process's domain (the plugin's ``diesel_context``)."""
+    return diesel_context
 
 
 @pytest.fixture
-def executor(ros_context: object) -> Iterator[object]:
-    """A SingleThreadedExecutor on the test's context; its nodes are destroyed after."""
-    from rclpy.executors import SingleThreadedExecutor
-
-    ex = SingleThreadedExecutor(context=ros_context)
-    try:
-        yield ex
-    finally:
-        for node in list(ex.get_nodes()):
-            ex.remove_node(node)
-            node.destroy_node()
-        ex.shutdown(timeout_sec=1.0)
-
-
-def spin_until(executor: object, predicate: Callable[[], bool], timeout: float = 10.0) -> bool:
-    """Spin ``executor`` until ``predicate()`` holds or ``timeout`` seconds pass."""
-    deadline = time.monotonic() + timeout
-    while not predicate():
-        if time.monotonic() > deadline:
-            return False
-        executor.spin_once(timeout_sec=0.01)
-    return True
+def executor(diesel_executor: object) -> object:
+    """A SingleThreadedExecutor on the test's context (the plugin's ``diesel_executor``)."""
+    return diesel_executor
 
 
 @pytest.fixture
 def spin() -> Callable[..., bool]:
-    """The :func:`spin_until` helper as a fixture."""
+    """``spin(executor, predicate, timeout)``: the plugin's :func:`spin_until`."""
     return spin_until
 
 
