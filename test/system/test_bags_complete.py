@@ -1,0 +1,47 @@
+"""Every run with a bag holds every sample on the k*Ts grid, none lost.
+
+In lockstep the engine waits for the recorder's acknowledgment of each whole sample
+(outputs, command, references), so even a recorder in its own process, slower than the
+loop, cannot fall behind far enough for a DDS history to overflow.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+from diesel_ros.bag import bag_info, read_signals
+from diesel_ros.bag.metadata import LOST_KEY
+from diesel_ros.system.loop import LoopSpec, at_rest, load_profile, run_loop
+from diesel_ros.system.processes import run_processes
+from diesel_ros.system.record import record
+
+SIGNALS = ("speed", "intake_pressure", "airflow", "fuel_flow", "opacity", "pump_position",
+           "reference_speed", "reference_opacity")
+
+
+def _complete(bag: Path, n: int, signals: tuple[str, ...] = SIGNALS) -> None:
+    got = read_signals(bag)  # raises on a missing or doubled sample
+    assert (got.start_index, got.n_samples, got.sample_time) == (0, n, 0.1)
+    assert all(s in got.signals and len(got.signals[s]) == n for s in signals)
+    assert bag_info(bag).custom_data.get(LOST_KEY) == "0"
+
+
+def _spec(bag: Path, n: int) -> LoopSpec:
+    profile = load_profile("")
+    return LoopSpec(n_samples=n, controller="baseline", bag=bag,
+                    **at_rest(profile, "baseline"))
+
+
+def test_record_bag_is_complete(tmp_path: Path) -> None:
+    record(tmp_path / "bag", 300, seed=3, noise=True)
+    _complete(tmp_path / "bag", 300, SIGNALS[:6])
+
+
+def test_one_process_loop_bag_is_complete(tmp_path: Path) -> None:
+    run_loop(_spec(tmp_path / "bag", 120))
+    _complete(tmp_path / "bag", 120)
+
+
+def test_one_process_per_node_loop_bag_is_complete(tmp_path: Path) -> None:
+    run_processes(_spec(tmp_path / "bag", 120))
+    _complete(tmp_path / "bag", 120)
