@@ -20,6 +20,7 @@ EXECUTABLES = {
     "reference": "diesel_ros.nodes.reference:main",
     "controller": "diesel_ros.nodes.controller:main",
     "baseline": "diesel_ros.nodes.baseline:main",
+    "nmpc": "diesel_ros.nodes.nmpc:main",
     "recorder": "diesel_ros.nodes.recorder:main",
     "player": "diesel_ros.nodes.player:main",
 }
@@ -28,6 +29,7 @@ data_files = [
     ("share/ament_index/resource_index/packages", [f"resource/{PACKAGE}"]),
     (f"share/{PACKAGE}", ["package.xml"]),
     (f"share/{PACKAGE}/config", sorted(glob("config/*.yaml"))),
+    (f"share/{PACKAGE}/config/profiles", sorted(glob("config/profiles/*.yaml"))),
     (f"share/{PACKAGE}/launch", sorted(glob("launch/*.launch.py"))),
     # the default identified model (make model), used when no model is given
     (f"share/{PACKAGE}/models/default", sorted(glob("models/default/*"))),

@@ -32,7 +32,9 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
                        description=__doc__)
     p.add_argument("--model", type=Path, default=None,
                    help="identified model (default: the model shipped in the package)")
-    p.add_argument("--controller", default="neural", choices=("neural", "baseline"))
+    p.add_argument("--controller", default="neural", choices=("neural", "baseline", "nmpc"))
+    p.add_argument("--opacity-weight", type=float, default=10.0,
+                   help="nmpc: weight of the opacity excess over Op_ref")
     p.add_argument("--plant", default="physics", choices=("physics", "neural"))
     p.add_argument("--eta-op", type=float, default=0.2)
     p.add_argument("--no-learning", action="store_true", help="freeze the weights")
@@ -52,7 +54,7 @@ def run(args: argparse.Namespace) -> int:
     shipped in the package is used. The controller delay comes from that model, so the
     loop runs with the timing the model was identified with.
     """
-    if (args.controller == "neural" or args.plant == "neural") and args.model is None:
+    if (args.controller in ("neural", "nmpc") or args.plant == "neural") and args.model is None:
         from diesel_ros.system.share import default_model
 
         try:
@@ -64,6 +66,7 @@ def run(args: argparse.Namespace) -> int:
     spec = LoopSpec(
         n_samples=profile.n_samples * max(args.passes, 1), controller=args.controller,
         plant=args.plant, model=args.model, eta_op=args.eta_op, learning=not args.no_learning,
+        opacity_weight=args.opacity_weight,
         weights=args.weights, save_weights=args.save_weights, profile_file=args.profile,
         repeat=args.passes > 1, bag=args.bag, sample_time=profile.sample_time,
         delay=delay, **at_rest(profile, args.controller))

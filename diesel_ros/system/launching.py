@@ -11,7 +11,14 @@ import math
 import time
 from pathlib import Path
 
-from diesel_ros.system.loop import DEFAULT_DELAY, LoopSpec, loop_parameters, model_timing
+from diesel_ros.system.loop import (
+    CONTROLLER_NODES,
+    DEFAULT_DELAY,
+    MODEL_CONTROLLERS,
+    LoopSpec,
+    loop_parameters,
+    model_timing,
+)
 from diesel_ros.system.share import default_model
 
 __all__ = [
@@ -29,10 +36,12 @@ __all__ = [
 #: name -> (default, description) of closed_loop.launch.py's arguments.
 CLOSED_LOOP_ARGUMENTS: dict[str, tuple[str, str]] = {
     "model": ("", "identified model directory ('': the default model shipped in the package)"),
-    "controller": ("neural", "who drives the pump: neural (NN_U, eq. (21)) or baseline (PI)"),
+    "controller": ("neural", "who drives the pump: neural (NN_U, eq. (21)), baseline (PI) "
+                             "or nmpc (CasADi/IPOPT on the model)"),
     "plant": ("physics", "engine plant: physics (virtual engine) or neural (the model)"),
     "mode": ("realtime", "engine pacing: realtime (one sample per Ts) or lockstep"),
     "eta_op": ("0.2", "opacity weighting eta_Op of the neural controller (settable live)"),
+    "opacity_weight": ("10.0", "the nmpc's weight of the opacity excess (settable live)"),
     "learning": ("true", "update the neural controller's weights online (eq. (21))"),
     "weights": ("", "controller directory to start from ('': a fresh network)"),
     "save_weights": ("", "controller directory to save the weights to at the end"),
@@ -118,14 +127,15 @@ def _model(text: str, needed: bool) -> Path | None:
 
 def closed_loop_spec(values: dict[str, str]) -> LoopSpec:
     """The :class:`LoopSpec` of closed_loop.launch.py's argument values (all strings)."""
-    controller = _choice("controller", values["controller"], ("neural", "baseline"))
+    controller = _choice("controller", values["controller"], tuple(CONTROLLER_NODES))
     plant = _choice("plant", values["plant"], ("physics", "neural"))
-    model = _model(values["model"], needed=controller == "neural" or plant == "neural")
+    model = _model(values["model"], needed=controller in MODEL_CONTROLLERS or plant == "neural")
     delay, sample_time = model_timing(model) if model is not None else (DEFAULT_DELAY, 0.1)
     return LoopSpec(
         controller=controller, plant=plant, model=model,
         mode=_choice("mode", values["mode"], ("realtime", "lockstep")),
         eta_op=_eta(values["eta_op"]), learning=parse_bool("learning", values["learning"]),
+        opacity_weight=_number("opacity_weight", values.get("opacity_weight", "10.0"), 0.0, 1e6),
         weights=Path(values["weights"]) if values["weights"] else None,
         save_weights=Path(values["save_weights"]) if values["save_weights"] else None,
         profile_file=values["profile"], repeat=parse_bool("repeat", values["repeat"]),

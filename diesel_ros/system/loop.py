@@ -25,6 +25,8 @@ from diesel_ros.system.probe import Probe
 from diesel_ros.system.session import LocalSession
 
 __all__ = [
+    "CONTROLLER_NODES",
+    "MODEL_CONTROLLERS",
     "LoopResult",
     "LoopSpec",
     "at_rest",
@@ -43,16 +45,23 @@ RECORDED = (*topics.ENGINE_OUTPUTS, topics.PUMP_POSITION, topics.APPLIED_PUMP_PO
 #: d of the model when a loop runs without one (the baseline on the physics engine).
 DEFAULT_DELAY = 4
 
+#: LoopSpec.controller -> the node (and executable) that drives the pump position.
+CONTROLLER_NODES = {"neural": "controller", "baseline": "baseline", "nmpc": "nmpc"}
+
+#: controllers that plan or learn through an identified model (they need ``model``).
+MODEL_CONTROLLERS = ("neural", "nmpc")
+
 
 @dataclass
 class LoopSpec:
     """One closed-loop run; defaults are the paper's set-up at Ts = 0.1 s."""
 
     n_samples: int = 0  #: samples k = 0 .. n-1 (0: until stopped, as under ros2 launch)
-    controller: str = "neural"  #: "neural" or "baseline"
+    controller: str = "neural"  #: "neural", "baseline" or "nmpc"
     plant: str = "physics"  #: engine plant: "physics" or "neural"
     model: Path | None = None  #: identified model (neural controller, neural plant)
     eta_op: float = 0.0
+    opacity_weight: float = 10.0  #: the NMPC's weight of the opacity excess
     learning: bool = True
     weights: Path | None = None  #: controller directory to start from
     save_weights: Path | None = None  #: where the controller saves on close
@@ -72,7 +81,7 @@ class LoopSpec:
     @property
     def controller_node(self) -> str:
         """Name (and executable) of the node that drives the pump position."""
-        return "controller" if self.controller == "neural" else "baseline"
+        return CONTROLLER_NODES.get(self.controller, "baseline")
 
 
 def loop_parameters(spec: LoopSpec) -> dict[str, dict[str, object]]:
@@ -112,6 +121,9 @@ def _controller_parameters(spec: LoopSpec) -> dict[str, object]:
                 "learning": spec.learning, "sample_time": spec.sample_time,
                 "weights": str(spec.weights or ""),
                 "save_weights": str(spec.save_weights or ""), **spec.controller_params}
+    if spec.controller == "nmpc":
+        return {"model": str(spec.model or ""), "sample_time": spec.sample_time,
+                "opacity_weight": float(spec.opacity_weight), **spec.controller_params}
     return {"sample_time": spec.sample_time, **spec.controller_params}
 
 
@@ -134,6 +146,7 @@ class LoopResult:
     signals: dict[str, np.ndarray]
     criterion: list[float]  #: per-sample e_y^2 + eta e_z^2 of the neural controller
     rejected: int
+    solve_ms: list[float] = field(default_factory=list)  #: the NMPC's per-sample solves
 
 
 def run_loop(spec: LoopSpec) -> LoopResult:
@@ -141,6 +154,7 @@ def run_loop(spec: LoopSpec) -> LoopResult:
     from diesel_ros.nodes.baseline import BaselineNode
     from diesel_ros.nodes.controller import ControllerNode
     from diesel_ros.nodes.engine import EngineNode
+    from diesel_ros.nodes.nmpc import NmpcNode
     from diesel_ros.nodes.recorder import Recorder
     from diesel_ros.nodes.reference import ReferenceNode
 
@@ -155,7 +169,8 @@ def run_loop(spec: LoopSpec) -> LoopResult:
                 **params["recorder"], discovery_period=0.0))
         probe = session.add(Probe)
         session.add(ReferenceNode, parameter_overrides=overrides(**params["reference"]))
-        factory = ControllerNode if spec.controller == "neural" else BaselineNode
+        factory = {"neural": ControllerNode, "nmpc": NmpcNode}.get(spec.controller,
+                                                                  BaselineNode)
         ctrl = session.add(factory, parameter_overrides=overrides(
             **params[spec.controller_node]))
         engine = session.add(EngineNode, parameter_overrides=overrides(**params["engine"]))
@@ -166,7 +181,8 @@ def run_loop(spec: LoopSpec) -> LoopResult:
         session.drain()
         criterion = list(getattr(ctrl, "criterion", []))
         rejected = int(getattr(ctrl, "rejected", 0)) + engine.guard.rejected
-        return LoopResult(probe.signals(), criterion, rejected)
+        solve_ms = list(getattr(getattr(ctrl, "controller", None), "solve_ms", []))
+        return LoopResult(probe.signals(), criterion, rejected, solve_ms)
 
 
 def _with_probe(spec: LoopSpec) -> LoopSpec:
@@ -183,12 +199,13 @@ def load_profile(path: str) -> ReferenceProfile:
 def at_rest(profile: ReferenceProfile, controller: str) -> dict[str, Any]:
     """LoopSpec fields that start a run at rest at the profile's first speed.
 
-    The engine and the controller (the baseline's integrator, NN_U's initial law) both
-    start from the pump position that holds that speed, so the first transient is the
-    profile's own, not a settling of the plant.
+    The engine and the controller (the baseline's integrator, NN_U's initial law, the
+    NMPC's T(-1)) both start from the pump position that holds that speed, so the first
+    transient is the profile's own, not a settling of the plant.
     """
     t0 = pump_for_speed(profile.speed(0), profile.sample_time)
-    start = "initial_integral" if controller == "baseline" else "network.init_command"
+    start = {"baseline": "initial_integral", "nmpc": "init_command"}.get(
+        controller, "network.init_command")
     return {"initial_pump_position": t0, "controller_params": {start: t0}}
 
 
