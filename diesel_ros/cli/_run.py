@@ -1,9 +1,23 @@
-"""What every sub-command shares: one line and exit code 2 for errors a user can fix."""
+"""What every sub-command shares: one line and exit code 2 for errors a user can fix.
+
+And the rules every command follows for its options (:func:`check_number`) and its
+output directory (:func:`add_force`, :func:`output_directory`: refused when it exists
+unless ``--force``, written atomically so a failed or interrupted run leaves nothing).
+"""
 
 from __future__ import annotations
 
+import argparse
+import contextlib
+import math
+import os
+import shutil
+import signal
 import sys
-from collections.abc import Callable
+import tempfile
+from collections.abc import Callable, Iterator
+from pathlib import Path
+from types import FrameType
 from typing import TypeVar
 
 T = TypeVar("T")
@@ -15,6 +29,8 @@ class CommandError(Exception):
 
 def user_errors() -> tuple[type[BaseException], ...]:
     """The error families of the core that mean bad input rather than a bug."""
+    from rclpy.exceptions import ParameterException  # a node's value out of its ROS range
+
     from diesel_ros.bag import BagError
     from diesel_ros.control.errors import ControlError
     from diesel_ros.engine import EngineError
@@ -24,7 +40,8 @@ def user_errors() -> tuple[type[BaseException], ...]:
     from diesel_ros.system.session import SessionTimeoutError
 
     return (CommandError, BagError, ControlError, EngineError, IdentificationError,
-            ParameterError, SessionTimeoutError, ExcitationError, ProfileError, OSError)
+            ParameterError, ParameterException, SessionTimeoutError, ExcitationError,
+            ProfileError, OSError)
 
 
 def guarded(handler: Callable[[T], int]) -> Callable[[T], int]:
@@ -38,3 +55,151 @@ def guarded(handler: Callable[[T], int]) -> Callable[[T], int]:
             return 2
 
     return run
+
+
+#: Units of the closed-loop metrics (control/metrics.py), carried by every metrics JSON
+#: and table the commands print.
+METRIC_UNITS = {"samples": "samples", "speed_rmse": "rpm", "speed_rmse_transient": "rpm",
+                "opacity_peak": "%", "opacity_excess": "% s",
+                "eta_op": "normalised: 1 weighs 10 % of opacity like 500 rpm of speed",
+                "training_criterion": "normalised (half the pass sum of eq. 22 terms)"}
+
+
+# -- checked arguments ----------------------------------------------------------------
+def check_number(name: str, value: float, *, lo: float | None = None,
+                 hi: float | None = None, lo_open: bool = False) -> float:
+    """``value`` if finite and within [lo, hi] (``lo_open``: > lo), else a CommandError.
+
+    argparse takes ``nan``, ``inf`` and negative numbers for any float or int option;
+    each command checks its options here before it creates or starts anything.
+    """
+    bad = not math.isfinite(value) or (lo is not None and (value <= lo if lo_open
+                                                             else value < lo)) \
+        or (hi is not None and value > hi)
+    if bad:
+        if lo is not None and hi is not None:
+            want = f" in {'(' if lo_open else '['}{_fmt(lo)}, {_fmt(hi)}]"
+        elif lo is not None:
+            want = f" {'>' if lo_open else '>='} {_fmt(lo)}"
+        else:
+            want = "" if hi is None else f" <= {_fmt(hi)}"
+        kind = "an integer" if isinstance(value, int) else "a finite number"
+        raise CommandError(f"{name} must be {kind}{want}, got {value!r}")
+    return value
+
+
+def _fmt(v: float) -> str:
+    return str(int(v)) if float(v).is_integer() and abs(v) < 1e16 else f"{v:g}"
+
+
+# -- output directories -----------------------------------------------------------------
+def add_force(parser: argparse.ArgumentParser) -> None:
+    """The ``--force`` option of every command that writes an output directory."""
+    parser.add_argument("--force", action="store_true",
+                        help="replace an existing output directory (only once the run "
+                             "succeeded)")
+
+
+def check_output(path: Path, force: bool, option: str = "--out") -> None:
+    """Refuse an existing ``path`` unless ``force``: the rule of every command.
+
+    Called before any work, so a run that would be refused at its end never starts.
+    """
+    if (path.exists() or path.is_symlink()) and not force:
+        raise CommandError(f"{option} {path} exists; choose a new directory or pass --force")
+
+
+@contextlib.contextmanager
+def output_directory(path: Path, force: bool, *, create: bool = True,
+                     option: str = "--out") -> Iterator[Path]:
+    """Write an output directory atomically: into a staging directory, renamed at the end.
+
+    Yields the directory to write into (created when ``create``; otherwise a path whose
+    parent exists, for writers that create their directory themselves, like a bag). On
+    success it replaces ``path`` (which may exist only with ``force``); on any error or
+    interrupt the staging directory is removed, so ``path`` is either the old one or
+    the complete new one, never half-written or empty.
+    """
+    check_output(path, force, option)
+    parent = path.absolute().parent
+    try:
+        parent.mkdir(parents=True, exist_ok=True)
+        staging = Path(tempfile.mkdtemp(prefix=f".{path.name}.", suffix=".partial",
+                                        dir=parent))
+    except OSError as exc:
+        raise CommandError(f"cannot write {option} {path}: {exc.strerror or exc}") from None
+    target = staging / path.name  # a bag names its files after its directory
+    if create:
+        target.mkdir()
+    try:
+        yield target
+        if not target.exists():
+            raise CommandError(f"the run wrote nothing to {path}")
+        _replace(target, path)
+    finally:
+        shutil.rmtree(staging, ignore_errors=True)
+
+
+def _replace(new: Path, path: Path) -> None:
+    """Move ``new`` to ``path``, removing an old ``path`` (allowed by ``force``) first."""
+    if path.is_dir() and not path.is_symlink():
+        old = path.with_name(f".{path.name}.old-{os.getpid()}")
+        os.replace(path, old)
+        os.replace(new, path)
+        shutil.rmtree(old, ignore_errors=True)
+        return
+    if path.exists() or path.is_symlink():
+        path.unlink()
+    os.replace(new, path)
+
+
+# -- interrupts -------------------------------------------------------------------------
+#: Where a Ctrl-C may land as KeyboardInterrupt: the commands' own loops, which let it
+#: unwind through the session (closing bags). Anywhere else (inside rclpy converting a
+#: message, inside a node's callback writing a bag) it would corrupt that call.
+_SAFE_FRAMES = (os.sep + os.path.join("diesel_ros", "system") + os.sep,
+                os.sep + os.path.join("diesel_ros", "cli") + os.sep,
+                os.sep + os.path.join("diesel_ros", "progress.py"))
+
+
+class SafeInterrupt:
+    """SIGINT/SIGTERM become KeyboardInterrupt only at a safe point of the main loop.
+
+    The first signal is remembered (:attr:`requested`) and re-checked every 20 ms
+    (SIGALRM) until the running Python frame is the command's own loop; further
+    signals are ignored, so closing the bag is never interrupted in turn.
+    """
+
+    SIGNALS = (signal.SIGINT, signal.SIGTERM)
+
+    def __init__(self) -> None:
+        self.requested: int | None = None
+        self._previous: dict[int, object] = {}
+
+    def _on_signal(self, signum: int, frame: FrameType | None) -> None:
+        if self.requested is None:
+            self.requested = signum
+            for sig in self.SIGNALS:
+                signal.signal(sig, signal.SIG_IGN)
+        self._try_raise(frame)
+
+    def _on_alarm(self, _signum: int, frame: FrameType | None) -> None:
+        self._try_raise(frame)
+
+    def _try_raise(self, frame: FrameType | None) -> None:
+        where = frame.f_code.co_filename if frame is not None else ""
+        if any(part in where for part in _SAFE_FRAMES):
+            signal.setitimer(signal.ITIMER_REAL, 0.0)
+            raise KeyboardInterrupt
+        signal.setitimer(signal.ITIMER_REAL, 0.02)
+
+    def __enter__(self) -> SafeInterrupt:
+        for sig in self.SIGNALS:
+            self._previous[sig] = signal.signal(sig, self._on_signal)
+        self._previous[signal.SIGALRM] = signal.signal(signal.SIGALRM, self._on_alarm)
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        signal.setitimer(signal.ITIMER_REAL, 0.0)
+        for sig, handler in self._previous.items():  # the bags are closed by now
+            signal.signal(sig, handler)  # type: ignore[arg-type]

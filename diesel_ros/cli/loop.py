@@ -12,7 +12,16 @@ import json
 from pathlib import Path
 from typing import TYPE_CHECKING
 
-from diesel_ros.cli._run import CommandError, guarded
+from diesel_ros.cli._run import (
+    METRIC_UNITS,
+    CommandError,
+    SafeInterrupt,
+    add_force,
+    check_number,
+    check_output,
+    guarded,
+    output_directory,
+)
 from diesel_ros.system.loop import (
     DEFAULT_DELAY,
     LoopSpec,
@@ -44,7 +53,17 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
     p.add_argument("--passes", type=int, default=1, help="times through the profile")
     p.add_argument("--bag", type=Path, default=None, help="record the run to this bag")
     p.add_argument("--processes", action="store_true", help="one process per node")
+    add_force(p)
     p.set_defaults(func=guarded(run))
+
+
+def check_args(args: argparse.Namespace) -> None:
+    """The options checked before any node starts or any bag directory is created."""
+    check_number("--eta-op", args.eta_op, lo=0.0)
+    check_number("--opacity-weight", args.opacity_weight, lo=0.0, hi=1e6)
+    check_number("--passes", args.passes, lo=1, hi=10**6)
+    if args.bag is not None:
+        check_output(args.bag, args.force, "--bag")
 
 
 def run(args: argparse.Namespace) -> int:
@@ -54,6 +73,7 @@ def run(args: argparse.Namespace) -> int:
     shipped in the package is used. The controller delay comes from that model, so the
     loop runs with the timing the model was identified with.
     """
+    check_args(args)
     if (args.controller in ("neural", "nmpc") or args.plant == "neural") and args.model is None:
         from diesel_ros.system.share import default_model
 
@@ -64,13 +84,13 @@ def run(args: argparse.Namespace) -> int:
     profile = load_profile(args.profile)
     delay = DEFAULT_DELAY if args.model is None else model_timing(args.model)[0]
     spec = LoopSpec(
-        n_samples=profile.n_samples * max(args.passes, 1), controller=args.controller,
+        n_samples=profile.n_samples * args.passes, controller=args.controller,
         plant=args.plant, model=args.model, eta_op=args.eta_op, learning=not args.no_learning,
         opacity_weight=args.opacity_weight,
         weights=args.weights, save_weights=args.save_weights, profile_file=args.profile,
         repeat=args.passes > 1, bag=args.bag, sample_time=profile.sample_time,
         delay=delay, **at_rest(profile, args.controller))
-    signals = _run_processes(spec) if args.processes else run_loop(spec).signals
+    signals = _run(spec, args)
     n = len(signals["speed"])
     from diesel_ros.control import closed_loop_metrics
 
@@ -78,8 +98,21 @@ def run(args: argparse.Namespace) -> int:
         {"speed": signals["speed"], "opacity": signals["opacity"],
          "speed_ref": _repeated(profile.speed_array(), n),
          "opacity_ref": _repeated(profile.opacity_array(), n)}, profile.sample_time)
-    print(json.dumps({"samples": n, **metrics}, indent=2))
+    units = {k: METRIC_UNITS[k] for k in ("samples", *metrics) if k in METRIC_UNITS}
+    print(json.dumps({"samples": n, **metrics, "units": units}, indent=2))
     return 0
+
+
+def _run(spec: LoopSpec, args: argparse.Namespace) -> dict[str, np.ndarray]:
+    """Run the loop; a ``--bag`` is written aside and moved into place once complete."""
+    from dataclasses import replace
+
+    with SafeInterrupt():
+        if args.bag is None:
+            return _run_processes(spec) if args.processes else run_loop(spec).signals
+        with output_directory(args.bag, args.force, create=False, option="--bag") as bag:
+            spec = replace(spec, bag=bag)
+            return _run_processes(spec) if args.processes else run_loop(spec).signals
 
 
 def _repeated(values: object, n: int) -> np.ndarray:

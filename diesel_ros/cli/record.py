@@ -3,9 +3,17 @@
 from __future__ import annotations
 
 import argparse
+import sys
 from pathlib import Path
 
-from diesel_ros.cli._run import CommandError, guarded
+from diesel_ros.cli._run import (
+    CommandError,
+    SafeInterrupt,
+    add_force,
+    check_number,
+    guarded,
+    output_directory,
+)
 
 
 def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
@@ -25,26 +33,53 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
     p.add_argument("--min-hold", type=float, default=0.5, help="shortest hold, s (aprbs/prbs)")
     p.add_argument("--max-hold", type=float, default=6.0, help="longest hold, s (aprbs/prbs)")
     p.add_argument("--executor", default="single", choices=("single", "events"))
+    add_force(p)
     p.set_defaults(func=guarded(run))
+
+
+def check_args(args: argparse.Namespace) -> None:
+    """Every option checked before the bag directory is created."""
+    check_number("--duration", args.duration, lo=0.0, lo_open=True)
+    check_number("--sample-time", args.sample_time, lo=0.0, hi=10.0, lo_open=True)
+    check_number("--seed", args.seed, lo=0, hi=2**31 - 1)
+    check_number("--low", args.low, lo=0.0, hi=1.0)
+    check_number("--high", args.high, lo=0.0, hi=1.0)
+    if not args.low < args.high:
+        raise CommandError(f"--low ({args.low:g}) must be below --high ({args.high:g})")
+    check_number("--min-hold", args.min_hold, lo=0.0, hi=3600.0, lo_open=True)
+    check_number("--max-hold", args.max_hold, lo=0.0, hi=3600.0, lo_open=True)
+    if args.min_hold > args.max_hold:
+        raise CommandError("--min-hold must not exceed --max-hold")
+    if round(args.duration / args.sample_time) + 1 > 10**8:
+        raise CommandError("--duration / --sample-time gives over 10^8 samples")
 
 
 def run(args: argparse.Namespace) -> int:
     """Record ``args.duration`` engine seconds to a new bag and print its summary.
 
-    An existing ``args.out`` is refused rather than overwritten: a bag may be the only
-    copy of a long run.
+    An existing ``args.out`` is refused unless ``--force``: a bag may be the only copy of
+    a long run. The bag is written aside and moved to ``args.out`` once closed; Ctrl-C
+    stops the recording, closes the bag (what was recorded so far) and exits 130.
     """
-    if not args.duration > 0 or not args.sample_time > 0:
-        raise CommandError("--duration and --sample-time must be positive")
-    if args.out.exists():
-        raise CommandError(f"{args.out} exists; choose a new bag directory")
+    check_args(args)
     from diesel_ros.system.record import record
 
     n = round(args.duration / args.sample_time) + 1
-    record(args.out, n, seed=args.seed, signal=args.signal, noise=args.noise,
-           sample_time=args.sample_time, executor=args.executor,
-           excitation={"low": args.low, "high": args.high, "min_hold": args.min_hold,
-                       "max_hold": args.max_hold})
+    interrupted = False
+    with output_directory(args.out, args.force, create=False) as bag, SafeInterrupt():
+        try:
+            record(bag, n, seed=args.seed, signal=args.signal, noise=args.noise,
+                   sample_time=args.sample_time, executor=args.executor,
+                   excitation={"low": args.low, "high": args.high,
+                               "min_hold": args.min_hold, "max_hold": args.max_hold})
+        except KeyboardInterrupt:
+            if not bag.exists():
+                raise  # stopped before the bag was opened: nothing to keep
+            interrupted = True
+    if interrupted:
+        print(f"interrupted: bag closed at {args.out} (the samples recorded until then)",
+              file=sys.stderr)
+        return 130
     from diesel_ros.bag import bag_info
 
     print(bag_info(args.out).format())

@@ -1,0 +1,133 @@
+"""Bad command-line input: one ``error: ...`` line, exit 2, and nothing left on disk."""
+
+from __future__ import annotations
+
+import json
+import os
+from pathlib import Path
+
+import pytest
+
+from diesel_ros.cli import main
+from diesel_ros.cli._run import CommandError, check_number, output_directory
+
+PROFILE = """sample_time: 0.1
+initial_speed: 1000
+segments:
+  - {hold: 1}
+  - {step: 1300, hold: 1}
+"""
+
+
+def _error(capsys: pytest.CaptureFixture[str], argv: list[str], *needles: str) -> str:
+    capsys.readouterr()
+    assert main(argv) == 2
+    err = capsys.readouterr().err
+    errors = [line for line in err.splitlines() if line.startswith("error: ")]
+    assert len(errors) == 1 and "Traceback" not in err, err
+    for needle in needles:
+        assert needle in errors[0], errors[0]
+    return errors[0]
+
+
+def _leftovers(directory: Path) -> list[str]:
+    return sorted(p.name for p in directory.iterdir())
+
+
+@pytest.mark.parametrize(("extra", "needle"), [
+    (["--seed", "-1"], "--seed"),
+    (["--low", "-1", "--high", "2"], "--low"),
+    (["--low", "0.2", "--high", "2"], "--high"),
+    (["--duration", "inf"], "--duration"),
+    (["--duration", "nan"], "--duration"),
+    (["--duration", "-3"], "--duration"),
+    (["--low", "0.9", "--high", "0.1"], "must be below --high"),
+    (["--min-hold", "5", "--max-hold", "1"], "--min-hold"),
+    (["--max-hold", "4000"], "--max-hold"),
+])
+def test_record_rejects_bad_options_before_creating_anything(
+        tmp_path: Path, capsys, extra: list[str], needle: str) -> None:
+    argv = ["record", "--out", str(tmp_path / "bag"), "--duration", "2", *extra]
+    _error(capsys, argv, needle)
+    assert _leftovers(tmp_path) == []
+
+
+def test_record_into_an_unwritable_place_says_why(tmp_path: Path, capsys) -> None:
+    _error(capsys, ["record", "--out", "/proc/diesel_ros_bag", "--duration", "1"],
+           "cannot write --out /proc/diesel_ros_bag")
+
+
+@pytest.mark.skipif(os.geteuid() == 0, reason="root writes into read-only directories")
+def test_record_into_a_read_only_directory_says_why(tmp_path: Path, capsys) -> None:
+    ro = tmp_path / "ro"
+    ro.mkdir(mode=0o555)
+    _error(capsys, ["record", "--out", str(ro / "bag"), "--duration", "1"], "Permission denied")
+
+
+def test_a_failing_run_leaves_nothing_and_force_replaces(tmp_path: Path, capsys,
+                                                        monkeypatch) -> None:
+    import diesel_ros.system.record as system_record
+    from diesel_ros.nodes.parameters import ParameterError
+
+    def fails_half_way(out: Path, *_args: object, **_kw: object) -> None:
+        out.mkdir()
+        (out / "bag_0.mcap").write_bytes(b"half")
+        raise ParameterError("a node refused its parameters")
+
+    with monkeypatch.context() as patch:
+        patch.setattr(system_record, "record", fails_half_way)
+        _error(capsys, ["record", "--out", str(tmp_path / "bag"), "--duration", "2"],
+               "refused")
+    assert _leftovers(tmp_path) == []
+    bag = tmp_path / "bag"
+    assert main(["record", "--out", str(bag), "--duration", "1"]) == 0
+    first = (bag / "metadata.yaml").read_text()
+    _error(capsys, ["record", "--out", str(bag), "--duration", "2"], "exists", "--force")
+    assert main(["record", "--out", str(bag), "--duration", "2", "--force"]) == 0
+    assert (bag / "metadata.yaml").read_text() != first
+    assert _leftovers(tmp_path) == ["bag"] and (bag / "bag_0.mcap").is_file()
+
+
+@pytest.mark.parametrize(("extra", "needle"), [
+    (["--eta-op", "-1"], "--eta-op"), (["--eta-op", "nan"], "--eta-op"),
+    (["--passes", "0"], "--passes"), (["--passes", "-2"], "--passes"),
+])
+def test_loop_rejects_bad_options(capsys, extra: list[str], needle: str) -> None:
+    _error(capsys, ["loop", "--controller", "baseline", *extra], needle)
+
+
+def test_loop_bag_rule_and_metric_units(tmp_path: Path, capsys) -> None:
+    profile = tmp_path / "p.yaml"
+    profile.write_text(PROFILE)
+    bag = tmp_path / "bag"
+    bag.mkdir()
+    _error(capsys, ["loop", "--controller", "baseline", "--profile", str(profile),
+                    "--bag", str(bag)], "--bag", "exists")
+    assert _leftovers(bag) == []
+    assert main(["loop", "--controller", "baseline", "--profile", str(profile),
+                 "--bag", str(bag), "--force"]) == 0
+    out = json.loads(capsys.readouterr().out)
+    assert out["units"]["speed_rmse"] == "rpm" and out["units"]["opacity_peak"] == "%"
+    assert (bag / "bag_0.mcap").is_file() and _leftovers(tmp_path) == ["bag", "p.yaml"]
+
+
+def test_check_number_and_output_directory_helpers(tmp_path: Path) -> None:
+    assert check_number("--x", 0.5, lo=0.0, hi=1.0) == 0.5
+    for value in (float("nan"), float("inf"), -0.1, 1.5):
+        with pytest.raises(CommandError, match="--x must be a finite number in"):
+            check_number("--x", value, lo=0.0, hi=1.0)
+    with pytest.raises(CommandError, match="> 0"):
+        check_number("--y", 0.0, lo=0.0, lo_open=True)
+    target = tmp_path / "out"
+    with pytest.raises(KeyboardInterrupt), output_directory(target, False) as work:
+        (work / "half.txt").write_text("x")
+        raise KeyboardInterrupt
+    assert _leftovers(tmp_path) == []
+    with output_directory(target, False) as work:
+        (work / "done.txt").write_text("x")
+    assert _leftovers(target) == ["done.txt"]
+    with pytest.raises(CommandError, match="exists"), output_directory(target, False):
+        pass
+    with output_directory(target, True) as work:  # --force: the old content goes
+        (work / "new.txt").write_text("y")
+    assert _leftovers(target) == ["new.txt"] and _leftovers(tmp_path) == ["out"]

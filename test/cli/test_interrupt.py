@@ -1,0 +1,77 @@
+"""Ctrl-C on the commands: "interrupted", exit 130, bags closed, no traceback or warning."""
+
+from __future__ import annotations
+
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+
+from diesel_ros.bag import read_signals
+from diesel_ros.system.processes import executable
+
+ROOT = Path(__file__).resolve().parents[2]
+
+
+def _start(argv: list[str], env: dict[str, str]) -> subprocess.Popen[str]:
+    return subprocess.Popen([sys.executable, "-m", "diesel_ros", *argv], cwd=ROOT, env=env,
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                            start_new_session=True)
+
+
+def _wait_for(proc: subprocess.Popen[str], text: str, timeout: float = 60.0) -> str:
+    seen, deadline = "", time.monotonic() + timeout
+    assert proc.stderr is not None
+    while time.monotonic() < deadline:
+        line = proc.stderr.readline()
+        if not line:
+            break
+        seen += line
+        if text in line:
+            return seen
+    raise AssertionError(f"never saw {text!r}: {seen}")
+
+
+@pytest.mark.parametrize("after", [0.0, 0.4, 1.2])
+def test_ctrl_c_on_record_closes_the_bag(tmp_path: Path, ros_env, after: float) -> None:
+    bag = tmp_path / "bag"
+    proc = _start(["record", "--out", str(bag), "--duration", "5000"], ros_env)
+    try:
+        seen = _wait_for(proc, "engine started")
+        time.sleep(after)
+        os.killpg(proc.pid, signal.SIGINT)  # as a terminal does: the whole group
+        out, err = proc.communicate(timeout=30)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+    err = seen + err
+    assert proc.returncode == 130, err
+    assert "interrupted" in err and "Traceback" not in err and "Error" not in err, err
+    data = read_signals(bag)  # closed: it reads, with whole samples from k = 0
+    assert data.n_samples > 1 and len(data.signals["speed"]) == data.n_samples
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["bag"]
+
+
+@pytest.mark.skipif(not Path(executable("engine")).exists(),
+                    reason="loop --processes runs the installed executables (make install)")
+def test_ctrl_c_on_loop_processes_is_quiet(tmp_path: Path, ros_env) -> None:
+    profile = tmp_path / "p.yaml"
+    profile.write_text("sample_time: 0.1\ninitial_speed: 1000\nsegments:\n"
+                       "  - {hold: 600}\n")
+    proc = _start(["loop", "--processes", "--controller", "baseline", "--profile",
+                   str(profile)], ros_env)
+    try:
+        seen = _wait_for(proc, "engine started")
+        time.sleep(2.0)
+        os.killpg(proc.pid, signal.SIGINT)
+        _, err = proc.communicate(timeout=60)
+    finally:
+        if proc.poll() is None:
+            os.killpg(proc.pid, signal.SIGKILL)
+    err = seen + err
+    assert proc.returncode == 130, err
+    assert "interrupted" in err and "never awaited" not in err and "Traceback" not in err, err
