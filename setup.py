@@ -73,6 +73,8 @@ setup(
             "ros-ament-index-python>=1.11,<2",
         ],
         "test": ["pytest>=8", "pytest-timeout>=2.3"],
+        # diesel-ros fit --kind deep|auto (the SUBNET model); imported only there.
+        "deep": ["torch>=2.2"],
     },
     zip_safe=True,
     maintainer="diesel_ros developers",

@@ -172,3 +172,25 @@ def test_foreign_or_versioned_model_directories_are_refused(tmp_path: Path) -> N
             load_model_dir(path)
     with pytest.raises(ModelFileError, match="directory not found"):
         load_model_dir(tmp_path / "absent")
+
+
+def test_nnoe_fits_never_load_torch() -> None:
+    """torch is for --kind deep/auto only: nodes and NNOE fits must not pay for it."""
+    import os
+    import subprocess
+    import sys
+
+    code = (
+        "import sys, numpy as np\n"
+        "import diesel_ros.identification as ident, diesel_ros.cli.fit, diesel_ros.nodes.engine\n"
+        "u = np.random.default_rng(0).uniform(-1, 1, (200, 1)); y = np.cumsum(u[:, 0]) * 0.1\n"
+        "e = ident.Experiment('x', u, np.tanh(y))\n"
+        "s = ident.SearchSpace(na=1, nb=1, nk=1, hidden=2, decays=(0.0,), max_iter=5)\n"
+        "ident.fit_model([e], ['u'], 'y', 'nnoe', s)\n"
+        "assert 'torch' not in sys.modules, 'torch was imported'\n"
+    )
+    root = Path(__file__).resolve().parents[2]
+    env = {**os.environ, "PYTHONPATH": str(root)}
+    done = subprocess.run([sys.executable, "-c", code], cwd=root, capture_output=True,
+                          text=True, timeout=120, env=env)
+    assert done.returncode == 0, done.stderr
