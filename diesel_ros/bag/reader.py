@@ -34,9 +34,10 @@ class RawMessage(NamedTuple):
 def bag_files(path: str | os.PathLike[str]) -> tuple[Path, list[Path]]:
     """The bag directory and its MCAP files, after checking the bag is complete.
 
-    Raises :class:`TruncatedBagError` for a bag whose recorder never closed it (no
-    metadata.yaml, or an MCAP file without its footer) and :class:`ReaderError` for a
-    path that is not a bag.
+    Raises :class:`CorruptBagError` for a .mcap file that is not MCAP at all (checked
+    first: no recovery can help it), :class:`TruncatedBagError` for a bag whose recorder
+    never closed it (no metadata.yaml, or an MCAP file without its footer) and
+    :class:`ReaderError` for a path that is not a bag.
     """
     directory = Path(path)
     if not directory.exists():
@@ -45,6 +46,7 @@ def bag_files(path: str | os.PathLike[str]) -> tuple[Path, list[Path]]:
         raise ReaderError(f"bag {directory} is not a directory (a rosbag2 bag is a folder)")
     if not (directory / METADATA_FILE).exists() and not any(directory.glob("*.mcap")):
         raise ReaderError(f"{directory} is not a bag: no {METADATA_FILE} and no .mcap file")
+    check_mcap_magic(directory, sorted(directory.glob("*.mcap")))
     info = load_metadata_file(directory)
     files = [directory / Path(str(name)).name for name in info["relative_file_paths"]]
     for file in files:
@@ -56,6 +58,16 @@ def bag_files(path: str | os.PathLike[str]) -> tuple[Path, list[Path]]:
                 f"run `diesel-ros bag recover {directory}`"
             )
     return directory, files
+
+
+def check_mcap_magic(directory: Path, files: list[Path]) -> None:
+    """:class:`CorruptBagError` for the first file that does not start as MCAP does."""
+    for file in files:
+        with file.open("rb") as stream:
+            head = stream.read(len(MCAP_MAGIC))
+        if head != MCAP_MAGIC:
+            what = "is empty" if not head else "does not start with the MCAP magic bytes"
+            raise CorruptBagError(f"bag {directory}: {file.name} is not an MCAP file ({what})")
 
 
 def _ends_with_magic(file: Path) -> bool:

@@ -6,17 +6,25 @@ import argparse
 import sys
 from pathlib import Path
 
-from diesel_ros.cli._run import CommandError, guarded
+from diesel_ros.cli._run import (
+    SafeInterrupt,
+    add_force,
+    check_number,
+    check_output,
+    guarded,
+    output_directory,
+)
 
 
 def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
     """Add the ``demo`` sub-command to the ``diesel-ros`` parser."""
     p = sub.add_parser("demo", help="record, identify and sweep, end to end")
-    p.add_argument("--out", required=True, type=Path, help="output directory (replaced)")
+    p.add_argument("--out", required=True, type=Path, help="output directory to create")
     p.add_argument("--duration", type=float, default=1500.0,
                    help="engine seconds of each identification/validation recording")
     p.add_argument("--eta-op", type=float, nargs="+", default=[0.0, 0.2, 0.8])
     p.add_argument("--quick", action="store_true", help="smaller identification search")
+    add_force(p)
     p.set_defaults(func=guarded(run))
 
 
@@ -24,23 +32,40 @@ def run(args: argparse.Namespace) -> int:
     """Run record, bag info, record, identify and sweep into ``args.out``, in that order.
 
     Each step goes through :func:`diesel_ros.cli.main`, exactly as typed on the command
-    line, so the demo exercises the commands users run. ``args.out`` is replaced only if
-    an earlier demo made it (``demo.marker``), never a folder of the user's.
+    line, so the demo exercises the commands users run. Like every command it refuses
+    an existing ``args.out`` unless ``--force``, and writes into a staging directory that
+    becomes ``args.out`` only when every step succeeded.
 
     Returns:
         0, or the exit code of the first step that failed.
     """
-    import shutil
+    # identify needs 1000 samples of each record (cli/identify.py MIN_SAMPLES)
+    check_number("--duration", args.duration, lo=100.0)
+    for eta in args.eta_op:
+        check_number("--eta-op", eta, lo=0.0)
+    check_output(args.out, args.force)
+    try:
+        with SafeInterrupt(), output_directory(args.out, args.force) as out:
+            code = _steps(out, args)
+            if code:
+                raise _StepFailedError(code)  # the staging directory goes with it
+    except _StepFailedError as failed:
+        return failed.code
+    print(f"\ndemo done: {args.out}/model/report.json, {args.out}/sweep/metrics.json and "
+          "figures")
+    return 0
 
+
+class _StepFailedError(Exception):
+    def __init__(self, code: int) -> None:
+        super().__init__(code)
+        self.code = code
+
+
+def _steps(out: Path, args: argparse.Namespace) -> int:
+    """Run the demo's commands into ``out``; the exit code of the first that failed."""
     from diesel_ros.cli import main
 
-    out: Path = args.out
-    if out.exists():
-        if not (out / "demo.marker").exists():
-            raise CommandError(f"{out} exists and was not made by `diesel-ros demo`")
-        shutil.rmtree(out)
-    out.mkdir(parents=True)
-    (out / "demo.marker").write_text("made by diesel-ros demo; removed by the next demo\n")
     steps = [
         ["record", "--out", str(out / "identification"), "--duration", str(args.duration),
          "--seed", "1", "--signal", "aprbs", "--noise", "--low", "0.1", "--high", "0.9"],
@@ -57,5 +82,4 @@ def run(args: argparse.Namespace) -> int:
         code = main(argv)
         if code:
             return code
-    print(f"\ndemo done: {out}/model/report.json, {out}/sweep/metrics.json and figures")
     return 0

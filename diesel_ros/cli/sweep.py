@@ -17,7 +17,16 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from diesel_ros.cli._run import CommandError, guarded
+from diesel_ros.cli._run import (
+    METRIC_UNITS,
+    CommandError,
+    SafeInterrupt,
+    add_force,
+    check_number,
+    check_output,
+    guarded,
+    output_directory,
+)
 from diesel_ros.system.loop import LoopSpec, at_rest, load_profile, run_loop
 
 if TYPE_CHECKING:
@@ -40,33 +49,58 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
     p.add_argument("--tol", type=float, default=0.02,
                    help="stop training when the pass criterion changes by less than this")
     p.add_argument("--executor", default="single", choices=("single", "events"))
+    add_force(p)
     p.set_defaults(func=guarded(run))
+
+
+def check_args(args: argparse.Namespace) -> None:
+    """Every option checked before the model is loaded or a directory created."""
+    for eta in args.eta_op:
+        check_number("--eta-op", eta, lo=0.0)
+    check_number("--max-passes", args.max_passes, lo=1, hi=10**4)
+    check_number("--min-passes", args.min_passes, lo=1, hi=10**4)
+    if args.min_passes > args.max_passes:
+        raise CommandError(f"--min-passes ({args.min_passes}) must not exceed --max-passes "
+                           f"({args.max_passes})")
+    check_number("--tol", args.tol, lo=0.0)
+    check_output(args.out, args.force)
 
 
 def run(args: argparse.Namespace) -> int:
     """Run every plant x eta_Op pair plus the baseline, write metrics.json and figures.
 
-    The eta_Op values are checked before any run starts, so a typo does not surface
-    only after the first plant has been trained.
+    The options are checked before any run starts, so a typo does not surface only
+    after the first plant has been trained. Everything is written into a staging
+    directory that becomes ``args.out`` once the sweep is complete (paths in
+    metrics.json name the final place).
     """
     from diesel_ros.identification import load_model
-    model = load_model(args.model)
-    if any(not np.isfinite(e) or e < 0 for e in args.eta_op):
-        raise CommandError("--eta-op values must be finite and >= 0")
-    profile = load_profile(args.profile)
-    args.out.mkdir(parents=True, exist_ok=True)
-    runs = []
-    for plant in args.plants:
-        for eta in args.eta_op:
-            runs.append(neural_run(args, model, profile, plant, eta))
-        runs.append(evaluate(args, model, profile, plant, "baseline", None, None))
-    (args.out / "metrics.json").write_text(json.dumps({"runs": runs}, indent=2))
-    from diesel_ros.control.figures import sweep_figures
 
-    for path in sweep_figures(args.out, runs, profile):
-        print(f"figure: {path}", file=sys.stderr)
+    check_args(args)
+    model = load_model(args.model)
+    profile = load_profile(args.profile)
+    with SafeInterrupt(), output_directory(args.out, args.force) as work:
+        args.work = work
+        runs = []
+        for plant in args.plants:
+            for eta in args.eta_op:
+                runs.append(neural_run(args, model, profile, plant, eta))
+            runs.append(evaluate(args, model, profile, plant, "baseline", None, None))
+        from diesel_ros.control.figures import sweep_figures
+
+        figures = [path.name for path in sweep_figures(work, runs, profile)]
+        runs = [{**r, "bag": str(args.out / Path(r["bag"]).relative_to(work))} for r in runs]
+        (work / "metrics.json").write_text(json.dumps(
+            {"runs": runs, "units": _units(runs)}, indent=2))
+    for name in figures:
+        print(f"figure: {args.out / name}", file=sys.stderr)
     print(format_table(runs))
     return 0
+
+
+def _units(runs: list[dict[str, Any]]) -> dict[str, str]:
+    keys = {k for r in runs for k in r}
+    return {k: v for k, v in METRIC_UNITS.items() if k in keys}
 
 
 def _spec(args: argparse.Namespace, model: DieselEngineModel, profile: ReferenceProfile,
@@ -80,7 +114,7 @@ def _spec(args: argparse.Namespace, model: DieselEngineModel, profile: Reference
 def neural_run(args: argparse.Namespace, model: DieselEngineModel, profile: ReferenceProfile,
                plant: str, eta: float) -> dict[str, Any]:
     """Train pass after pass until the pass criterion settles, then evaluate frozen."""
-    run_dir = args.out / plant / f"neural_eta{eta:g}"
+    run_dir = args.work / plant / f"neural_eta{eta:g}"
     weights: Path | None = None
     history: list[float] = []
     for i in range(args.max_passes):
@@ -108,9 +142,9 @@ def evaluate(args: argparse.Namespace, model: DieselEngineModel, profile: Refere
     from diesel_ros.control import closed_loop_metrics
 
     label = "baseline" if controller == "baseline" else f"neural_eta{eta:g}"
-    bag = args.out / plant / label / "bag"
+    bag = args.work / plant / label / "bag"
     if bag.exists():
-        raise CommandError(f"{bag} exists: sweep into a new --out directory")
+        raise CommandError(f"--eta-op {eta:g} is given twice")
     run_loop(_spec(args, model, profile, plant, controller=controller, eta_op=eta or 0.0,
                    learning=False, weights=weights, bag=bag,
                    label=f"{plant} {label} evaluation"))
@@ -127,7 +161,8 @@ def format_table(runs: list[dict[str, Any]]) -> str:
     """The sweep metrics as a fixed-width text table, one row per run, for the terminal."""
     head = (f"{'plant':8} {'controller':10} {'eta_op':>6} {'speed_rmse':>10} "
             f"{'transient':>10} {'op_peak':>8} {'op_excess':>9}")
-    lines = [head]
+    units = f"{'':8} {'':10} {'':>6} {'rpm':>10} {'rpm':>10} {'%':>8} {'% s':>9}"
+    lines = [head, units]
     for r in runs:
         eta = "-" if r["eta_op"] is None else f"{r['eta_op']:g}"
         lines.append(f"{r['plant']:8} {r['controller']:10} {eta:>6} {r['speed_rmse']:10.1f} "

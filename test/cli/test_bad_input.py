@@ -131,3 +131,66 @@ def test_check_number_and_output_directory_helpers(tmp_path: Path) -> None:
     with output_directory(target, True) as work:  # --force: the old content goes
         (work / "new.txt").write_text("y")
     assert _leftovers(target) == ["new.txt"] and _leftovers(tmp_path) == ["out"]
+
+
+BAGS = Path(__file__).resolve().parents[2] / "bags"
+
+
+@pytest.mark.parametrize(("extra", "needle"), [
+    (["--max-passes", "0"], "--max-passes"), (["--tol", "-1"], "--tol"),
+    (["--min-passes", "5", "--max-passes", "2"], "must not exceed --max-passes"),
+    (["--eta-op", "0.2", "nan"], "--eta-op"),
+])
+def test_sweep_rejects_bad_options(tmp_path: Path, capsys, extra: list[str],
+                                   needle: str) -> None:
+    _error(capsys, ["sweep", "--model", "unused", "--out", str(tmp_path / "s"), *extra],
+           needle)
+    assert _leftovers(tmp_path) == []
+
+
+def test_sweep_and_demo_refuse_existing_directories(tmp_path: Path, capsys) -> None:
+    (tmp_path / "s").mkdir()
+    _error(capsys, ["sweep", "--model", "unused", "--out", str(tmp_path / "s")], "--force")
+    _error(capsys, ["demo", "--out", str(tmp_path / "s")], "--force")
+    _error(capsys, ["demo", "--out", str(tmp_path / "d"), "--duration", "16"], "--duration")
+    assert _leftovers(tmp_path) == ["s"] and _leftovers(tmp_path / "s") == []
+
+
+def test_identify_rejects_bad_seed_and_existing_output(tmp_path: Path, capsys) -> None:
+    base = ["identify", str(BAGS / "identification"), "--validation", str(BAGS / "validation")]
+    _error(capsys, [*base, "--out", str(tmp_path / "m"), "--seed", "-1"], "--seed")
+    _error(capsys, [*base, "--out", str(tmp_path / "m"), "--workers", "0"], "--workers")
+    (tmp_path / "m").mkdir()
+    _error(capsys, [*base, "--out", str(tmp_path / "m")], "exists", "--force")
+    assert _leftovers(tmp_path / "m") == []
+
+
+def test_identify_refuses_a_record_too_short(tmp_path: Path, capsys) -> None:
+    short = tmp_path / "short"
+    assert main(["record", "--out", str(short), "--duration", "16"]) == 0
+    _error(capsys, ["identify", str(short), "--validation", str(BAGS / "validation"),
+                    "--out", str(tmp_path / "m"), "--quick"],
+           "holds 161 samples (16.0 s)", "at least 1000")
+    assert _leftovers(tmp_path) == ["short"]
+
+
+def test_identify_replaces_with_force_and_warns_on_poor_fit(tmp_path: Path, capsys,
+                                                            monkeypatch) -> None:
+    import diesel_ros.identification as identification
+
+    def fake_identify(_train, _val, _ts, out: Path, **_kw):
+        (out / "model.json").write_text("{}")
+        return {"fit": {"train": {"speed": 90.0}, "validation": {"speed": -233.0}}}
+
+    old = tmp_path / "m"
+    old.mkdir()
+    (old / "speed.png").write_bytes(b"old figure")
+    monkeypatch.setattr(identification, "identify_engine", fake_identify)
+    capsys.readouterr()
+    assert main(["identify", str(BAGS / "identification"), "--validation",
+                 str(BAGS / "validation"), "--out", str(old), "--force", "--no-figures"]) == 0
+    captured = capsys.readouterr()
+    assert "warning: validation FIT of speed is -233.0 %" in captured.err
+    assert json.loads(captured.out)["fit_units"].startswith("%")
+    assert _leftovers(old) == ["model.json"]  # the old figure went with the old model
+    assert _leftovers(tmp_path) == ["m"]

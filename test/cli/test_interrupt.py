@@ -44,7 +44,7 @@ def test_ctrl_c_on_record_closes_the_bag(tmp_path: Path, ros_env, after: float) 
         seen = _wait_for(proc, "engine started")
         time.sleep(after)
         os.killpg(proc.pid, signal.SIGINT)  # as a terminal does: the whole group
-        out, err = proc.communicate(timeout=30)
+        _, err = proc.communicate(timeout=30)
     finally:
         if proc.poll() is None:
             proc.kill()
