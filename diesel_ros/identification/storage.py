@@ -234,7 +234,7 @@ def load_model(directory: Path | str) -> DieselEngineModel:
         if s.fpe is not None:
             s.sub.net.fpe_ = s.fpe
     try:
-        return DieselEngineModel(
+        model = DieselEngineModel(
             [s.sub for s in stored],
             sample_time,
             u_f_max_mg=u_f_max,
@@ -243,3 +243,31 @@ def load_model(directory: Path | str) -> DieselEngineModel:
         )
     except IdentificationError as exc:
         raise ModelFileError(f"{where}: {exc}") from None
+    _check_derived(doc, model, where)
+    return model
+
+
+def _check_derived(doc: dict[str, Any], model: DieselEngineModel, where: str) -> None:
+    """Refuse stated values that disagree with what the structures and weights imply.
+
+    ``delay``, ``order``, ``n_cyl`` and each sub-model's ``regressors`` and ``n_params``
+    are written for the reader's benefit and follow from the structures; a file edited
+    by hand (``delay: -3``, ``order: ["foo"]``) would otherwise load with the edit
+    silently ignored. Keys a file does not have are not required.
+    """
+    derived: dict[str, Any] = {
+        "delay": model.delay if "opacity" in model.submodels else None,
+        "order": list(model.order),
+        "n_cyl": N_CYL,
+    }
+    for key, expected in derived.items():
+        if key in doc and doc[key] != expected:
+            raise ModelFileError(f"{where}: {key!r} is {doc[key]!r}, but the sub-models' "
+                                 f"structures give {expected!r}")
+    for name, sub in model.submodels.items():
+        sd = doc["submodels"][name]
+        for key, expected in (("regressors", sub.regressor_names()),
+                              ("n_params", sub.net.n_params)):
+            if key in sd and sd[key] != expected:
+                raise ModelFileError(f"{where}: sub-model {name!r}: {key!r} is {sd[key]!r}, "
+                                     f"but its structure gives {expected!r}")
