@@ -76,6 +76,7 @@ class LoopSpec:
     observers: int = 0  #: extra /engine/speed subscribers the engine waits for (probes)
     start_delay: float = 0.05  #: engine: wall s from "all matched" to sample 0
     controller_params: dict[str, object] = field(default_factory=dict)
+    engine_params: dict[str, object] = field(default_factory=dict)  #: e.g. measurement noise
     label: str = "loop"
 
     @property
@@ -106,7 +107,7 @@ def loop_parameters(spec: LoopSpec) -> dict[str, dict[str, object]]:
                    "wait_for_subscribers": subscribers, "start_delay": spec.start_delay,
                    "wait_for_clock_subscribers": 1 + (spec.bag is not None),
                    "executor": spec.executor, "wait_for_recorder": ack,
-                   "wait_for_driver": True},
+                   "wait_for_driver": True, **spec.engine_params},
     }
     if spec.bag is not None:
         params["recorder"] = {"output": str(spec.bag), "sample_time": spec.sample_time,

@@ -1,0 +1,83 @@
+"""``diesel-ros compare``: trade-off fronts of NN_U, the tuned baseline and the NMPC.
+
+Each controller over a grid of its knob (eta_Op, lambda_min, opacity weight) and
+several seeds, on evaluation profiles the neural controller never trained on; writes
+DIR/compare.json, DIR/fronts_<plant>.png and prints the fronts as a table. The work is in
+:mod:`diesel_ros.system.compare`.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import sys
+from pathlib import Path
+
+from diesel_ros.cli._run import (
+    CommandError,
+    SafeInterrupt,
+    add_force,
+    check_number,
+    guarded,
+    output_directory,
+)
+
+
+def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
+    """Add the ``compare`` sub-command to the ``diesel-ros`` parser."""
+    p = sub.add_parser("compare", help="fronts of the neural, baseline and NMPC controllers",
+                       description=__doc__)
+    p.add_argument("--model", required=True, type=Path, help="identified model directory")
+    p.add_argument("--out", required=True, type=Path, help="output directory")
+    p.add_argument("--plants", nargs="+", default=["neural", "physics"],
+                   choices=("neural", "physics"))
+    p.add_argument("--seeds", type=int, default=None, help="seeds per setting (default 3)")
+    p.add_argument("--quick", action="store_true",
+                   help="two knob values each, one seed, fig11 only, one training pass (for tests)")
+    p.add_argument("--workers", type=int, default=min(2, os.cpu_count() or 1),
+                   help="worker processes (without --scheduler)")
+    p.add_argument("--scheduler", default="",
+                   help="tcp://HOST:PORT of a Dask scheduler; its workers must see --out")
+    p.add_argument("--profile-dir", type=Path, default=None,
+                   help="directory of the profile YAMLs (default: the package's "
+                        "config/profiles: fig11, tip_in_out, ramps; training)")
+    p.add_argument("--no-noise", action="store_true",
+                   help="no measurement noise on the physics plant")
+    add_force(p)
+    p.set_defaults(func=guarded(run))
+
+
+def run(args: argparse.Namespace) -> int:
+    """Check the options, run the comparison into --out atomically, print the table."""
+    from diesel_ros.system.compare import CompareConfig, run_compare
+    from diesel_ros.system.compare_report import format_table
+
+    check_number("--workers", args.workers, lo=1, hi=256)
+    if args.seeds is not None:
+        check_number("--seeds", args.seeds, lo=1, hi=1000)
+    if args.scheduler and not args.scheduler.startswith(("tcp://", "tls://", "inproc://")):
+        raise CommandError(f"--scheduler must look like tcp://HOST:PORT, got {args.scheduler!r}")
+    if not (args.model / "model.json").is_file():
+        raise CommandError(f"--model {args.model} is not a model directory (no model.json)")
+    kw = {"plants": tuple(args.plants), "workers": args.workers, "scheduler": args.scheduler,
+          "noise": not args.no_noise, "profile_dir": args.profile_dir}
+    if args.seeds is not None:
+        kw["seeds"] = args.seeds
+    if args.profile_dir is not None:
+        if not args.profile_dir.is_dir():
+            raise CommandError(f"--profile-dir {args.profile_dir} is not a directory")
+        kw["profile_dir"] = args.profile_dir.absolute()
+    model = args.model.absolute()
+    with SafeInterrupt(), output_directory(args.out, args.force) as out:
+        cfg = (CompareConfig.quick(model, out, **kw) if args.quick
+               else CompareConfig(model=model, out=out, **kw))
+        try:
+            result = run_compare(cfg)
+        except FileNotFoundError as exc:
+            raise CommandError(str(exc)) from None
+        except OSError as exc:  # a Dask scheduler that does not answer
+            raise CommandError(f"cannot reach --scheduler {args.scheduler}: {exc}") from None
+    for name in result["figures"]:
+        print(f"figure: {args.out / name}", file=sys.stderr)
+    print(format_table(result))
+    return 0

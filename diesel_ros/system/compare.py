@@ -1,0 +1,201 @@
+"""``diesel-ros compare``: trade-off fronts of NN_U, a tuned PI + smoke map, and an NMPC.
+
+What a skeptical reviewer asks of the paper's claim, measured: for each plant, each
+controller is run over a grid of its own trade-off knob (NN_U's eta_Op, the smoke
+limiter's lambda_min, the NMPC's opacity weight) and several seeds, on evaluation
+profiles the neural controller never trained on; the front of a controller is, per knob
+value, the median (and min-max) over seeds and profiles of the transient speed RMSE
+against the opacity excess. Steps:
+
+1. the baseline's PI gains are tuned once, by a grid search on the training profile on
+   the noise-free physics plant at the shipped lambda_min = 1.2: the fastest transient
+   speed RMSE whose overshoot after a rise stays within ``OVERSHOOT_RPM``;
+2. every (plant, controller, knob value, seed) is one :class:`~.compare_jobs.Job`: NN_U
+   is trained online on the training profile (network seed = the seed), then every
+   evaluation profile is run with frozen weights and recorded; the baseline and the
+   NMPC are evaluated directly. On the physics plant the sensors carry the shipped bags'
+   measurement noise, seeded by the seed, so every controller sees several noise draws;
+3. the jobs go to a ``concurrent.futures`` executor: worker processes here, or a Dask
+   cluster's executor with ``scheduler`` (the workers must see ``out``: shared disk);
+4. ``compare.json`` holds every run, the fronts with their hypervolumes, the NMPC's
+   solve times and the tuning search; ``fronts_<plant>.png`` draws the fronts.
+"""
+
+from __future__ import annotations
+
+import concurrent.futures as cf
+import json
+import multiprocessing
+import sys
+from collections.abc import Callable, Iterator, Sequence
+from contextlib import contextmanager
+from dataclasses import dataclass, field, replace
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from diesel_ros.system.compare_jobs import Job, run_job, with_out
+from diesel_ros.system.compare_report import fronts, nmpc_stats
+
+__all__ = ["CompareConfig", "profile_directory", "run_compare", "tune_baseline"]
+
+#: the governor may overshoot a rising reference by this much at most, rpm.
+OVERSHOOT_RPM = 20.0
+
+EVALUATION_PROFILES = ("fig11", "tip_in_out", "ramps")
+TRAINING_PROFILE = "training"
+
+
+@dataclass
+class CompareConfig:
+    """Grids, seeds and profiles of one compare (defaults: the full comparison)."""
+
+    model: Path
+    out: Path
+    plants: tuple[str, ...] = ("neural", "physics")
+    seeds: int = 3
+    eta_op: tuple[float, ...] = (0.0, 0.2, 0.5, 1.0, 3.0, 10.0)
+    lambda_min: tuple[float, ...] = (0.0, 1.1, 1.2, 1.3, 1.4, 1.5)  #: 0: no limiter
+    opacity_weight: tuple[float, ...] = (0.0, 0.3, 3.0, 30.0)
+    kp_grid: tuple[float, ...] = (1e-3, 1.5e-3, 2e-3, 3e-3)
+    ti_grid: tuple[float, ...] = (0.3, 0.4, 0.6, 0.9)
+    profiles: tuple[str, ...] = EVALUATION_PROFILES
+    passes: tuple[int, int, float] = (2, 4, 0.02)
+    workers: int = 2
+    scheduler: str = ""
+    noise: bool = True
+    profile_dir: Path | None = None
+    report: Callable[[str], None] = field(
+        default=lambda line: print(line, file=sys.stderr, flush=True))
+
+    @classmethod
+    def quick(cls, model: Path, out: Path, **kw: Any) -> CompareConfig:
+        """The small compare of the tests: two knob values each, one seed, one profile.
+
+        The PI gains are not searched (the shipped ones), NN_U trains one pass.
+        """
+        base: dict[str, Any] = {
+            "seeds": 1, "eta_op": (0.0, 1.0), "lambda_min": (0.0, 1.3),
+            "opacity_weight": (0.0, 3.0), "kp_grid": (1.5e-3,), "ti_grid": (0.4,),
+            "profiles": ("fig11",), "passes": (1, 1, 0.02)}
+        return cls(model=model, out=out, **{**base, **kw})
+
+
+def profile_directory() -> Path:
+    """config/profiles of the installed package, else of this source tree."""
+    from diesel_ros.system.share import share_directory
+
+    try:
+        installed = share_directory() / "config" / "profiles"
+        if (installed / f"{TRAINING_PROFILE}.yaml").is_file():
+            return installed
+    except FileNotFoundError:
+        pass
+    return Path(__file__).resolve().parents[2] / "config" / "profiles"
+
+
+@contextmanager
+def executor(workers: int, scheduler: str) -> Iterator[cf.Executor]:
+    """Worker processes (spawned: a fresh interpreter each) or a Dask cluster's executor."""
+    if scheduler:
+        from distributed import Client
+
+        with Client(scheduler, timeout="20s") as client:
+            yield client.get_executor(pure=False)
+        return
+    ctx = multiprocessing.get_context("spawn")
+    with cf.ProcessPoolExecutor(max_workers=workers, mp_context=ctx) as pool:
+        yield pool
+
+
+def fan_out(pool: cf.Executor, jobs: Sequence[Job], report: Callable[[str], None],
+            what: str) -> list[dict[str, Any]]:
+    """Run ``jobs`` on ``pool``; one progress line per finished run, records in job order."""
+    futures = {pool.submit(run_job, job): i for i, job in enumerate(jobs)}
+    total = sum(len(job.evaluate) for job in jobs)
+    done = 0
+    results: list[list[dict[str, Any]]] = [[] for _ in jobs]
+    for fut in cf.as_completed(futures):
+        records = fut.result()
+        results[futures[fut]] = records
+        for r in records:
+            done += 1
+            gains = f" kp {r['kp']:g} ti {r['ti']:g}" if what == "tuning" else ""
+            report(f"[{what} {done}/{total}] {r['plant']} {r['controller']} "
+                   f"{r['knob']}={r['value']:g}{gains} seed {r['seed']} {r['profile']}: transient "
+                   f"{r['speed_rmse_transient']:.1f} rpm, excess {r['opacity_excess']:.2f} %*s, "
+                   f"peak {r['opacity_peak']:.1f} % ({r['wall_s']:.1f} s)")
+    return [r for rs in results for r in rs]
+
+
+def tune_baseline(cfg: CompareConfig, pool: cf.Executor, base: Job) -> dict[str, Any]:
+    """The grid search of the PI gains on the training profile (module docstring, step 1)."""
+    jobs = [with_out(replace(base, plant="physics", controller="baseline", value=1.2,
+                             seed=0, noise=False, gains=(kp, ti), evaluate=(base.train,)),
+                     cfg.out / "tuning" / f"kp{kp:g}_ti{ti:g}")
+            for kp in cfg.kp_grid for ti in cfg.ti_grid]
+    records = fan_out(pool, jobs, cfg.report, "tuning")
+    grid = [{"kp": j.gains[0], "ti": j.gains[1], "speed_rmse_transient": r["speed_rmse_transient"],
+             "overshoot": r["overshoot"]} for j, r in zip(jobs, records, strict=True)]
+    ok = [g for g in grid if g["overshoot"] <= OVERSHOOT_RPM] or grid
+    best = min(ok, key=lambda g: g["speed_rmse_transient"])
+    return {"criterion": f"min transient speed RMSE with overshoot <= {OVERSHOOT_RPM:g} rpm, "
+                         "physics plant without noise, lambda_min 1.2, training profile",
+            "kp": best["kp"], "ti": best["ti"], "grid": grid}
+
+
+def _jobs(cfg: CompareConfig, base: Job, gains: tuple[float, float]) -> list[Job]:
+    grids = {"neural": cfg.eta_op, "baseline": cfg.lambda_min, "nmpc": cfg.opacity_weight}
+    jobs = []
+    for plant in cfg.plants:
+        for controller, values in grids.items():
+            for value in values:
+                for seed in range(cfg.seeds):
+                    job = replace(base, plant=plant, controller=controller, value=float(value),
+                                  seed=seed, gains=gains)
+                    jobs.append(with_out(job, cfg.out / "runs"))
+    # the longest first (NN_U trains), so the pool is not left waiting on a straggler
+    return sorted(jobs, key=lambda j: j.controller != "neural")
+
+
+def _base_job(cfg: CompareConfig) -> Job:
+    from diesel_ros.system.loop import model_timing
+
+    pdir = cfg.profile_dir or profile_directory()
+    paths = {name: str(pdir / f"{name}.yaml") for name in (*cfg.profiles, TRAINING_PROFILE)}
+    for name, path in paths.items():
+        if not Path(path).is_file():
+            raise FileNotFoundError(f"profile {name!r} not found: {path}")
+    delay, _ = model_timing(cfg.model)
+    return Job(plant="", controller="neural", value=0.0, seed=0, model=str(cfg.model),
+               out="", evaluate=tuple((n, paths[n]) for n in cfg.profiles),
+               train=(TRAINING_PROFILE, paths[TRAINING_PROFILE]), delay=delay,
+               noise=cfg.noise, passes=cfg.passes)
+
+
+def run_compare(cfg: CompareConfig) -> dict[str, Any]:
+    """Tune, run every job, and write compare.json and the figures; returns compare.json."""
+    base = _base_job(cfg)
+    cfg.out.mkdir(parents=True, exist_ok=True)
+    with executor(cfg.workers, cfg.scheduler) as pool:
+        tuning = tune_baseline(cfg, pool, base)
+        runs = fan_out(pool, _jobs(cfg, base, (tuning["kp"], tuning["ti"])), cfg.report,
+                       "run")
+    solve_ms = [x for r in runs for x in r.pop("solve_ms")]
+    for r in runs:  # relative: the output directory may be moved into place afterwards
+        r["bag"] = str(Path(r["bag"]).relative_to(cfg.out))
+    result = {"runs": runs, "fronts": fronts(runs), "nmpc": nmpc_stats(solve_ms),
+              "baseline_tuning": tuning,
+              "profiles": {"evaluation": list(cfg.profiles), "training": TRAINING_PROFILE},
+              "seeds": cfg.seeds, "noise": cfg.noise}
+    from diesel_ros.system.compare_report import draw_fronts
+
+    result["figures"] = [p.name for p in draw_fronts(result, cfg.out)]
+    (cfg.out / "compare.json").write_text(json.dumps(result, indent=2))
+    return result
+
+
+def median_metric(runs: list[dict[str, Any]], key: str) -> float:
+    """Median of ``key`` over ``runs`` (for tests and tables)."""
+    return float(np.median([r[key] for r in runs]))

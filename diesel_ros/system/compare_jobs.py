@@ -1,0 +1,204 @@
+"""One unit of work of ``diesel-ros compare``: a controller setting, trained and evaluated.
+
+A :class:`Job` is plain data (it travels to a worker process or a Dask worker by pickle)
+and :func:`run_job` is a module-level function, so any ``concurrent.futures`` executor
+can run it. A job trains what needs training (NN_U, online, pass after pass on the
+training profile until the pass criterion settles) and then runs every evaluation
+profile with frozen weights while the recorder writes a bag; the metrics are computed
+from each bag, as ``metrics.json`` does. Every job runs its loops in its own process's
+ROS domain and writes its nodes' logs to a file beside its runs, so parallel workers
+never cross-talk and the terminal keeps one line per finished run.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import io
+import os
+import sys
+import time
+from dataclasses import dataclass, field, replace
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from diesel_ros.system.loop import LoopSpec, at_rest, load_profile, run_loop
+
+__all__ = ["KNOBS", "Job", "run_job"]
+
+#: controller -> the knob its front is drawn over.
+KNOBS = {"neural": "eta_op", "baseline": "lambda_min", "nmpc": "opacity_weight"}
+
+#: lambda_min that stands for "no smoke limiter": the map never binds at any speed/boost.
+NO_LIMITER = 1e-3
+
+#: measurement noise of the physics plant (the shipped bags' sensors), seeded per run.
+PHYSICS_NOISE = {"noise_speed": 5.0, "noise_intake_pressure": 1.0,
+                 "noise_airflow_relative": 0.01, "noise_opacity": 0.5}
+
+
+@dataclass(frozen=True)
+class Job:
+    """One (plant, controller, knob value, seed) and the profiles it runs."""
+
+    plant: str
+    controller: str
+    value: float
+    seed: int
+    model: str
+    out: str  #: this job's directory (bags, logs, trained weights)
+    evaluate: tuple[tuple[str, str], ...]  #: (name, YAML path) of each evaluation profile
+    train: tuple[str, str]  #: (name, YAML path) of the training profile
+    delay: int = 4
+    noise: bool = True  #: measurement noise on the physics plant
+    gains: tuple[float, float] = (1.5e-3, 0.4)  #: the baseline's (kp, ti)
+    passes: tuple[int, int, float] = (3, 6, 0.02)  #: NN_U training: min, max, tolerance
+    nmpc_solve_limit: float = 1.0  #: s; lockstep waits, so the budget only guards hangs
+    extra: dict[str, object] = field(default_factory=dict)  #: more controller parameters
+
+    @property
+    def knob(self) -> str:
+        """The name of the knob this job sets."""
+        return KNOBS[self.controller]
+
+    @property
+    def label(self) -> str:
+        """e.g. ``physics/neural_eta_op0.5_s1``: the job's directory under the runs."""
+        return f"{self.plant}/{self.controller}_{self.knob}{self.value:g}_s{self.seed}"
+
+
+_PREPARED: dict[str, Any] = {}
+
+
+def _prepare_worker(log: Path) -> None:
+    """Once per process: a ROS domain of its own, and fd 2 (nodes' logs) to a file.
+
+    A forked or spawned worker inherits its parent's ROS_DOMAIN_ID: left so, two
+    workers' loops would see each other's topics.
+    """
+    if _PREPARED.get("pid") == os.getpid():
+        return
+    from diesel_ros.ros_env import claim_domain_id, localhost_environment
+
+    os.environ["ROS_DOMAIN_ID"] = str(claim_domain_id())
+    localhost_environment(claim=False)
+    log.parent.mkdir(parents=True, exist_ok=True)
+    handle = open(log, "a")  # noqa: SIM115 - kept open for the life of the worker
+    sys.stderr.flush()
+    os.dup2(handle.fileno(), 2)
+    _PREPARED.update(pid=os.getpid(), handle=handle)
+
+
+def _spec(job: Job, profile_path: str, controller: str, **kw: Any) -> LoopSpec:
+    profile = load_profile(profile_path)
+    rest = at_rest(profile, controller)
+    params = {**rest.pop("controller_params"), **_controller_params(job), **job.extra}
+    engine: dict[str, object] = {}
+    if job.noise and job.plant == "physics":
+        engine = {**PHYSICS_NOISE, "noise_seed": 1000 + job.seed}
+    return LoopSpec(n_samples=profile.n_samples, controller=controller, plant=job.plant,
+                    model=Path(job.model), profile_file=profile_path,
+                    sample_time=profile.sample_time, delay=job.delay,
+                    controller_params=params, engine_params=engine, **rest, **kw)
+
+
+def _controller_params(job: Job) -> dict[str, object]:
+    if job.controller == "neural":
+        return {"network.seed": int(job.seed)}
+    if job.controller == "baseline":
+        lam = NO_LIMITER if job.value == 0 else float(job.value)
+        return {"kp": job.gains[0], "ti": job.gains[1], "lambda_min": lam}
+    return {"max_solve_time": job.nmpc_solve_limit}
+
+
+def _quiet_run(spec: LoopSpec) -> Any:
+    """run_loop without its progress lines (the compare prints one line per run)."""
+    with contextlib.redirect_stderr(io.StringIO()):
+        return run_loop(spec)
+
+
+def train_neural(job: Job) -> tuple[Path, list[float]]:
+    """Online training on the training profile until the pass criterion settles.
+
+    Returns the trained weights' directory and the criterion of each pass.
+    """
+    lo, hi, tol = job.passes
+    weights: Path | None = None
+    history: list[float] = []
+    for i in range(hi):
+        save = Path(job.out) / f"controller_pass{i}"
+        result = _quiet_run(_spec(job, job.train[1], "neural", eta_op=job.value, learning=True,
+                                  weights=weights, save_weights=save))
+        history.append(0.5 * float(np.sum(result.criterion)))
+        weights = save
+        settled = len(history) > 1 and (
+            abs(history[-1] - history[-2]) / max(abs(history[-2]), 1e-12) < tol)
+        if i + 1 >= lo and settled:
+            break
+    assert weights is not None
+    return weights, history
+
+
+def evaluate(job: Job, name: str, path: str, weights: Path | None) -> dict[str, Any]:
+    """One frozen run of ``job`` on a profile, recorded to a bag; metrics from the bag."""
+    from diesel_ros.bag import read_signals
+    from diesel_ros.control import closed_loop_metrics
+
+    bag = Path(job.out) / name / "bag"
+    kw: dict[str, Any] = {"bag": bag}
+    if job.controller == "neural":
+        kw.update(eta_op=job.value, learning=False, weights=weights)
+    elif job.controller == "nmpc":
+        kw.update(opacity_weight=job.value)
+    spec = _spec(job, path, job.controller, **kw)
+    started = time.perf_counter()
+    result = _quiet_run(spec)
+    wall = time.perf_counter() - started
+    profile = load_profile(path)
+    sig = read_signals(bag).signals
+    n = len(sig["speed"])
+    record = {"speed": sig["speed"], "opacity": sig["opacity"],
+              "speed_ref": profile.speed_array(n), "opacity_ref": profile.opacity_array(n)}
+    metrics = closed_loop_metrics(record, profile.sample_time)
+    return {"plant": job.plant, "controller": job.controller, "knob": job.knob,
+            "value": float(job.value), "seed": int(job.seed), "profile": name,
+            "train_profile": job.train[0] if job.controller == "neural" else None,
+            **{k: float(v) for k, v in metrics.items()},
+            "overshoot": overshoot(record["speed"], record["speed_ref"]),
+            "samples": int(n), "wall_s": wall, "bag": str(bag),
+            "solve_ms": [float(x) for x in result.solve_ms]}
+
+
+def overshoot(speed: np.ndarray, speed_ref: np.ndarray, window: int = 30) -> float:
+    """Largest R - R_ref, rpm, where the reference has not come down in ``window`` samples.
+
+    After a step down the speed is above its reference by design; only overshoot after
+    a rise (or on a hold) says the governor is underdamped.
+    """
+    ref = np.asarray(speed_ref, dtype=float)
+    over = np.asarray(speed, dtype=float) - ref
+    keep = np.array([ref[k] >= ref[max(0, k - window):k + 1].max() for k in range(ref.size)])
+    return float(max(0.0, over[keep].max())) if keep.any() else 0.0
+
+
+def run_job(job: Job) -> list[dict[str, Any]]:
+    """Train (NN_U) and evaluate on every evaluation profile; one record per profile."""
+    out = Path(job.out)
+    _prepare_worker(out.parents[1] / "logs" / f"worker_{os.getpid()}.log")
+    out.mkdir(parents=True, exist_ok=True)
+    weights, history = (train_neural(job) if job.controller == "neural" else (None, []))
+    records = []
+    for name, path in job.evaluate:
+        rec = evaluate(job, name, path, weights)
+        if history:
+            rec.update(training_passes=len(history), training_criterion=history)
+        if job.controller == "baseline":
+            rec.update(kp=job.gains[0], ti=job.gains[1])
+        records.append(rec)
+    return records
+
+
+def with_out(job: Job, root: Path) -> Job:
+    """The job with its directory under ``root`` (``root/<plant>/<controller>_...``)."""
+    return replace(job, out=str(root / job.label))

@@ -1,0 +1,127 @@
+"""Fronts, hypervolumes, the table and the figure of ``diesel-ros compare``.
+
+A front point is one knob value of one controller: the median over seeds and profiles
+of the transient speed RMSE (rpm) and of the opacity excess (% * s), with their min and
+max. Both are to be minimised; the hypervolume of a front is the area it dominates up
+to a reference point, here 1.1 times the worst median RMSE and excess over all the
+plant's fronts, so the three controllers of a plant are scored on the same box.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+__all__ = ["draw_fronts", "format_table", "fronts", "hypervolume", "nmpc_stats"]
+
+_X, _Y = "opacity_excess", "speed_rmse_transient"
+
+
+def _point(runs: list[dict[str, Any]]) -> dict[str, Any]:
+    out: dict[str, Any] = {"runs": len(runs)}
+    for key in (_X, _Y, "opacity_peak", "speed_rmse"):
+        v = np.array([r[key] for r in runs], dtype=float)
+        out[key] = {"median": float(np.median(v)), "min": float(v.min()), "max": float(v.max())}
+    return out
+
+
+def hypervolume(points: list[tuple[float, float]], ref: tuple[float, float]) -> float:
+    """Area dominated by ``points`` (both coordinates minimised) inside the box to ``ref``."""
+    inside = sorted((x, y) for x, y in points if x < ref[0] and y < ref[1])
+    area, best_y = 0.0, ref[1]
+    for i, (x, y) in enumerate(inside):
+        best_y = min(best_y, y)
+        x_next = inside[i + 1][0] if i + 1 < len(inside) else ref[0]
+        area += (x_next - x) * (ref[1] - best_y)
+    return area
+
+
+def fronts(runs: list[dict[str, Any]]) -> dict[str, Any]:
+    """Per plant: per controller its points by knob value, hypervolumes, reference point."""
+    out: dict[str, Any] = {}
+    for plant in sorted({r["plant"] for r in runs}):
+        mine = [r for r in runs if r["plant"] == plant]
+        per: dict[str, Any] = {}
+        for ctrl in sorted({r["controller"] for r in mine}):
+            rs = [r for r in mine if r["controller"] == ctrl]
+            values = sorted({r["value"] for r in rs})
+            per[ctrl] = {"knob": rs[0]["knob"],
+                         "points": [{"value": v, **_point([r for r in rs if r["value"] == v])}
+                                    for v in values]}
+        worst_x = max(p[_X]["median"] for c in per.values() for p in c["points"])
+        worst_y = max(p[_Y]["median"] for c in per.values() for p in c["points"])
+        ref = (1.1 * worst_x, 1.1 * worst_y)
+        for c in per.values():
+            pts = [(p[_X]["median"], p[_Y]["median"]) for p in c["points"]]
+            c["hypervolume"] = hypervolume(pts, ref)
+        out[plant] = {"controllers": per, "reference_point": {_X: ref[0], _Y: ref[1]}}
+    return out
+
+
+def nmpc_stats(solve_ms: list[float], horizon: int = 10) -> dict[str, Any]:
+    """Median, p99 and max of the NMPC's per-sample solve time over all its runs, ms."""
+    if not solve_ms:
+        return {"solve_ms_median": None, "solve_ms_p99": None, "horizon": horizon, "samples": 0}
+    ms = np.asarray(solve_ms, dtype=float)
+    return {"solve_ms_median": float(np.median(ms)), "solve_ms_p99": float(np.percentile(ms, 99)),
+            "solve_ms_max": float(ms.max()), "horizon": horizon, "samples": int(ms.size)}
+
+
+def format_table(result: dict[str, Any]) -> str:
+    """The fronts as a fixed-width table with units, one row per knob value."""
+    lines = [f"{'plant':8} {'controller':10} {'knob':>15} {'transient rpm':>22} "
+             f"{'excess %*s':>20} {'peak %':>7} {'runs':>4}"]
+    for plant, f in result["fronts"].items():
+        for ctrl, c in f["controllers"].items():
+            for p in c["points"]:
+                y, x = p[_Y], p[_X]
+                lines.append(
+                    f"{plant:8} {ctrl:10} {c['knob'] + '=' + format(p['value'], 'g'):>15} "
+                    f"{y['median']:7.1f} [{y['min']:5.1f},{y['max']:6.1f}] "
+                    f"{x['median']:6.2f} [{x['min']:5.2f},{x['max']:5.2f}] "
+                    f"{p['opacity_peak']['median']:7.1f} {p['runs']:4d}")
+            lines.append(f"{plant:8} {ctrl:10} hypervolume {c['hypervolume']:.1f} rpm*%*s")
+    n = result["nmpc"]
+    if n.get("samples"):
+        lines.append(f"nmpc solve per sample: median {n['solve_ms_median']:.1f} ms, "
+                     f"p99 {n['solve_ms_p99']:.1f} ms, max {n['solve_ms_max']:.1f} ms "
+                     f"(H = {n['horizon']}, {n['samples']} samples)")
+    return "\n".join(lines)
+
+
+def draw_fronts(result: dict[str, Any], out: Path) -> list[Path]:
+    """fronts_<plant>.png: median points with min-max bars, one line per controller."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    paths = []
+    colors = {"neural": "tab:blue", "baseline": "tab:orange", "nmpc": "tab:green"}
+    for plant, f in result["fronts"].items():
+        fig, ax = plt.subplots(figsize=(7, 5))
+        for ctrl, c in f["controllers"].items():
+            pts = c["points"]
+            x = np.array([p[_X]["median"] for p in pts])
+            y = np.array([p[_Y]["median"] for p in pts])
+            xerr = [x - [p[_X]["min"] for p in pts], [p[_X]["max"] for p in pts] - x]
+            yerr = [y - [p[_Y]["min"] for p in pts], [p[_Y]["max"] for p in pts] - y]
+            ax.errorbar(x, y, xerr=xerr, yerr=yerr, marker="o", capsize=3,
+                        color=colors.get(ctrl), label=f"{ctrl} ({c['knob']}), "
+                        f"HV {c['hypervolume']:.0f}")
+            for p, xi, yi in zip(pts, x, y, strict=True):
+                ax.annotate(f"{p['value']:g}", (xi, yi), textcoords="offset points",
+                            xytext=(4, 4), fontsize=7, color=colors.get(ctrl))
+        ax.set_xlabel("opacity excess over Op_ref (% * s)")
+        ax.set_ylabel("transient speed RMSE (rpm)")
+        ax.set_title(f"{plant} plant: medians over seeds and evaluation profiles, min-max bars")
+        ax.grid(alpha=0.3)
+        ax.legend(fontsize=8)
+        path = out / f"fronts_{plant}.png"
+        fig.tight_layout()
+        fig.savefig(path, dpi=120)
+        plt.close(fig)
+        paths.append(path)
+    return paths

@@ -1,0 +1,122 @@
+"""diesel-ros compare: fronts and hypervolumes, option errors, and local = Dask results."""
+
+from __future__ import annotations
+
+import json
+import os
+from pathlib import Path
+
+import pytest
+
+from diesel_ros.cli import main
+from diesel_ros.system.compare_jobs import overshoot
+from diesel_ros.system.compare_report import format_table, fronts, hypervolume
+
+ROOT = Path(__file__).resolve().parents[2]
+MODEL = ROOT / "models" / "default"
+
+
+def test_hypervolume_of_known_fronts() -> None:
+    assert hypervolume([(1.0, 1.0)], (2.0, 3.0)) == pytest.approx(2.0)
+    # two points: the union of their boxes, a dominated third point adds nothing
+    two = hypervolume([(0.0, 2.0), (1.0, 1.0)], (2.0, 3.0))
+    assert two == pytest.approx(2.0 * 1.0 + 1.0 * 1.0)
+    assert hypervolume([(0.0, 2.0), (1.0, 1.0), (1.5, 2.5)], (2.0, 3.0)) == pytest.approx(two)
+    assert hypervolume([(3.0, 0.0)], (2.0, 3.0)) == 0.0  # outside the box
+
+
+def _run(ctrl: str, value: float, seed: int, profile: str, rmse: float, excess: float) -> dict:
+    return {"plant": "neural", "controller": ctrl, "knob": "k", "value": value, "seed": seed,
+            "profile": profile, "speed_rmse_transient": rmse, "opacity_excess": excess,
+            "opacity_peak": 1.0, "speed_rmse": rmse / 2}
+
+
+def test_fronts_are_medians_over_seeds_and_profiles_with_min_max() -> None:
+    runs = [_run("a", 0.0, s, p, 10.0 * (s + 1) + (p == "y"), 5.0 - s)
+            for s in range(3) for p in ("x", "y")]
+    runs += [_run("b", 1.0, 0, "x", 100.0, 0.5)]
+    f = fronts(runs)["neural"]
+    point = f["controllers"]["a"]["points"][0]
+    assert point["runs"] == 6 and point["value"] == 0.0
+    assert point["speed_rmse_transient"] == {"median": 20.5, "min": 10.0, "max": 31.0}
+    assert point["opacity_excess"]["median"] == 4.0
+    ref = f["reference_point"]
+    assert ref["speed_rmse_transient"] == pytest.approx(110.0)
+    assert ref["opacity_excess"] == pytest.approx(4.4)
+    assert "hypervolume" in format_table({"fronts": {"neural": f}, "nmpc": {}})
+
+
+def test_overshoot_ignores_the_fall_after_a_step_down() -> None:
+    import numpy as np
+
+    ref = np.array([1000.0] * 5 + [1500.0] * 40 + [1000.0] * 40)
+    speed = ref.copy()
+    speed[10] += 12.0  # overshoot after the rise
+    speed[50] += 300.0  # still above the reference after the step down: not overshoot
+    assert overshoot(speed, ref) == pytest.approx(12.0)
+
+
+@pytest.mark.parametrize(("argv", "match"), [
+    (["--workers", "0"], "--workers must be"),
+    (["--seeds", "0"], "--seeds must be"),
+    (["--scheduler", "localhost:8786"], "--scheduler must look like"),
+    (["--profile-dir", "/nonexistent"], "--profile-dir"),
+])
+def test_bad_options_are_one_line_errors(tmp_path, capsys, argv, match) -> None:
+    code = main(["compare", "--model", str(MODEL), "--out", str(tmp_path / "o"), *argv])
+    err = capsys.readouterr().err
+    assert code == 2 and match in err and "Traceback" not in err
+    assert not (tmp_path / "o").exists()
+
+
+def test_a_directory_without_a_model_is_refused(tmp_path, capsys) -> None:
+    assert main(["compare", "--model", str(tmp_path), "--out", str(tmp_path / "o")]) == 2
+    assert "no model.json" in capsys.readouterr().err
+
+
+def _short_profiles(root: Path) -> Path:
+    """Profiles of a few seconds each under the names --quick uses."""
+    root.mkdir()
+    step = "initial_speed: {0}\nsegments:\n  - {{hold: 0.5}}\n  - {{step: {1}, hold: 2.5}}\n"
+    (root / "fig11.yaml").write_text(step.format(1000, 1500))
+    (root / "training.yaml").write_text(step.format(1100, 1700))
+    return root
+
+
+def _compare(tmp_path: Path, out: str, *extra: str) -> dict:
+    profiles = tmp_path / "profiles"
+    if not profiles.exists():
+        _short_profiles(profiles)
+    argv = ["compare", "--model", str(MODEL), "--out", str(tmp_path / out), "--quick",
+            "--plants", "neural", "--profile-dir", str(profiles), *extra]
+    assert main(argv) == 0
+    return json.loads((tmp_path / out / "compare.json").read_text())
+
+
+def _comparable(result: dict) -> list:
+    drop = {"wall_s"}
+    return sorted(tuple(sorted((k, json.dumps(v)) for k, v in r.items() if k not in drop))
+                   for r in result["runs"])
+
+
+def test_a_dask_cluster_gives_the_local_results(tmp_path, monkeypatch, capsys) -> None:
+    distributed = pytest.importorskip("distributed")
+    local = _compare(tmp_path, "local", "--workers", "1")
+    out = capsys.readouterr()
+    assert out.err.count("[run ") == 6 and "hypervolume" in out.out  # a line per run
+    runs = local["runs"]
+    assert {r["controller"] for r in runs} == {"neural", "baseline", "nmpc"}
+    assert all(r["train_profile"] == "training" != r["profile"]
+               for r in runs if r["controller"] == "neural")
+    assert (tmp_path / "local" / "fronts_neural.png").stat().st_size > 1000
+    assert local["nmpc"]["solve_ms_p99"] > 0 and local["nmpc"]["horizon"] == 10
+    assert all((tmp_path / "local" / r["bag"]).is_dir() for r in runs)
+
+    monkeypatch.setenv("PYTHONPATH", os.pathsep.join([str(ROOT), os.environ.get("PYTHONPATH",
+                                                                                 "")]))
+    with distributed.LocalCluster(host="127.0.0.1", n_workers=1, threads_per_worker=1,
+                                  processes=True, dashboard_address=None) as cluster:
+        assert cluster.scheduler_address.startswith("tcp://127.0.0.1:")
+        remote = _compare(tmp_path, "dask", "--scheduler", cluster.scheduler_address)
+    assert _comparable(remote) == _comparable(local)
+    assert remote["baseline_tuning"]["kp"] == local["baseline_tuning"]["kp"]
