@@ -47,6 +47,7 @@ setup(
     install_requires=[
         "numpy>=1.26,<3",
         "scipy>=1.11,<2",
+        "threadpoolctl>=3.1,<4",
         "numba>=0.59",
         "matplotlib>=3.7,<4",
         "PyYAML>=6.0,<7",

@@ -138,6 +138,69 @@ def _minpack_run(
     }
 
 
+def bench_nnoe_one_blas_thread(repeats: int = 3) -> dict[str, Any]:
+    """The NNSYSID case as ``diesel-ros fit`` runs it: BLAS on one thread, best of ``repeats``.
+
+    The LM system is 26 x 26; on two busy cores OpenBLAS's second thread makes its
+    eigendecomposition tens of times slower, so the fit is timed both ways.
+    """
+    from .generic import one_blas_thread
+    from .nnoe import NNOE
+
+    u, y = narendra_data(1000, 0)
+    times: dict[str, list[float]] = {"default_threads": [], "one_blas_thread": []}
+    mse = 0.0
+    for _ in range(repeats):
+        for name in times:
+            model = NNOE(na=2, nb=[2], nk=[1], hidden=5, seed=0, restarts=1, rel_tol=0.0)
+            with one_blas_thread() if name == "one_blas_thread" else _nothing():
+                t0 = time.perf_counter()
+                model.fit(u, y, max_iter=100)
+                times[name].append(time.perf_counter() - t0)
+            mse = model.mse_
+    best = {name: min(t) for name, t in times.items()}
+    return {**{f"{k}_seconds": v for k, v in best.items()}, "mse": mse,
+            "x_faster_than_octave": 10.8 / best["one_blas_thread"], "repeats": repeats}
+
+
+def _nothing() -> Any:
+    from contextlib import nullcontext
+
+    return nullcontext()
+
+
+def bench_fit_kinds(bag_dir: str | None = None, deep_steps: int | None = None) -> dict[str, Any]:
+    """``fit --kind nnoe`` and ``--kind deep`` on the shipped bags: seconds and FIT.
+
+    Speed from the pump position (15 001 samples of ``bags/identification``), each model
+    then simulated freely on ``bags/validation``; the FIT (%) is the one ``simulate``
+    writes. ``deep_steps`` shortens the deep training (default: its own limits).
+    """
+    from dataclasses import replace
+    from pathlib import Path
+
+    from .dataset import load_experiment
+    from .deep import DeepSettings
+    from .generic import fit_model, metrics
+
+    root = Path(bag_dir) if bag_dir else Path(__file__).resolve().parents[2] / "bags"
+    cols = (["/engine/pump_position"], "/engine/speed")
+    train = load_experiment(root / "identification", *cols)
+    val = load_experiment(root / "validation", *cols)
+    settings = DeepSettings() if deep_steps is None else replace(DeepSettings(),
+                                                                 max_steps=deep_steps)
+    out: dict[str, Any] = {"samples": train.n_samples}
+    for kind in ("nnoe", "deep"):
+        t0 = time.perf_counter()
+        model = fit_model([train], cols[0], cols[1], kind, deep_settings=settings)
+        seconds = time.perf_counter() - t0
+        assert val.y is not None
+        fit = metrics(val.y, model.simulate(val.u, val.y), model.max_lag)
+        out[kind] = {"seconds": seconds, "validation_fit": fit["fit"],
+                     "validation_rmse": fit["rmse"], "heldout_rmse": model.heldout_rmse}
+    return out
+
+
 if __name__ == "__main__":
     import json
 
@@ -147,6 +210,8 @@ if __name__ == "__main__":
             {
                 "nnsysid_case": bench_nnoe(),
                 "engine_size_case": bench_nnoe(n_samples=15000, hidden=10),
+                "nnsysid_case_one_blas_thread": bench_nnoe_one_blas_thread(),
+                "fit_kinds_shipped_bags": bench_fit_kinds(),
             },
             indent=2,
         )

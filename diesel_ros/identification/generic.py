@@ -19,6 +19,7 @@ import shutil
 import tempfile
 import time
 from collections.abc import Callable, Sequence
+from contextlib import AbstractContextManager, nullcontext
 from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any
@@ -80,6 +81,20 @@ class FittedModel:
         return np.asarray(self.net.simulate(u, y0))
 
 
+def one_blas_thread() -> AbstractContextManager[object]:
+    """BLAS on one thread while NNOEs train (nothing changes without threadpoolctl).
+
+    Their LM systems are small (p x p, p < 100), where a second thread costs far more
+    than it brings (26 x 26 eigh: 0.1 ms on one thread, 5 ms on two busy cores, measured).
+    """
+    try:
+        from threadpoolctl import threadpool_limits  # type: ignore[import-untyped,import-not-found,unused-ignore]
+    except ImportError:
+        return nullcontext()
+    limits: AbstractContextManager[object] = threadpool_limits(1, user_api="blas")
+    return limits
+
+
 def check_experiments(experiments: Sequence[Experiment]) -> list[Segment]:
     """The records as (u, y) pairs, refused when an input or the output never moves."""
     segments = []
@@ -127,7 +142,8 @@ def fit_model(
     ts = experiments[0].sample_time
     candidates = []
     if kind in ("nnoe", "auto"):
-        candidates.append(_fit_nnoe(segments, space, progress))
+        with one_blas_thread():
+            candidates.append(_fit_nnoe(segments, space, progress))
     if kind in ("deep", "auto"):
         candidates.append(_fit_deep(segments, space, deep_settings, progress))
     if kind == "auto":
