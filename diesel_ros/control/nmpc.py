@@ -44,6 +44,8 @@ from .errors import ControlConfigError, ControlInputError
 from .nmpc_model import PUMP, ModelLayout, predict_symbolic, steady_speed_table
 
 _LOG = logging.getLogger(__name__)
+#: (model fingerprint, horizon, rate weight, max_iter, max_solve_time) -> built solvers
+_BUILT: dict[tuple[Any, ...], tuple[dict[bool, Any], Any, np.ndarray, np.ndarray]] = {}
 _OK = ("Solve_Succeeded", "Solved_To_Acceptable_Level")
 SPEED_SCALE = 500.0  #: rpm, as NN_U's criterion
 OPACITY_SCALE = 10.0  #: %, as NN_U's criterion
@@ -112,20 +114,34 @@ class NmpcController:
         self.horizon = H
         self.opacity_weight = self.config.opacity_weight
         self._n_slack = H - self.delay + 1
-        # w_Op = 0 gets a solver without the opacity rows: an unpenalised slack makes
-        # the constrained problem degenerate (many more IPOPT iterations, same plan)
-        self._solvers = {True: self._build_solver(True), False: self._build_solver(False)}
-        self._cost = self._build_cost()
+        self._solvers, self._cost, self._ss_speed, self._ss_pump = self._built()
         self.inexact = 0  #: plans taken from an IPOPT run out of iterations (see _solve_from)
-        grid, speeds = steady_speed_table(self.layout)
-        order = np.argsort(speeds)
-        self._ss_speed, self._ss_pump = speeds[order], grid[order]
         self.solve_ms: deque[float] = deque(maxlen=100_000)
         self.failures = 0
         self.slow = 0
         self.reset()
 
     # -- construction ------------------------------------------------------------------
+    def _built(self) -> tuple[dict[bool, Any], Any, np.ndarray, np.ndarray]:
+        """Solvers, cost function and feedforward table, built once per model and config.
+
+        Building them takes about a second (the CasADi graphs, IPOPT's setup, the steady
+        states); a loop that starts many runs in one process (``diesel-ros compare``)
+        reuses them. CasADi Functions keep no state between calls, so sharing is safe.
+        """
+        key = (self.layout.fingerprint(), self.horizon, self.config.rate_weight,
+               self.config.max_iter, self.config.max_solve_time)
+        if key not in _BUILT:
+            # w_Op = 0 gets a solver without the opacity rows: an unpenalised slack makes
+            # the constrained problem degenerate (many more IPOPT iterations, same plan)
+            solvers = {True: self._build_solver(True), False: self._build_solver(False)}
+            grid, speeds = steady_speed_table(self.layout)
+            order = np.argsort(speeds)
+            if len(_BUILT) >= 8:
+                _BUILT.pop(next(iter(_BUILT)))
+            _BUILT[key] = (solvers, self._build_cost(), speeds[order], grid[order])
+        return _BUILT[key]
+
     def _objective(self, plan: Any, slack: Any | None, p: Any) -> tuple[Any, Any]:
         """(cost, opacity rows) of the plan; ``slack`` None: the exact excess as slack.
 

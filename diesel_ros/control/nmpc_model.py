@@ -88,6 +88,18 @@ class ModelLayout:
         #: values kept per signal: t = 0, -1, ..., -(depth - 1) (pump: t = -1 .. -depth)
         self.depth = max(lag for plan in self.entries.values() for _, lag in plan) + 1
 
+    def fingerprint(self) -> str:
+        """A digest of the structure, weights and scaling: equal for the same model."""
+        import hashlib
+
+        h = hashlib.sha256(repr((self.order, self.delay, self.entries)).encode())
+        for name in sorted(self.nets):
+            net = self.nets[name]
+            for arr in (net.weights_["W1"], net.weights_["w2"],
+                        *(net.scaling_[k] for k in sorted(net.scaling_))):
+                h.update(np.ascontiguousarray(arr, dtype=float).tobytes())
+        return h.hexdigest()
+
     @property
     def n_history(self) -> int:
         """Length of the history vector :meth:`history_vector` builds."""

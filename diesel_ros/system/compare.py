@@ -15,6 +15,8 @@ against the opacity excess. Steps:
    evaluation profile is run with frozen weights and recorded; the baseline and the
    NMPC are evaluated directly. On the physics plant the sensors carry the shipped bags'
    measurement noise, seeded by the seed, so every controller sees several noise draws;
+   on the noise-free neural plant the baseline and the NMPC run once (seed 0): a second
+   seed would repeat the run bit for bit;
 3. the jobs go to a ``concurrent.futures`` executor: worker processes here, or a Dask
    cluster's executor with ``scheduler`` (the workers must see ``out``: shared disk);
 4. ``compare.json`` holds every run, the fronts with their hypervolumes, the NMPC's
@@ -145,13 +147,23 @@ def tune_baseline(cfg: CompareConfig, pool: cf.Executor, base: Job) -> dict[str,
             "kp": best["kp"], "ti": best["ti"], "grid": grid}
 
 
+def seeds_for(cfg: CompareConfig, plant: str, controller: str) -> range:
+    """The seeds a (plant, controller) runs: one where nothing is random.
+
+    A seed draws NN_U's initial weights and the physics plant's measurement noise; the
+    baseline and the NMPC on a noise-free plant would repeat the same run bit for bit.
+    """
+    random = controller == "neural" or (plant == "physics" and cfg.noise)
+    return range(cfg.seeds if random else 1)
+
+
 def _jobs(cfg: CompareConfig, base: Job, gains: tuple[float, float]) -> list[Job]:
     grids = {"neural": cfg.eta_op, "baseline": cfg.lambda_min, "nmpc": cfg.opacity_weight}
     jobs = []
     for plant in cfg.plants:
         for controller, values in grids.items():
             for value in values:
-                for seed in range(cfg.seeds):
+                for seed in seeds_for(cfg, plant, controller):
                     job = replace(base, plant=plant, controller=controller, value=float(value),
                                   seed=seed, gains=gains)
                     jobs.append(with_out(job, cfg.out / "runs"))

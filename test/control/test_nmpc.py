@@ -26,7 +26,7 @@ def model():
 
 @pytest.fixture(scope="module")
 def controller(model):
-    return NmpcController(model, NmpcConfig(opacity_weight=1.0))
+    return NmpcController(model, NmpcConfig(opacity_weight=1.0, max_solve_time=10.0))
 
 
 def _step_profile(target: float = 1400.0) -> ReferenceProfile:
@@ -110,7 +110,7 @@ class _Broken:
 
 @pytest.mark.parametrize("mode", ["raise", "nan"])
 def test_a_failed_solve_applies_the_shifted_previous_plan(model, mode):
-    ctrl = NmpcController(model, NmpcConfig(opacity_weight=1.0))
+    ctrl = NmpcController(model, NmpcConfig(opacity_weight=1.0, max_solve_time=10.0))
     out = NeuralEnginePlant(model, 0.1, ctrl.steady_pump(1000.0)).reset()
     y = {s: float(getattr(out, s)) for s in ("speed", "intake_pressure", "airflow", "opacity")}
     first = ctrl.step(y, 1000.0, 1.0)  # at rest: the loop starts at its reference
@@ -142,10 +142,20 @@ def test_tracks_a_step_on_the_neural_plant_and_the_weight_cuts_smoke(model):
     for w in (0.0, 10.0):
         ctrl = NmpcController(model, NmpcConfig(opacity_weight=w))
         t0 = ctrl.steady_pump(1000.0)
-        ctrl = NmpcController(model, NmpcConfig(opacity_weight=w, init_command=t0))
+        # what is tested is the control, not the timing of a loaded machine: no deadline
+        ctrl = NmpcController(model, NmpcConfig(opacity_weight=w, init_command=t0,
+                                                max_solve_time=10.0))
         run = run_closed_loop(NeuralEnginePlant(model, 0.1, t0), ctrl, profile)
         results[w] = closed_loop_metrics(run, 0.1)
         assert abs(run["speed"][-1] - 1400.0) < 5.0
-        assert ctrl.failures + ctrl.slow <= 2
+        assert ctrl.failures + ctrl.slow == 0
     assert results[10.0]["opacity_excess"] < 0.2 * results[0.0]["opacity_excess"]
     assert results[0.0]["speed_rmse_transient"] < results[10.0]["speed_rmse_transient"]
+
+
+def test_solvers_are_built_once_per_model_and_config(model):
+    a = NmpcController(model, NmpcConfig(opacity_weight=1.0, max_solve_time=10.0))
+    b = NmpcController(model, NmpcConfig(opacity_weight=5.0, max_solve_time=10.0))
+    c = NmpcController(model, NmpcConfig(horizon=12, max_solve_time=10.0))
+    assert a._solvers is b._solvers and a._solvers is not c._solvers
+    assert b.opacity_weight == 5.0 and a.opacity_weight == 1.0

@@ -47,7 +47,7 @@ class FakeLoop:
 @pytest.fixture
 def nmpc_loop(executor, spin, ros_context):
     node = NmpcNode(context=ros_context, parameter_overrides=overrides(
-        model=str(MODEL), opacity_weight=1.0))
+        model=str(MODEL), opacity_weight=1.0, max_solve_time=10.0))  # no deadline: load
     loop = FakeLoop(ros_context)
     executor.add_node(node)
     executor.add_node(loop.node)
@@ -115,6 +115,7 @@ def test_lockstep_loop_tracks_a_step_on_the_physics_engine(tmp_path) -> None:
     spec = LoopSpec(n_samples=profile.n_samples, controller="nmpc", plant="physics",
                     model=MODEL, opacity_weight=0.0, profile_file=str(yaml),
                     **at_rest(profile, "nmpc"))
+    spec.controller_params["max_solve_time"] = 10.0
     result = run_loop(spec)
     speed = np.asarray(result.signals["speed"])
     assert len(result.solve_ms) == profile.n_samples and result.rejected == 0
