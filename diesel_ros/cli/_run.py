@@ -154,20 +154,26 @@ def _replace(new: Path, path: Path) -> None:
 
 
 # -- interrupts -------------------------------------------------------------------------
-#: Where a Ctrl-C may land as KeyboardInterrupt: the commands' own loops, which let it
-#: unwind through the session (closing bags). Anywhere else (inside rclpy converting a
-#: message, inside a node's callback writing a bag) it would corrupt that call.
-_SAFE_FRAMES = (os.sep + os.path.join("diesel_ros", "system") + os.sep,
-                os.sep + os.path.join("diesel_ros", "cli") + os.sep,
-                os.sep + os.path.join("diesel_ros", "progress.py"))
+#: Code that may receive a Ctrl-C as KeyboardInterrupt at the point where it calls a
+#: function: the commands and the session loops, which let it unwind through the session
+#: (closing bags). Raised anywhere else (inside rclpy converting a message, inside the
+#: executor building a callback's coroutine, inside the recorder writing) it would
+#: corrupt that call ("Unable to convert call argument", "coroutine was never awaited").
+_SAFE_CALLERS = tuple(os.sep + os.path.join("diesel_ros", *parts) for parts in (
+    ("cli", ""), ("system", "session.py"), ("system", "record.py"), ("system", "loop.py"),
+    ("system", "processes.py")))
+#: If no safe point comes within this many seconds (a long computation), raise anyway.
+_FALLBACK_S = 3.0
 
 
 class SafeInterrupt:
-    """SIGINT/SIGTERM become KeyboardInterrupt only at a safe point of the main loop.
+    """SIGINT/SIGTERM become KeyboardInterrupt only where the command's own loop calls.
 
-    The first signal is remembered (:attr:`requested`) and re-checked every 20 ms
-    (SIGALRM) until the running Python frame is the command's own loop; further
-    signals are ignored, so closing the bag is never interrupted in turn.
+    The first signal is remembered (:attr:`requested`) and a profile hook raises
+    KeyboardInterrupt at the next function call made by a frame of ``_SAFE_CALLERS``
+    (the session's spin loop calls ``done()`` and ``spin_once`` every few ms), not in
+    rclpy or a node callback; further signals are ignored, so closing the bag is never
+    interrupted in turn.
     """
 
     SIGNALS = (signal.SIGINT, signal.SIGTERM)
@@ -176,22 +182,29 @@ class SafeInterrupt:
         self.requested: int | None = None
         self._previous: dict[int, object] = {}
 
-    def _on_signal(self, signum: int, frame: FrameType | None) -> None:
-        if self.requested is None:
-            self.requested = signum
-            for sig in self.SIGNALS:
-                signal.signal(sig, signal.SIG_IGN)
-        self._try_raise(frame)
+    def _on_signal(self, signum: int, _frame: FrameType | None) -> None:
+        if self.requested is not None:
+            return
+        self.requested = signum
+        for sig in self.SIGNALS:
+            signal.signal(sig, signal.SIG_IGN)
+        sys.setprofile(self._profile)
+        signal.setitimer(signal.ITIMER_REAL, _FALLBACK_S)
 
-    def _on_alarm(self, _signum: int, frame: FrameType | None) -> None:
-        self._try_raise(frame)
+    def _profile(self, frame: FrameType, event: str, _arg: object) -> None:
+        caller = frame.f_back
+        if event == "call" and caller is not None and \
+                any(part in caller.f_code.co_filename for part in _SAFE_CALLERS):
+            self._raise()
 
-    def _try_raise(self, frame: FrameType | None) -> None:
-        where = frame.f_code.co_filename if frame is not None else ""
-        if any(part in where for part in _SAFE_FRAMES):
-            signal.setitimer(signal.ITIMER_REAL, 0.0)
-            raise KeyboardInterrupt
-        signal.setitimer(signal.ITIMER_REAL, 0.02)
+    def _on_alarm(self, _signum: int, _frame: FrameType | None) -> None:
+        if self.requested is not None:
+            self._raise()
+
+    def _raise(self) -> None:
+        sys.setprofile(None)
+        signal.setitimer(signal.ITIMER_REAL, 0.0)
+        raise KeyboardInterrupt
 
     def __enter__(self) -> SafeInterrupt:
         for sig in self.SIGNALS:
@@ -200,6 +213,7 @@ class SafeInterrupt:
         return self
 
     def __exit__(self, *exc: object) -> None:
+        sys.setprofile(None)
         signal.setitimer(signal.ITIMER_REAL, 0.0)
         for sig, handler in self._previous.items():  # the bags are closed by now
             signal.signal(sig, handler)  # type: ignore[arg-type]

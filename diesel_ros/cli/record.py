@@ -65,7 +65,7 @@ def run(args: argparse.Namespace) -> int:
     from diesel_ros.system.record import record
 
     n = round(args.duration / args.sample_time) + 1
-    interrupted = False
+    interrupted = 0
     with output_directory(args.out, args.force, create=False) as bag, SafeInterrupt():
         try:
             record(bag, n, seed=args.seed, signal=args.signal, noise=args.noise,
@@ -73,14 +73,24 @@ def run(args: argparse.Namespace) -> int:
                    excitation={"low": args.low, "high": args.high,
                                "min_hold": args.min_hold, "max_hold": args.max_hold})
         except KeyboardInterrupt:
-            if not bag.exists():
-                raise  # stopped before the bag was opened: nothing to keep
-            interrupted = True
+            interrupted = _recorded_samples(bag)
+            if not interrupted:
+                raise  # stopped before the first sample: nothing worth keeping
     if interrupted:
-        print(f"interrupted: bag closed at {args.out} (the samples recorded until then)",
+        print(f"interrupted: bag closed at {args.out} ({interrupted} samples recorded)",
               file=sys.stderr)
         return 130
     from diesel_ros.bag import bag_info
 
     print(bag_info(args.out).format())
     return 0
+
+
+def _recorded_samples(bag: Path) -> int:
+    """Whole samples in the closed bag of an interrupted run (0: none, or unreadable)."""
+    from diesel_ros.bag import BagError, read_signals
+
+    try:
+        return read_signals(bag).n_samples if bag.exists() else 0
+    except BagError:
+        return 0

@@ -51,8 +51,12 @@ def test_ctrl_c_on_record_closes_the_bag(tmp_path: Path, ros_env, after: float) 
     err = seen + err
     assert proc.returncode == 130, err
     assert "interrupted" in err and "Traceback" not in err and "Error" not in err, err
+    if not bag.exists():  # stopped before the first sample: nothing kept, nothing left
+        assert list(tmp_path.iterdir()) == []
+        return
     data = read_signals(bag)  # closed: it reads, with whole samples from k = 0
-    assert data.n_samples > 1 and len(data.signals["speed"]) == data.n_samples
+    assert data.n_samples >= 1 and len(data.signals["speed"]) == data.n_samples
+    assert f"({data.n_samples} samples recorded)" in err
     assert sorted(p.name for p in tmp_path.iterdir()) == ["bag"]
 
 
