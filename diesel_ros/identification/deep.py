@@ -39,7 +39,7 @@ class DeepSettings:
     batch: int = 256
     lr: float = 3e-3
     max_steps: int = 3000
-    max_seconds: float = 200.0
+    max_seconds: float = 180.0
     eval_every: int = 100
     patience: int = 8
     seed: int = 0
@@ -210,10 +210,27 @@ def fit_deep(
     """
     torch = _torch()
     settings = settings or DeepSettings()
-    say = progress or (lambda _msg: None)
+    device = pick_device(settings.device)
+    threads = torch.get_num_threads()
+    if device == "cpu":
+        # Batches of 256 through 64 units: a second thread gains little, and on busy
+        # cores OpenMP threads waiting for each other stalled a step for seconds.
+        torch.set_num_threads(1)
+    try:
+        return _train(train, held, settings, device, skip, progress or (lambda _msg: None))
+    finally:
+        torch.set_num_threads(threads)
+
+
+def _train(
+    train: Sequence[Segment], held: Sequence[Segment], settings: DeepSettings, device: str,
+    skip: int, say: Progress,
+) -> tuple[DeepModel, dict[str, Any]]:
+    """The Adam loop of :func:`fit_deep`, with early stopping and the time limit."""
+    torch = _torch()
     started = time.perf_counter()
     n_u = train[0][0].shape[1]
-    model = DeepModel(n_u, settings, _scaling(train), pick_device(settings.device))
+    model = DeepModel(n_u, settings, _scaling(train), device)
     windows = _Windows(model, train, settings.horizon)
     opt = torch.optim.Adam(model.net.parameters(), lr=settings.lr)
     sched = torch.optim.lr_scheduler.CosineAnnealingLR(opt, T_max=settings.max_steps)
@@ -226,7 +243,8 @@ def fit_deep(
         loss.backward()
         opt.step()
         sched.step()
-        if step % settings.eval_every and step != settings.max_steps:
+        out_of_time = time.perf_counter() - started > settings.max_seconds
+        if step % settings.eval_every and step != settings.max_steps and not out_of_time:
             continue
         rmse = _heldout_rmse(model, held, skip)
         elapsed = time.perf_counter() - started
@@ -238,7 +256,7 @@ def fit_deep(
             best, best_state, stale = rmse, model.tensors(), 0
         else:
             stale += 1
-        if stale >= settings.patience or elapsed > settings.max_seconds:
+        if stale >= settings.patience or out_of_time:
             break
     model.load_tensors(best_state)
     report = {"heldout_rmse": best, "steps": step, "device": model.device,

@@ -187,9 +187,15 @@ def select_nnoe(
     Raises:
         IdentificationError: records too short for the candidates, or bad data.
     """
+    from .generic import one_blas_thread
+
+    with one_blas_thread():
+        return _select(segments, space or SearchSpace(), progress or (lambda _msg: None))
+
+
+def _select(segments: Sequence[Segment], space: SearchSpace, say: Progress) -> Selection:
+    """:func:`select_nnoe` with its defaults resolved."""
     started = time.perf_counter()
-    space = space or SearchSpace()
-    say = progress or (lambda _msg: None)
     folds = make_folds(segments, space.tail)
     n_u = segments[0][0].shape[1]
     skip = _max_lag(space, n_u)

@@ -16,6 +16,7 @@ from diesel_ros.identification.dataset import Experiment
 from diesel_ros.identification.generic import (
     fit_model,
     load_model_dir,
+    one_blas_thread,
     save_model_dir,
 )
 from diesel_ros.identification.heldout import SearchSpace, select_nnoe
@@ -86,16 +87,22 @@ def test_heldout_selection_beats_fpe_on_a_short_noisy_record() -> None:
     orders and hidden counts, ends with a clearly smaller test error than FPE's pick."""
     space = SearchSpace(orders=((2, 2), (3, 3)), hidden_candidates=(4, 10),
                         decays=(0.0, 1e-2), max_iter=100, final_max_iter=100, nk=1)
-    for seed in range(4):
-        u, y, _ = _narendra(300, seed, 0.3)
-        u_t, _, y_t = _narendra(2000, 100 + seed, 0.0)
-        small = NNOE(2, [2], [1], 4, restarts=1).fit(u, y, max_iter=100)
-        big = NNOE(3, [3], [1], 10, restarts=1).fit(u, y, max_iter=100)
-        assert big.fpe_ < small.fpe_  # FPE picks the big one
-        assert _test_rmse(big, u_t, y_t) > 1.3 * _test_rmse(small, u_t, y_t)
-        chosen = select_nnoe([(u, y)], space).model
-        assert chosen.n_params < big.n_params
-        assert _test_rmse(chosen, u_t, y_t) < 0.9 * _test_rmse(big, u_t, y_t)
+    with one_blas_thread():  # 2 BLAS threads on busy cores: 40x slower here
+        for seed in range(4):
+            _compare_on_seed(space, seed)
+
+
+def _compare_on_seed(space: SearchSpace, seed: int) -> None:
+    """One seed of the comparison above."""
+    u, y, _ = _narendra(300, seed, 0.3)
+    u_t, _, y_t = _narendra(2000, 100 + seed, 0.0)
+    small = NNOE(2, [2], [1], 4, restarts=1).fit(u, y, max_iter=100)
+    big = NNOE(3, [3], [1], 10, restarts=1).fit(u, y, max_iter=100)
+    assert big.fpe_ < small.fpe_  # FPE picks the big one
+    assert _test_rmse(big, u_t, y_t) > 1.3 * _test_rmse(small, u_t, y_t)
+    chosen = select_nnoe([(u, y)], space).model
+    assert chosen.n_params < big.n_params
+    assert _test_rmse(chosen, u_t, y_t) < 0.9 * _test_rmse(big, u_t, y_t)
 
 
 def _experiments(n: int = 300) -> list[Experiment]:
