@@ -107,27 +107,44 @@ def executor(workers: int, scheduler: str) -> Iterator[cf.Executor]:
             yield client.get_executor(pure=False)
         return
     ctx = multiprocessing.get_context("spawn")
-    with cf.ProcessPoolExecutor(max_workers=workers, mp_context=ctx) as pool:
+    pool = cf.ProcessPoolExecutor(max_workers=workers, mp_context=ctx)
+    try:
         yield pool
+    except BaseException:
+        # an interrupt or a failed job: drop the queued jobs instead of running them all
+        pool.shutdown(wait=False, cancel_futures=True)
+        raise
+    pool.shutdown(wait=True)
+
+
+def _line(what: str, done: int, total: int, r: dict[str, Any]) -> str:
+    gains = f" kp {r['kp']:g} ti {r['ti']:g}" if what == "tuning" else ""
+    return (f"[{what} {done}/{total}] {r['plant']} {r['controller']} "
+            f"{r['knob']}={r['value']:g}{gains} seed {r['seed']} {r['profile']}: transient "
+            f"{r['speed_rmse_transient']:.1f} rpm, excess {r['opacity_excess']:.2f} %*s, "
+            f"peak {r['opacity_peak']:.1f} % ({r['wall_s']:.1f} s)")
 
 
 def fan_out(pool: cf.Executor, jobs: Sequence[Job], report: Callable[[str], None],
             what: str) -> list[dict[str, Any]]:
-    """Run ``jobs`` on ``pool``; one progress line per finished run, records in job order."""
+    """Run ``jobs`` on ``pool``; one progress line per finished run, records in job order.
+
+    On an interrupt or a failed job the jobs not started yet are cancelled.
+    """
     futures = {pool.submit(run_job, job): i for i, job in enumerate(jobs)}
     total = sum(len(job.evaluate) for job in jobs)
     done = 0
     results: list[list[dict[str, Any]]] = [[] for _ in jobs]
-    for fut in cf.as_completed(futures):
-        records = fut.result()
-        results[futures[fut]] = records
-        for r in records:
-            done += 1
-            gains = f" kp {r['kp']:g} ti {r['ti']:g}" if what == "tuning" else ""
-            report(f"[{what} {done}/{total}] {r['plant']} {r['controller']} "
-                   f"{r['knob']}={r['value']:g}{gains} seed {r['seed']} {r['profile']}: transient "
-                   f"{r['speed_rmse_transient']:.1f} rpm, excess {r['opacity_excess']:.2f} %*s, "
-                   f"peak {r['opacity_peak']:.1f} % ({r['wall_s']:.1f} s)")
+    try:
+        for fut in cf.as_completed(futures):
+            results[futures[fut]] = fut.result()
+            for r in results[futures[fut]]:
+                done += 1
+                report(_line(what, done, total, r))
+    except BaseException:
+        for fut in futures:
+            fut.cancel()
+        raise
     return [r for rs in results for r in rs]
 
 
