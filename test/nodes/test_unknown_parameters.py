@@ -65,6 +65,7 @@ def test_undeclared_controller_parameter_is_refused(capsys, engine_model_dir) ->
 def _factories(tmp_path: Path, model_dir: object) -> dict[str, tuple[object, dict]]:
     from diesel_ros.nodes.controller import ControllerNode
     from diesel_ros.nodes.excitation import ExcitationNode
+    from diesel_ros.nodes.nmpc import NmpcNode
     from diesel_ros.nodes.player import Player
     from diesel_ros.nodes.recorder import Recorder
     from diesel_ros.nodes.reference import ReferenceNode
@@ -72,6 +73,7 @@ def _factories(tmp_path: Path, model_dir: object) -> dict[str, tuple[object, dic
     bag = Path(__file__).resolve().parents[2] / "bags" / "validation"
     return {"engine": (EngineNode, {}), "baseline": (BaselineNode, {}),
             "controller": (ControllerNode, {"model": str(model_dir)}),
+            "nmpc": (NmpcNode, {"model": str(model_dir)}),
             "excitation": (ExcitationNode, {}), "reference": (ReferenceNode, {}),
             "player": (Player, {"bag": str(bag)}),
             "recorder": (Recorder, {"output": str(tmp_path / "bag")})}
