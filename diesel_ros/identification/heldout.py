@@ -24,7 +24,11 @@ that overfit most.
 At each stage the smallest model (fewest parameters) within ``tolerance`` of the lowest
 held-out RMSE wins: a larger network must earn its parameters on unseen data. The FPE of
 each candidate on its training part is reported beside the held-out RMSE. The chosen
-structure is trained again on all the data.
+structure is trained again on all the data, by the same procedure (iterations, restarts)
+the held-out data judged: training longer than that is not what was validated, and on
+the shipped opacity record 200 iterations and 2 restarts gave a model that fits its
+training data (FIT 91 %) and diverges on the validation record (FIT -294 %, measured),
+where 100 iterations and 1 restart give 90.7 %.
 """
 
 from __future__ import annotations
@@ -60,9 +64,9 @@ class SearchSpace:
     hidden_candidates: tuple[int, ...] = (2, 4, 6, 10)
     decays: tuple[float, ...] = (0.0, 1e-3, 1e-2, 1e-1)
     max_iter: int = 100
-    final_max_iter: int = 200
+    final_max_iter: int = 100
     restarts: int = 1
-    final_restarts: int = 2
+    final_restarts: int = 1
     tolerance: float = 0.01
     joint_below: int = 5000
     tail: float = 0.25
