@@ -138,6 +138,7 @@ class EngineNode(Node):
         self.publish_sample(self.output)
         self.create_timer(ts, self.on_tick, clock=self._steady)
         self._next_deadline = time.monotonic() + ts  # the timer's own grid starts now
+        self.get_logger().info(f"realtime loop started: sample 0 sent, one every {ts} s")
 
     def on_command(self, msg: Float64) -> None:
         """Take the pump position; in lockstep it also completes the current sample."""
