@@ -151,6 +151,7 @@ def test_loop_in_processes_matches_one_process(model_dir: Path,
     multi = loop("--processes")
     assert single is not None and multi is not None
     assert single["samples"] == multi["samples"] == 161
+    assert single.pop("units") == multi.pop("units")
     assert single == pytest.approx(multi, rel=1e-12)
 
 
