@@ -140,67 +140,73 @@ def fit_model(
     segments = check_experiments(experiments)
     space = space or SearchSpace()
     ts = experiments[0].sample_time
-    candidates = []
+    candidates: list[_Fitted] = []
     if kind in ("nnoe", "auto"):
         with one_blas_thread():
-            candidates.append(_fit_nnoe(segments, space, progress))
+            candidates.append(_fit_nnoe(segments, space, progress, kind == "auto"))
     if kind in ("deep", "auto"):
         candidates.append(_fit_deep(segments, space, deep_settings, progress))
+    best = min(candidates, key=lambda c: c.compared_rmse)
+    report = dict(best.report)
     if kind == "auto":
-        _auto_scores(candidates, segments, space)
-    best = min(candidates, key=lambda c: c[2]) if kind == "auto" else candidates[0]
-    report = dict(best[3])
-    if kind == "auto":
-        report["auto"] = {c[0]: {"heldout_rmse": c[2], "seconds": c[3].get("seconds")}
-                          for c in candidates}
-    return FittedModel(best[0], list(inputs), output, best[1], best[2], report, ts)
+        report["auto"] = {c.kind: {"heldout_rmse": c.compared_rmse,
+                                   "seconds": c.report.get("seconds")} for c in candidates}
+    return FittedModel(best.kind, list(inputs), output, best.net, best.heldout_rmse, report, ts)
 
 
-def _fit_nnoe(segments: list[Segment], space: SearchSpace, progress: Progress | None) -> Any:
+@dataclass
+class _Fitted:
+    """One kind's model; ``compared_rmse`` is its held-out RMSE on the split both see."""
+
+    kind: str
+    net: Any
+    heldout_rmse: float
+    compared_rmse: float
+    report: dict[str, Any]
+
+
+def _fit_nnoe(
+    segments: list[Segment], space: SearchSpace, progress: Progress | None, compare: bool
+) -> _Fitted:
+    """The NNOE chosen by held-out error; with ``compare``, also scored on the last fold."""
     selection = select_nnoe(segments, space, progress)
     report = selection.to_dict()
-    report["last_fold_rmse"] = _last_fold_rmse(selection, segments, space)
-    return ["nnoe", selection.model, selection.heldout_rmse, report]
+    compared = selection.heldout_rmse
+    if compare and len(make_folds(segments, space.tail)) > 1:
+        compared = report["last_fold_rmse"] = _last_fold_rmse(selection.model, segments, space)
+    return _Fitted("nnoe", selection.model, selection.heldout_rmse, compared, report)
 
 
-def _last_fold_rmse(selection: Any, segments: list[Segment], space: SearchSpace) -> float:
-    """The chosen structure's held-out RMSE on the last fold (what the deep model sees)."""
-    folds = make_folds(segments, space.tail)
-    if len(folds) == 1:
-        return float(selection.heldout_rmse)
+def _last_fold_rmse(m: NNOE, segments: list[Segment], space: SearchSpace) -> float:
+    """The chosen structure's held-out RMSE on the last fold (the deep model's split)."""
     from .segments import fit_segments, free_run_errors
 
-    m = selection.model
+    fold = make_folds(segments, space.tail)[-1]
     probe = NNOE(m.na, m.nb, m.nk, m.hidden, weight_decay=m.weight_decay, seed=m.seed,
                  restarts=space.restarts)
-    fit_segments(probe, folds[-1].train, space.max_iter)
-    e = free_run_errors(probe, folds[-1].held, _skip(space, segments))
+    with one_blas_thread():
+        fit_segments(probe, fold.train, space.max_iter)
+    e = free_run_errors(probe, fold.held, _skip(space, segments))
     return float(np.sqrt(np.mean(e**2)))
 
 
 def _skip(space: SearchSpace, segments: list[Segment]) -> int:
-    from .heldout import _max_lag
+    from .heldout import max_candidate_lag
 
-    return _max_lag(space, segments[0][0].shape[1])
+    return max_candidate_lag(space, segments[0][0].shape[1])
 
 
 def _fit_deep(
     segments: list[Segment], space: SearchSpace, settings: Any, progress: Progress | None
-) -> Any:
+) -> _Fitted:
+    """The deep model, trained on the last fold and early-stopped on its held-out part."""
     from .deep import DeepSettings, fit_deep
 
     settings = settings or DeepSettings(seed=space.seed)
     fold = make_folds(segments, space.tail)[-1]
     skip = max(_skip(space, segments), settings.n_lag)
     model, report = fit_deep(fold.train, fold.held, settings, skip, progress)
-    return ["deep", model, report["heldout_rmse"], report]
-
-
-def _auto_scores(candidates: list[Any], segments: list[Segment], space: SearchSpace) -> None:
-    """Judge NNOE and deep on the same held-out data: the last fold."""
-    for cand in candidates:
-        if cand[0] == "nnoe":
-            cand[2] = cand[3]["last_fold_rmse"]
+    return _Fitted("deep", model, report["heldout_rmse"], report["heldout_rmse"], report)
 
 
 # ----------------------------------------------------------------------- files

@@ -202,7 +202,7 @@ def _select(segments: Sequence[Segment], space: SearchSpace, say: Progress) -> S
     started = time.perf_counter()
     folds = make_folds(segments, space.tail)
     n_u = segments[0][0].shape[1]
-    skip = _max_lag(space, n_u)
+    skip = max_candidate_lag(space, n_u)
     delays, delay_rows = _delays(folds, space, n_u, skip)
     stages = _Stages(folds, space, skip, say)
     best = _structure(stages, space, delays, sum(len(y) for _, y in segments))
@@ -238,7 +238,7 @@ def _orders(space: SearchSpace) -> list[tuple[int, int]]:
     return list(dict.fromkeys(orders))
 
 
-def _max_lag(space: SearchSpace, n_u: int) -> int:
+def max_candidate_lag(space: SearchSpace, n_u: int) -> int:
     """The largest lag of any candidate: held-out errors count only after it."""
     nk = space.nk if space.nk is not None else space.max_delay
     return max(max(na, nk + nb - 1) for na, nb in _orders(space))
