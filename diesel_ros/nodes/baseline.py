@@ -7,8 +7,8 @@ preview the neural controller sees) and answers every engine sample.
 
 When engine samples stop it holds its last command and its integrator (nothing is
 integrated without a sample); a sample begun but left incomplete for ``stale_periods``
-periods is given up, so a sample after the silence is never completed with values from
-before it.
+periods is given up and answered with the held command, so a sample after the silence is
+never completed with values from before it and a lockstep engine is not left waiting.
 """
 
 from __future__ import annotations
@@ -73,9 +73,18 @@ class BaselineNode(Node):
         self.pub.publish(Float64(data=self.command))
 
     def check_stale(self) -> None:
-        """Give up a sample begun more than ``max_age`` wall s ago (steady clock)."""
-        if self.gate.samples and self.gate.stale_topics(self.max_age):
+        """Give up a sample begun more than ``max_age`` wall s ago, answering it held.
+
+        The held command still answers the stalled sample, as the controller does: a
+        lockstep engine waits for one command per sample, and the topics it would have
+        waited for were lost with a cut link or a frozen node.
+        """
+        stale = self.gate.stale_topics(self.max_age) if self.gate.samples else []
+        if stale:
             self.gate.abandon()
+            self.get_logger().warning(f"stale inputs {stale}: holding T = {self.command:.3f}",
+                                      throttle_duration_sec=2.0)
+            self.pub.publish(Float64(data=self.command))
 
 
 def main(args: list[str] | None = None) -> None:

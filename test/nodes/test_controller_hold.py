@@ -69,7 +69,8 @@ def test_baseline_holds_through_a_gap_and_drops_a_sample_left_half_done(
     loop.pubs[topics.SPEED].publish(Float64(data=5000.0))  # a sample cut off half-way
     _wait(executor, spin, 0.8)
     assert node.controller.integral == integral and node.command == held
-    assert node.gate.stale_topics(0.0) == []  # the half sample was given up
+    assert node.gate.stale_topics(0.0) == []  # the half sample was given up,
+    assert loop.commands[5:] == [held]  # and answered once with the held command
     samples = node.gate.samples
     command = _send(loop, executor, spin, speed=1190.0, ref=1200.0)
     assert node.gaps == 1 and node.gate.samples == samples + 1

@@ -100,8 +100,16 @@ class Hosts:
                 raise RuntimeError(f"ip {' '.join(step)}: {done.stderr.strip()}")
 
     def link(self, up: bool) -> None:
-        done = _ip("-n", self.names[0], "link", "set", self.veths[0], "up" if up else "down")
+        """Cut or restore the link; restoring puts back the routes the cut removed.
+
+        The kernel drops every route through a device that goes down (the multicast
+        route with them) and gives back only the subnet's own when it comes up.
+        """
+        a, va = self.names[0], self.veths[0]
+        done = _ip("-n", a, "link", "set", va, "up" if up else "down")
         assert done.returncode == 0, done.stderr
+        if up:
+            _ip("-n", a, "route", "replace", "224.0.0.0/4", "dev", va)
 
     def start(self, host: int, name: str, params: dict[str, object],
               log: Path) -> subprocess.Popen[str]:
@@ -165,15 +173,19 @@ class Run:
     def log(self, name: str) -> Path:
         return self.work / f"{name}.log"
 
+    mode: str = "realtime"
+    n_samples: int = 0
+
     def params(self) -> dict[str, dict[str, object]]:
         profile = self.work / "profile.yaml"
         profile.write_text(PROFILE)
         t0 = pump_for_speed(1000.0, TS)
         start = "initial_integral" if self.controller == "baseline" else "network.init_command"
-        spec = LoopSpec(controller=self.controller, model=MODEL, mode="realtime",
+        spec = LoopSpec(controller=self.controller, model=MODEL, mode=self.mode,
                         bag=self.bag, profile_file=str(profile), eta_op=0.2,
                         delay=model_timing(MODEL)[0], initial_pump_position=t0,
-                        controller_params={start: t0}, start_delay=1.0)
+                        controller_params={start: t0}, start_delay=1.0,
+                        n_samples=self.n_samples)
         params = loop_parameters(spec)
         if self.controller == "neural":
             params["controller"]["weights"] = str(self.work / "weights")
@@ -186,7 +198,8 @@ class Run:
         node = "controller" if self.controller == "neural" else "baseline"
         for host, name in ((0, "recorder"), (1, "reference"), (1, node), (0, "engine")):
             self.procs[name] = self.hosts.start(host, name, params[name], self.log(name))
-        return _wait_log(self.log("engine"), "realtime loop started", timeout=60.0)
+        started = "realtime loop started" if self.mode == "realtime" else "engine started"
+        return _wait_log(self.log("engine"), started, timeout=60.0)
 
     def restart_controller(self) -> float:
         """Start the neural controller again, from the same saved weights."""
@@ -307,3 +320,24 @@ def test_controller_killed_and_restarted_from_its_weights(hosts: Hosts, work: Pa
     stopped = time.monotonic()
     _check(run, run.stop(), fault_end, stopped)
     _engine_said_stale(run)
+
+
+def test_lockstep_link_down_pauses_and_loses_nothing(hosts: Hosts, work: Path) -> None:
+    """Lockstep across hosts: a cut stops the loop, which then resumes, every sample kept."""
+    run = Run(hosts, "baseline", work, mode="lockstep", n_samples=2500)
+    run.start()
+    time.sleep(4.0)
+    hosts.link(up=False)
+    time.sleep(FAULT_S)
+    assert "reached max_samples" not in run.log("engine").read_text()  # cut mid-run
+    hosts.link(up=True)
+    _wait_log(run.log("engine"), "reached max_samples", timeout=120.0)
+    time.sleep(1.0)
+    codes = run.stop()
+    assert all(code == 0 for code in codes.values()), codes
+    data = read_signals(run.bag)  # every recorded topic, commands and references too
+    assert data.start_index == 0 and data.n_samples == 2500
+    applied, asked = data.signals["applied_pump_position"], data.signals["pump_position"]
+    np.testing.assert_array_equal(applied, asked)  # lockstep applies what was asked
+    assert data.signals["speed"].min() >= 500.0 and data.signals["speed"].max() <= 2600.0
+    assert "stale" not in run.log("engine").read_text()  # lockstep has no watchdog
