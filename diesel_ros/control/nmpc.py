@@ -48,6 +48,9 @@ _LOG = logging.getLogger(__name__)
 _BUILT: dict[tuple[Any, ...], tuple[dict[bool, Any], Any, np.ndarray, np.ndarray]] = {}
 _OK = ("Solve_Succeeded", "Solved_To_Acceptable_Level")
 SPEED_SCALE = 500.0  #: rpm, as NN_U's criterion
+#: a reference move larger than this in one sample is a step: the feedforward start is
+#: tried for a horizon after it (a ramp's small moves keep the shifted plan good)
+STEP_RPM = 50.0
 OPACITY_SCALE = 10.0  #: %, as NN_U's criterion
 
 
@@ -116,7 +119,10 @@ class NmpcController:
         self._n_slack = H - self.delay + 1
         self._solvers, self._cost, self._ss_speed, self._ss_pump = self._built()
         self.inexact = 0  #: plans taken from an IPOPT run out of iterations (see _solve_from)
+        #: wall time of each sample's solves, ms: what real time sees
         self.solve_ms: deque[float] = deque(maxlen=100_000)
+        #: CPU time of the same, ms: the solver's own cost, whatever else the machine runs
+        self.solve_cpu_ms: deque[float] = deque(maxlen=100_000)
         self.failures = 0
         self.slow = 0
         self.reset()
@@ -242,10 +248,11 @@ class NmpcController:
         """
         self._record(outputs, speed_ref_next, opacity_ref_ahead)
         params = self._parameters(speed_ref_next)
-        started = time.perf_counter()
+        started, cpu = time.perf_counter(), time.thread_time()
         best = self._solve_starts(params, speed_ref_next)
         elapsed = time.perf_counter() - started
         self.solve_ms.append(1e3 * elapsed)
+        self.solve_cpu_ms.append(1e3 * (time.thread_time() - cpu))
         step = self._apply(best, elapsed)
         self._hist[PUMP].append(step.command)
         self.last = step
@@ -279,12 +286,12 @@ class NmpcController:
     def _starts(self, r_next: float) -> tuple[list[tuple[str, np.ndarray]], np.ndarray]:
         """The starts to try first, and the feedforward plan T_ss(R_ref(k+1)).
 
-        The shifted previous plan is always tried; the feedforward too while a change of
-        the reference lies less than a horizon back (where the shifted plan's local
-        minima live) or when there is no plan yet.
+        The shifted previous plan is always tried; the feedforward too while a step of
+        the reference (``STEP_RPM``) lies less than a horizon back (where the shifted
+        plan's local minima live) or when there is no plan yet.
         """
         H, starts = self.horizon, []
-        if self._r_last is None or abs(r_next - self._r_last) > 1e-9:
+        if self._r_last is None or abs(r_next - self._r_last) > STEP_RPM:
             self._since_change = 0
         else:
             self._since_change += 1
@@ -398,10 +405,13 @@ class NmpcController:
         return self.step(outputs, profile.speed(k + 1), profile.opacity(k + self.delay)).command
 
     def solve_stats(self) -> dict[str, float]:
-        """Median and p99 of the per-sample solve time (ms), fallbacks, horizon."""
+        """Median and p99 of the per-sample solve time (ms, wall and CPU), fallbacks."""
         ms = np.asarray(self.solve_ms, dtype=float)
+        cpu = np.asarray(self.solve_cpu_ms, dtype=float)
         return {"solve_ms_median": float(np.median(ms)) if ms.size else math.nan,
                 "solve_ms_p99": float(np.percentile(ms, 99)) if ms.size else math.nan,
+                "solve_cpu_ms_median": float(np.median(cpu)) if cpu.size else math.nan,
+                "solve_cpu_ms_p99": float(np.percentile(cpu, 99)) if cpu.size else math.nan,
                 "samples": float(ms.size), "failures": float(self.failures),
                 "slow": float(self.slow), "inexact": float(self.inexact),
                 "horizon": float(self.horizon)}

@@ -212,9 +212,10 @@ def run_compare(cfg: CompareConfig) -> dict[str, Any]:
         runs = fan_out(pool, _jobs(cfg, base, (tuning["kp"], tuning["ti"])), cfg.report,
                        "run")
     solve_ms = [x for r in runs for x in r.pop("solve_ms")]
+    solve_cpu_ms = [x for r in runs for x in r.pop("solve_cpu_ms")]
     for r in runs:  # relative: the output directory may be moved into place afterwards
         r["bag"] = str(Path(r["bag"]).relative_to(cfg.out))
-    result = {"runs": runs, "fronts": fronts(runs), "nmpc": nmpc_stats(solve_ms),
+    result = {"runs": runs, "fronts": fronts(runs), "nmpc": nmpc_stats(solve_ms, solve_cpu_ms),
               "baseline_tuning": tuning,
               "profiles": {"evaluation": list(cfg.profiles), "training": TRAINING_PROFILE},
               "seeds": cfg.seeds, "noise": cfg.noise}

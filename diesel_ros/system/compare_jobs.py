@@ -167,7 +167,8 @@ def evaluate(job: Job, name: str, path: str, weights: Path | None) -> dict[str, 
             **{k: float(v) for k, v in metrics.items()},
             "overshoot": overshoot(record["speed"], record["speed_ref"]),
             "samples": int(n), "wall_s": wall, "bag": str(bag),
-            "solve_ms": [float(x) for x in result.solve_ms]}
+            "solve_ms": [float(x) for x in result.solve_ms],
+            "solve_cpu_ms": [float(x) for x in result.solve_cpu_ms]}
 
 
 def overshoot(speed: np.ndarray, speed_ref: np.ndarray, window: int = 30) -> float:

@@ -60,13 +60,24 @@ def fronts(runs: list[dict[str, Any]]) -> dict[str, Any]:
     return out
 
 
-def nmpc_stats(solve_ms: list[float], horizon: int = 10) -> dict[str, Any]:
-    """Median, p99 and max of the NMPC's per-sample solve time over all its runs, ms."""
+def nmpc_stats(solve_ms: list[float], solve_cpu_ms: list[float] | None = None,
+               horizon: int = 10) -> dict[str, Any]:
+    """Median, p99 and max of the NMPC's per-sample solve time over all its runs, ms.
+
+    ``solve_ms`` is wall time (what real time sees, other processes on the machine
+    included); ``solve_cpu_ms`` the CPU time of the same solves (the solver's own cost).
+    """
     if not solve_ms:
         return {"solve_ms_median": None, "solve_ms_p99": None, "horizon": horizon, "samples": 0}
     ms = np.asarray(solve_ms, dtype=float)
-    return {"solve_ms_median": float(np.median(ms)), "solve_ms_p99": float(np.percentile(ms, 99)),
-            "solve_ms_max": float(ms.max()), "horizon": horizon, "samples": int(ms.size)}
+    out: dict[str, Any] = {
+        "solve_ms_median": float(np.median(ms)), "solve_ms_p99": float(np.percentile(ms, 99)),
+        "solve_ms_max": float(ms.max()), "horizon": horizon, "samples": int(ms.size)}
+    if solve_cpu_ms:
+        cpu = np.asarray(solve_cpu_ms, dtype=float)
+        out.update(solve_cpu_ms_median=float(np.median(cpu)),
+                   solve_cpu_ms_p99=float(np.percentile(cpu, 99)))
+    return out
 
 
 def format_table(result: dict[str, Any]) -> str:
@@ -87,7 +98,9 @@ def format_table(result: dict[str, Any]) -> str:
     if n.get("samples"):
         lines.append(f"nmpc solve per sample: median {n['solve_ms_median']:.1f} ms, "
                      f"p99 {n['solve_ms_p99']:.1f} ms, max {n['solve_ms_max']:.1f} ms "
-                     f"(H = {n['horizon']}, {n['samples']} samples)")
+                     f"(H = {n['horizon']}, {n['samples']} samples); CPU time median "
+                     f"{n.get('solve_cpu_ms_median', float('nan')):.1f} ms, p99 "
+                     f"{n.get('solve_cpu_ms_p99', float('nan')):.1f} ms")
     return "\n".join(lines)
 
 

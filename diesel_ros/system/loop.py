@@ -148,6 +148,7 @@ class LoopResult:
     criterion: list[float]  #: per-sample e_y^2 + eta e_z^2 of the neural controller
     rejected: int
     solve_ms: list[float] = field(default_factory=list)  #: the NMPC's per-sample solves
+    solve_cpu_ms: list[float] = field(default_factory=list)  #: their CPU time
 
 
 def run_loop(spec: LoopSpec) -> LoopResult:
@@ -182,8 +183,10 @@ def run_loop(spec: LoopSpec) -> LoopResult:
         session.drain()
         criterion = list(getattr(ctrl, "criterion", []))
         rejected = int(getattr(ctrl, "rejected", 0)) + engine.guard.rejected
-        solve_ms = list(getattr(getattr(ctrl, "controller", None), "solve_ms", []))
-        return LoopResult(probe.signals(), criterion, rejected, solve_ms)
+        solver = getattr(ctrl, "controller", None)
+        return LoopResult(probe.signals(), criterion, rejected,
+                          list(getattr(solver, "solve_ms", [])),
+                          list(getattr(solver, "solve_cpu_ms", [])))
 
 
 def _with_probe(spec: LoopSpec) -> LoopSpec:
