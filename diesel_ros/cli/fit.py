@@ -66,6 +66,8 @@ def _check_args(args: argparse.Namespace) -> None:
         raise CommandError(f"{args.output!r} is both an input and the output")
     if args.out.exists() and not args.out.is_dir():
         raise CommandError(f"--out {args.out} exists and is not a directory")
+    if args.out.is_dir() and any(args.out.iterdir()) and not (args.out / "model.json").exists():
+        raise CommandError(f"{args.out} exists and is not a model directory: not replaced")
 
 
 def _space(args: argparse.Namespace) -> Any:

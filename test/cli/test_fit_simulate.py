@@ -141,3 +141,21 @@ def test_simulate_refuses_other_models_and_unknown_columns(
                  str(out)]) == 2
     assert "no column 'w'" in _one_error_line(capsys)
     assert not out.exists()
+
+
+def test_fit_never_replaces_a_directory_that_is_not_a_model(
+    tmp_path: Path, data: list[Path], capsys: pytest.CaptureFixture[str]
+) -> None:
+    out = tmp_path / "notes"
+    out.mkdir()
+    (out / "keep.txt").write_text("mine")
+    assert main(["fit", *map(str, data), "--inputs", "u", "--output", "y", "--out", str(out),
+                 *FAST]) == 2
+    assert "exists and is not a model directory" in _one_error_line(capsys)
+    assert sorted(p.name for p in out.iterdir()) == ["keep.txt"]
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["e1.csv", "e2.csv", "notes"]
+    model = tmp_path / "model"
+    for _ in range(2):  # a model directory is replaced whole
+        assert main(["fit", *map(str, data), "--inputs", "u", "--output", "y",
+                     "--out", str(model), *FAST]) == 0
+    assert sorted(p.name for p in model.iterdir()) == ["model.json", "weights.safetensors"]
