@@ -4,7 +4,10 @@ A front point is one knob value of one controller: the median over seeds and pro
 of the transient speed RMSE (rpm) and of the opacity excess (% * s), with their min and
 max. Both are to be minimised; the hypervolume of a front is the area it dominates up
 to a reference point, here 1.1 times the worst median RMSE and excess over all the
-plant's fronts, so the three controllers of a plant are scored on the same box.
+plant's fronts, so the three controllers of a plant are scored on the same box. A
+second hypervolume uses the box of the baseline's and the NMPC's fronts alone: a
+diverged setting (NN_U at a large eta_Op) would otherwise stretch the common box so far
+that every front fills nearly all of it.
 """
 
 from __future__ import annotations
@@ -38,6 +41,12 @@ def hypervolume(points: list[tuple[float, float]], ref: tuple[float, float]) -> 
     return area
 
 
+def _reference(controllers: Any) -> tuple[float, float]:
+    """1.1 times the worst median excess and RMSE over the given controllers' points."""
+    pts = [p for c in controllers for p in c["points"]]
+    return (1.1 * max(p[_X]["median"] for p in pts), 1.1 * max(p[_Y]["median"] for p in pts))
+
+
 def fronts(runs: list[dict[str, Any]]) -> dict[str, Any]:
     """Per plant: per controller its points by knob value, hypervolumes, reference point."""
     out: dict[str, Any] = {}
@@ -50,13 +59,17 @@ def fronts(runs: list[dict[str, Any]]) -> dict[str, Any]:
             per[ctrl] = {"knob": rs[0]["knob"],
                          "points": [{"value": v, **_point([r for r in rs if r["value"] == v])}
                                     for v in values]}
-        worst_x = max(p[_X]["median"] for c in per.values() for p in c["points"])
-        worst_y = max(p[_Y]["median"] for c in per.values() for p in c["points"])
-        ref = (1.1 * worst_x, 1.1 * worst_y)
+        ref = _reference(per.values())
+        # a second box from the baseline and the NMPC alone: one diverged setting of any
+        # controller would otherwise stretch the common box until every front fills it
+        classical = [c for name, c in per.items() if name != "neural"] or list(per.values())
+        box = _reference(classical)
         for c in per.values():
             pts = [(p[_X]["median"], p[_Y]["median"]) for p in c["points"]]
             c["hypervolume"] = hypervolume(pts, ref)
-        out[plant] = {"controllers": per, "reference_point": {_X: ref[0], _Y: ref[1]}}
+            c["hypervolume_classical_box"] = hypervolume(pts, box)
+        out[plant] = {"controllers": per, "reference_point": {_X: ref[0], _Y: ref[1]},
+                      "classical_box": {_X: box[0], _Y: box[1]}}
     return out
 
 
@@ -93,7 +106,8 @@ def format_table(result: dict[str, Any]) -> str:
                     f"{y['median']:7.1f} [{y['min']:5.1f},{y['max']:6.1f}] "
                     f"{x['median']:6.2f} [{x['min']:5.2f},{x['max']:5.2f}] "
                     f"{p['opacity_peak']['median']:7.1f} {p['runs']:4d}")
-            lines.append(f"{plant:8} {ctrl:10} hypervolume {c['hypervolume']:.1f} rpm*%*s")
+            lines.append(f"{plant:8} {ctrl:10} hypervolume {c['hypervolume']:.1f} rpm*%*s "
+                         f"(classical box: {c['hypervolume_classical_box']:.1f})")
     n = result["nmpc"]
     if n.get("samples"):
         lines.append(f"nmpc solve per sample: median {n['solve_ms_median']:.1f} ms, "

@@ -43,6 +43,8 @@ def test_fronts_are_medians_over_seeds_and_profiles_with_min_max() -> None:
     ref = f["reference_point"]
     assert ref["speed_rmse_transient"] == pytest.approx(110.0)
     assert ref["opacity_excess"] == pytest.approx(4.4)
+    assert f["controllers"]["b"]["hypervolume_classical_box"] == pytest.approx(
+        (4.4 - 0.5) * (110.0 - 100.0))
     assert "hypervolume" in format_table({"fronts": {"neural": f}, "nmpc": {}})
 
 
