@@ -201,6 +201,49 @@ def bench_fit_kinds(bag_dir: str | None = None, deep_steps: int | None = None) -
     return out
 
 
+def wiener_hammerstein_data(
+    n_samples: int, seed: int, noise: float = 0.005
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """``(u (N x 1), noisy y, clean y)`` of a six-state Wiener-Hammerstein system.
+
+    A 3rd-order Chebyshev low-pass (cut-off 0.25 of Nyquist), ``tanh(2 x)``, a second
+    3rd-order Chebyshev (0.35), driven by white Gaussian noise: a state that three past
+    outputs do not describe, where a low-order NNOE is not enough.
+    """
+    from scipy.signal import cheby1, lfilter
+
+    b1, a1 = cheby1(3, 0.5, 0.25)
+    b2, a2 = cheby1(3, 0.5, 0.35)
+    rng = np.random.default_rng(seed)
+    u = rng.normal(size=n_samples)
+    y = np.asarray(lfilter(b2, a2, np.tanh(2.0 * np.asarray(lfilter(b1, a1, u)))))
+    return u[:, None], y + noise * rng.normal(size=n_samples), y
+
+
+def bench_high_order(max_seconds: float = 150.0) -> dict[str, Any]:
+    """NNOE against deep where the deep model should win: the Wiener-Hammerstein system.
+
+    6000 samples to fit (held-out selection as ``diesel-ros fit``), 3000 fresh noise-free
+    samples to test the free run on; seconds, test FIT (%) and held-out RMSE per kind.
+    """
+    from .dataset import Experiment
+    from .deep import DeepSettings
+    from .generic import fit_model, metrics
+
+    u, y, _ = wiener_hammerstein_data(6000, 1)
+    u_t, _, y_t = wiener_hammerstein_data(3000, 2)
+    out: dict[str, Any] = {}
+    for kind in ("nnoe", "deep"):
+        t0 = time.perf_counter()
+        model = fit_model([Experiment("wiener-hammerstein", u, y)], ["u"], "y", kind,
+                          deep_settings=DeepSettings(max_seconds=max_seconds))
+        seconds = time.perf_counter() - t0
+        test = metrics(y_t, model.simulate(u_t, y_t), model.max_lag)
+        out[kind] = {"seconds": seconds, "test_fit": test["fit"], "test_rmse": test["rmse"],
+                     "heldout_rmse": model.heldout_rmse}
+    return out
+
+
 if __name__ == "__main__":
     import json
 
@@ -212,6 +255,7 @@ if __name__ == "__main__":
                 "engine_size_case": bench_nnoe(n_samples=15000, hidden=10),
                 "nnsysid_case_one_blas_thread": bench_nnoe_one_blas_thread(),
                 "fit_kinds_shipped_bags": bench_fit_kinds(),
+                "fit_kinds_wiener_hammerstein": bench_high_order(),
             },
             indent=2,
         )
