@@ -223,16 +223,25 @@ def params_files(argv: Sequence[str]) -> list[str]:
     return files
 
 
+#: Names of the nodes of this package: a params file section named after one of them is
+#: meant for that node, so a file shared by several nodes passes.
+NODE_NAMES = ("engine", "excitation", "reference", "controller", "baseline", "nmpc",
+              "recorder", "player")
+
+
 def check_params_files(node: Node, argv: Sequence[str]) -> None:
-    """Refuse a params file section that names no node this one could be (``engin:``).
+    """Refuse a params file section that looks misspelt (``engin:``, ``contoler:``).
 
     rcl applies a section to the nodes its key matches and ignores the rest, so a
-    misspelt section leaves every parameter of the file unapplied, without a word. A
-    key matches when its last component is the node's name or a wildcard (``/**``).
+    misspelt section leaves its parameters unapplied, without a word. A section applies
+    when its key's last component is the node's name or a wildcard (``/**``); a key that
+    names another node of this package, or a node unlike any of them (your own), is
+    another node's business; a key close to a name here but not equal is refused.
     """
     import yaml
 
     name = node.get_name()
+    names = sorted({name, *NODE_NAMES})
     for path in params_files(argv):
         try:
             data = yaml.safe_load(Path(path).read_text(encoding="utf-8"))
@@ -241,8 +250,11 @@ def check_params_files(node: Node, argv: Sequence[str]) -> None:
         if not isinstance(data, dict):
             continue
         for key in data:
-            last = [part for part in str(key).split("/") if part][-1:] or ["**"]
-            if last[0] not in (name, "*", "**"):
+            last = ([part for part in str(key).split("/") if part][-1:] or ["**"])[0]
+            if last in (*names, "*", "**"):
+                continue
+            close = _closest(last, set(names))
+            if close:
                 raise ParameterError(
-                    f"params file {path}: section '{key}' matches no node here (this "
-                    f"node is '{name}'; use '{name}:' or '/**:')")
+                    f"params file {path}: section '{key}' matches no node (did you mean "
+                    f"'{close}'? this node is '{name}')")

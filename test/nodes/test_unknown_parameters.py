@@ -34,12 +34,29 @@ def test_typo_key_in_params_file_is_refused(tmp_path: Path, capsys) -> None:
            "'load_cc'", "'load_c'")
 
 
-@pytest.mark.parametrize("section", ["engin", "/engin", "/ns/controller"])
-def test_misspelt_section_is_refused(tmp_path: Path, capsys, section: str) -> None:
+@pytest.mark.parametrize(("section", "meant"), [
+    ("engin", "engine"), ("/engin", "engine"), ("/ns/contoller", "controller"),
+    ("engine_", "engine")])
+def test_misspelt_section_is_refused(tmp_path: Path, capsys, section: str,
+                                     meant: str) -> None:
     path = tmp_path / "engine.yaml"
     path.write_text(f"{section}:\n  ros__parameters:\n    mode: realtime\n")
     _fails(EngineNode, ["engine", "--ros-args", "--params-file", str(path)], capsys,
-           f"section '{section}'", "matches no node")
+           f"section '{section}'", "matches no node", f"did you mean '{meant}'")
+
+
+def test_a_file_shared_with_other_nodes_passes(tmp_path: Path, ros_context) -> None:
+    from diesel_ros.nodes.parameters import check_params_files
+
+    path = tmp_path / "all.yaml"
+    path.write_text("engine:\n  ros__parameters:\n    mode: lockstep\n"
+                    "baseline:\n  ros__parameters:\n    kp: 0.001\n"
+                    "my_logger:\n  ros__parameters:\n    rate: 2.0\n")
+    node = EngineNode(context=ros_context)
+    try:
+        check_params_files(node, ["engine", "--ros-args", "--params-file", str(path)])
+    finally:
+        node.destroy_node()
 
 
 def test_wildcard_section_with_an_unknown_key_is_refused(tmp_path: Path, capsys) -> None:
