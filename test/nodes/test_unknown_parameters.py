@@ -79,37 +79,40 @@ def test_undeclared_controller_parameter_is_refused(capsys, engine_model_dir) ->
                             "-p", "eta_opp:=0.9"], capsys, "'eta_opp'", "'eta_op'")
 
 
-def _factories(tmp_path: Path, model_dir: object) -> dict[str, tuple[object, dict]]:
-    from diesel_ros.nodes.controller import ControllerNode
-    from diesel_ros.nodes.excitation import ExcitationNode
-    from diesel_ros.nodes.nmpc import NmpcNode
-    from diesel_ros.nodes.player import Player
-    from diesel_ros.nodes.recorder import Recorder
-    from diesel_ros.nodes.reference import ReferenceNode
+def _factory(stem: str) -> object:
+    """The Node class of ``diesel_ros.nodes.<stem>`` (the node a config file is for)."""
+    import importlib
+    import inspect
 
+    from rclpy.node import Node
+
+    module = importlib.import_module(f"diesel_ros.nodes.{stem}")
+    found = [c for _, c in inspect.getmembers(module, inspect.isclass)
+             if issubclass(c, Node) and c is not Node and c.__module__ == module.__name__]
+    assert len(found) == 1, (stem, found)
+    return found[0]
+
+
+def _required(stem: str, tmp_path: Path, model_dir: object) -> dict[str, str]:
+    """Parameters a node cannot start without (its config file leaves them empty)."""
     bag = Path(__file__).resolve().parents[2] / "bags" / "validation"
-    return {"engine": (EngineNode, {}), "baseline": (BaselineNode, {}),
-            "controller": (ControllerNode, {"model": str(model_dir)}),
-            "nmpc": (NmpcNode, {"model": str(model_dir)}),
-            "excitation": (ExcitationNode, {}), "reference": (ReferenceNode, {}),
-            "player": (Player, {"bag": str(bag)}),
-            "recorder": (Recorder, {"output": str(tmp_path / "bag")})}
+    return {"controller": {"model": str(model_dir)}, "nmpc": {"model": str(model_dir)},
+            "player": {"bag": str(bag)},
+            "recorder": {"output": str(tmp_path / "bag")}}.get(stem, {})
 
 
 def test_every_shipped_config_file_is_accepted(tmp_path: Path, ros_context,
                                                engine_model_dir) -> None:
     import yaml
 
-    from diesel_ros.nodes.parameters import check_undeclared, overrides
+    from diesel_ros.nodes.parameters import NODE_NAMES, check_undeclared, overrides
 
-    factories = _factories(tmp_path, engine_model_dir)
     files = sorted(CONFIG.glob("*.yaml"))
-    assert {f.stem for f in files} <= set(factories)
+    assert {f.stem for f in files} <= set(NODE_NAMES)
     for path in files:
-        factory, extra = factories[path.stem]
         section = yaml.safe_load(path.read_text())[path.stem]["ros__parameters"]
-        node = factory(context=ros_context, parameter_overrides=overrides(
-            **{**section, **extra}))
+        values = {**section, **_required(path.stem, tmp_path, engine_model_dir)}
+        node = _factory(path.stem)(context=ros_context, parameter_overrides=overrides(**values))
         try:
             check_undeclared(node)  # every key of the file is a parameter of the node
         finally:
