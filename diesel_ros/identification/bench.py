@@ -144,7 +144,7 @@ def bench_nnoe_one_blas_thread(repeats: int = 3) -> dict[str, Any]:
     The LM system is 26 x 26; on two busy cores OpenBLAS's second thread makes its
     eigendecomposition tens of times slower, so the fit is timed both ways.
     """
-    from .generic import one_blas_thread
+    from ._blas import one_blas_thread
     from .nnoe import NNOE
 
     u, y = narendra_data(1000, 0)

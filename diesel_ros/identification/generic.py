@@ -19,7 +19,6 @@ import shutil
 import tempfile
 import time
 from collections.abc import Callable, Sequence
-from contextlib import AbstractContextManager, nullcontext
 from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any
@@ -28,6 +27,7 @@ import numpy as np
 
 from .. import __version__
 from ..fileformat import FileFormat, read_header, read_tensors, write_directory
+from ._blas import one_blas_thread
 from .dataset import Experiment
 from .errors import IdentificationError, ModelFileError
 from .heldout import SearchSpace, select_nnoe
@@ -79,20 +79,6 @@ class FittedModel:
         y0 = (np.full(self.max_lag, float(self.net.scaling_["y_mean"])) if y is None
               else np.asarray(y, dtype=float)[: self.max_lag])
         return np.asarray(self.net.simulate(u, y0))
-
-
-def one_blas_thread() -> AbstractContextManager[object]:
-    """BLAS on one thread while NNOEs train (nothing changes without threadpoolctl).
-
-    Their LM systems are small (p x p, p < 100), where a second thread costs far more
-    than it brings (26 x 26 eigh: 0.1 ms on one thread, 5 ms on two busy cores, measured).
-    """
-    try:
-        from threadpoolctl import threadpool_limits  # type: ignore[import-untyped,import-not-found,unused-ignore]
-    except ImportError:
-        return nullcontext()
-    limits: AbstractContextManager[object] = threadpool_limits(1, user_api="blas")
-    return limits
 
 
 def check_experiments(experiments: Sequence[Experiment]) -> list[Segment]:

@@ -41,6 +41,7 @@ from typing import Any
 import numpy as np
 from scipy.signal import lfilter, lfiltic
 
+from ._blas import one_blas_thread
 from .errors import IdentificationError
 from .nnoe import NNOE
 from .problems import input_regressors, output_lags
@@ -191,8 +192,6 @@ def select_nnoe(
     Raises:
         IdentificationError: records too short for the candidates, or bad data.
     """
-    from .generic import one_blas_thread
-
     with one_blas_thread():
         return _select(segments, space or SearchSpace(), progress or (lambda _msg: None))
 
