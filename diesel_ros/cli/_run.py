@@ -15,6 +15,7 @@ import shutil
 import signal
 import sys
 import tempfile
+import time
 from collections.abc import Callable, Iterator
 from pathlib import Path
 from types import FrameType
@@ -181,6 +182,8 @@ class SafeInterrupt:
     def __init__(self) -> None:
         self.requested: int | None = None
         self._previous: dict[int, object] = {}
+        self._timer: tuple[float, float] = (0.0, 0.0)  # someone else's alarm (a test timeout)
+        self._entered = 0.0
 
     def _on_signal(self, signum: int, _frame: FrameType | None) -> None:
         if self.requested is not None:
@@ -189,7 +192,7 @@ class SafeInterrupt:
         for sig in self.SIGNALS:
             signal.signal(sig, signal.SIG_IGN)
         sys.setprofile(self._profile)
-        signal.setitimer(signal.ITIMER_REAL, _FALLBACK_S)
+        signal.setitimer(signal.ITIMER_REAL, _FALLBACK_S)  # the pending one ends with the run
 
     def _profile(self, frame: FrameType, event: str, _arg: object) -> None:
         caller = frame.f_back
@@ -197,9 +200,12 @@ class SafeInterrupt:
                 any(part in caller.f_code.co_filename for part in _SAFE_CALLERS):
             self._raise()
 
-    def _on_alarm(self, _signum: int, _frame: FrameType | None) -> None:
+    def _on_alarm(self, signum: int, frame: FrameType | None) -> None:
         if self.requested is not None:
             self._raise()
+        previous = self._previous.get(signal.SIGALRM)
+        if callable(previous):  # not ours: the alarm of whoever set one before us
+            previous(signum, frame)
 
     def _raise(self) -> None:
         sys.setprofile(None)
@@ -207,6 +213,7 @@ class SafeInterrupt:
         raise KeyboardInterrupt
 
     def __enter__(self) -> SafeInterrupt:
+        self._timer, self._entered = signal.getitimer(signal.ITIMER_REAL), time.monotonic()
         for sig in self.SIGNALS:
             self._previous[sig] = signal.signal(sig, self._on_signal)
         self._previous[signal.SIGALRM] = signal.signal(signal.SIGALRM, self._on_alarm)
@@ -217,3 +224,7 @@ class SafeInterrupt:
         signal.setitimer(signal.ITIMER_REAL, 0.0)
         for sig, handler in self._previous.items():  # the bags are closed by now
             signal.signal(sig, handler)  # type: ignore[arg-type]
+        remaining, interval = self._timer
+        if remaining > 0:  # give back the alarm that was pending when we started
+            left = remaining - (time.monotonic() - self._entered)
+            signal.setitimer(signal.ITIMER_REAL, max(left, 1e-3), interval)

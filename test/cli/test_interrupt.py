@@ -79,3 +79,33 @@ def test_ctrl_c_on_loop_processes_is_quiet(tmp_path: Path, ros_env) -> None:
     err = seen + err
     assert proc.returncode == 130, err
     assert "interrupted" in err and "never awaited" not in err and "Traceback" not in err, err
+
+
+def test_safe_interrupt_raises_at_the_loop_and_keeps_an_outer_alarm() -> None:
+    from diesel_ros.cli._run import SafeInterrupt
+    from diesel_ros.system.session import LocalSession
+
+    fired: list[int] = []
+    previous = signal.signal(signal.SIGALRM, lambda s, f: fired.append(s))
+    signal.setitimer(signal.ITIMER_REAL, 30.0)
+    try:
+        with LocalSession() as session:
+            with pytest.raises(KeyboardInterrupt), SafeInterrupt() as guard:
+                os.kill(os.getpid(), signal.SIGINT)
+                os.kill(os.getpid(), signal.SIGINT)  # a second one is ignored
+                sent = time.monotonic()
+                session.spin_until(lambda: False, timeout=20.0)  # raised at its call
+            assert time.monotonic() - sent < 1.0  # at once, not by the 3 s fallback
+        assert guard.requested == signal.SIGINT
+        assert 20.0 < signal.getitimer(signal.ITIMER_REAL)[0] <= 30.0  # given back
+        assert signal.getsignal(signal.SIGINT) is not signal.SIG_IGN
+        with pytest.raises(KeyboardInterrupt), SafeInterrupt():
+            os.kill(os.getpid(), signal.SIGINT)
+            sent = time.monotonic()
+            while time.monotonic() - sent < 10.0:  # no safe call here: the fallback
+                sum(range(100))
+        assert 2.5 < time.monotonic() - sent < 5.0
+    finally:
+        signal.setitimer(signal.ITIMER_REAL, 0.0)
+        signal.signal(signal.SIGALRM, previous)
+    assert fired == []
