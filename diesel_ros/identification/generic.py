@@ -61,8 +61,8 @@ class FittedModel:
     def simulate(self, u: np.ndarray, y: np.ndarray | None = None) -> np.ndarray:
         """Free run over ``u``: from the first ``max_lag`` outputs of ``y`` when given.
 
-        Without ``y``, the NNOE starts from its training mean output and the deep
-        model from rest (its docstring); the first ``max_lag`` samples are that start.
+        Without ``y``, the NNOE starts from its training mean output (held over the
+        first ``max_lag`` samples) and the deep model from rest (see its docstring).
         """
         u = np.asarray(u, dtype=float)
         if u.ndim != 2 or u.shape[1] != len(self.inputs):
