@@ -96,3 +96,12 @@ def test_missing_source_and_several_experiments(tmp_path: Path) -> None:
     exps = load_experiments([a, b], ["u"], "y")
     assert [e.n_samples for e in exps] == [2, 3]
     np.testing.assert_array_equal(exps[1].u[:, 0], [6, 8, 10])
+
+
+def test_byte_order_mark_and_windows_line_ends(tmp_path: Path) -> None:
+    path = tmp_path / "excel.csv"
+    path.write_bytes("\ufeffu;y\r\n1,5;2\r\n3;4\r\n".encode())
+    with pytest.raises(DataError, match="row 2, column 'u': '1,5' is not a number"):
+        read_csv_columns(path, ["u", "y"])
+    path.write_bytes("\ufeffu;y\r\n1;2\r\n3;4\r\n".encode())
+    np.testing.assert_array_equal(read_csv_columns(path, ["u"])["u"], [1, 3])
