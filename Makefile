@@ -43,7 +43,7 @@ model: install
 	rm -rf models/default && mv models/default.tmp models/default
 
 demo: install
-	$(ROS) $(PY) -m diesel_ros demo --out runs/demo
+	$(ROS) $(PY) -m diesel_ros demo --out runs/demo --force
 
 bench: install
 	$(ROS) $(PY) -m diesel_ros.benchmarks --out docs/BENCHMARKS.md
