@@ -147,7 +147,13 @@ def declare_dataclass(node: Node, cls: type, prefix: str = "") -> Any:
             desc = ParameterDescriptor(description=f"{f.name} as a flat list of pairs",
                                        type=ParameterType.PARAMETER_DOUBLE_ARRAY)
             flat = [float(x) for pair in default for x in pair]
-            raw: Any = node.declare_parameter(name, flat, desc).value or []
+            # An empty default would be declared as a byte array, refusing every value
+            # (load_steps); declare the type itself then, as declare_str_list does.
+            initial: Any = flat if flat else Parameter.Type.DOUBLE_ARRAY
+            try:
+                raw: Any = node.declare_parameter(name, initial, desc).value or []
+            except ParameterUninitializedException:
+                raw = []
             if len(raw) % 2:
                 raise ParameterError(f"parameter '{name}' needs pairs, got {len(raw)} numbers")
             values[f.name] = tuple(

@@ -91,3 +91,12 @@ def test_late_driver_gets_sample_zero(executor, spin, ros_context) -> None:
     executor.add_node(driver.node)
     assert spin(executor, lambda: len(driver.samples) >= 3, timeout=10.0)
     assert engine.k == 2
+
+
+def test_load_steps_can_be_set_and_default_to_none(executor, spin, ros_context) -> None:
+    """A tuple-of-pairs field with an empty default takes a flat double array."""
+    engine = EngineNode(context=ros_context, parameter_overrides=overrides(
+        mode="lockstep", load_steps=[8.0, 0.02, 12.0, 0.0175]))
+    assert list(engine.get_parameter("load_steps").value) == [8.0, 0.02, 12.0, 0.0175]
+    plain = EngineNode(context=ros_context, parameter_overrides=overrides(mode="lockstep"))
+    assert list(plain.get_parameter("load_steps").value or []) == []
