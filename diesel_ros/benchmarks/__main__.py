@@ -77,7 +77,12 @@ def main() -> None:
     localhost_environment(claim=True)
     from diesel_ros.control import bench_control_step
     from diesel_ros.control.bench_nmpc import bench_nmpc
-    from diesel_ros.identification.bench import bench_nnoe
+    from diesel_ros.identification.bench import (
+        bench_fit_kinds,
+        bench_high_order,
+        bench_nnoe,
+        bench_nnoe_one_blas_thread,
+    )
     from diesel_ros.system import bench_dds as dds
     from diesel_ros.system import bench_realtime as realtime
     from diesel_ros.system.bench_recorder import bench_recorder
@@ -88,6 +93,9 @@ def main() -> None:
     _run("lockstep vs ping-pong (two processes)", dds.run, results)
     _run("recorder vs bare mcap writer", bench_recorder, results)
     _run("NNOE fit vs scipy MINPACK", bench_nnoe, results)
+    _run("NNOE fit, NNSYSID case, one BLAS thread", bench_nnoe_one_blas_thread, results)
+    _run("fit nnoe vs deep, shipped bags", bench_fit_kinds, results)
+    _run("fit nnoe vs deep, Wiener-Hammerstein", bench_high_order, results)
     _run("controller step vs bare eq. (21)", bench_control_step, results)
     _run("NMPC solve per sample (shipped model, H = 10)", lambda: bench_nmpc(default_model()),
          results)

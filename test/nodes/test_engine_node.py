@@ -98,5 +98,6 @@ def test_load_steps_can_be_set_and_default_to_none(executor, spin, ros_context) 
     engine = EngineNode(context=ros_context, parameter_overrides=overrides(
         mode="lockstep", load_steps=[8.0, 0.02, 12.0, 0.0175]))
     assert list(engine.get_parameter("load_steps").value) == [8.0, 0.02, 12.0, 0.0175]
+    assert engine.plant.config.load_steps == ((8.0, 0.02), (12.0, 0.0175))
     plain = EngineNode(context=ros_context, parameter_overrides=overrides(mode="lockstep"))
-    assert list(plain.get_parameter("load_steps").value or []) == []
+    assert plain.plant.config.load_steps == ()
