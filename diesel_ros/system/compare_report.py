@@ -118,6 +118,23 @@ def format_table(result: dict[str, Any]) -> str:
     return "\n".join(lines)
 
 
+def _zoom(ax: Any, front: dict[str, Any]) -> None:
+    """Axes on the classical box (with a margin); points beyond it are named in a note."""
+    box = front.get("classical_box")
+    if not box:
+        return
+    xmax, ymax = 1.3 * box[_X], 1.3 * box[_Y]
+    ax.set_xlim(-0.02 * xmax, xmax)
+    ax.set_ylim(0.0, ymax)
+    off = [f"{c} {cc['knob']}={p['value']:g} ({p[_X]['median']:.0f} %*s, "
+           f"{p[_Y]['median']:.0f} rpm)"
+           for c, cc in front["controllers"].items() for p in cc["points"]
+           if p[_X]["median"] > xmax or p[_Y]["median"] > ymax]
+    if off:
+        ax.text(0.99, 0.02, "off the chart: " + "; ".join(off), transform=ax.transAxes,
+                ha="right", va="bottom", fontsize=7, wrap=True)
+
+
 def draw_fronts(result: dict[str, Any], out: Path) -> list[Path]:
     """fronts_<plant>.png: median points with min-max bars, one line per controller."""
     import matplotlib
@@ -141,6 +158,7 @@ def draw_fronts(result: dict[str, Any], out: Path) -> list[Path]:
             for p, xi, yi in zip(pts, x, y, strict=True):
                 ax.annotate(f"{p['value']:g}", (xi, yi), textcoords="offset points",
                             xytext=(4, 4), fontsize=7, color=colors.get(ctrl))
+        _zoom(ax, f)
         ax.set_xlabel("opacity excess over Op_ref (% * s)")
         ax.set_ylabel("transient speed RMSE (rpm)")
         ax.set_title(f"{plant} plant: medians over seeds and evaluation profiles, min-max bars")
