@@ -17,7 +17,7 @@ from pathlib import Path
 import pytest
 
 EXECUTABLES = ("engine", "excitation", "reference", "controller", "baseline", "recorder",
-               "player")
+               "player", "nmpc")
 
 
 def _prefix() -> Path:
@@ -42,8 +42,8 @@ def _extra_args(name: str, tmp_path: Path, model: Path) -> list[str]:
         return ["-p", f"output:={tmp_path / 'bag'}"]
     if name == "player":
         return ["-p", f"bag:={_sample_bag()}"]
-    if name == "controller":
-        return ["--params-file", str(CONFIG / "controller.yaml"), "-p", f"model:={model}"]
+    if name in ("controller", "nmpc"):
+        return ["--params-file", str(CONFIG / f"{name}.yaml"), "-p", f"model:={model}"]
     if name in ("engine", "reference", "excitation", "baseline"):
         return ["--params-file", str(CONFIG / f"{name}.yaml")]
     return []
