@@ -6,6 +6,7 @@ controller:
     save_weights: ""     # save the learned weights and P here on exit
     eta_op: 0.2          # opacity weighting eta_Op of criterion (22); settable live
     learning: true       # eq. (21) online updates; settable live
+    opacity_penalty: two_sided  # two_sided (the paper's (22)) or excess (only Op above Op_ref)
     sample_time: 0.1
     stale_periods: 10    # a begun sample missing topics this long: hold T and warn
     network.hidden: 10

@@ -67,13 +67,17 @@ class ControllerNode(Node):
         self.save_to = declare_str(self, "save_weights", "", "save weights here on exit")
         eta_op = declare_float(self, "eta_op", 0.2, 0.0, 1e6, "opacity weighting eta_Op")
         learning = declare_bool(self, "learning", True, "update the weights online")
+        penalty = declare_str(self, "opacity_penalty", "two_sided",
+                              "opacity term of (22): the paper's two-sided error or only the "
+                              "excess over Op_ref", ("two_sided", "excess"))
         ts = declare_float(self, "sample_time", 0.1, 1e-4, 10.0, "engine sample period, s")
         stale = declare_int(self, "stale_periods", 10, 1, 10**6,
                               "inputs older than this many periods are stale")
         net = declare_dataclass(self, NetworkConfig, prefix="network.")
         law = declare_dataclass(self, LearningConfig, prefix="learning.")
         self.controller = _build(model_dir, weights, ControllerConfig(
-            network=net, learning=law, eta_op=eta_op, learning_enabled=learning))
+            network=net, learning=law, eta_op=eta_op, learning_enabled=learning,
+            opacity_penalty=penalty))
         self.pub = self.create_publisher(Float64, topics.PUMP_POSITION, SAMPLE_QOS)
         self.diag_pubs = {n: self.create_publisher(Float64, f"/controller/{n}", SAMPLE_QOS)
                           for n in DIAGNOSTICS}

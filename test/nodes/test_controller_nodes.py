@@ -117,3 +117,16 @@ def test_baseline_node_limits_smoke(executor, spin, ros_context) -> None:
     loop.send(speed=math.nan)
     assert spin(executor, lambda: len(loop.commands) == 2, timeout=5)
     assert node.rejected == 1 and loop.commands[1] == loop.commands[0]
+
+
+def test_opacity_penalty_is_a_node_parameter(ros_context, engine_model_dir) -> None:
+    """The excess-only opacity term of the core is reachable from ROS (compare, launch)."""
+    node = ControllerNode(context=ros_context, parameter_overrides=overrides(
+        model=str(engine_model_dir), opacity_penalty="excess"))
+    assert node.controller.config.opacity_penalty == "excess"
+    default = ControllerNode(context=ros_context, parameter_overrides=overrides(
+        model=str(engine_model_dir)))
+    assert default.controller.config.opacity_penalty == "two_sided"  # the paper's (22)
+    with pytest.raises(ParameterError, match="opacity_penalty"):
+        ControllerNode(context=ros_context, parameter_overrides=overrides(
+            model=str(engine_model_dir), opacity_penalty="one_sided"))
