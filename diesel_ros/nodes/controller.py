@@ -159,10 +159,14 @@ class ControllerNode(Node):
         rather than being stored as a parameter the controller does not use.
         """
         for p in params:
+            if p.name not in ("eta_op", "learning"):
+                return SetParametersResult(
+                    successful=False,
+                    reason=f"{p.name} is read at start only: restart the node to change it")
             try:
                 if p.name == "eta_op":
                     self.controller.eta_op = float(p.value)
-                elif p.name == "learning":
+                else:
                     self.controller.learning = bool(p.value)
             except (ControlError, TypeError, ValueError) as exc:
                 return SetParametersResult(successful=False, reason=str(exc))

@@ -28,8 +28,8 @@ def share_directory() -> Path:
     else:
         try:
             return Path(get_package_share_directory(PACKAGE))
-        except (PackageNotFoundError, LookupError, ValueError):
-            pass
+        except (PackageNotFoundError, LookupError, ValueError, OSError):
+            pass  # not in the index, or no AMENT_PREFIX_PATH at all: try this prefix
     candidate = Path(sys.prefix) / "share" / PACKAGE
     if (candidate / "package.xml").is_file():
         return candidate

@@ -130,3 +130,13 @@ def test_opacity_penalty_is_a_node_parameter(ros_context, engine_model_dir) -> N
     with pytest.raises(ParameterError, match="opacity_penalty"):
         ControllerNode(context=ros_context, parameter_overrides=overrides(
             model=str(engine_model_dir), opacity_penalty="one_sided"))
+
+
+def test_start_only_parameters_are_refused_live(controller_loop) -> None:
+    """Only eta_op and learning change a running controller; the rest say so."""
+    from rclpy.parameter import Parameter
+
+    node, _ = controller_loop
+    result = node.set_parameters([Parameter("opacity_penalty", value="excess")])[0]
+    assert not result.successful and "restart" in result.reason
+    assert node.controller.config.opacity_penalty == "two_sided"
