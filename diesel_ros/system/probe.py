@@ -6,6 +6,8 @@ that ran them, without a bag in between.
 
 from __future__ import annotations
 
+from collections.abc import Sequence
+
 import numpy as np
 from rclpy.node import Node
 from rosgraph_msgs.msg import Clock as ClockMsg
@@ -31,9 +33,10 @@ class Probe(Node):
     /clock stamps.
     """
 
-    def __init__(self, **kwargs: object) -> None:
-        super().__init__("loop_probe", **node_kwargs(kwargs))
-        self.values: dict[str, list[float]] = {t: [] for t in (*PROBED, topics.PUMP_POSITION)}
+    def __init__(self, watched: Sequence[str] = (*PROBED, topics.PUMP_POSITION),
+                 name: str = "loop_probe", **kwargs: object) -> None:
+        super().__init__(name, **node_kwargs(kwargs))
+        self.values: dict[str, list[float]] = {t: [] for t in (*PROBED, *watched)}
         self.stamps: list[int] = []
         for topic, values in self.values.items():
             self.create_subscription(Float64, topic, lambda m, v=values: v.append(m.data),

@@ -32,14 +32,12 @@ from typing import Any
 
 import numpy as np
 from rclpy.node import Node
-from rosgraph_msgs.msg import Clock as ClockMsg
-from std_msgs.msg import Float64
 
 from diesel_ros import topics
 from diesel_ros.nodes.parameters import overrides
-from diesel_ros.nodes.qos import SAMPLE_QOS
 from diesel_ros.signals.reference import ReferenceProfile, acceleration_profile
 from diesel_ros.system.loop import LoopSpec, load_profile, loop_parameters, pump_for_speed
+from diesel_ros.system.probe import Probe
 from diesel_ros.system.session import LocalSession, SessionTimeoutError
 
 __all__ = [
@@ -207,20 +205,11 @@ class LoopRun:
         return {name: getattr(self, name) for name in SIGNALS}
 
 
-class _Recorder(Node):
-    """One list per topic, in DDS's per-topic order; repeats of sample 0 dropped at the end."""
+class _Recorder(Probe):
+    """The loop's probe, watching every topic the run hands back."""
 
-    def __init__(self, context: Any) -> None:
-        super().__init__("diesel_testing_recorder", context=context)
-        self.values: dict[str, list[float]] = {t: [] for t in _RECORDED}
-        self.stamps: list[int] = []
-        for topic, values in self.values.items():
-            self.create_subscription(Float64, topic, lambda m, v=values: v.append(m.data),
-                                     SAMPLE_QOS)
-        self.create_subscription(
-            ClockMsg, topics.CLOCK,
-            lambda m: self.stamps.append(m.clock.sec * 1_000_000_000 + m.clock.nanosec),
-            SAMPLE_QOS)
+    def __init__(self, **kwargs: Any) -> None:
+        super().__init__(_RECORDED, "diesel_testing_recorder", **kwargs)
 
     def sent(self, sample_time: float) -> int:
         """Engine samples whose /clock arrived (k = 0 .. result-1)."""
