@@ -25,6 +25,11 @@ RECORDER_ACK = "/recorder/ack"
 #: Engine output topics in publication order (pump position is the input).
 ENGINE_OUTPUTS: tuple[str, ...] = (SPEED, INTAKE_PRESSURE, AIRFLOW, FUEL_FLOW, OPACITY)
 
+#: What a model-based controller (NN_U, the NMPC) reads each sample: the engine outputs
+#: the identified model needs, and the references R_ref(k+1) and Op_ref(k+d).
+MODEL_CONTROLLER_INPUTS: tuple[str, ...] = (SPEED, INTAKE_PRESSURE, AIRFLOW, OPACITY,
+                                            REFERENCE_SPEED, REFERENCE_OPACITY)
+
 #: Topic -> signal name used by the ROS-free core (``/engine/speed`` -> ``speed``).
 SIGNAL_OF_TOPIC: dict[str, str] = {
     PUMP_POSITION: "pump_position",

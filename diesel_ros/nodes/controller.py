@@ -51,8 +51,7 @@ from diesel_ros.nodes.parameters import (
 from diesel_ros.nodes.qos import SAMPLE_QOS
 from diesel_ros.nodes.runtime import run_node
 
-INPUTS = (topics.SPEED, topics.INTAKE_PRESSURE, topics.AIRFLOW, topics.OPACITY,
-          topics.REFERENCE_SPEED, topics.REFERENCE_OPACITY)
+INPUTS = topics.MODEL_CONTROLLER_INPUTS
 DIAGNOSTICS = ("speed_error_sq", "opacity_error_sq_weighted", "update_norm", "trace_p",
                "opacity_predicted", "command_unsaturated")
 

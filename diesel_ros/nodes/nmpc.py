@@ -38,8 +38,7 @@ from diesel_ros.nodes.parameters import (
 from diesel_ros.nodes.qos import SAMPLE_QOS
 from diesel_ros.nodes.runtime import run_node
 
-INPUTS = (topics.SPEED, topics.INTAKE_PRESSURE, topics.AIRFLOW, topics.OPACITY,
-          topics.REFERENCE_SPEED, topics.REFERENCE_OPACITY)
+INPUTS = topics.MODEL_CONTROLLER_INPUTS
 DIAGNOSTICS = ("solve_ms", "fallback", "cost", "opacity_predicted")
 _MEASURED = {"speed": topics.SPEED, "intake_pressure": topics.INTAKE_PRESSURE,
              "airflow": topics.AIRFLOW, "opacity": topics.OPACITY}
