@@ -129,7 +129,7 @@ def _controller_parameters(spec: LoopSpec) -> dict[str, object]:
 
 
 def model_timing(model: Path | str) -> tuple[int, float]:
-    """(d, Ts) of an identified model directory, read from its model.json.
+    """(d, Ts) of an identified model directory, loaded (and so checked) with load_model.
 
     The reference node previews Op_ref by d samples and every node runs at Ts, so both
     come from the model the controller learns through, never from a second copy.
