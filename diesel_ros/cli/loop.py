@@ -22,6 +22,7 @@ from diesel_ros.cli._run import (
     guarded,
     output_directory,
 )
+from diesel_ros.system.controllers import CONTROLLERS, controller_entry
 from diesel_ros.system.loop import (
     DEFAULT_DELAY,
     LoopSpec,
@@ -41,7 +42,8 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
                        description=__doc__)
     p.add_argument("--model", type=Path, default=None,
                    help="identified model (default: the model shipped in the package)")
-    p.add_argument("--controller", default="neural", choices=("neural", "baseline", "nmpc"))
+    p.add_argument("--controller", default="neural", choices=[k.value for k in CONTROLLERS],
+                   help="; ".join(f"{k}: {e.description}" for k, e in CONTROLLERS.items()))
     p.add_argument("--opacity-weight", type=float, default=10.0,
                    help="nmpc: weight of the opacity excess over Op_ref")
     p.add_argument("--plant", default="physics", choices=("physics", "neural"))
@@ -74,7 +76,8 @@ def run(args: argparse.Namespace) -> int:
     loop runs with the timing the model was identified with.
     """
     check_args(args)
-    if (args.controller in ("neural", "nmpc") or args.plant == "neural") and args.model is None:
+    needs_model = controller_entry(args.controller).needs_model or args.plant == "neural"
+    if needs_model and args.model is None:
         from diesel_ros.system.share import default_model
 
         try:

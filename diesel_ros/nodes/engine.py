@@ -9,6 +9,11 @@ In realtime a command watchdog guards the loop: once a command older than
 :mod:`diesel_ros.control.limp_home` (logged and counted per episode) until a fresh command
 arrives. Whatever it applied over sample k goes out on /engine/applied_pump_position in
 both modes, before sample k+1's /clock, so a bag files it under sample k.
+
+The node itself holds what both modes share (the plant, the topics, the command guard,
+stepping and publishing a sample); each mode is one small class that decides *when* a
+sample advances: :class:`LockstepPacing` and :class:`RealtimePacing`. Every parameter is
+read at start only.
 """
 
 from __future__ import annotations
@@ -26,8 +31,10 @@ from diesel_ros import topics
 from diesel_ros.control.limp_home import LimpHome, LimpHomeConfig
 from diesel_ros.engine import EngineConfig, EngineError, PlantOutput
 from diesel_ros.nodes.gate import CommandGuard
+from diesel_ros.nodes.options import EngineMode, PlantKind
 from diesel_ros.nodes.parameters import (
     declare_bool,
+    declare_choice,
     declare_dataclass,
     declare_float,
     declare_int,
@@ -44,76 +51,87 @@ class EngineNode(Node):
 
     def __init__(self, **kwargs: object) -> None:
         super().__init__("engine", **node_kwargs(kwargs))
-        self.mode = declare_str(self, "mode", "lockstep", "how samples advance",
-                                  ("lockstep", "realtime"))
-        plant_kind = declare_str(self, "plant", "physics", "plant behind the topics",
-                                   ("physics", "neural"))
+        self.mode = declare_choice(self, "mode", EngineMode.LOCKSTEP, "how samples advance")
+        plant_kind = declare_choice(self, "plant", PlantKind.PHYSICS, "plant behind the topics")
         model = declare_str(self, "model", "", "model directory for plant:=neural")
         self.max_samples = declare_int(self, "max_samples", 0, 0, 10**9,
-                                         "stop advancing after this many samples (0: never)")
+                                       "stop advancing after this many samples (0: never)")
         republish = declare_float(self, "republish_period", 1.0, 0.01, 60.0,
-                                    "lockstep: wall seconds between re-sends of sample 0")
+                                  "lockstep: wall seconds between re-sends of sample 0")
         self.wait_for = declare_int(self, "wait_for_subscribers", 1, 0, 100,
                                     "send sample 0 once this many subscribe to the outputs")
         self.wait_for_clock = declare_int(self, "wait_for_clock_subscribers", 0, 0, 100,
                                           "and this many to /clock (the reference, ...)")
         self.start_delay = declare_float(self, "start_delay", 0.5, 0.0, 60.0,
                                          "wall s from ready to sample 0")
-        self.wait_for_driver = declare_bool(
+        wait_for_driver = declare_bool(
             self, "wait_for_driver", False,
             "realtime: start only once a /engine/pump_position publisher exists")
-        self.wait_for_recorder = declare_bool(
+        wait_for_recorder = declare_bool(
             self, "wait_for_recorder", False,
             "lockstep: advance only past samples the recorder acknowledged (/recorder/ack)")
-        self.command_timeout = declare_float(
+        command_timeout = declare_float(
             self, "command_timeout", 0.5, 0.0, 3600.0,
             "realtime: wall s after the last command before the limp-home governor "
             "takes over (0: never)")
         declare_executor(self)
-        self._ready_at: float | None = None
         config = declare_dataclass(self, EngineConfig)
         self.plant = build_plant(plant_kind, model, config)
-        ts = self.plant.sample_time
-
-        self.out_pubs = {t: self.create_publisher(Float64, t, SAMPLE_QOS)
-                         for t in topics.ENGINE_OUTPUTS}
-        self.clock_pub = self.create_publisher(ClockMsg, topics.CLOCK, SAMPLE_QOS)
+        self._out_pubs = {t: self.create_publisher(Float64, t, SAMPLE_QOS)
+                          for t in topics.ENGINE_OUTPUTS}
+        self._clock_pub = self.create_publisher(ClockMsg, topics.CLOCK, SAMPLE_QOS)
+        self._applied_pub = self.create_publisher(Float64, topics.APPLIED_PUMP_POSITION,
+                                                  SAMPLE_QOS)
         self.create_subscription(Float64, topics.PUMP_POSITION, self.on_command, SAMPLE_QOS)
-        self.acked_ns = -1  # newest sample the recorder acknowledged (sim ns)
-        self._commanded = False  # a command for the current sample has arrived
-        if self.wait_for_recorder:
-            self.create_subscription(Int64, topics.RECORDER_ACK, self.on_ack, SAMPLE_QOS)
         self.guard = CommandGuard(self, "pump_position", 0.0, 1.0)
         self.k = 0
         self.command = config.initial_pump_position  # held until a valid command arrives
         self.applied = self.command  # what the plant got over the current sample
-        self.applied_pub = self.create_publisher(Float64, topics.APPLIED_PUMP_POSITION,
-                                                 SAMPLE_QOS)
-        self._last_command_at: float | None = None  # monotonic s of the newest valid one
-        self.limp = LimpHome(LimpHomeConfig(sample_time=ts))
-        self.stale_episodes = 0
+        self.last_command_at: float | None = None  # monotonic s of the newest valid one
         self.finished = False  # max_samples reached
-        self.overruns = 0
-        self.tick_lateness: deque[float] = deque(maxlen=1_000_000)  # realtime: s per tick
         self.started = False
-        steady = Clock(clock_type=ClockType.STEADY_TIME)
         self.output = self.plant.reset()
-        self._sent_zero_at: float | None = None
-        self._republish = republish
+        self._ready_at: float | None = None
         # Logged first: the first log line of a process opens its log file (about 20 ms),
         # which must not delay the realtime timer's first tick.
         self.get_logger().info(
-            f"engine started: plant={plant_kind} mode={self.mode} Ts={ts} s")
-        self._steady = steady
-        if self.mode == "realtime":
-            self._waiting = self.create_timer(0.01, self.on_waiting, clock=steady)
-        else:
-            self._resend = self.create_timer(0.01, self.on_resend, clock=steady)
+            f"engine started: plant={plant_kind} mode={self.mode} Ts={self.plant.sample_time} s")
+        self.pacing: LockstepPacing | RealtimePacing = (
+            RealtimePacing(self, command_timeout, wait_for_driver)
+            if self.mode is EngineMode.REALTIME
+            else LockstepPacing(self, republish, wait_for_recorder))
 
-    def _ready(self, now: float, driver: bool) -> bool:
+    # -- what the harness and the benchmarks read ----------------------------------------
+    @property
+    def rejected_commands(self) -> int:
+        """Pump commands refused (NaN, inf, outside [0, 1]); the last valid one was held."""
+        return self.guard.rejected
+
+    def subscriber_counts(self) -> tuple[int, int]:
+        """(subscribers of /engine/speed, subscribers of /clock): what sample 0 waits for."""
+        return (self._out_pubs[topics.SPEED].get_subscription_count(),
+                self._clock_pub.get_subscription_count())
+
+    @property
+    def stale_episodes(self) -> int:
+        """Realtime: times the limp-home governor took over (always 0 in lockstep)."""
+        return self.pacing.stale_episodes
+
+    @property
+    def overruns(self) -> int:
+        """Realtime: ticks more than one period late (always 0 in lockstep)."""
+        return self.pacing.overruns
+
+    @property
+    def tick_lateness(self) -> deque[float]:
+        """Realtime: wall s each tick came after its deadline (empty in lockstep)."""
+        return self.pacing.tick_lateness
+
+    # -- shared by both modes ------------------------------------------------------------
+    def ready(self, now: float, driver: bool) -> bool:
         """Whether the loop is matched: subscribers (and a driver), then start_delay."""
-        ready = (self.out_pubs[topics.SPEED].get_subscription_count() >= self.wait_for and
-                 self.clock_pub.get_subscription_count() >= self.wait_for_clock and
+        speed, clock = self.subscriber_counts()
+        ready = (speed >= self.wait_for and clock >= self.wait_for_clock and
                  (not driver or self.count_publishers(topics.PUMP_POSITION) > 0))
         if not ready:
             self._ready_at = None
@@ -122,131 +140,22 @@ class EngineNode(Node):
         self._ready_at = self._ready_at or now
         return now - self._ready_at >= self.start_delay
 
-    def on_waiting(self) -> None:
-        """Realtime: start the wall-clock timer once the subscribers are there.
-
-        So the reference, the controller and the recorder all see sample 0: the profile
-        starts at the engine's first sample and the bag holds the run from its start. A
-        driver is waited for only with ``wait_for_driver``: without commands the engine
-        holds its initial pump position.
-        """
-        if not self._ready(time.monotonic(), driver=self.wait_for_driver):
-            return
-        self._waiting.cancel()
-        self.started = True
-        ts = self.plant.sample_time
-        self.publish_sample(self.output)
-        self.create_timer(ts, self.on_tick, clock=self._steady)
-        self._next_deadline = time.monotonic() + ts  # the timer's own grid starts now
-        self.get_logger().info(f"realtime loop started: sample 0 sent, one every {ts} s")
-
     def on_command(self, msg: Float64) -> None:
-        """Take the pump position; in lockstep it also completes the current sample."""
+        """Take the pump position (a bad one is refused and the last one held)."""
         if not self.started:
             self.get_logger().debug(f"first command {msg.data}")
         if self.guard.accept(msg.data):
             self.command = float(msg.data)
-            self._last_command_at = time.monotonic()
-        if self.mode == "lockstep":
-            if not self._commanded:  # the first command of a sample is the one applied
-                self._commanded = True
-                self._apply(self.command)
-            self._try_advance()
+            self.last_command_at = time.monotonic()
+        self.pacing.on_command()
 
-    def on_ack(self, msg: Int64) -> None:
-        """The recorder holds every output of the sample at ``msg.data`` ns."""
-        self.acked_ns = max(self.acked_ns, int(msg.data))
-        if self.mode == "lockstep":
-            self._try_advance()
-
-    def _try_advance(self) -> None:
-        # Lockstep: sample k+1 goes out once sample k has its command and, with
-        # wait_for_recorder, the recorder's acknowledgment; until then sample 0 is
-        # re-sent, so a recorder that missed it still gets it.
-        if not self._commanded or (self.wait_for_recorder and
-                                   self.acked_ns < self._sample_ns(self.k)):
-            return
-        if not self.started:
-            self.started = True
-            self._resend.cancel()
-        self._commanded = False
-        self.advance()
-
-    def on_resend(self) -> None:
-        """Lockstep: send sample 0, and re-send it until the first command arrives.
-
-        Sample 0 goes out once the driver (a pump_position publisher) and enough
-        subscribers are matched, and again every republish_period until the first
-        command, so that a driver or recorder that joins late can still start the loop.
-        """
-        if self.started:
-            return
-        now = time.monotonic()
-        if self._sent_zero_at is None:
-            if not self._ready(now, driver=True):
-                return
-        elif now - self._sent_zero_at < self._republish:
-            return
-        self._sent_zero_at = now
-        self.get_logger().debug(
-            "sending sample 0; subscribers per output: "
-            f"{[p.get_subscription_count() for p in self.out_pubs.values()]}, "
-            f"/clock {self.clock_pub.get_subscription_count()}, "
-            f"pump publishers {self.count_publishers(topics.PUMP_POSITION)}")
-        self.publish_sample(self.output)
-
-    def on_tick(self) -> None:
-        """Realtime: advance one sample per timer period, holding the last command.
-
-        The lateness of each tick is kept (``tick_lateness``) for the realtime benchmark;
-        a tick more than one period late counts as an overrun.
-        """
-        ts = self.plant.sample_time
-        late = time.monotonic() - self._next_deadline
-        self.tick_lateness.append(late)
-        if late > ts:
-            # Missed at least one period: rcl skips the missed calls, so follow its grid.
-            self.overruns += 1
-            self._next_deadline += ts * (late // ts)
-            self.get_logger().warning(f"realtime overrun ({self.overruns} so far)",
-                                   throttle_duration_sec=2.0)
-        self._next_deadline += ts
-        if not self.finished:
-            self._apply(self._watchdog_command())
-        self.advance()
-
-    def _watchdog_command(self) -> float:
-        """Realtime: the controller's command while fresh, else the limp-home governor's.
-
-        Before the first command there is nothing to be stale: the engine holds its
-        initial pump position, as it always did.
-        """
-        if self.command_timeout <= 0.0 or self._last_command_at is None:
-            return self.command
-        age = time.monotonic() - self._last_command_at
-        log = self.get_logger()
-        if age <= self.command_timeout:
-            if self.limp.engaged:
-                self.limp.release()
-                log.info(f"pump command back (episode {self.stale_episodes}): applying "
-                         f"the controller's T = {self.command:.3f} again")
-            return self.command
-        if not self.limp.engaged:
-            self.stale_episodes += 1
-            held = self.limp.engage(self.output.speed, self.applied)
-            log.warning(
-                f"pump command stale ({age:.2f} s > command_timeout {self.command_timeout} "
-                f"s): limp-home governor holds {held:.0f} rpm "
-                f"(stale episode {self.stale_episodes})")
-        return self.limp.step(self.output.speed, self.output.intake_pressure)
-
-    def _apply(self, command: float) -> None:
+    def apply(self, command: float) -> None:
         """Fix the command of the current sample and publish it (before sample k+1)."""
         self.applied = command
-        self.applied_pub.publish(Float64(data=command))
+        self._applied_pub.publish(Float64(data=command))
 
     def advance(self) -> None:
-        """Step the plant with the current command and publish sample k+1.
+        """Step the plant with the applied command and publish sample k+1.
 
         Stops at ``max_samples``, and says so once. A plant fault is logged and the
         sample not advanced, rather than raised out of the executor's callback.
@@ -266,7 +175,8 @@ class EngineNode(Node):
         self.k += 1
         self.publish_sample(self.output)
 
-    def _sample_ns(self, k: int) -> int:
+    def sample_ns(self, k: int) -> int:
+        """Sim time of sample k, ns."""
         return round(k * self.plant.sample_time * 1e9)
 
     def publish_sample(self, out: PlantOutput) -> None:
@@ -276,11 +186,173 @@ class EngineNode(Node):
         of sample k, which the drivers wait for together with the outputs.
         """
         stamp = ClockMsg()
-        ns = self._sample_ns(self.k)
+        ns = self.sample_ns(self.k)
         stamp.clock.sec, stamp.clock.nanosec = divmod(ns, 1_000_000_000)
-        self.clock_pub.publish(stamp)
+        self._clock_pub.publish(stamp)
         for topic, value in zip(topics.ENGINE_OUTPUTS, _values(out), strict=True):
-            self.out_pubs[topic].publish(Float64(data=value))
+            self._out_pubs[topic].publish(Float64(data=value))
+
+    def debug_matching(self) -> str:
+        """Who is matched, for the debug line of a (re-)sent sample 0."""
+        return ("subscribers per output: "
+                f"{[p.get_subscription_count() for p in self._out_pubs.values()]}, "
+                f"/clock {self._clock_pub.get_subscription_count()}, "
+                f"pump publishers {self.count_publishers(topics.PUMP_POSITION)}")
+
+
+class LockstepPacing:
+    """Lockstep: sample k+1 goes out once sample k has its command (and its ack).
+
+    Sample 0 goes out once the driver (a pump_position publisher) and enough subscribers
+    are matched, and again every ``republish`` wall s until the first command, so a
+    driver or recorder that joins late can still start the loop. With
+    ``wait_for_recorder`` the engine also waits for the recorder's acknowledgment of
+    sample k (/recorder/ack), so the bag never falls behind however slow the disk.
+    """
+
+    stale_episodes = 0  # no command watchdog: lockstep waits for the command
+    overruns = 0
+
+    def __init__(self, engine: EngineNode, republish: float, wait_for_recorder: bool) -> None:
+        self._engine = engine
+        self._republish = republish
+        self._wait_for_recorder = wait_for_recorder
+        self.tick_lateness: deque[float] = deque(maxlen=0)
+        self.acked_ns = -1  # newest sample the recorder acknowledged (sim ns)
+        self._commanded = False  # a command for the current sample has arrived
+        self._sent_zero_at: float | None = None
+        if wait_for_recorder:
+            engine.create_subscription(Int64, topics.RECORDER_ACK, self.on_ack, SAMPLE_QOS)
+        self._resend = engine.create_timer(0.01, self.on_resend,
+                                           clock=Clock(clock_type=ClockType.STEADY_TIME))
+
+    def on_command(self) -> None:
+        """The first command of a sample is the one applied; then try to advance."""
+        if not self._commanded:
+            self._commanded = True
+            self._engine.apply(self._engine.command)
+        self._try_advance()
+
+    def on_ack(self, msg: Int64) -> None:
+        """The recorder holds every output of the sample at ``msg.data`` ns."""
+        self.acked_ns = max(self.acked_ns, int(msg.data))
+        self._try_advance()
+
+    def _try_advance(self) -> None:
+        engine = self._engine
+        if not self._commanded or (self._wait_for_recorder and
+                                   self.acked_ns < engine.sample_ns(engine.k)):
+            return
+        if not engine.started:
+            engine.started = True
+            self._resend.cancel()
+        self._commanded = False
+        engine.advance()
+
+    def on_resend(self) -> None:
+        """Send sample 0 once matched, and re-send it until the first command arrives."""
+        engine = self._engine
+        if engine.started:
+            return
+        now = time.monotonic()
+        if self._sent_zero_at is None:
+            if not engine.ready(now, driver=True):
+                return
+        elif now - self._sent_zero_at < self._republish:
+            return
+        self._sent_zero_at = now
+        engine.get_logger().debug(f"sending sample 0; {engine.debug_matching()}")
+        engine.publish_sample(engine.output)
+
+
+class RealtimePacing:
+    """Realtime: one sample per Ts of wall time, holding the last command.
+
+    The wall-clock timer starts once the subscribers are there (and a driver, with
+    ``wait_for_driver``), so the reference, the controller and the recorder all see
+    sample 0. A command older than ``command_timeout`` hands the pump to the limp-home
+    governor until a fresh one arrives.
+    """
+
+    def __init__(self, engine: EngineNode, command_timeout: float,
+                 wait_for_driver: bool) -> None:
+        self._engine = engine
+        self._command_timeout = command_timeout
+        self._wait_for_driver = wait_for_driver
+        self.limp = LimpHome(LimpHomeConfig(sample_time=engine.plant.sample_time))
+        self.stale_episodes = 0
+        self.overruns = 0
+        self.tick_lateness: deque[float] = deque(maxlen=1_000_000)  # s per tick
+        self._steady = Clock(clock_type=ClockType.STEADY_TIME)
+        self._next_deadline = 0.0
+        self._waiting = engine.create_timer(0.01, self.on_waiting, clock=self._steady)
+
+    def on_command(self) -> None:
+        """Nothing: the timer applies the newest command at the next tick."""
+
+    def on_waiting(self) -> None:
+        """Start the wall-clock timer once the subscribers (and a driver) are matched.
+
+        Without ``wait_for_driver`` the engine starts without commands, holding its
+        initial pump position.
+        """
+        engine = self._engine
+        if not engine.ready(time.monotonic(), driver=self._wait_for_driver):
+            return
+        self._waiting.cancel()
+        engine.started = True
+        ts = engine.plant.sample_time
+        engine.publish_sample(engine.output)
+        engine.create_timer(ts, self.on_tick, clock=self._steady)
+        self._next_deadline = time.monotonic() + ts  # the timer's own grid starts now
+        engine.get_logger().info(f"realtime loop started: sample 0 sent, one every {ts} s")
+
+    def on_tick(self) -> None:
+        """Advance one sample per timer period, holding the last command.
+
+        The lateness of each tick is kept (``tick_lateness``) for the realtime benchmark;
+        a tick more than one period late counts as an overrun.
+        """
+        engine = self._engine
+        ts = engine.plant.sample_time
+        late = time.monotonic() - self._next_deadline
+        self.tick_lateness.append(late)
+        if late > ts:
+            # Missed at least one period: rcl skips the missed calls, so follow its grid.
+            self.overruns += 1
+            self._next_deadline += ts * (late // ts)
+            engine.get_logger().warning(f"realtime overrun ({self.overruns} so far)",
+                                        throttle_duration_sec=2.0)
+        self._next_deadline += ts
+        if not engine.finished:
+            engine.apply(self._watchdog_command())
+        engine.advance()
+
+    def _watchdog_command(self) -> float:
+        """The controller's command while fresh, else the limp-home governor's.
+
+        Before the first command there is nothing to be stale: the engine holds its
+        initial pump position, as it always did.
+        """
+        engine = self._engine
+        if self._command_timeout <= 0.0 or engine.last_command_at is None:
+            return engine.command
+        age = time.monotonic() - engine.last_command_at
+        log = engine.get_logger()
+        if age <= self._command_timeout:
+            if self.limp.engaged:
+                self.limp.release()
+                log.info(f"pump command back (episode {self.stale_episodes}): applying "
+                         f"the controller's T = {engine.command:.3f} again")
+            return engine.command
+        if not self.limp.engaged:
+            self.stale_episodes += 1
+            held = self.limp.engage(engine.output.speed, engine.applied)
+            log.warning(
+                f"pump command stale ({age:.2f} s > command_timeout {self._command_timeout} "
+                f"s): limp-home governor holds {held:.0f} rpm "
+                f"(stale episode {self.stale_episodes})")
+        return self.limp.step(engine.output.speed, engine.output.intake_pressure)
 
 
 def _values(out: PlantOutput) -> tuple[float, ...]:

@@ -5,35 +5,38 @@ engine sample k it takes R(k), P(k), airflow(k), Op(k) and the reference preview
 R_ref(k+1) (/reference/speed) and Op_ref(k+d) (/reference/opacity), plans T(k..k+H-1)
 through the identified model (:mod:`diesel_ros.control.nmpc`) and publishes T(k) on
 /engine/pump_position. ``opacity_weight`` can be changed live
-(``ros2 param set /nmpc opacity_weight 10``). Per sample, /nmpc/solve_ms,
-/nmpc/fallback (1 when the shifted previous plan was applied), /nmpc/cost and
-/nmpc/opacity_predicted (Op_hat(k+d)) are published for diagnosis.
+(``ros2 param set /nmpc opacity_weight 10``); every other parameter is read-only. Per
+sample, /nmpc/solve_ms, /nmpc/fallback (1 when the shifted previous plan was applied),
+/nmpc/cost and /nmpc/opacity_predicted (Op_hat(k+d)) are published for diagnosis. With no
+``model`` it plans on the model shipped in the package, as the launch file does.
+
+The gate, the held command, the watchdog and the gap rule are the driver's
+(:mod:`diesel_ros.nodes.driver`); after a gap the plan and the histories start over from
+the held command.
 """
 
 from __future__ import annotations
 
 import math
 import sys
+from dataclasses import replace
 from pathlib import Path
-from typing import Any
 
-from rcl_interfaces.msg import SetParametersResult
-from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
-from rclpy.parameter import Parameter
 from std_msgs.msg import Float64
 
 from diesel_ros import topics
 from diesel_ros.control import ControlError
 from diesel_ros.control.nmpc import NmpcConfig, NmpcController, NmpcStep
-from diesel_ros.nodes.gate import SampleGate
+from diesel_ros.nodes.driver import DriverNode, DriverStats
 from diesel_ros.nodes.parameters import (
+    LiveParameter,
     ParameterError,
     declare_bool,
     declare_float,
     declare_int,
-    declare_str,
-    node_kwargs,
+    declare_model,
+    serve_live_parameters,
 )
 from diesel_ros.nodes.qos import SAMPLE_QOS
 from diesel_ros.nodes.runtime import run_node
@@ -52,7 +55,8 @@ def _declare_config(node: Node) -> NmpcConfig:
             horizon=declare_int(node, "horizon", d.horizon, 2, 200,
                                 "prediction horizon H, samples (must exceed the model's d)"),
             opacity_weight=declare_float(node, "opacity_weight", d.opacity_weight, 0.0, 1e6,
-                                         "weight of the opacity excess over Op_ref; live"),
+                                         "weight of the opacity excess over Op_ref; live",
+                                         live=True),
             rate_weight=declare_float(node, "rate_weight", d.rate_weight, 0.0, 1e3,
                                       "weight of (T(k+j) - T(k+j-1))^2"),
             max_iter=declare_int(node, "max_iter", d.max_iter, 1, 10000,
@@ -67,48 +71,37 @@ def _declare_config(node: Node) -> NmpcConfig:
         raise ParameterError(str(exc)) from exc
 
 
-class NmpcNode(Node):
+class NmpcNode(DriverNode):
     """Wires an :class:`NmpcController` to the engine, reference and diagnostic topics."""
 
     def __init__(self, **kwargs: object) -> None:
-        super().__init__("nmpc", **node_kwargs(kwargs))
-        model_dir = declare_str(self, "model", "", "identified model directory (required)")
+        super().__init__("nmpc", INPUTS, **kwargs)
+        model_dir = declare_model(self)
         ts = declare_float(self, "sample_time", 0.1, 1e-4, 10.0, "engine sample period, s")
-        stale = declare_int(self, "stale_periods", 10, 1, 10**6,
-                            "inputs older than this many periods are stale")
         self.controller = _build(model_dir, ts, _declare_config(self))
-        self.pub = self.create_publisher(Float64, topics.PUMP_POSITION, SAMPLE_QOS)
         self.diag_pubs = {n: self.create_publisher(Float64, f"/nmpc/{n}", SAMPLE_QOS)
                           for n in DIAGNOSTICS}
-        self.gate = SampleGate(self, INPUTS, self.on_sample)
-        self.command = self.controller.command
-        self.rejected = 0
-        self.stale_events = 0
-        self.max_age = stale * ts
-        self.add_on_set_parameters_callback(self.on_set_parameters)
-        self.create_timer(ts, self.check_stale, clock=Clock(clock_type=ClockType.STEADY_TIME))
+        serve_live_parameters(self, {"opacity_weight": LiveParameter(
+            self._check_weight, self._set_weight)})
+        self.start_driving(ts, self.controller.command)
         c = self.controller
         self.get_logger().info(f"nmpc started: model {model_dir}, H = {c.horizon}, "
                                f"d = {c.delay}, opacity_weight {c.opacity_weight}")
 
-    def on_sample(self, v: dict[str, float], valid: bool) -> None:
-        """Plan and answer engine sample k with T(k); a rejected input holds the command.
+    def compute(self, values: dict[str, float]) -> float:
+        """Plan T(k..k+H-1) from sample k; T(k) answers it."""
+        outputs = {name: values[topic] for name, topic in _MEASURED.items()}
+        step = self.controller.step(outputs, values[topics.REFERENCE_SPEED],
+                                    values[topics.REFERENCE_OPACITY])
+        self._publish_diagnostics(step)
+        return step.command
 
-        The sample is answered in every case, so a lockstep engine never waits forever.
-        """
-        if valid:
-            try:
-                outputs = {name: v[topic] for name, topic in _MEASURED.items()}
-                step = self.controller.step(outputs, v[topics.REFERENCE_SPEED],
-                                            v[topics.REFERENCE_OPACITY])
-                self.command = step.command
-                self._publish_diagnostics(step)
-            except ControlError as exc:
-                valid = False
-                self.get_logger().warning(f"input rejected: {exc}", throttle_duration_sec=2.0)
-        if not valid:
-            self.rejected += 1
-        self.pub.publish(Float64(data=self.command))
+    def after_gap(self) -> str:
+        """Forget the plan and the histories; the held command is T(k-1) of the next plan."""
+        held = self.command
+        self.controller.reset()
+        self.controller.command = held
+        return "plan and histories restarted from the held command"
 
     def _publish_diagnostics(self, step: NmpcStep) -> None:
         if step.fallback:
@@ -119,45 +112,36 @@ class NmpcNode(Node):
         for name, pub in self.diag_pubs.items():
             pub.publish(Float64(data=float(values[name])))
 
-    def check_stale(self) -> None:
-        """Wall-clock watchdog: re-send the held command when a begun sample stalls."""
-        if self.gate.samples == 0:
-            return
-        stale = self.gate.stale_topics(self.max_age)
-        if stale:
-            self.stale_events += 1
-            self.gate.abandon()
-            self.get_logger().warning(f"stale inputs {stale}: holding T = {self.command:.3f}",
-                                      throttle_duration_sec=2.0)
-            self.pub.publish(Float64(data=self.command))
+    def _check_weight(self, value: object) -> float:
+        """opacity_weight as the core accepts it (its config's own check), not applied."""
+        if isinstance(value, bool) or not isinstance(value, int | float):
+            raise TypeError(f"must be a number, got {value!r}")
+        try:
+            replace(self.controller.config, opacity_weight=float(value))
+        except ControlError as exc:
+            raise ValueError(str(exc)) from exc
+        return float(value)
 
-    def on_set_parameters(self, params: list[Parameter[Any]]) -> SetParametersResult:
-        """Apply a live ``opacity_weight``; the others need a restart (refused live)."""
-        for p in params:
-            if p.name == "opacity_weight":
-                try:
-                    self.controller.opacity_weight = float(p.value)
-                except (ControlError, TypeError, ValueError) as exc:
-                    return SetParametersResult(successful=False, reason=str(exc))
-            elif p.name in ("horizon", "rate_weight", "max_iter", "max_solve_time",
-                            "second_start", "model", "sample_time"):
-                return SetParametersResult(
-                    successful=False, reason=f"{p.name} is fixed at start: restart the node")
-        return SetParametersResult(successful=True)
+    def _set_weight(self, value: float) -> None:
+        self.controller.opacity_weight = value
+        self.get_logger().info(f"opacity_weight = {value} from now on")
+
+    def stats(self) -> DriverStats:
+        """The driver's counters and the solve times of every sample."""
+        return replace(super().stats(), solve_ms=list(self.controller.solve_ms),
+                       solve_cpu_ms=list(self.controller.solve_cpu_ms))
 
     def solve_stats(self) -> dict[str, float]:
         """Median and p99 solve time (ms), failures and slow solves so far."""
         return self.controller.solve_stats()
 
 
-def _build(model_dir: str, sample_time: float, config: NmpcConfig) -> NmpcController:
+def _build(model_dir: Path, sample_time: float, config: NmpcConfig) -> NmpcController:
     """Load the model and build the solver; errors become parameter errors."""
-    if not model_dir:
-        raise ParameterError("nmpc needs model:=MODEL_DIR (from `diesel-ros identify`)")
     from diesel_ros.identification import IdentificationError, load_model
 
     try:
-        model = load_model(Path(model_dir))
+        model = load_model(model_dir)
         if not math.isclose(model.sample_time, sample_time, rel_tol=1e-6):
             raise ParameterError(f"sample_time {sample_time} s differs from the model's "
                                  f"{model.sample_time} s")

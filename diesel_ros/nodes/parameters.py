@@ -5,39 +5,54 @@ one is declared with a descriptor that says what it means and, for numbers, the 
 itself enforces; the checks here add what ROS does not (finite values, choices, pairs).
 A value a node cannot run with raises :class:`ParameterError`, which the executables turn
 into one ``error: bad parameter: ...`` line and exit code 2.
+
+ROS's own rules for changes while a node runs (``ros2 param set``): a parameter is read at
+start only unless it is declared ``live=True``; the others carry ``read_only`` in their
+descriptor, so rclpy itself refuses a set with its standard reason ("Trying to set a
+read-only parameter"), atomically for a whole batch. A live parameter is checked by its
+node's on-set callback, which only validates, and applied by the post-set callback, once
+the set has succeeded (:func:`serve_live_parameters`): the running value and the ROS
+parameter never disagree.
 """
 
 from __future__ import annotations
 
 import dataclasses
 import math
-from collections.abc import Sequence
+from collections.abc import Callable, Mapping, Sequence
+from dataclasses import dataclass
+from enum import StrEnum
 from pathlib import Path
-from typing import Any
+from typing import Any, TypeVar
 
 from rcl_interfaces.msg import (
     FloatingPointRange,
     IntegerRange,
     ParameterDescriptor,
     ParameterType,
+    SetParametersResult,
 )
 from rclpy.exceptions import ParameterUninitializedException
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 
 __all__ = [
+    "LiveParameter",
     "ParameterError",
     "check_params_files",
     "check_undeclared",
     "declare_bool",
+    "declare_choice",
     "declare_dataclass",
     "declare_float",
     "declare_float_list",
     "declare_int",
+    "declare_model",
     "declare_str",
     "declare_str_list",
     "node_kwargs",
     "overrides",
+    "serve_live_parameters",
     "use_sim_time_overrides",
 ]
 
@@ -47,26 +62,30 @@ class ParameterError(ValueError):
 
 
 def declare_float(
-    node: Node, name: str, default: float, lo: float, hi: float, description: str
+    node: Node, name: str, default: float, lo: float, hi: float, description: str,
+    *, live: bool = False,
 ) -> float:
     """Declare a ranged double parameter; ROS itself rejects values outside [lo, hi]."""
     desc = ParameterDescriptor(
         description=description,
         type=ParameterType.PARAMETER_DOUBLE,
         floating_point_range=[FloatingPointRange(from_value=lo, to_value=hi, step=0.0)],
+        read_only=not live,
     )
     value: Any = node.declare_parameter(name, float(default), desc).value
     return _checked_float(name, value, lo, hi)
 
 
 def declare_int(
-    node: Node, name: str, default: int, lo: int, hi: int, description: str
+    node: Node, name: str, default: int, lo: int, hi: int, description: str,
+    *, live: bool = False,
 ) -> int:
     """Declare a ranged integer parameter."""
     desc = ParameterDescriptor(
         description=description,
         type=ParameterType.PARAMETER_INTEGER,
         integer_range=[IntegerRange(from_value=lo, to_value=hi, step=1)],
+        read_only=not live,
     )
     value: Any = node.declare_parameter(name, int(default), desc).value
     if not isinstance(value, int) or not lo <= value <= hi:
@@ -78,9 +97,10 @@ def declare_int(
 def declare_str(
     node: Node, name: str, default: str, description: str, choices: Sequence[str] | None = None
 ) -> str:
-    """Declare a string parameter, optionally restricted to ``choices``."""
+    """Declare a string parameter (read at start only), optionally restricted to ``choices``."""
     text = description + (f" (one of: {', '.join(choices)})" if choices else "")
-    desc = ParameterDescriptor(description=text, type=ParameterType.PARAMETER_STRING)
+    desc = ParameterDescriptor(description=text, type=ParameterType.PARAMETER_STRING,
+                               read_only=True)
     value: Any = node.declare_parameter(name, default, desc).value
     if not isinstance(value, str):
         raise ParameterError(f"parameter '{name}' must be a string, got {value!r}")
@@ -89,18 +109,54 @@ def declare_str(
     return value
 
 
-def declare_bool(node: Node, name: str, default: bool, description: str) -> bool:
+E = TypeVar("E", bound=StrEnum)
+
+
+def declare_choice(node: Node, name: str, default: E, description: str) -> E:
+    """Declare a string parameter whose values are the members of ``default``'s enum.
+
+    The descriptor lists the allowed words; anything else is a :class:`ParameterError`
+    naming them. Returns the member, so callers compare enums, never loose strings.
+    """
+    cls = type(default)
+    return cls(declare_str(node, name, default.value, description, [m.value for m in cls]))
+
+
+def declare_bool(node: Node, name: str, default: bool, description: str,
+                 *, live: bool = False) -> bool:
     """Declare a boolean parameter."""
-    desc = ParameterDescriptor(description=description, type=ParameterType.PARAMETER_BOOL)
+    desc = ParameterDescriptor(description=description, type=ParameterType.PARAMETER_BOOL,
+                               read_only=not live)
     value: Any = node.declare_parameter(name, bool(default), desc).value
     if not isinstance(value, bool):
         raise ParameterError(f"parameter '{name}' must be a boolean, got {value!r}")
     return value
 
 
+def declare_model(node: Node) -> Path:
+    """Declare ``model`` (read-only): the identified model, by default the shipped one.
+
+    ``ros2 run diesel_ros controller`` with no parameter then runs as under the launch
+    file, through ``share/diesel_ros/models/default``; the log says which model is used.
+    """
+    text = declare_str(node, "model", "", "identified model directory ('': the model "
+                                          "shipped in the package)")
+    if text:
+        return Path(text)
+    from diesel_ros.share import default_model
+
+    try:
+        model = default_model()
+    except FileNotFoundError as exc:
+        raise ParameterError(f"no model:= given, and no shipped model: {exc}") from exc
+    node.get_logger().info(f"no model:= given: using the model shipped in the package, {model}")
+    return model
+
+
 def declare_str_list(node: Node, name: str, default: Sequence[str], description: str) -> list[str]:
     """Declare a string-array parameter (an empty default needs the explicit type)."""
-    desc = ParameterDescriptor(description=description, type=ParameterType.PARAMETER_STRING_ARRAY)
+    desc = ParameterDescriptor(description=description, type=ParameterType.PARAMETER_STRING_ARRAY,
+                               read_only=True)
     # An empty list would be declared as a byte array; declare the type explicitly then.
     initial = list(default) if default else Parameter.Type.STRING_ARRAY
     try:
@@ -113,7 +169,8 @@ def declare_str_list(node: Node, name: str, default: Sequence[str], description:
 def declare_float_list(node: Node, name: str, default: Sequence[float],
                        description: str) -> list[float]:
     """Declare a double-array parameter; every element must be finite."""
-    desc = ParameterDescriptor(description=description, type=ParameterType.PARAMETER_DOUBLE_ARRAY)
+    desc = ParameterDescriptor(description=description, type=ParameterType.PARAMETER_DOUBLE_ARRAY,
+                               read_only=True)
     value = [float(v) for v in (node.declare_parameter(name, list(default), desc).value or [])]
     if not all(math.isfinite(v) for v in value):
         raise ParameterError(f"parameter '{name}' must hold finite numbers, got {value}")
@@ -132,9 +189,10 @@ def _checked_float(name: str, value: Any, lo: float, hi: float) -> float:
 def declare_dataclass(node: Node, cls: type, prefix: str = "") -> Any:
     """Declare one ROS parameter per field of a config dataclass; build and validate it.
 
-    Scalars keep their type; a tuple of pairs (e.g. load steps) travels as a flat double
-    array ``[t1, v1, t2, v2, ...]``. The dataclass's own validation has the last word, and
-    its message reaches the user as a :class:`ParameterError`.
+    Every field is read at start only. Scalars keep their type; a tuple of pairs (e.g. load
+    steps) travels as a flat double array ``[t1, v1, t2, v2, ...]``. The dataclass's own
+    validation has the last word, and its message reaches the user as a
+    :class:`ParameterError`.
     """
     values: dict[str, Any] = {}
     defaults = cls()
@@ -145,7 +203,8 @@ def declare_dataclass(node: Node, cls: type, prefix: str = "") -> Any:
         name = prefix + f.name
         if isinstance(default, tuple):
             desc = ParameterDescriptor(description=f"{f.name} as a flat list of pairs",
-                                       type=ParameterType.PARAMETER_DOUBLE_ARRAY)
+                                       type=ParameterType.PARAMETER_DOUBLE_ARRAY,
+                                       read_only=True)
             flat = [float(x) for pair in default for x in pair]
             # An empty default would be declared as a byte array, refusing every value
             # (load_steps); declare the type itself then, as declare_str_list does.
@@ -162,12 +221,58 @@ def declare_dataclass(node: Node, cls: type, prefix: str = "") -> Any:
         ptype = (ParameterType.PARAMETER_BOOL if isinstance(default, bool)
                  else ParameterType.PARAMETER_INTEGER if isinstance(default, int)
                  else ParameterType.PARAMETER_DOUBLE)
-        desc = ParameterDescriptor(description=f"{cls.__name__}.{f.name}", type=ptype)
+        desc = ParameterDescriptor(description=f"{cls.__name__}.{f.name}", type=ptype,
+                                   read_only=True)
         values[f.name] = node.declare_parameter(name, default, desc).value
     try:
         return cls.from_mapping(values) if hasattr(cls, "from_mapping") else cls(**values)
     except (TypeError, ValueError) as exc:
         raise ParameterError(str(exc)) from exc
+
+
+@dataclass(frozen=True)
+class LiveParameter:
+    """A parameter that may change while the node runs: how to check it, how to apply it.
+
+    ``check(value)`` returns the value to apply or raises ``ValueError``/``TypeError`` (or
+    an error family of the core, itself a ``ValueError``) with the reason the set is
+    refused; ``apply(checked)`` changes the running node and must not fail.
+    """
+
+    check: Callable[[Any], Any]
+    apply: Callable[[Any], None]
+
+
+def serve_live_parameters(node: Node, live: Mapping[str, LiveParameter]) -> None:
+    """Validate live sets in the on-set callback, apply them in the post-set callback.
+
+    rclpy has refused read-only names and out-of-range values before the on-set callback
+    runs; the callback checks the live ones and refuses the whole batch with the first
+    reason, changing nothing; only once the set succeeded does the post-set callback
+    apply each value. The names must have been declared ``live=True``.
+    """
+    for name in live:
+        if node.describe_parameter(name).read_only:
+            raise ValueError(f"parameter '{name}' is read-only: declare it live=True")
+
+    def validate(params: list[Parameter[Any]]) -> SetParametersResult:
+        for p in params:
+            if p.name in live:
+                try:
+                    live[p.name].check(p.value)
+                except (TypeError, ValueError) as exc:
+                    return SetParametersResult(successful=False,
+                                               reason=f"{p.name}: {exc}")
+        return SetParametersResult(successful=True)
+
+    def apply(params: list[Parameter[Any]]) -> None:
+        for p in params:
+            if p.name in live:
+                entry = live[p.name]
+                entry.apply(entry.check(p.value))
+
+    node.add_on_set_parameters_callback(validate)
+    node.add_post_set_parameters_callback(apply)
 
 
 def use_sim_time_overrides() -> list[Parameter[Any]]:

@@ -5,16 +5,17 @@ from __future__ import annotations
 from pathlib import Path
 
 from diesel_ros.engine import EngineConfig, Plant, VirtualEngine
+from diesel_ros.nodes.options import PlantKind
 from diesel_ros.nodes.parameters import ParameterError
 
 
-def build_plant(kind: str, model_dir: str, config: EngineConfig) -> Plant:
+def build_plant(kind: PlantKind, model_dir: str, config: EngineConfig) -> Plant:
     """``physics``: the virtual engine; ``neural``: the model identified into ``model_dir``.
 
     The neural plant shares the sample time and initial pump position of ``config``; a
     missing or corrupt model directory is a parameter error with the loader's message.
     """
-    if kind == "physics":
+    if PlantKind(kind) is PlantKind.PHYSICS:
         return VirtualEngine(config)
     if not model_dir:
         raise ParameterError("plant:=neural needs model:=MODEL_DIR (from `diesel-ros identify`)")

@@ -11,14 +11,14 @@ import math
 import time
 from pathlib import Path
 
-from diesel_ros.system.loop import (
-    CONTROLLER_NODES,
-    DEFAULT_DELAY,
-    MODEL_CONTROLLERS,
-    LoopSpec,
-    loop_parameters,
-    model_timing,
+from diesel_ros.nodes.options import EngineMode, PlantKind, ReplayMode
+from diesel_ros.system.controllers import (
+    CONTROLLERS,
+    ControllerKind,
+    UnknownControllerError,
+    controller_entry,
 )
+from diesel_ros.system.loop import DEFAULT_DELAY, LoopSpec, loop_parameters, model_timing
 from diesel_ros.system.share import default_model
 
 __all__ = [
@@ -36,8 +36,8 @@ __all__ = [
 #: name -> (default, description) of closed_loop.launch.py's arguments.
 CLOSED_LOOP_ARGUMENTS: dict[str, tuple[str, str]] = {
     "model": ("", "identified model directory ('': the default model shipped in the package)"),
-    "controller": ("neural", "who drives the pump: neural (NN_U, eq. (21)), baseline (PI) "
-                             "or nmpc (CasADi/IPOPT on the model)"),
+    "controller": ("neural", "who drives the pump: " + "; ".join(
+        f"{k} ({e.description})" for k, e in CONTROLLERS.items())),
     "plant": ("physics", "engine plant: physics (virtual engine) or neural (the model)"),
     "mode": ("realtime", "engine pacing: realtime (one sample per Ts) or lockstep"),
     "eta_op": ("0.2", "opacity weighting eta_Op of the neural controller (settable live)"),
@@ -107,8 +107,21 @@ def parse_bool(name: str, text: str) -> bool:
 
 def _choice(name: str, text: str, choices: tuple[str, ...]) -> str:
     if text not in choices:
-        raise LaunchArgumentError(f"{name} must be one of {list(choices)}, got {text!r}")
+        allowed = [str(c) for c in choices]
+        raise LaunchArgumentError(f"{name} must be one of {allowed}, got {text!r}")
     return text
+
+
+def _controller(text: str, allowed: tuple[ControllerKind, ...] | None = None) -> ControllerKind:
+    """The controller kind of the registry that ``text`` names (and ``allowed`` admits)."""
+    try:
+        kind = controller_entry(text).kind
+    except UnknownControllerError as exc:
+        raise LaunchArgumentError(f"controller: {exc}") from None
+    if allowed is not None and kind not in allowed:
+        raise LaunchArgumentError(
+            f"controller must be one of {[k.value for k in allowed]}, got {text!r}")
+    return kind
 
 
 def _eta(text: str) -> float:
@@ -127,13 +140,14 @@ def _model(text: str, needed: bool) -> Path | None:
 
 def closed_loop_spec(values: dict[str, str]) -> LoopSpec:
     """The :class:`LoopSpec` of closed_loop.launch.py's argument values (all strings)."""
-    controller = _choice("controller", values["controller"], tuple(CONTROLLER_NODES))
-    plant = _choice("plant", values["plant"], ("physics", "neural"))
-    model = _model(values["model"], needed=controller in MODEL_CONTROLLERS or plant == "neural")
+    controller = _controller(values["controller"])
+    plant = PlantKind(_choice("plant", values["plant"], tuple(PlantKind)))
+    model = _model(values["model"], needed=controller_entry(controller).needs_model
+                   or plant is PlantKind.NEURAL)
     delay, sample_time = model_timing(model) if model is not None else (DEFAULT_DELAY, 0.1)
     return LoopSpec(
         controller=controller, plant=plant, model=model,
-        mode=_choice("mode", values["mode"], ("realtime", "lockstep")),
+        mode=EngineMode(_choice("mode", values["mode"], tuple(EngineMode))),
         eta_op=_eta(values["eta_op"]), learning=parse_bool("learning", values["learning"]),
         opacity_weight=_number("opacity_weight", values.get("opacity_weight", "10.0"), 0.0, 1e6),
         weights=Path(values["weights"]) if values["weights"] else None,
@@ -154,7 +168,7 @@ def record_parameters(values: dict[str, str]) -> dict[str, dict[str, object]]:
     """Node name -> parameters of record.launch.py (engine, excitation, recorder)."""
     from diesel_ros.system.record import REALISTIC_NOISE
 
-    mode = _choice("mode", values["mode"], ("lockstep", "realtime"))
+    mode = _choice("mode", values["mode"], tuple(EngineMode))
     duration = _number("duration", values["duration"], 0.1, 1e7)
     seed = int(_number("seed", values["seed"], 0, 2**31 - 1))
     lockstep = mode == "lockstep"
@@ -185,8 +199,9 @@ def replay_parameters(values: dict[str, str]) -> dict[str, dict[str, object]]:
 
     if not values["bag"]:
         raise LaunchArgumentError("bag:=DIR is required: the bag to replay")
-    controller = _choice("controller", values["controller"], ("neural", "baseline"))
-    model = _model(values["model"], needed=controller == "neural")
+    controller = _controller(values["controller"],
+                             (ControllerKind.NEURAL, ControllerKind.BASELINE))
+    model = _model(values["model"], needed=controller_entry(controller).needs_model)
     delay, sample_time = model_timing(model) if model is not None else (DEFAULT_DELAY, 0.1)
     spec = LoopSpec(controller=controller, model=model, eta_op=_eta(values["eta_op"]),
                     learning=parse_bool("learning", values["learning"]),
@@ -195,7 +210,8 @@ def replay_parameters(values: dict[str, str]) -> dict[str, dict[str, object]]:
     loop = loop_parameters(spec)
     params: dict[str, dict[str, object]] = {
         "player": {"bag": values["bag"],
-                   "mode": _choice("mode", values["mode"], ("lockstep", "timed")),
+                   "mode": _choice("mode", values["mode"],
+                                   (ReplayMode.LOCKSTEP, ReplayMode.TIMED)),
                    "rate": _number("rate", values["rate"], 1e-3, 1e3),
                    "topics": list(topics.ENGINE_OUTPUTS), "publish_clock": True,
                    "pace_topic": topics.PUMP_POSITION},

@@ -12,21 +12,22 @@ from __future__ import annotations
 import functools
 import math
 from dataclasses import dataclass, field
+from enum import StrEnum
 from pathlib import Path
-from typing import Any
+from typing import Any, TypeVar
 
 import numpy as np
 
 from diesel_ros import topics
+from diesel_ros.nodes.options import EngineMode, ExecutorKind, PlantKind
 from diesel_ros.nodes.parameters import overrides
 from diesel_ros.progress import Progress
 from diesel_ros.signals.reference import ReferenceProfile, acceleration_profile
+from diesel_ros.system.controllers import ControllerEntry, ControllerKind, controller_entry
 from diesel_ros.system.probe import Probe
 from diesel_ros.system.session import LocalSession
 
 __all__ = [
-    "CONTROLLER_NODES",
-    "MODEL_CONTROLLERS",
     "LoopResult",
     "LoopSpec",
     "at_rest",
@@ -45,20 +46,17 @@ RECORDED = (*topics.ENGINE_OUTPUTS, topics.PUMP_POSITION, topics.APPLIED_PUMP_PO
 #: d of the model when a loop runs without one (the baseline on the physics engine).
 DEFAULT_DELAY = 4
 
-#: LoopSpec.controller -> the node (and executable) that drives the pump position.
-CONTROLLER_NODES = {"neural": "controller", "baseline": "baseline", "nmpc": "nmpc"}
-
-#: controllers that plan or learn through an identified model (they need ``model``).
-MODEL_CONTROLLERS = ("neural", "nmpc")
-
-
 @dataclass
 class LoopSpec:
-    """One closed-loop run; defaults are the paper's set-up at Ts = 0.1 s."""
+    """One closed-loop run; defaults are the paper's set-up at Ts = 0.1 s.
+
+    ``controller``, ``plant``, ``mode`` and ``executor`` take their enums or the same
+    words; an unknown one is refused here, when the spec is made, by name.
+    """
 
     n_samples: int = 0  #: samples k = 0 .. n-1 (0: until stopped, as under ros2 launch)
-    controller: str = "neural"  #: "neural", "baseline" or "nmpc"
-    plant: str = "physics"  #: engine plant: "physics" or "neural"
+    controller: ControllerKind = ControllerKind.NEURAL  #: who drives the pump
+    plant: PlantKind = PlantKind.PHYSICS  #: what is behind the engine's topics
     model: Path | None = None  #: identified model (neural controller, neural plant)
     eta_op: float = 0.0
     opacity_weight: float = 10.0  #: the NMPC's weight of the opacity excess
@@ -71,18 +69,40 @@ class LoopSpec:
     sample_time: float = 0.1
     initial_pump_position: float = 0.3
     delay: int = DEFAULT_DELAY  #: d of the model: the opacity preview of the reference node
-    executor: str = "single"
-    mode: str = "lockstep"  #: the engine's mode: "lockstep" or "realtime"
+    executor: ExecutorKind = ExecutorKind.SINGLE
+    mode: EngineMode = EngineMode.LOCKSTEP  #: how the engine advances
     observers: int = 0  #: extra /engine/speed subscribers the engine waits for (probes)
     start_delay: float = 0.05  #: engine: wall s from "all matched" to sample 0
     controller_params: dict[str, object] = field(default_factory=dict)
     engine_params: dict[str, object] = field(default_factory=dict)  #: e.g. measurement noise
     label: str = "loop"
 
+    def __post_init__(self) -> None:
+        self.controller = controller_entry(self.controller).kind  # UnknownControllerError
+        self.plant = _option(PlantKind, "plant", self.plant)
+        self.mode = _option(EngineMode, "mode", self.mode)
+        self.executor = _option(ExecutorKind, "executor", self.executor)
+
+    @property
+    def entry(self) -> ControllerEntry:
+        """The registry entry of this loop's controller."""
+        return controller_entry(self.controller)
+
     @property
     def controller_node(self) -> str:
         """Name (and executable) of the node that drives the pump position."""
-        return CONTROLLER_NODES.get(self.controller, "baseline")
+        return self.entry.node
+
+
+_E = TypeVar("_E", bound=StrEnum)
+
+
+def _option(cls: type[_E], name: str, value: object) -> _E:
+    try:
+        return cls(value)
+    except ValueError:
+        allowed = ", ".join(m.value for m in cls)
+        raise ValueError(f"{name} must be one of {allowed}, got {value!r}") from None
 
 
 def loop_parameters(spec: LoopSpec) -> dict[str, dict[str, object]]:
@@ -96,17 +116,19 @@ def loop_parameters(spec: LoopSpec) -> dict[str, dict[str, object]]:
     # In lockstep the engine waits for the recorder's per-sample ack, so the bag holds
     # every sample however slow the disk (an EventsExecutor session cannot ack: it gives
     # callbacks no source times).
-    ack = spec.bag is not None and spec.mode == "lockstep" and spec.executor != "events"
+    ack = (spec.bag is not None and spec.mode is EngineMode.LOCKSTEP
+           and spec.executor is not ExecutorKind.EVENTS)
     params: dict[str, dict[str, object]] = {
         "reference": {"profile_file": spec.profile_file, "sample_time": spec.sample_time,
                       "opacity_lead": spec.delay, "repeat": spec.repeat},
-        spec.controller_node: _controller_parameters(spec),
-        "engine": {"mode": spec.mode, "plant": spec.plant, "model": str(spec.model or ""),
+        spec.controller_node: {**spec.entry.parameters(spec), **spec.controller_params},
+        "engine": {"mode": spec.mode.value, "plant": spec.plant.value,
+                   "model": str(spec.model or ""),
                    "max_samples": spec.n_samples, "sample_time": spec.sample_time,
                    "initial_pump_position": spec.initial_pump_position,
                    "wait_for_subscribers": subscribers, "start_delay": spec.start_delay,
                    "wait_for_clock_subscribers": 1 + (spec.bag is not None),
-                   "executor": spec.executor, "wait_for_recorder": ack,
+                   "executor": spec.executor.value, "wait_for_recorder": ack,
                    "wait_for_driver": True, **spec.engine_params},
     }
     if spec.bag is not None:
@@ -114,18 +136,6 @@ def loop_parameters(spec: LoopSpec) -> dict[str, dict[str, object]]:
                               "topics": list(RECORDED), "acknowledge": ack,
                               "ack_topics": list(RECORDED)}
     return params
-
-
-def _controller_parameters(spec: LoopSpec) -> dict[str, object]:
-    if spec.controller == "neural":
-        return {"model": str(spec.model or ""), "eta_op": float(spec.eta_op),
-                "learning": spec.learning, "sample_time": spec.sample_time,
-                "weights": str(spec.weights or ""),
-                "save_weights": str(spec.save_weights or ""), **spec.controller_params}
-    if spec.controller == "nmpc":
-        return {"model": str(spec.model or ""), "sample_time": spec.sample_time,
-                "opacity_weight": float(spec.opacity_weight), **spec.controller_params}
-    return {"sample_time": spec.sample_time, **spec.controller_params}
 
 
 def model_timing(model: Path | str) -> tuple[int, float]:
@@ -153,10 +163,7 @@ class LoopResult:
 
 def run_loop(spec: LoopSpec) -> LoopResult:
     """Run ``spec.n_samples`` samples (k = 0 .. n-1) in one process; what the probe saw."""
-    from diesel_ros.nodes.baseline import BaselineNode
-    from diesel_ros.nodes.controller import ControllerNode
     from diesel_ros.nodes.engine import EngineNode
-    from diesel_ros.nodes.nmpc import NmpcNode
     from diesel_ros.nodes.recorder import Recorder
     from diesel_ros.nodes.reference import ReferenceNode
 
@@ -171,9 +178,7 @@ def run_loop(spec: LoopSpec) -> LoopResult:
                 **params["recorder"], discovery_period=0.0))
         probe = session.add(Probe)
         session.add(ReferenceNode, parameter_overrides=overrides(**params["reference"]))
-        factory = {"neural": ControllerNode, "nmpc": NmpcNode}.get(spec.controller,
-                                                                  BaselineNode)
-        ctrl = session.add(factory, parameter_overrides=overrides(
+        ctrl = session.add(spec.entry.node_class(), parameter_overrides=overrides(
             **params[spec.controller_node]))
         engine = session.add(EngineNode, parameter_overrides=overrides(**params["engine"]))
         report = Progress(spec.label, spec.n_samples)
@@ -181,12 +186,10 @@ def run_loop(spec: LoopSpec) -> LoopResult:
             lambda: report(probe.samples_seen(spec.sample_time)) >= spec.n_samples,
             timeout=120.0 + spec.n_samples * 0.05, what=spec.label)
         session.drain()
-        criterion = list(getattr(ctrl, "criterion", []))
-        rejected = int(getattr(ctrl, "rejected", 0)) + engine.guard.rejected
-        solver = getattr(ctrl, "controller", None)
-        return LoopResult(probe.signals(), criterion, rejected,
-                          list(getattr(solver, "solve_ms", [])),
-                          list(getattr(solver, "solve_cpu_ms", [])))
+        stats = ctrl.stats()
+        return LoopResult(probe.signals(), stats.criterion,
+                          stats.rejected + engine.rejected_commands,
+                          stats.solve_ms, stats.solve_cpu_ms)
 
 
 def _with_probe(spec: LoopSpec) -> LoopSpec:
@@ -200,16 +203,15 @@ def load_profile(path: str) -> ReferenceProfile:
     return ReferenceProfile.from_yaml(path) if path else acceleration_profile()
 
 
-def at_rest(profile: ReferenceProfile, controller: str) -> dict[str, Any]:
+def at_rest(profile: ReferenceProfile, kind: ControllerKind | str) -> dict[str, Any]:
     """LoopSpec fields that start a run at rest at the profile's first speed.
 
     The engine and the controller (the baseline's integrator, NN_U's initial law, the
     NMPC's T(-1)) both start from the pump position that holds that speed, so the first
     transient is the profile's own, not a settling of the plant.
     """
+    start = controller_entry(kind).at_rest_parameter
     t0 = pump_for_speed(profile.speed(0), profile.sample_time)
-    start = {"baseline": "initial_integral", "nmpc": "init_command"}.get(
-        controller, "network.init_command")
     return {"initial_pump_position": t0, "controller_params": {start: t0}}
 
 

@@ -46,7 +46,10 @@ class LocalSession:
 
     def add(self, factory: Callable[..., NodeT], **kwargs: object) -> NodeT:
         """Build a node on this session's context and add it to the executor."""
-        node = factory(context=self.context, **kwargs)
+        return self.add_node(factory(context=self.context, **kwargs))
+
+    def add_node(self, node: NodeT) -> NodeT:
+        """Add a node built elsewhere on :attr:`context` (a user's); closed with the rest."""
         self.nodes.append(node)
         self.executor.add_node(node)
         return node

@@ -36,6 +36,7 @@ from rclpy.node import Node
 from diesel_ros import topics
 from diesel_ros.nodes.parameters import overrides
 from diesel_ros.signals.reference import ReferenceProfile, acceleration_profile
+from diesel_ros.system.controllers import ControllerKind, controller_entry
 from diesel_ros.system.loop import LoopSpec, load_profile, loop_parameters, pump_for_speed
 from diesel_ros.system.probe import Probe
 from diesel_ros.system.session import LocalSession, SessionTimeoutError
@@ -262,7 +263,7 @@ def _profile_file(profile: str | Path | ReferenceProfile | None, tmp: Path) -> s
 
 
 def run_against_engine(
-    node_factory: Callable[..., Node],
+    node_factory: Callable[..., Node] | str,
     n_samples: int,
     plant: str = "physics",
     model: str | Path | None = None,
@@ -279,7 +280,11 @@ def run_against_engine(
         node_factory: your node: an rclpy ``Node`` subclass (or a factory) called as
             ``node_factory(context=ctx, parameter_overrides=[...])``, like the diesel_ros
             nodes, or a ready-made callable ``(context) -> Node``. It must publish one
-            ``/engine/pump_position`` (std_msgs/Float64, 0..1) per engine sample.
+            ``/engine/pump_position`` (std_msgs/Float64, 0..1) per engine sample. Or the
+            name of a controller of diesel_ros (``"baseline"``, ``"neural"``, ``"nmpc"``:
+            :mod:`diesel_ros.system.controllers`), started at rest as ``diesel-ros loop``
+            starts it (and, when it needs a model and none is given, on the shipped one),
+            to compare yours against it on the same run.
         n_samples: samples k = 0 .. n_samples-1 to run.
         plant: ``"physics"`` (the virtual engine, docs/ENGINE.md) or ``"neural"`` (the
             identified model in ``model``).
@@ -306,7 +311,13 @@ def run_against_engine(
         LoopTimeoutError: the loop stalled; the message names what is missing.
         LockstepError: your node sent more commands than there were samples.
         TypeError: an unknown engine parameter.
+        UnknownControllerError: ``node_factory`` names no controller of diesel_ros.
     """
+    kind = controller_entry(node_factory).kind if isinstance(node_factory, str) else None
+    if kind is not None and model is None and controller_entry(kind).needs_model:
+        from diesel_ros.share import default_model
+
+        model = default_model()
     if n_samples <= 0:
         raise ValueError("n_samples must be > 0")
     if plant == "neural" and model is None:
@@ -324,11 +335,17 @@ def run_against_engine(
                 loaded = acceleration_profile(sample_time=sample_time)
         initial = engine_params.pop("initial_pump_position",
                                     pump_for_speed(loaded.speed(0), sample_time))
-        spec = LoopSpec(n_samples=n_samples, controller="baseline", plant=plant,
-                        model=Path(model) if model is not None else None,
+        spec = LoopSpec(n_samples=n_samples, controller=kind or ControllerKind.BASELINE,
+                        plant=plant, model=Path(model) if model is not None else None,
                         profile_file=profile_file, sample_time=sample_time,
                         initial_pump_position=float(initial), delay=delay, executor=executor)
         params = loop_parameters(spec)
+        if kind is not None:  # one of ours: its class, its loop parameters, at rest
+            entry = spec.entry
+            node_params = {**params[entry.node], entry.at_rest_parameter: float(initial),
+                           "stale_periods": 10**6, **(node_params or {})}
+            node_factory = entry.node_class()
+        assert not isinstance(node_factory, str)
         return _run(spec, params, loaded, node_factory, node_params, timeout, engine_params)
 
 
@@ -344,9 +361,7 @@ def _run(spec: LoopSpec, params: dict[str, dict[str, object]], profile: Referenc
     with session:
         recorder = session.add(_Recorder)
         session.add(ReferenceNode, parameter_overrides=overrides(**params["reference"]))
-        user = _build_node(node_factory, session.context, node_params)
-        session.nodes.append(user)
-        session.executor.add_node(user)
+        user = session.add_node(_build_node(node_factory, session.context, node_params))
         listens = any(s.topic_name == topics.SPEED for s in user.subscriptions)
         engine_values = {**params["engine"], **engine_params,
                          "wait_for_subscribers": 1 + int(listens),
@@ -368,7 +383,7 @@ def _run(spec: LoopSpec, params: dict[str, dict[str, object]], profile: Referenc
                 "once (gate on a new /engine/speed and /reference/speed, and do not answer "
                 "before sample 0 arrives)")
         values = {topics.SIGNAL_OF_TOPIC[t]: recorder.tail(t, n) for t in _RECORDED}
-        rejected = int(engine.guard.rejected)
+        rejected = engine.rejected_commands
     return _result(values, spec, profile, rejected, wall, user)
 
 
@@ -403,8 +418,7 @@ def _stall_message(recorder: _Recorder, engine: Any, spec: LoopSpec, timeout: fl
     waited = f"in {timeout:g} s"
     if sent == 0:
         drivers = engine.count_publishers(topics.PUMP_POSITION)
-        listeners = engine.out_pubs[topics.SPEED].get_subscription_count()
-        clocks = engine.clock_pub.get_subscription_count()
+        listeners, clocks = engine.subscriber_counts()
         return (f"the engine sent no sample {waited}: it waits for a /engine/pump_position "
                 f"publisher (found {drivers}), {1 + int(listens)} /engine/speed "
                 f"subscribers (found {listeners}) and {_CLOCK_SUBSCRIBERS} /clock "

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+from pathlib import Path
 
 import pytest
 from rclpy.node import Node
@@ -96,8 +97,24 @@ def test_stale_inputs_hold_the_command(executor, spin, ros_context, engine_model
     assert node.stale_events >= 1 and loop.commands[1] == loop.commands[0]
 
 
-def test_controller_without_model_is_a_clear_error(ros_context, tmp_path) -> None:
-    with pytest.raises(ParameterError, match="model"):
+def test_controller_without_model_uses_the_shipped_one(ros_context, caplog) -> None:
+    """As under the launch file: no model:= is the model in share/diesel_ros/models/default."""
+    from diesel_ros.share import default_model
+
+    node = ControllerNode(context=ros_context)
+    assert node.controller.delay == 4 and (default_model() / "model.json").is_file()
+    node.destroy_node()
+
+
+def test_controller_without_any_model_is_a_clear_error(ros_context, tmp_path,
+                                                       monkeypatch) -> None:
+    import diesel_ros.share
+
+    def missing() -> Path:
+        raise FileNotFoundError("the diesel_ros share directory is not installed")
+
+    monkeypatch.setattr(diesel_ros.share, "default_model", missing)
+    with pytest.raises(ParameterError, match="no model:= given.*not installed"):
         ControllerNode(context=ros_context)
     (tmp_path / "model.json").write_text("{not json")
     with pytest.raises(ParameterError):
@@ -138,5 +155,10 @@ def test_start_only_parameters_are_refused_live(controller_loop) -> None:
 
     node, _ = controller_loop
     result = node.set_parameters([Parameter("opacity_penalty", value="excess")])[0]
-    assert not result.successful and "restart" in result.reason
+    assert not result.successful and "read-only" in result.reason  # rclpy's own reason
     assert node.controller.config.opacity_penalty == "two_sided"
+    # a batch with a start-only name changes nothing, the live eta_op included
+    batch = node.set_parameters_atomically([Parameter("eta_op", value=0.7),
+                                            Parameter("model", value="/elsewhere")])
+    assert not batch.successful and "read-only" in batch.reason
+    assert node.controller.eta_op == 0.2 and node.get_parameter("eta_op").value == 0.2

@@ -46,13 +46,13 @@ def test_stale_command_engages_limp_home_then_the_command_returns(
     driver.on = False
     cut = time.monotonic()
     spin(executor, lambda: time.monotonic() - cut > 1.5, timeout=5.0)
-    assert engine.stale_episodes == 1 and engine.limp.engaged
+    assert engine.stale_episodes == 1 and engine.pacing.limp.engaged
     limping = [a for t, a in driver.applied if t > cut + 0.5]
-    assert limping and all(0.0 <= a <= engine.limp.config.pump_max for a in limping)
+    assert limping and all(0.0 <= a <= engine.pacing.limp.config.pump_max for a in limping)
     assert any(abs(a - 0.55) > 1e-6 for a in limping)  # the governor, not the held value
     driver.on = True
     back = time.monotonic()
-    assert spin(executor, lambda: not engine.limp.engaged, timeout=5.0)
+    assert spin(executor, lambda: not engine.pacing.limp.engaged, timeout=5.0)
     spin(executor, lambda: time.monotonic() - back > 0.5, timeout=5.0)
     assert engine.applied == 0.55 and engine.stale_episodes == 1
     # one applied value per sample: as many as the samples stepped (give or take the last)

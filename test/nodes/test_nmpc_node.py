@@ -87,9 +87,13 @@ def test_opacity_weight_live_the_rest_fixed(nmpc_loop) -> None:
     assert node.controller.opacity_weight == 30.0 and node.controller.horizon == 10
 
 
+def test_without_model_the_shipped_one_is_used(ros_context) -> None:
+    node = NmpcNode(context=ros_context)  # ros2 run diesel_ros nmpc, no parameter
+    assert node.controller.delay == 4 and node.controller.horizon == 10
+    node.destroy_node()
+
+
 def test_bad_parameters_are_clear_errors(ros_context, tmp_path) -> None:
-    with pytest.raises(ParameterError, match="model"):
-        NmpcNode(context=ros_context)
     with pytest.raises(ParameterError, match="exceed the model's delay"):
         NmpcNode(context=ros_context, parameter_overrides=overrides(model=str(MODEL), horizon=4))
     with pytest.raises(ParameterError, match="sample_time"):

@@ -90,7 +90,7 @@ def test_baseline_loop_needs_no_model(tmp_path: Path, monkeypatch: pytest.Monkey
 
 
 @pytest.mark.parametrize(("name", "value", "match"), [
-    ("controller", "pid", "controller must be one of"),
+    ("controller", "pid", "unknown controller .pid.: the known ones are neural, baseline, nmpc"),
     ("mode", "fast", "mode must be one of"),
     ("eta_op", "nan", "eta_op must be a number"),
     ("eta_op", "-1", "eta_op must be a number"),
