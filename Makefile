@@ -50,7 +50,8 @@ bench: install
 
 # Style (ruff.toml) over the tree and types (mypy.ini) over the ROS-free core; both run
 # before the target fails, so one pass shows every finding.
-MYPY_CORE := diesel_ros/engine diesel_ros/signals diesel_ros/bag diesel_ros/identification \
+MYPY_CORE := diesel_ros/engine diesel_ros/signals diesel_ros/bag diesel_ros/nnsysid \
+	diesel_ros/identification diesel_ros/fitting diesel_ros/progress.py \
 	diesel_ros/control diesel_ros/topics.py diesel_ros/ros_env.py $(wildcard diesel_ros/fileformat.py)
 
 lint: $(STAMP)

@@ -16,9 +16,12 @@ from pathlib import Path
 import pytest
 
 ROOT = Path(__file__).resolve().parents[1] / "diesel_ros"
-CORE = ("engine", "signals", "bag", "identification", "control")
-LAYER = {**dict.fromkeys(CORE, 0), "nodes": 1, "system": 2, "cli": 3, "benchmarks": 3,
-         "testing": 3}
+# The ROS-free core, itself in floors: the generic NNSYSID engine under the Diesel
+# pipeline and the generic fit (which never import each other), all three under control.
+CORE = ("engine", "signals", "bag", "nnsysid", "identification", "fitting", "control")
+LAYER = {"engine": 0, "signals": 0, "bag": 0, "nnsysid": 1, "identification": 2,
+         "fitting": 2, "control": 3, "nodes": 4, "system": 5, "cli": 6, "benchmarks": 6,
+         "testing": 6}
 ROS = ("rclpy", "rcl_interfaces", "std_msgs", "rosgraph_msgs", "builtin_interfaces",
        "launch", "launch_ros", "ament_index_python")
 
@@ -68,7 +71,7 @@ def _layer(module: str) -> int:
     return LAYER.get(parts[1], 0) if len(parts) > 1 else 0
 
 
-@pytest.mark.parametrize("module", [m for m in MODULES if _layer(m) == 0])
+@pytest.mark.parametrize("module", [m for m in MODULES if _layer(m) <= LAYER["control"]])
 def test_core_imports_no_ros(module: str) -> None:
     ros = sorted(m for m in _imports(MODULES[module]) if m.split(".")[0] in ROS)
     assert not ros, f"{module} is in the ROS-free core but imports {ros}"

@@ -75,17 +75,16 @@ def main() -> None:
     from diesel_ros.ros_env import localhost_environment
 
     localhost_environment(claim=True)
-    from diesel_ros.control import bench_control_step
-    from diesel_ros.control.bench_nmpc import bench_nmpc
-    from diesel_ros.identification.bench import (
+    from diesel_ros.benchmarks import dds, realtime
+    from diesel_ros.benchmarks.control_step import bench_control_step
+    from diesel_ros.benchmarks.nmpc import bench_nmpc
+    from diesel_ros.benchmarks.nnoe import (
         bench_fit_kinds,
         bench_high_order,
         bench_nnoe,
         bench_nnoe_one_blas_thread,
     )
-    from diesel_ros.system import bench_dds as dds
-    from diesel_ros.system import bench_realtime as realtime
-    from diesel_ros.system.bench_recorder import bench_recorder
+    from diesel_ros.benchmarks.recorder import bench_recorder
     from diesel_ros.system.share import default_model
 
     results: dict[str, Any] = {}

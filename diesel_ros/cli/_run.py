@@ -35,7 +35,7 @@ def user_errors() -> tuple[type[BaseException], ...]:
     from diesel_ros.bag import BagError
     from diesel_ros.control.errors import ControlError
     from diesel_ros.engine import EngineError
-    from diesel_ros.identification import IdentificationError
+    from diesel_ros.nnsysid import IdentificationError
     from diesel_ros.nodes.parameters import ParameterError
     from diesel_ros.signals import ExcitationError, ProfileError
     from diesel_ros.system.session import SessionTimeoutError

@@ -71,7 +71,7 @@ def _check_args(args: argparse.Namespace) -> None:
 
 
 def _space(args: argparse.Namespace) -> Any:
-    from diesel_ros.identification.heldout import SearchSpace
+    from diesel_ros.nnsysid import SearchSpace
 
     space = replace(SearchSpace(), na=args.na, nb=args.nb, nk=args.nk, hidden=args.hidden,
                     tail=args.holdout, seed=args.seed)
@@ -83,7 +83,7 @@ def _space(args: argparse.Namespace) -> Any:
 def _deep(args: argparse.Namespace) -> Any:
     if args.kind == "nnoe":
         return None
-    from diesel_ros.identification.deep import DeepSettings
+    from diesel_ros.fitting.deep import DeepSettings
 
     settings = replace(DeepSettings(), seed=args.seed, device=args.device)
     if args.deep_steps is not None:
@@ -95,8 +95,8 @@ def _deep(args: argparse.Namespace) -> Any:
 
 def run(args: argparse.Namespace) -> int:
     """Load the experiments, fit, write the model; a JSON summary goes to stdout."""
-    from diesel_ros.identification.dataset import load_experiments
-    from diesel_ros.identification.generic import fit_model, save_model_dir
+    from diesel_ros.fitting.dataset import load_experiments
+    from diesel_ros.fitting.generic import fit_model, save_model_dir
 
     _check_args(args)
     started = time.monotonic()

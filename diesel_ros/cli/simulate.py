@@ -67,8 +67,8 @@ def _figure(path: Path, model: Any, yhat: np.ndarray, y: np.ndarray | None) -> N
 
 def run(args: argparse.Namespace) -> int:
     """Simulate, write prediction.csv, the figure and (with --output) metrics.json."""
-    from diesel_ros.identification.dataset import load_experiment
-    from diesel_ros.identification.generic import load_model_dir, metrics
+    from diesel_ros.fitting.dataset import load_experiment
+    from diesel_ros.fitting.generic import load_model_dir, metrics
 
     model = load_model_dir(args.model)
     if len(args.inputs) != len(model.inputs):

@@ -8,12 +8,10 @@ adapts the identified :class:`~diesel_ros.identification.DieselEngineModel`).
 :class:`BaselineController` is the production-style PI governor under a smoke-limiter
 map. :func:`run_closed_loop` and :func:`closed_loop_metrics` run and score either one
 without ROS; :func:`save_controller` and :func:`load_controller` keep a trained controller
-on disk; :func:`bench_control_step` times the learning law. ROS-free: the nodes wrap
-these objects. Errors derive from :class:`ControlError`.
+on disk. ROS-free: the nodes wrap these objects. Errors derive from :class:`ControlError`.
 """
 
 from .baseline import BaselineConfig, BaselineController, SmokeLimiterMap
-from .bench import bench_control_step
 from .controller import ControllerConfig, NeuralController, ReferenceWindow, StepDiagnostics
 from .direct_model import DirectModel, NeuralDirectModel
 from .errors import (
@@ -61,7 +59,6 @@ __all__ = [
     "SignalHistory",
     "SmokeLimiterMap",
     "StepDiagnostics",
-    "bench_control_step",
     "closed_loop_metrics",
     "fit_surrogate",
     "load_controller",

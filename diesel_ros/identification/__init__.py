@@ -1,29 +1,43 @@
-"""Paper section 2: neural output-error identification of the Diesel engine (ROS-free).
+"""Paper section 2: the identification of the Diesel engine (ROS-free).
 
-:class:`NNOE` is a MISO neural output-error model trained with Levenberg-Marquardt on the
-true simulation gradient (the method of Nørgaard's NNSYSID: nnoe, marq, nnfpe);
-:func:`select_structure` chooses its regressors and hidden units by FPE (Figure 2);
-:class:`DieselEngineModel` connects four of them into the engine model of eq. (6), which
-:func:`identify_engine` identifies from two records and :func:`save_model` /
+:class:`DieselEngineModel` connects four NNOE sub-models into the engine model of
+eq. (6), which :func:`identify_engine` identifies from two records (structure selection by
+FPE, Levenberg-Marquardt training, free-run validation) and :func:`save_model` /
 :func:`load_model` keep on disk; :class:`NeuralEnginePlant` runs it behind the engine
-node's Plant protocol. For any other system, :func:`fit_model` fits one MISO model
-(an NNOE chosen by held-out free-run error, or a torch deep model) to experiments read
-by :func:`load_experiments` from CSV files or bags. Errors derive from
-:class:`IdentificationError`.
+node's Plant protocol.
+
+The generic engine underneath (:class:`NNOE`, :func:`marquardt`, :func:`fpe`, structure
+selection) lives in :mod:`diesel_ros.nnsysid`, the generic ``fit`` in
+:mod:`diesel_ros.fitting`. Their names are re-exported below so code written against
+the single package of earlier versions keeps working; modules of diesel_ros import them
+from where they are defined (test/test_layers.py checks it).
 """
 
-from .dataset import Experiment, load_experiments
+from ..fitting import (
+    Experiment,
+    FittedModel,
+    fit_model,
+    load_experiments,
+    load_model_dir,
+    save_model_dir,
+)
+from ..nnsysid import (
+    NNOE,
+    IdentificationError,
+    ModelFileError,
+    NotFittedError,
+    SearchSpace,
+    StructureSelection,
+    fit_percent,
+    fpe,
+    marquardt,
+    nnoe_sensitivities,
+    select_nnoe,
+    select_structure,
+)
 from .engine_model import SIGNALS, DieselEngineModel, SubModel
-from .errors import IdentificationError, ModelFileError, NotFittedError
-from .fpe import fpe
-from .generic import FittedModel, fit_model, load_model_dir, save_model_dir
-from .heldout import SearchSpace, select_nnoe
-from .identify import IdentificationOptions, fit_percent, identify_engine
-from .marquardt import marquardt
-from .nnoe import NNOE
+from .identify import IdentificationOptions, identify_engine
 from .plant import NeuralEnginePlant
-from .problems import nnoe_sensitivities
-from .selection import StructureSelection, select_structure
 from .storage import load_model, save_model
 
 __all__ = [

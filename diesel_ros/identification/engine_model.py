@@ -22,8 +22,8 @@ from typing import Any
 import numpy as np
 
 from ..engine.params import EngineConfig, EngineParams
-from .errors import IdentificationError
-from .nnoe import NNOE
+from ..nnsysid.errors import IdentificationError
+from ..nnsysid.nnoe import NNOE
 
 PUMP = "pump_position"
 SIGNALS = ("pump_position", "speed", "intake_pressure", "airflow", "fuel_flow", "opacity")

@@ -26,11 +26,12 @@ import numpy as np
 
 from .. import __version__
 from ..fileformat import json_safe
+from ..nnsysid.errors import IdentificationError
+from ..nnsysid.metrics import fit_percent
+from ..nnsysid.nnoe import NNOE
+from ..nnsysid.parallel import FitJob, FitPool
+from ..nnsysid.selection import FitSettings, SelectionProblem, StructureSelection, select_structures
 from .engine_model import N_CYL, PUMP, DieselEngineModel, SubModel, engine_default_u_f_max_mg
-from .errors import IdentificationError
-from .nnoe import NNOE
-from .parallel import FitJob, FitPool
-from .selection import FitSettings, SelectionProblem, StructureSelection, select_structures
 from .storage import save_model
 
 Progress = Callable[[str], None]
@@ -122,16 +123,6 @@ class IdentificationOptions:
             "airflow": list(self.airflow_candidates),
             "opacity": opacity,
         }
-
-
-def fit_percent(measured: np.ndarray, simulated: np.ndarray) -> float:
-    """FIT = 100 (1 - ||y - y_sim|| / ||y - mean(y)||), in %."""
-    y = np.asarray(measured, dtype=float)
-    ys = np.asarray(simulated, dtype=float)
-    denom = float(np.linalg.norm(y - y.mean()))
-    if denom == 0.0:
-        return float("nan")
-    return float(100.0 * (1.0 - np.linalg.norm(y - ys) / denom))
 
 
 def _check_record(record: Mapping[str, np.ndarray], what: str) -> dict[str, np.ndarray]:

@@ -17,8 +17,8 @@ import numpy as np
 
 from ..engine.plant import PlantOutput
 from ..engine.pump import fuel_mass_flow
+from ..nnsysid.errors import IdentificationError
 from .engine_model import PUMP, DieselEngineModel, engine_default_u_f_max_mg
-from .errors import IdentificationError
 
 _OUTPUTS = ("speed", "intake_pressure", "airflow", "opacity")
 

@@ -20,9 +20,9 @@ import numpy as np
 
 from .. import __version__
 from ..fileformat import FileFormat, read_header, read_tensors, write_directory
+from ..nnsysid.errors import IdentificationError, ModelFileError
+from ..nnsysid.nnoe import NNOE
 from .engine_model import N_CYL, SIGNALS, DieselEngineModel, SubModel
-from .errors import IdentificationError, ModelFileError
-from .nnoe import NNOE
 
 MODEL_FORMAT = FileFormat(
     name="diesel_ros.model",

@@ -183,7 +183,8 @@ def _build(model_dir: str, weights: str, config: ControllerConfig) -> NeuralCont
     """Load the direct model (and optionally saved weights); errors become parameter errors."""
     if not model_dir:
         raise ParameterError("controller needs model:=MODEL_DIR (from `diesel-ros identify`)")
-    from diesel_ros.identification import IdentificationError, load_model
+    from diesel_ros.identification import load_model
+    from diesel_ros.nnsysid import IdentificationError
 
     try:
         direct = NeuralDirectModel(load_model(Path(model_dir)))

@@ -154,7 +154,8 @@ def _build(model_dir: str, sample_time: float, config: NmpcConfig) -> NmpcContro
     """Load the model and build the solver; errors become parameter errors."""
     if not model_dir:
         raise ParameterError("nmpc needs model:=MODEL_DIR (from `diesel-ros identify`)")
-    from diesel_ros.identification import IdentificationError, load_model
+    from diesel_ros.identification import load_model
+    from diesel_ros.nnsysid import IdentificationError
 
     try:
         model = load_model(Path(model_dir))

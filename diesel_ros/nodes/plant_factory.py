@@ -18,7 +18,8 @@ def build_plant(kind: str, model_dir: str, config: EngineConfig) -> Plant:
         return VirtualEngine(config)
     if not model_dir:
         raise ParameterError("plant:=neural needs model:=MODEL_DIR (from `diesel-ros identify`)")
-    from diesel_ros.identification import IdentificationError, NeuralEnginePlant, load_model
+    from diesel_ros.identification import NeuralEnginePlant, load_model
+    from diesel_ros.nnsysid import IdentificationError
 
     try:
         model = load_model(Path(model_dir))

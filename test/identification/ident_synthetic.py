@@ -7,7 +7,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from diesel_ros.identification import NNOE, mlp
+from diesel_ros.nnsysid import NNOE, mlp
 
 
 def known_nnoe(na: int = 1, nb=(1,), nk=(1,), hidden: int = 3, seed: int = 7) -> NNOE:

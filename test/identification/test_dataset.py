@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 from diesel_ros.bag import write_signals
-from diesel_ros.identification.dataset import (
+from diesel_ros.fitting.dataset import (
     DataError,
     load_experiment,
     load_experiments,

@@ -7,7 +7,7 @@ import pytest
 from ident_synthetic import aprbs_like
 
 from diesel_ros.identification import NNOE, fpe, select_structure
-from diesel_ros.identification.fpe import effective_parameters
+from diesel_ros.nnsysid.fpe import effective_parameters
 
 
 def test_fpe_without_decay_is_akaikes():

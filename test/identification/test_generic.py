@@ -10,17 +10,17 @@ import numpy as np
 import pytest
 from ident_synthetic import aprbs_like, known_nnoe
 
-from diesel_ros.identification import NNOE, IdentificationError, ModelFileError
-from diesel_ros.identification.bench import narendra_system
-from diesel_ros.identification.dataset import Experiment
-from diesel_ros.identification.generic import (
+from diesel_ros.benchmarks.nnoe import narendra_system
+from diesel_ros.fitting.dataset import Experiment
+from diesel_ros.fitting.generic import (
     fit_model,
     load_model_dir,
     one_blas_thread,
     save_model_dir,
 )
-from diesel_ros.identification.heldout import SearchSpace, select_nnoe
-from diesel_ros.identification.segments import _problems, fit_segments, make_folds
+from diesel_ros.identification import NNOE, IdentificationError, ModelFileError
+from diesel_ros.nnsysid.heldout import SearchSpace, select_nnoe
+from diesel_ros.nnsysid.segments import _problems, fit_segments, make_folds
 
 UNIT = {"u_mean": np.zeros(1), "u_std": np.ones(1), "y_mean": np.array(0.0),
         "y_std": np.array(1.0)}
@@ -129,7 +129,7 @@ def test_nnoe_model_file_round_trip(tmp_path: Path) -> None:
 
 def test_deep_model_file_round_trip(tmp_path: Path) -> None:
     pytest.importorskip("torch")
-    from diesel_ros.identification.deep import DeepSettings
+    from diesel_ros.fitting.deep import DeepSettings
 
     settings = DeepSettings(n_lag=3, nx=3, hidden=8, horizon=20, batch=16, max_steps=40,
                             eval_every=20)
@@ -144,7 +144,7 @@ def test_deep_model_file_round_trip(tmp_path: Path) -> None:
 
 def test_auto_keeps_the_better_held_out_model() -> None:
     pytest.importorskip("torch")
-    from diesel_ros.identification.deep import DeepSettings
+    from diesel_ros.fitting.deep import DeepSettings
 
     settings = DeepSettings(n_lag=3, nx=3, hidden=8, horizon=20, batch=16, max_steps=20,
                             eval_every=20)

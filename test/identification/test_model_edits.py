@@ -9,7 +9,7 @@ from pathlib import Path
 import pytest
 
 from diesel_ros.identification import load_model
-from diesel_ros.identification.errors import ModelFileError
+from diesel_ros.nnsysid.errors import ModelFileError
 
 DEFAULT = Path(__file__).resolve().parents[2] / "models" / "default"
 

@@ -7,7 +7,7 @@ import pytest
 from ident_synthetic import aprbs_like, known_nnoe
 
 from diesel_ros.identification import NNOE, IdentificationError, NotFittedError
-from diesel_ros.identification.problems import OutputErrorProblem, input_regressors
+from diesel_ros.nnsysid.problems import OutputErrorProblem, input_regressors
 
 
 def _oe_problem(na, nb, nk, hidden, n=300, seed=0, newton=True):

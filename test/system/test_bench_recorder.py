@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from diesel_ros.system.bench_recorder import bench_recorder
+from diesel_ros.benchmarks.recorder import bench_recorder
 
 
 def test_bench_recorder_reports_rates_and_ratios() -> None:

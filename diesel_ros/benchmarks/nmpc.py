@@ -16,8 +16,8 @@ from typing import Any
 
 import numpy as np
 
-from .nmpc import NmpcConfig, NmpcController
-from .runner import run_closed_loop
+from diesel_ros.control.nmpc import NmpcConfig, NmpcController
+from diesel_ros.control.runner import run_closed_loop
 
 
 def bench_nmpc(model_dir: Path | str, weights: Sequence[float] = (0.0, 1.0, 10.0),

@@ -27,12 +27,12 @@ import numpy as np
 
 from .. import __version__
 from ..fileformat import FileFormat, read_header, read_tensors, write_directory
-from ._blas import one_blas_thread
+from ..nnsysid.blas import one_blas_thread
+from ..nnsysid.errors import IdentificationError, ModelFileError
+from ..nnsysid.heldout import SearchSpace, select_nnoe
+from ..nnsysid.nnoe import NNOE
+from ..nnsysid.segments import Segment, make_folds
 from .dataset import Experiment
-from .errors import IdentificationError, ModelFileError
-from .heldout import SearchSpace, select_nnoe
-from .nnoe import NNOE
-from .segments import Segment, make_folds
 
 Progress = Callable[[str], None]
 KINDS = ("auto", "nnoe", "deep")
@@ -100,7 +100,7 @@ def check_experiments(experiments: Sequence[Experiment]) -> list[Segment]:
 
 def metrics(y: np.ndarray, yhat: np.ndarray, skip: int) -> dict[str, float]:
     """RMSE, FIT (%, as ``identify`` reports it) and sample count after ``skip``."""
-    from .identify import fit_percent
+    from ..nnsysid.metrics import fit_percent
 
     y, yhat = np.asarray(y, dtype=float)[skip:], np.asarray(yhat, dtype=float)[skip:]
     return {"rmse": float(np.sqrt(np.mean((y - yhat) ** 2))),
@@ -165,7 +165,7 @@ def _fit_nnoe(
 
 def _last_fold_rmse(m: NNOE, segments: list[Segment], space: SearchSpace) -> float:
     """The chosen structure's held-out RMSE on the last fold (the deep model's split)."""
-    from .segments import fit_segments, free_run_errors
+    from ..nnsysid.segments import fit_segments, free_run_errors
 
     fold = make_folds(segments, space.tail)[-1]
     probe = NNOE(m.na, m.nb, m.nk, m.hidden, weight_decay=m.weight_decay, seed=m.seed,
@@ -177,7 +177,7 @@ def _last_fold_rmse(m: NNOE, segments: list[Segment], space: SearchSpace) -> flo
 
 
 def _skip(space: SearchSpace, segments: list[Segment]) -> int:
-    from .heldout import max_candidate_lag
+    from ..nnsysid.heldout import max_candidate_lag
 
     return max_candidate_lag(space, segments[0][0].shape[1])
 

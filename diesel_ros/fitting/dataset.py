@@ -26,7 +26,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .errors import IdentificationError
+from ..nnsysid.errors import IdentificationError
 
 
 class DataError(IdentificationError):

@@ -16,10 +16,10 @@ from typing import Any
 
 import numpy as np
 
-from .controller import ControllerConfig, NeuralController, ReferenceWindow
-from .direct_model import NeuralDirectModel
-from .network import NetworkConfig
-from .surrogate import paper_structure_model
+from diesel_ros.control.controller import ControllerConfig, NeuralController, ReferenceWindow
+from diesel_ros.control.direct_model import NeuralDirectModel
+from diesel_ros.control.network import NetworkConfig
+from diesel_ros.control.surrogate import paper_structure_model
 
 
 def _bare_eq21(w: np.ndarray, P: np.ndarray, e_y: float, psi_y: np.ndarray, e_z: float,

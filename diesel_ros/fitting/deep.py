@@ -22,8 +22,8 @@ from typing import Any
 
 import numpy as np
 
-from .errors import IdentificationError
-from .segments import Segment
+from ..nnsysid.errors import IdentificationError
+from ..nnsysid.segments import Segment
 
 Progress = Callable[[str], None]
 

@@ -41,7 +41,7 @@ from typing import Any
 import numpy as np
 from scipy.signal import lfilter, lfiltic
 
-from ._blas import one_blas_thread
+from .blas import one_blas_thread
 from .errors import IdentificationError
 from .nnoe import NNOE
 from .problems import input_regressors, output_lags

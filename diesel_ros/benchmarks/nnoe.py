@@ -19,7 +19,7 @@ from typing import Any
 
 import numpy as np
 
-from .problems import OutputErrorProblem
+from diesel_ros.nnsysid.problems import OutputErrorProblem
 
 
 def narendra_system(u: np.ndarray) -> np.ndarray:
@@ -57,9 +57,9 @@ def bench_nnoe(
         OE LM alone), ``ours_lm_sequential`` (the same with the per-sample recursion
         instead of the Newton trajectory solve) and ``scipy_minpack_lm``; times in seconds.
     """
-    from . import mlp
-    from .marquardt import marquardt
-    from .nnoe import NNOE
+    from diesel_ros.nnsysid import mlp
+    from diesel_ros.nnsysid.marquardt import marquardt
+    from diesel_ros.nnsysid.nnoe import NNOE
 
     u, y = narendra_data(n_samples, seed)
     model = NNOE(na=2, nb=[2], nk=[1], hidden=hidden, seed=seed, restarts=1, rel_tol=0.0)
@@ -90,7 +90,7 @@ def _our_lm_runs(
     oe: OutputErrorProblem, theta0: np.ndarray, max_iter: int, var: float
 ) -> dict[str, Any]:
     """Our OE LM from ``theta0``, with the Newton trajectory solve and without it."""
-    from .marquardt import marquardt
+    from diesel_ros.nnsysid.marquardt import marquardt
 
     M = oe.target.size
     results: dict[str, Any] = {}
@@ -144,8 +144,8 @@ def bench_nnoe_one_blas_thread(repeats: int = 3) -> dict[str, Any]:
     The LM system is 26 x 26; on two busy cores OpenBLAS's second thread makes its
     eigendecomposition tens of times slower, so the fit is timed both ways.
     """
-    from ._blas import one_blas_thread
-    from .nnoe import NNOE
+    from diesel_ros.nnsysid.blas import one_blas_thread
+    from diesel_ros.nnsysid.nnoe import NNOE
 
     u, y = narendra_data(1000, 0)
     times: dict[str, list[float]] = {"default_threads": [], "one_blas_thread": []}
@@ -179,9 +179,9 @@ def bench_fit_kinds(bag_dir: str | None = None, deep_steps: int | None = None) -
     from dataclasses import replace
     from pathlib import Path
 
-    from .dataset import load_experiment
-    from .deep import DeepSettings
-    from .generic import fit_model, metrics
+    from diesel_ros.fitting.dataset import load_experiment
+    from diesel_ros.fitting.deep import DeepSettings
+    from diesel_ros.fitting.generic import fit_model, metrics
 
     root = Path(bag_dir) if bag_dir else Path(__file__).resolve().parents[2] / "bags"
     cols = (["/engine/pump_position"], "/engine/speed")
@@ -226,9 +226,9 @@ def bench_high_order(max_seconds: float = 150.0) -> dict[str, Any]:
     6000 samples to fit (held-out selection as ``diesel-ros fit``), 3000 fresh noise-free
     samples to test the free run on; seconds, test FIT (%) and held-out RMSE per kind.
     """
-    from .dataset import Experiment
-    from .deep import DeepSettings
-    from .generic import fit_model, metrics
+    from diesel_ros.fitting.dataset import Experiment
+    from diesel_ros.fitting.deep import DeepSettings
+    from diesel_ros.fitting.generic import fit_model, metrics
 
     u, y, _ = wiener_hammerstein_data(6000, 1)
     u_t, _, y_t = wiener_hammerstein_data(3000, 2)

@@ -186,7 +186,7 @@ def _spin_until(executor: Any, done: Any, timeout: float = 60.0) -> None:
 
 
 def main() -> None:
-    """``python -m diesel_ros.system.bench_recorder``: print the figures as JSON."""
+    """``python -m diesel_ros.benchmarks.recorder``: print the figures as JSON."""
     json.dump(bench_recorder(), sys.stdout, indent=2)
     print()
 
