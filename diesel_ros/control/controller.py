@@ -39,7 +39,13 @@ import numpy as np
 from .direct_model import DirectModel
 from .errors import ControlConfigError, ControlInputError
 from .history import SignalHistory
-from .learning import LearningConfig, initial_p, update_eq21
+from .learning import (
+    LearningConfig,
+    factor_from_p,
+    initial_factor,
+    p_from_factor,
+    update_eq21_along,
+)
 from .network import ControllerNetwork, NetworkConfig
 
 
@@ -139,7 +145,10 @@ class NeuralController:
         direct_model: supplies the Jacobians and the opacity prediction (eq. (19)).
         config: network, learning law, eta_Op, pump limits (default: the defaults).
         weights: initial W (default: the network's seeded initial law).
-        P: initial P (default: P0 = p0 I); a finite n x n matrix.
+        P: initial P (default: P0 = p0 I); a finite symmetric positive semi-definite
+            n x n matrix. It is factored once (P = S S^T) and only the factor is updated
+            (:mod:`.learning`).
+        S: initial factor of P instead of P itself (what a saved controller holds).
     """
 
     def __init__(
@@ -149,19 +158,27 @@ class NeuralController:
         *,
         weights: np.ndarray | None = None,
         P: np.ndarray | None = None,
+        S: np.ndarray | None = None,
     ):
         self.config = config or ControllerConfig()
         self.model = direct_model
         self.delay = int(direct_model.delay)
         self.net = ControllerNetwork(self.config.network, weights)
         n = self.net.n_weights
-        if P is None:
-            self.P = initial_p(n, self.config.learning)
-        else:
+        if P is not None and S is not None:
+            raise ControlConfigError("give P or its factor S, not both")
+        if S is not None:
+            S = np.array(S, dtype=float, order="C")
+            if S.shape != (n, n) or not np.all(np.isfinite(S)):
+                raise ControlConfigError(f"S must be a finite {n}x{n} matrix")
+            self._S = S
+        elif P is not None:
             P = np.array(P, dtype=float)
             if P.shape != (n, n) or not np.all(np.isfinite(P)):
                 raise ControlConfigError(f"P must be a finite {n}x{n} matrix")
-            self.P = P
+            self._S = factor_from_p(P)
+        else:
+            self._S = initial_factor(n, self.config.learning)
         self._eta_op = self.config.eta_op
         self.learning = self.config.learning_enabled
         self._required = frozenset(getattr(direct_model, "required_signals", ()))
@@ -169,7 +186,7 @@ class NeuralController:
         self._inv_speed = 1.0 / self.config.network.speed_scale
         self._inv_opacity = 1.0 / self.config.network.opacity_scale
         self._excess_only = self.config.opacity_penalty == "excess"
-        self._trace_p = float(np.trace(self.P))
+        self._trace_p = float(np.einsum("ij,ij->", self._S, self._S))
         self.skipped_updates = 0
         self.model_faults = 0
         self.last_diagnostics: StepDiagnostics | None = None
@@ -184,6 +201,16 @@ class NeuralController:
     @eta_op.setter
     def eta_op(self, value: float) -> None:
         self._eta_op = _check_eta(value)
+
+    @property
+    def P(self) -> np.ndarray:
+        """A copy of P = S S^T, the inverse Hessian of eq. (21) (symmetric by construction)."""
+        return p_from_factor(self._S)
+
+    @property
+    def factor(self) -> np.ndarray:
+        """A copy of S, the square-root factor the learning law updates (P = S S^T)."""
+        return self._S.copy()
 
     @property
     def weights(self) -> np.ndarray:
@@ -298,14 +325,14 @@ class NeuralController:
         if self._excess_only and e_z > 0.0:
             e_z = 0.0
         g = self._grad_prev  # dU(k-1)/dW
-        psi_y = (-d_speed * self._inv_speed) * g  # Psi_y = -dR(k)/dT(k-1) dU(k-1)/dW
-        psi_z = (-d_op * self._inv_opacity) * g  # Psi_z = -dOp_hat/dT(k-1) dU(k-1)/dW
-        result = update_eq21(self.net.w, self.P, e_y, psi_y, e_z, psi_z,
-                             1.0, self._eta_op, self.config.learning)
+        # Psi_y = c_y g with c_y = -dR(k)/dT(k-1); Psi_z = c_z g, c_z = -dOp_hat/dT(k-1)
+        result = update_eq21_along(self.net.w, self._S, g, e_y, -d_speed * self._inv_speed,
+                                   e_z, -d_op * self._inv_opacity, 1.0, self._eta_op,
+                                   self.config.learning)
         update_norm, updated = self._apply(result, g)
         return _Learning(d_speed, e_y * e_y, self._eta_op * e_z * e_z, update_norm, updated)
 
-    def _apply(self, result: tuple[np.ndarray, np.ndarray] | None,
+    def _apply(self, result: tuple[np.ndarray, np.ndarray, float] | None,
                g: np.ndarray) -> tuple[float, bool]:
         """Install an eq. (21) update; returns ||W^k - W^{k-1}|| and whether it was kept.
 
@@ -314,15 +341,14 @@ class NeuralController:
         (module docstring); a refused one is not counted.
         """
         if result is not None and self._sat_prev and \
-                self._sat_prev * float(g @ (result[0] - self.net.w)) >= 0.0:
+                self._sat_prev * float(np.einsum("i,i->", g, result[0] - self.net.w)) >= 0.0:
             return 0.0, False
         if result is None:
             self.skipped_updates += 1
             return 0.0, False
-        w_new, self.P = result
+        w_new, self._S, self._trace_p = result
         dw = w_new - self.net.w
         self.net.w[:] = w_new
-        self._trace_p = float(np.trace(self.P))
         return math.sqrt(float(dw @ dw)), True
 
     def _command(self, k: int, speed: float, op_hat: float,

@@ -1,16 +1,34 @@
 """The recursive Gauss-Newton learning law of the paper, eqs. (16), (17) and (21).
 
-``update_eq21`` is the hot path: two rank-one updates of P by the matrix inversion lemma
-and one weight step. ``update_eq16`` is the direct form with an explicit Hessian R_t and a
-linear solve; it exists so a test can check that the two agree, not for use at run time.
+P, the inverse Hessian of eq. (21), is carried as a square-root factor S with P = S S^T
+(Potter's square-root form, as adaptive filtering does it). Every step of eq. (21) is
+applied to S, never to P:
+
+* a rank-one downdate P - P psi psi^T P / (1 + psi^T P psi) is S (I - a f f^T) with
+  f = S^T psi and a = 1 / (den + sqrt(den)), den = 1 + f^T f. In exact arithmetic this
+  is the matrix inversion lemma step of eq. (21); in floating point P = S S^T is
+  symmetric positive semi-definite whatever S holds, so round-off can lose accuracy but
+  never make P indefinite. (The covariance form P - a a^T loses definiteness under
+  forgetting with a trace bound, where P grows in unexcited directions and shrinks to
+  round-off size in excited ones: eigvalsh(P).min() = -1e81 was seen after 20 000 updates.)
+* forgetting P / lambda is S / sqrt(lambda); the trace bound uses trace(P) = ||S||_F^2 and
+  scales S by sqrt(trace_max / trace).
+
+The products with S are numpy element-wise operations and reductions, not BLAS calls:
+for a 71 x 71 factor they cost the same, and the result then does not depend on which
+OpenBLAS kernel the CPU selects (OPENBLAS_CORETYPE), so a closed-loop run reproduces
+bit for bit across kernels.
+
+``update_eq21`` is the hot path (square-root form). ``update_eq21_covariance`` is the
+form the paper writes (P itself), and ``update_eq16`` the direct form with an explicit
+Hessian R_t and a linear solve; both exist so tests can check that the three agree on
+well-conditioned data, not for use at run time.
 
 Guards (all documented parameters of :class:`LearningConfig`; the defaults are the paper's
-algorithm, which is stable with them as set): a forgetting factor (1 = none, the paper), a
-bound on trace(P) (only active with forgetting, since without it P never grows), a bound
-on the norm of one weight step (off by default). The rank-one terms are formed so that P
-stays exactly symmetric, and one whose denominator is not positive (round-off has broken
-positive definiteness) is left out. An update that would make the weights or P
-non-finite is refused whole (the caller counts it).
+algorithm): a forgetting factor (1 = none, the paper), a bound on trace(P) (only active
+with forgetting, since without it P never grows), a bound on the norm of one weight step
+(off by default). An update that would make the weights or S non-finite is refused whole
+(the caller counts it).
 """
 
 from __future__ import annotations
@@ -19,7 +37,6 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
-from scipy.linalg.blas import dger as _dger
 
 from .errors import ControlConfigError
 
@@ -55,25 +72,139 @@ class LearningConfig:
             raise ControlConfigError(f"step_max must be > 0, got {self.step_max!r}")
 
 
-def _downdate(P: np.ndarray, psi: np.ndarray) -> tuple[np.ndarray, float]:
-    """P - P psi psi^T P / (1 + psi^T P psi) (matrix inversion lemma), and the denominator.
+def _st_times(S: np.ndarray, v: np.ndarray) -> np.ndarray:
+    """S^T v without BLAS (rows of S scaled and added in order: kernel independent)."""
+    out: np.ndarray = np.einsum("ij,i->j", S, v)
+    return out
 
-    Computed in place on ``P`` (a private C-ordered copy) as P - a a^T with a = P psi /
-    sqrt(den), by BLAS ``dger`` on P's transpose: about 2 us against 9 us for
-    ``np.outer`` plus a subtraction. With alpha = -1 every term is -(a_i a_j), bitwise
-    equal to -(a_j a_i), so a symmetric P stays exactly symmetric. A positive definite P
-    gives den >= 1; den <= 0 means round-off broke that, and the rank-one term is left out
-    rather than making P indefinite.
+
+def _s_times(S: np.ndarray, v: np.ndarray) -> np.ndarray:
+    """S v without BLAS."""
+    out: np.ndarray = np.einsum("ij,j->i", S, v)
+    return out
+
+
+def _potter(S: np.ndarray, psi: np.ndarray) -> float:
+    """S <- S (I - a f f^T), f = S^T psi: P - P psi psi^T P / (1 + psi^T P psi) on P = S S^T.
+
+    In place on ``S``; returns den = 1 + psi^T P psi (>= 1 for any S; not finite when
+    S or psi overflowed, which the caller checks).
     """
-    Pp = P @ psi
-    den = 1.0 + float(psi @ Pp)
-    if den > 0.0 and math.isfinite(den):
-        a = Pp * (1.0 / math.sqrt(den))
-        P = _dger(-1.0, a, a, a=P.T, overwrite_a=1).T
-    return P, den
+    f = _st_times(S, psi)
+    ff = float(np.einsum("i,i->", f, f))
+    den = 1.0 + ff
+    if ff > 0.0 and math.isfinite(den):
+        a = 1.0 / (den + math.sqrt(den))
+        Sf = _s_times(S, f)
+        Sf *= a
+        S -= Sf[:, None] * f[None, :]
+    return den
 
 
 def update_eq21(
+    w: np.ndarray,
+    S: np.ndarray,
+    e_y: float,
+    psi_y: np.ndarray,
+    e_z: float,
+    psi_z: np.ndarray,
+    eta_y: float = 1.0,
+    eta_z: float = 0.0,
+    config: LearningConfig | None = None,
+) -> tuple[np.ndarray, np.ndarray] | None:
+    """One step of eq. (21) on the factor S of P = S S^T: new (w, S), or None if not finite.
+
+    eq. (21):
+        M   = P_{t-1} - P_{t-1} Psi_y Psi_y^T P_{t-1} / (1 + Psi_y^T P_{t-1} Psi_y)
+        P_t = M - M Psi_z Psi_z^T M / (1 + Psi_z^T M Psi_z)
+        W^t = W^{t-1} - P_t (eta_y e_y Psi_y + eta_z e_z Psi_z)
+    with Psi = d e / d W (so Psi = -dY/dW), each downdate done by Potter's form on S (the
+    module docstring). ``w`` and ``S`` are not modified; the guards of ``config``
+    (forgetting, trace bound, step bound) are applied around the equations.
+    """
+    cfg = config or _DEFAULT
+    S = np.array(S, dtype=float, order="C")  # private copy, updated in place below
+    if cfg.forgetting != 1.0:
+        S *= 1.0 / math.sqrt(cfg.forgetting)
+    if cfg.weighted_hessian:
+        psi_y, psi_z = math.sqrt(eta_y) * psi_y, math.sqrt(eta_z) * psi_z
+        g = math.sqrt(eta_y) * e_y * psi_y + math.sqrt(eta_z) * e_z * psi_z
+    else:
+        g = eta_y * e_y * psi_y + eta_z * e_z * psi_z
+    with np.errstate(all="ignore"):  # non-finite results are refused below, not warned
+        den_y = _potter(S, psi_y)  # M = S_M S_M^T
+        den_z = _potter(S, psi_z)  # P_t = S S^T
+        step = _s_times(S, _st_times(S, g))  # P_t (eta_y e_y Psi_y + eta_z e_z Psi_z)
+        trace = float(np.einsum("ij,ij->", S, S))  # trace(P_t) = ||S||_F^2
+    if cfg.step_max != math.inf:
+        norm = math.sqrt(float(np.einsum("i,i->", step, step)))
+        if norm > cfg.step_max:
+            step *= cfg.step_max / norm
+    if trace > cfg.trace_max:
+        S *= math.sqrt(cfg.trace_max / trace)
+    # An overflow anywhere in S shows in ||S||_F (the trace); finite denominators mean
+    # finite S^T psi: these scalar checks cover S without scanning its n^2 entries again.
+    if not (math.isfinite(den_y) and math.isfinite(den_z) and math.isfinite(trace)
+            and np.isfinite(step).all()):
+        return None
+    return w - step, S
+
+
+def update_eq21_along(
+    w: np.ndarray,
+    S: np.ndarray,
+    g: np.ndarray,
+    e_y: float,
+    c_y: float,
+    e_z: float,
+    c_z: float,
+    eta_y: float = 1.0,
+    eta_z: float = 0.0,
+    config: LearningConfig | None = None,
+) -> tuple[np.ndarray, np.ndarray, float] | None:
+    """:func:`update_eq21` for Psi_y = c_y g and Psi_z = c_z g, the controller's case.
+
+    In the controller both sensitivities are the network gradient g = dU(k-1)/dW times a
+    scalar Jacobian (eq. (19)), so the two rank-one terms of eq. (21) share the direction
+    g and add up to one: R_t = R_{t-1} + q^2 g g^T with q^2 = c_y^2 + c_z^2 (eta-weighted
+    with ``weighted_hessian``). One Potter downdate with f = q S^T g then gives P_t, and
+    the step needs no further product with S: P_t g = P_{t-1} g / den, so
+    W^t = W^{t-1} - gamma S (S^T g) / den with gamma = eta_y e_y c_y + eta_z e_z c_z.
+    Exactly eq. (21) in exact arithmetic, at about half the cost of the general form.
+
+    Returns:
+        (w, S, trace(P_t)), or None when the update is not finite.
+    """
+    cfg = config or _DEFAULT
+    # q^2 of the combined rank-one term (eta-weighted for the exact Gauss-Newton Hessian)
+    q2 = (eta_y * c_y * c_y + eta_z * c_z * c_z) if cfg.weighted_hessian else c_y * c_y + c_z * c_z
+    gamma = eta_y * e_y * c_y + eta_z * e_z * c_z
+    with np.errstate(all="ignore"):  # non-finite results are refused below, not warned
+        S = np.array(S, dtype=float, order="C")
+        if cfg.forgetting != 1.0:
+            S *= 1.0 / math.sqrt(cfg.forgetting)
+        h = _st_times(S, g)  # S^T g
+        hh = float(np.einsum("i,i->", h, h))  # g^T P g
+        Ph = _s_times(S, h)  # P g
+        den = 1.0 + q2 * hh
+        if q2 * hh > 0.0 and math.isfinite(den):
+            a = q2 / (den + math.sqrt(den))
+            S -= (a * Ph)[:, None] * h[None, :]  # Potter: S (I - a' h h^T)
+        step = Ph * (gamma / den)  # P_t g gamma
+        trace = float(np.einsum("ij,ij->", S, S))  # trace(P_t) = ||S||_F^2
+    if cfg.step_max != math.inf:
+        norm = math.sqrt(float(np.einsum("i,i->", step, step)))
+        if norm > cfg.step_max:
+            step *= cfg.step_max / norm
+    if trace > cfg.trace_max:
+        S *= math.sqrt(cfg.trace_max / trace)
+        trace = cfg.trace_max
+    if not (math.isfinite(den) and math.isfinite(trace) and np.isfinite(step).all()):
+        return None
+    return w - step, S, trace
+
+
+def update_eq21_covariance(
     w: np.ndarray,
     P: np.ndarray,
     e_y: float,
@@ -83,42 +214,31 @@ def update_eq21(
     eta_y: float = 1.0,
     eta_z: float = 0.0,
     config: LearningConfig | None = None,
-) -> tuple[np.ndarray, np.ndarray] | None:
-    """One step of eq. (21): new (w, P), or None when the step was not finite.
+) -> tuple[np.ndarray, np.ndarray]:
+    """Eq. (21) written on P itself, as the paper does; a reference for tests only.
 
-    eq. (21):
-        M   = P_{t-1} - P_{t-1} Psi_y Psi_y^T P_{t-1} / (1 + Psi_y^T P_{t-1} Psi_y)
-        P_t = M - M Psi_z Psi_z^T M / (1 + Psi_z^T M Psi_z)
-        W^t = W^{t-1} - P_t (eta_y e_y Psi_y + eta_z e_z Psi_z)
-    with Psi = d e / d W (so Psi = -dY/dW). ``w`` and ``P`` are not modified; the guards
-    of ``config`` (forgetting, trace bound, step bound) are applied around the equations.
+    Same guards as :func:`update_eq21`; returns (w, P) without any finiteness check.
+    This form loses positive definiteness under round-off (module docstring).
     """
     cfg = config or _DEFAULT
-    P = np.array(P, dtype=float, order="C")  # private copy, updated in place below
-    if cfg.forgetting != 1.0:
-        P *= 1.0 / cfg.forgetting
+    P = np.array(P, dtype=float) / cfg.forgetting
     if cfg.weighted_hessian:
         psi_y, psi_z = math.sqrt(eta_y) * psi_y, math.sqrt(eta_z) * psi_z
         g = math.sqrt(eta_y) * e_y * psi_y + math.sqrt(eta_z) * e_z * psi_z
     else:
         g = eta_y * e_y * psi_y + eta_z * e_z * psi_z
-    with np.errstate(all="ignore"):  # non-finite results are refused below, not warned
-        M, den_y = _downdate(P, psi_y)  # M
-        P_t, den_z = _downdate(M, psi_z)  # P_t
-        step = P_t @ g  # W^t = W^{t-1} - P_t (eta_y e_y Psi_y + eta_z e_z Psi_z)
-    if cfg.step_max != math.inf:
-        norm = math.sqrt(float(step @ step))
-        if norm > cfg.step_max:
-            step *= cfg.step_max / norm
-    trace = float(np.trace(P_t))
+    Pp = P @ psi_y
+    M = P - np.outer(Pp, Pp) / (1.0 + psi_y @ Pp)
+    Mp = M @ psi_z
+    P = M - np.outer(Mp, Mp) / (1.0 + psi_z @ Mp)
+    step = P @ g
+    norm = float(np.linalg.norm(step))
+    if norm > cfg.step_max:
+        step *= cfg.step_max / norm
+    trace = float(np.trace(P))
     if trace > cfg.trace_max:
-        P_t = P_t * (cfg.trace_max / trace)
-    # Finite denominators mean finite P psi; an overflow of a a^T shows on the diagonal,
-    # hence in the trace: these scalar checks cover P without scanning its n^2 entries.
-    if not (math.isfinite(den_y) and math.isfinite(den_z) and math.isfinite(trace)
-            and np.isfinite(step).all()):
-        return None
-    return w - step, P_t
+        P *= cfg.trace_max / trace
+    return w - step, P
 
 
 def update_eq16(
@@ -145,9 +265,51 @@ def update_eq16(
     return w - np.linalg.solve(R, g), R
 
 
+def initial_factor(n_weights: int, config: LearningConfig | None = None) -> np.ndarray:
+    """S0 = sqrt(p0) * I, the factor of P0 = p0 * I."""
+    return math.sqrt((config or _DEFAULT).p0) * np.eye(n_weights)
+
+
 def initial_p(n_weights: int, config: LearningConfig | None = None) -> np.ndarray:
     """P0 = p0 * I."""
     return (config or _DEFAULT).p0 * np.eye(n_weights)
+
+
+def p_from_factor(S: np.ndarray) -> np.ndarray:
+    """P = S S^T, exactly symmetric (for saving, diagnostics and tests)."""
+    P: np.ndarray = np.einsum("ik,jk->ij", S, S)
+    sym: np.ndarray = (P + P.T) * 0.5
+    return sym
+
+
+def factor_from_p(P: np.ndarray) -> np.ndarray:
+    """A factor S with S S^T = P, for a P read from a file or given by a caller.
+
+    The Cholesky factor when P is positive definite; otherwise (a P that round-off made
+    slightly indefinite, as the covariance form could) the symmetric square root with
+    negative eigenvalues set to zero, the nearest positive semi-definite P.
+
+    Raises:
+        ControlConfigError: P is not a finite square matrix, or not symmetric to 1e-8
+            relative, or has an eigenvalue below -1e-8 * its largest (not a P at all).
+    """
+    P = np.asarray(P, dtype=float)
+    if P.ndim != 2 or P.shape[0] != P.shape[1] or not np.all(np.isfinite(P)):
+        raise ControlConfigError("P must be a finite square matrix")
+    scale = float(np.abs(P).max()) if P.size else 0.0
+    if not np.allclose(P, P.T, rtol=0.0, atol=1e-8 * max(scale, 1e-300)):
+        raise ControlConfigError("P must be symmetric")
+    try:
+        L: np.ndarray = np.linalg.cholesky(P)
+        return L
+    except np.linalg.LinAlgError:
+        vals, vecs = np.linalg.eigh((P + P.T) * 0.5)
+        if vals.min() < -1e-8 * max(vals.max(), 1e-300):
+            raise ControlConfigError(
+                f"P must be positive semi-definite (smallest eigenvalue {vals.min():.3g})"
+            ) from None
+        root: np.ndarray = vecs * np.sqrt(np.clip(vals, 0.0, None))
+        return root
 
 
 _DEFAULT = LearningConfig()

@@ -2,11 +2,14 @@
 
 A directory holds ``controller.json`` (format, format_version, network and learning
 configuration, eta_Op, pump limits, the direct model's delay it was trained with) and
-``weights.safetensors`` (``w``, ``P``). Both are data only, so loading a controller never
-executes code from the files. Any problem surfaces as a :class:`ControllerFileError`
-subclass naming the file. Files written before the format was shared (format
-``diesel_ros.control.NeuralController`` with a ``version`` key, version 1) have the same
-layout and still load.
+``weights.safetensors`` (``w``, ``P`` and, when the header says ``"p_factor": true``,
+``S``, the square-root factor of P = S S^T that the learning law updates; it is what
+loading restores, so a resumed controller continues bit for bit). Files without ``S``
+(written before the square-root form) load by factoring P. Both are data only, so
+loading a controller never executes code from the files. Any problem surfaces as a
+:class:`ControllerFileError` subclass naming the file. Files written before the format
+was shared (format ``diesel_ros.control.NeuralController`` with a ``version`` key,
+version 1) have the same layout and still load.
 
 These are free functions rather than methods so that the controller knows nothing of
 files: this module imports :mod:`.controller`, never the other way round.
@@ -61,8 +64,9 @@ def save_controller(controller: NeuralController, directory: str | Path) -> Path
         "opacity_penalty": cfg.opacity_penalty,
         "delay": controller.delay,
         "n_weights": controller.net.n_weights,
+        "p_factor": True,
     }
-    tensors = {"w": controller.net.w, "P": controller.P}
+    tensors = {"w": controller.net.w, "P": controller.P, "S": controller.factor}
     return write_directory(CONTROLLER_FORMAT, directory, header, tensors)
 
 
@@ -126,8 +130,13 @@ def load_controller(directory: str | Path, direct_model: DirectModel) -> NeuralC
             f"d={direct_model.delay}"
         )
     n = ControllerNetwork.weight_count(config.network.hidden)
-    arrays = read_tensors(CONTROLLER_FORMAT, path, {"w": (n,), "P": (n, n)})
+    shapes = {"w": (n,), "P": (n, n)}
+    if meta.get("p_factor"):
+        shapes["S"] = (n, n)
+    arrays = read_tensors(CONTROLLER_FORMAT, path, shapes)
     try:
+        if "S" in arrays:
+            return NeuralController(direct_model, config, weights=arrays["w"], S=arrays["S"])
         return NeuralController(direct_model, config, weights=arrays["w"], P=arrays["P"])
     except ControlError as exc:
         raise CorruptControllerFileError(f"{path / WEIGHTS_FILE}: {exc}") from None

@@ -11,7 +11,7 @@ from diesel_ros.control.controller import (
 )
 from diesel_ros.control.direct_model import NeuralDirectModel
 from diesel_ros.control.errors import ControlConfigError, ControlInputError
-from diesel_ros.control.learning import LearningConfig, update_eq21
+from diesel_ros.control.learning import LearningConfig, initial_factor, update_eq21_covariance
 from diesel_ros.control.metrics import speed_rmse
 from diesel_ros.control.network import NetworkConfig
 from diesel_ros.control.runner import run_closed_loop
@@ -68,7 +68,7 @@ def test_update_uses_psi_equal_to_finite_differences_through_the_model():
     h2 = _clone_history(hist, k, speed, airflow, opacity, hist.value("pump_position", k - 1))
     op_hat, _ = model.predict_opacity(h2)
     e_y, e_z = (REFS.speed - speed) / 500.0, (REFS.opacity - op_hat) / 10.0
-    expected = update_eq21(w0, P0, e_y, psi_y, e_z, psi_z, 1.0, ctrl.eta_op)
+    expected = update_eq21_covariance(w0, P0, e_y, psi_y, e_z, psi_z, 1.0, ctrl.eta_op)
     _, diag = ctrl.step(speed, airflow, opacity, REFS)
     assert diag.updated
     np.testing.assert_allclose(ctrl.net.w, expected[0], rtol=1e-5, atol=1e-9)
@@ -130,7 +130,7 @@ def test_saturated_command_does_not_learn():
     _drive(ctrl, 5)
     d = ctrl.last_diagnostics
     assert d.saturated and d.command == 0.05 and not d.updated
-    np.testing.assert_array_equal(ctrl.P, 10.0 * np.eye(ctrl.net.n_weights))
+    np.testing.assert_array_equal(ctrl.factor, initial_factor(ctrl.net.n_weights))
 
 
 def test_diagnostics_report_the_criterion_terms():

@@ -114,3 +114,19 @@ def test_corrupt_files(trained, damage):
         load_controller(path, model)
     assert isinstance(info.value, ControlError) and isinstance(info.value, FileFormatError)
     assert str(path) in str(info.value)  # the message names the file
+
+
+def test_files_holding_only_p_load_by_factoring_it(trained):
+    """Controllers saved before the square-root form hold w and P, no S."""
+    from safetensors.numpy import load_file, save_file
+
+    ctrl, model, path = trained
+    meta = json.loads((path / "controller.json").read_text())
+    del meta["p_factor"]
+    (path / "controller.json").write_text(json.dumps(meta))
+    tensors = load_file(str(path / "weights.safetensors"))
+    del tensors["S"]
+    save_file(tensors, str(path / "weights.safetensors"))
+    back = load_controller(path, model)
+    np.testing.assert_allclose(back.P, ctrl.P, rtol=1e-12, atol=1e-14)
+    np.testing.assert_array_equal(back.weights, ctrl.weights)
