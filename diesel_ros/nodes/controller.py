@@ -150,7 +150,8 @@ def _check_bool(value: object) -> bool:
 
 def _build(model_dir: Path, weights: str, config: ControllerConfig) -> NeuralController:
     """Load the direct model (and optionally saved weights); errors become parameter errors."""
-    from diesel_ros.identification import IdentificationError, load_model
+    from diesel_ros.identification import load_model
+    from diesel_ros.nnsysid import IdentificationError
 
     try:
         direct = NeuralDirectModel(load_model(model_dir))

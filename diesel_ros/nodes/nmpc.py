@@ -138,7 +138,8 @@ class NmpcNode(DriverNode):
 
 def _build(model_dir: Path, sample_time: float, config: NmpcConfig) -> NmpcController:
     """Load the model and build the solver; errors become parameter errors."""
-    from diesel_ros.identification import IdentificationError, load_model
+    from diesel_ros.identification import load_model
+    from diesel_ros.nnsysid import IdentificationError
 
     try:
         model = load_model(model_dir)

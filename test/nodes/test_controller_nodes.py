@@ -114,7 +114,7 @@ def test_controller_without_any_model_is_a_clear_error(ros_context, tmp_path,
         raise FileNotFoundError("the diesel_ros share directory is not installed")
 
     monkeypatch.setattr(diesel_ros.share, "default_model", missing)
-    with pytest.raises(ParameterError, match="no model:= given.*not installed"):
+    with pytest.raises(ParameterError, match=r"no model:= given.*not installed"):
         ControllerNode(context=ros_context)
     (tmp_path / "model.json").write_text("{not json")
     with pytest.raises(ParameterError):
