@@ -234,7 +234,8 @@ def _declare_names(node: Node, name: str, description: str) -> list[str]:
     (``declare_str_list`` with an empty default declares a BYTE_ARRAY in rclpy 9.1.2, which
     then refuses a list of strings.)
     """
-    desc = ParameterDescriptor(description=description, type=ParameterType.PARAMETER_STRING_ARRAY)
+    desc = ParameterDescriptor(description=description, type=ParameterType.PARAMETER_STRING_ARRAY,
+                               read_only=True)  # start-only, as every parameter of the player
     value: list[str] | None = node.declare_parameter(name, Parameter.Type.STRING_ARRAY, desc).value
     return [str(v) for v in (value or [])]
 
