@@ -21,6 +21,8 @@ from pathlib import Path
 from types import FrameType
 from typing import TypeVar
 
+from diesel_ros import interrupt
+
 T = TypeVar("T")
 
 
@@ -155,26 +157,19 @@ def _replace(new: Path, path: Path) -> None:
 
 
 # -- interrupts -------------------------------------------------------------------------
-#: Code that may receive a Ctrl-C as KeyboardInterrupt at the point where it calls a
-#: function: the commands and the session loops, which let it unwind through the session
-#: (closing bags). Raised anywhere else (inside rclpy converting a message, inside the
-#: executor building a callback's coroutine, inside the recorder writing) it would
-#: corrupt that call ("Unable to convert call argument", "coroutine was never awaited").
-_SAFE_CALLERS = tuple(os.sep + os.path.join("diesel_ros", *parts) for parts in (
-    ("cli", ""), ("system", "session.py"), ("system", "record.py"), ("system", "loop.py"),
-    ("system", "processes.py")))
 #: If no safe point comes within this many seconds (a long computation), raise anyway.
 _FALLBACK_S = 3.0
 
 
 class SafeInterrupt:
-    """SIGINT/SIGTERM become KeyboardInterrupt only where the command's own loop calls.
+    """SIGINT/SIGTERM become KeyboardInterrupt at the run's next safe point.
 
-    The first signal is remembered (:attr:`requested`) and a profile hook raises
-    KeyboardInterrupt at the next function call made by a frame of ``_SAFE_CALLERS``
-    (the session's spin loop calls ``done()`` and ``spin_once`` every few ms), not in
-    rclpy or a node callback; further signals are ignored, so closing the bag is never
-    interrupted in turn.
+    The first signal is remembered (:attr:`requested`) and a stop requested from
+    :mod:`diesel_ros.interrupt`; the code that may be interrupted raises it where that is
+    safe (:func:`~diesel_ros.interrupt.safe_point`: the session's spin loop, between two
+    executor turns), not in rclpy or a node callback. Further signals are ignored, so
+    closing the bag is never interrupted in turn. A long computation with no safe point
+    is interrupted by a fallback alarm after ``_FALLBACK_S`` s.
     """
 
     SIGNALS = (signal.SIGINT, signal.SIGTERM)
@@ -191,26 +186,17 @@ class SafeInterrupt:
         self.requested = signum
         for sig in self.SIGNALS:
             signal.signal(sig, signal.SIG_IGN)
-        sys.setprofile(self._profile)
+        interrupt.request_stop()
         signal.setitimer(signal.ITIMER_REAL, _FALLBACK_S)  # the pending one ends with the run
 
-    def _profile(self, frame: FrameType, event: str, _arg: object) -> None:
-        caller = frame.f_back
-        if event == "call" and caller is not None and \
-                any(part in caller.f_code.co_filename for part in _SAFE_CALLERS):
-            self._raise()
-
     def _on_alarm(self, signum: int, frame: FrameType | None) -> None:
-        if self.requested is not None:
-            self._raise()
+        if self.requested is not None:  # our fallback: raise unless a safe point already did
+            if interrupt.take_stop():
+                raise KeyboardInterrupt
+            return
         previous = self._previous.get(signal.SIGALRM)
         if callable(previous):  # not ours: the alarm of whoever set one before us
             previous(signum, frame)
-
-    def _raise(self) -> None:
-        sys.setprofile(None)
-        signal.setitimer(signal.ITIMER_REAL, 0.0)
-        raise KeyboardInterrupt
 
     def __enter__(self) -> SafeInterrupt:
         self._timer, self._entered = signal.getitimer(signal.ITIMER_REAL), time.monotonic()
@@ -220,7 +206,7 @@ class SafeInterrupt:
         return self
 
     def __exit__(self, *exc: object) -> None:
-        sys.setprofile(None)
+        interrupt.cancel_stop()  # a stop that came too late to act on: the run is done
         signal.setitimer(signal.ITIMER_REAL, 0.0)
         for sig, handler in self._previous.items():  # the bags are closed by now
             signal.signal(sig, handler)  # type: ignore[arg-type]

@@ -29,6 +29,7 @@ from diesel_ros.bag import BagError, BagWriter, Qos, qos_yaml
 from diesel_ros.bag.cdr import decode_clock
 from diesel_ros.bag.metadata import LOST_KEY, UNPLACED_KEY
 from diesel_ros.bag.stamp import PublicationStamper
+from diesel_ros.lockstep import SampleAck
 from diesel_ros.nodes.parameters import (
     ParameterError,
     declare_bool,
@@ -99,8 +100,10 @@ class Recorder(Node):
             self.create_subscription(ClockMsg, CLOCK, self._on_clock, self._qos(RELIABLE), raw=True)
         if acknowledge and (missing := sorted(set(ack_topics) - set(self._topics))):
             raise ParameterError(f"ack_topics {missing} are not in 'topics'")
-        self._ack = _SampleAck(self.create_publisher(Int64, RECORDER_ACK, SAMPLE_QOS),
-                               ack_topics) if acknowledge else None
+        self._ack: SampleAck | None = None
+        if acknowledge:
+            ack_pub = self.create_publisher(Int64, RECORDER_ACK, SAMPLE_QOS)
+            self._ack = SampleAck(lambda ns: ack_pub.publish(Int64(data=ns)), ack_topics)
         self._received_pub = self.create_publisher(Int64, "~/received", 10)
         self._lost_pub = self.create_publisher(Int64, "~/lost", 10)
         steady = Clock(clock_type=ClockType.STEADY_TIME)  # sim time may stand still
@@ -243,47 +246,6 @@ class Recorder(Node):
         """Close the bag before the node goes: destroying never loses what was received."""
         self.close()
         super().destroy_node()
-
-
-class _SampleAck:
-    """Acknowledges each engine sample once all of its messages have been received.
-
-    A lockstep engine with ``wait_for_recorder`` sends sample k+1 only after this ack of
-    sample k, so the engine can never be more than one sample ahead of the recorder and
-    no DDS history overflows, however slow the disk. Membership is decided by source
-    times: the engine publishes /clock k before the outputs of k and nothing of k+1
-    before the ack, so an output sent at or after /clock k's source time is of sample k,
-    whatever order the executor serves the subscriptions in (and repeats of sample 0
-    before the loop starts are harmless). The same holds for what other nodes send in
-    answer to sample k (its command, its reference previews): with them in
-    ``ack_topics`` the engine waits until the bag holds the whole sample.
-    """
-
-    def __init__(self, publisher: Any, topics: list[str]) -> None:
-        self._pub = publisher
-        self._latest: dict[str, int] = dict.fromkeys(topics, -1)
-        self._clock_source = -1
-        self._clock_sim = -1
-        self._acked = -1
-
-    def clock(self, source_ns: int, sim_ns: int) -> None:
-        """A /clock arrived: the outputs that follow belong to ``sim_ns``."""
-        if source_ns >= self._clock_source:
-            self._clock_source, self._clock_sim = source_ns, sim_ns
-            self._check()
-
-    def message(self, topic: str, source_ns: int) -> None:
-        """An engine output arrived (other topics are ignored)."""
-        if topic in self._latest and source_ns > self._latest[topic]:
-            self._latest[topic] = source_ns
-            self._check()
-
-    def _check(self) -> None:
-        if self._clock_sim <= self._acked:
-            return
-        if all(s >= self._clock_source for s in self._latest.values()):
-            self._acked = self._clock_sim
-            self._pub.publish(Int64(data=self._clock_sim))
 
 
 def _offered(qos: QoSProfile) -> Qos:

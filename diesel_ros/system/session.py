@@ -16,6 +16,7 @@ import rclpy
 from rclpy.executors import Executor
 from rclpy.node import Node
 
+from diesel_ros.interrupt import safe_point
 from diesel_ros.nodes.runtime import make_executor
 from diesel_ros.ros_env import localhost_environment
 
@@ -60,6 +61,7 @@ class LocalSession:
         """Spin until ``done()``; :class:`SessionTimeoutError` if no progress for ``timeout`` s."""
         deadline = time.monotonic() + timeout
         while not done():
+            safe_point()  # between executor turns: where a Ctrl-C may end the run
             self.executor.spin_once(timeout_sec=0.05)
             if time.monotonic() > deadline:
                 raise SessionTimeoutError(f"{what} did not finish within {timeout} s")
