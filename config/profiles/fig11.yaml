@@ -1,5 +1,5 @@
 # The paper's Figure 11 accelerations, the headline evaluation profile of `diesel-ros compare`:
-# 1000 -> 1600 -> 2000 rpm in steps (the same as diesel_ros.signals.reference.acceleration_profile).
+# 1000 -> 1600 -> 2000 rpm in steps; diesel_ros.signals.reference.acceleration_profile reads this file.
 sample_time: 0.1
 initial_speed: 1000
 segments:

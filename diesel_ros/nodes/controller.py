@@ -37,10 +37,12 @@ from diesel_ros.control import (
     save_controller,
 )
 from diesel_ros.nodes.driver import DriverNode, DriverStats
+from diesel_ros.nodes.options import OpacityPenalty
 from diesel_ros.nodes.parameters import (
     LiveParameter,
     ParameterError,
     declare_bool,
+    declare_choice,
     declare_dataclass,
     declare_float,
     declare_model,
@@ -53,8 +55,6 @@ from diesel_ros.nodes.runtime import run_node
 INPUTS = topics.MODEL_CONTROLLER_INPUTS
 DIAGNOSTICS = ("speed_error_sq", "opacity_error_sq_weighted", "update_norm", "trace_p",
                "opacity_predicted", "command_unsaturated")
-#: the choices of ``opacity_penalty`` (the core's ControllerConfig checks the same words)
-OPACITY_PENALTIES = ("two_sided", "excess")
 
 
 class ControllerNode(DriverNode):
@@ -68,15 +68,15 @@ class ControllerNode(DriverNode):
         eta_op = declare_float(self, "eta_op", 0.2, 0.0, 1e6, "opacity weighting eta_Op",
                                live=True)
         learning = declare_bool(self, "learning", True, "update the weights online", live=True)
-        penalty = declare_str(self, "opacity_penalty", "two_sided",
-                              "opacity term of (22): the paper's two-sided error or only the "
-                              "excess over Op_ref", OPACITY_PENALTIES)
+        penalty = declare_choice(self, "opacity_penalty", OpacityPenalty.TWO_SIDED,
+                                 "opacity term of (22): the paper's two-sided error or only "
+                                 "the excess over Op_ref")
         ts = declare_float(self, "sample_time", 0.1, 1e-4, 10.0, "engine sample period, s")
         net = declare_dataclass(self, NetworkConfig, prefix="network.")
         law = declare_dataclass(self, LearningConfig, prefix="learning.")
         self.controller = _build(model_dir, weights, ControllerConfig(
             network=net, learning=law, eta_op=eta_op, learning_enabled=learning,
-            opacity_penalty=penalty))
+            opacity_penalty=penalty.value))
         self.diag_pubs = {n: self.create_publisher(Float64, f"/controller/{n}", SAMPLE_QOS)
                           for n in DIAGNOSTICS}
         self.prev_refs: tuple[float, float] | None = None

@@ -15,12 +15,13 @@ from std_msgs.msg import Float64
 
 from diesel_ros import topics
 from diesel_ros.nodes.gate import SampleGate
+from diesel_ros.nodes.options import ExcitationSignal
 from diesel_ros.nodes.parameters import (
     ParameterError,
+    declare_choice,
     declare_float,
     declare_float_list,
     declare_int,
-    declare_str,
     node_kwargs,
 )
 from diesel_ros.nodes.qos import SAMPLE_QOS
@@ -33,20 +34,19 @@ class ExcitationNode(Node):
 
     def __init__(self, **kwargs: object) -> None:
         super().__init__("excitation", **node_kwargs(kwargs))
-        kind = declare_str(self, "signal", "aprbs", "excitation signal",
-                             ("aprbs", "prbs", "steps", "chirp"))
+        kind = declare_choice(self, "signal", ExcitationSignal.APRBS, "excitation signal")
         seed = declare_int(self, "seed", 0, 0, 2**31 - 1, "random seed of the signal")
         ts = declare_float(self, "sample_time", 0.1, 1e-4, 10.0, "engine sample period, s")
         params: dict[str, Any] = {
             "low": declare_float(self, "low", 0.1, 0.0, 1.0, "lowest pump position"),
             "high": declare_float(self, "high", 0.8, 0.0, 1.0, "highest pump position"),
         }
-        if kind in ("aprbs", "prbs"):
+        if kind in (ExcitationSignal.APRBS, ExcitationSignal.PRBS):
             params["min_hold"] = declare_float(self, "min_hold", 0.5, 0.0, 3600.0,
                                                  "shortest hold, s")
             params["max_hold"] = declare_float(self, "max_hold", 5.0, 0.0, 3600.0,
                                                  "longest hold, s")
-        elif kind == "steps":
+        elif kind is ExcitationSignal.STEPS:
             params = {"levels": declare_float_list(self, "levels", [0.2, 0.5, 0.3, 0.7],
                                                      "pump positions, held in turn"),
                       "hold": declare_float(self, "hold", 5.0, 0.0, 3600.0, "hold, s")}
@@ -57,7 +57,7 @@ class ExcitationNode(Node):
                 duration=declare_float(self, "duration", 600.0, 0.0, 1e6, "sweep length, s"),
             )
         try:
-            self.signal = ExcitationGenerator(kind, ts, seed, **params)
+            self.signal = ExcitationGenerator(kind.value, ts, seed, **params)
         except ExcitationError as exc:
             raise ParameterError(str(exc)) from exc
         self.pub = self.create_publisher(Float64, topics.PUMP_POSITION, SAMPLE_QOS)

@@ -11,7 +11,8 @@ from __future__ import annotations
 
 from enum import StrEnum
 
-__all__ = ["EngineMode", "ExecutorKind", "PlantKind", "ReplayMode"]
+__all__ = ["Compression", "EngineMode", "ExcitationSignal", "ExecutorKind", "LogStamp",
+           "OpacityPenalty", "PlantKind", "ReplayMode"]
 
 
 class EngineMode(StrEnum):
@@ -41,3 +42,34 @@ class ReplayMode(StrEnum):
     TIMED = "timed"  #: the recorded timing divided by ``rate``
     FAST = "fast"  #: one sample per executor turn
     LOCKSTEP = "lockstep"  #: the next sample once the pace topic answered (lossless)
+
+
+class ExcitationSignal(StrEnum):
+    """The excitation node's signal (:mod:`diesel_ros.signals.excitation`)."""
+
+    APRBS = "aprbs"
+    PRBS = "prbs"
+    STEPS = "steps"
+    CHIRP = "chirp"
+
+
+class OpacityPenalty(StrEnum):
+    """The opacity term of criterion (22) in the neural controller (``opacity_penalty``)."""
+
+    TWO_SIDED = "two_sided"  #: the paper's e_z = Op_ref - Op_hat
+    EXCESS = "excess"  #: only opacity above Op_ref is penalised
+
+
+class Compression(StrEnum):
+    """Chunk compression of the recorder's bag writer."""
+
+    ZSTD = "zstd"
+    LZ4 = "lz4"
+    NONE = "none"
+
+
+class LogStamp(StrEnum):
+    """Where the recorder takes a message's log time from."""
+
+    PUBLICATION = "publication"  #: the publisher's source time (needed for the ack)
+    RECEPTION = "reception"  #: when the recorder received it

@@ -32,9 +32,11 @@ from rosgraph_msgs.msg import Clock as ClockMsg
 from std_msgs.msg import Float64, Int64
 
 from diesel_ros.bag import BagError, bag_info, encode_clock, iter_raw
+from diesel_ros.nodes.options import ReplayMode
 from diesel_ros.nodes.parameters import (
     ParameterError,
     declare_bool,
+    declare_choice,
     declare_float,
     declare_str,
     use_sim_time_overrides,
@@ -53,7 +55,7 @@ class Player(Node):
         overrides = [*use_sim_time_overrides(), *kwargs.pop("parameter_overrides", [])]
         super().__init__("player", parameter_overrides=overrides, **kwargs)
         bag = declare_str(self, "bag", "", "bag directory to replay")
-        self._mode = declare_str(self, "mode", "timed", "pacing", ("timed", "fast", "lockstep"))
+        self._mode = declare_choice(self, "mode", ReplayMode.TIMED, "pacing")
         self._rate = declare_float(self, "rate", 1.0, 1e-3, 1e3, "speed-up of mode timed")
         wanted = _declare_names(self, "topics", "topics to replay (unset: all)")
         remap = _declare_names(self, "remap", "topic renames, 'from:=to'")
@@ -73,7 +75,7 @@ class Player(Node):
             raise ParameterError(f"parameter 'bag': {exc}") from exc
         if unknown := sorted(set(wanted) - set(types)):
             raise ParameterError(f"parameter 'topics': {unknown} not in the bag ({sorted(types)})")
-        skip = {pace, CLOCK} if self._mode == "lockstep" else set()
+        skip = {pace, CLOCK} if self._mode is ReplayMode.LOCKSTEP else set()
         replayed = [t for t in (wanted or types) if t not in skip]
         self._outputs = {
             t: self.create_publisher(_message_class(types[t]), renames.get(t, t), SAMPLE_QOS)
@@ -82,10 +84,10 @@ class Player(Node):
         self._clock_pub = None
         # Paced by an engine output, the player feeds an engine, which owns /clock; paced
         # by the command, it plays the engine's part for a controller and owns /clock.
-        owns_clock = self._mode != "lockstep" or pace in (PUMP_POSITION, RECORDER_ACK)
+        owns_clock = self._mode is not ReplayMode.LOCKSTEP or pace in (PUMP_POSITION, RECORDER_ACK)
         if clock and owns_clock and CLOCK not in replayed:
             self._clock_pub = self.create_publisher(ClockMsg, CLOCK, SAMPLE_QOS)
-        if self._mode == "lockstep":
+        if self._mode is ReplayMode.LOCKSTEP:
             pace_type = Int64 if pace == RECORDER_ACK else Float64
             self.create_subscription(pace_type, pace, self._on_pace, SAMPLE_QOS, raw=True)
         self._messages = iter_raw(bag, replayed)
@@ -102,7 +104,8 @@ class Player(Node):
         self.started = False
         self.done = False
         self.published = 0
-        period = {"timed": 0.002, "fast": 0.0, "lockstep": 0.05}[self._mode]
+        period = {ReplayMode.TIMED: 0.002, ReplayMode.FAST: 0.0,
+                  ReplayMode.LOCKSTEP: 0.05}[self._mode]
         self._timer = self.create_timer(period, self._tick, clock=self._steady)
         self.get_logger().info(f"started: replaying {len(replayed)} topics of {bag} ({self._mode})")
 
@@ -116,12 +119,13 @@ class Player(Node):
         """
         publishers = [*self._outputs.values(), *([self._clock_pub] if self._clock_pub else [])]
         matched = all(p.get_subscription_count() for p in publishers)
-        if self._mode == "lockstep":
+        if self._mode is ReplayMode.LOCKSTEP:
             matched = matched and self.count_publishers(self._pace) > 0
         now = self._steady.now().nanoseconds
         if matched:
             self._matched_ns = self._matched_ns or now
-            return self._mode != "lockstep" or now - self._matched_ns >= self._start_delay * 1e9
+            return (self._mode is not ReplayMode.LOCKSTEP
+                    or now - self._matched_ns >= self._start_delay * 1e9)
         self._matched_ns = None
         waited = (self._steady.now().nanoseconds - self._created_ns) / 1e9
         if waited < self._wait_s:
@@ -135,7 +139,7 @@ class Player(Node):
                 return
             self.started = True
             self._start_ns = self._steady.now().nanoseconds
-            if self._mode == "lockstep":
+            if self._mode is ReplayMode.LOCKSTEP:
                 self._timer.cancel()
                 self._first = self._publish_next()
                 # Until the first answer, re-send the first sample every second, as the
@@ -143,9 +147,9 @@ class Player(Node):
                 # gets it (readers drop the identical repeats).
                 self._resend = self.create_timer(1.0, self._resend_first, clock=self._steady)
                 return
-        if self._mode == "fast":
+        if self._mode is ReplayMode.FAST:
             self._publish_next()
-        elif self._mode == "timed":
+        elif self._mode is ReplayMode.TIMED:
             now = self._steady.now().nanoseconds
             while not self.done and self._due_ns() <= now:
                 self._publish_next()

@@ -30,9 +30,11 @@ from diesel_ros.bag.cdr import decode_clock
 from diesel_ros.bag.metadata import LOST_KEY, UNPLACED_KEY
 from diesel_ros.bag.stamp import PublicationStamper
 from diesel_ros.lockstep import SampleAck
+from diesel_ros.nodes.options import Compression, LogStamp
 from diesel_ros.nodes.parameters import (
     ParameterError,
     declare_bool,
+    declare_choice,
     declare_float,
     declare_int,
     declare_str,
@@ -62,12 +64,8 @@ class Recorder(Node):
         scan = declare_float(self, "discovery_period", 0.5, 0.0, 60.0, "wall s per scan (0: off)")
         stats = declare_float(self, "stats_period", 1.0, 0.01, 3600.0, "wall s per ~/received")
         self._depth = declare_int(self, "queue_depth", 1000, 1, 1_000_000, "subscription depth")
-        self._stamp = declare_str(
-            self, "stamp", "publication", "log time source", ("publication", "reception")
-        )
-        compression = declare_str(
-            self, "compression", "zstd", "chunk compression", ("zstd", "lz4", "none")
-        )
+        self._stamp = declare_choice(self, "stamp", LogStamp.PUBLICATION, "log time source")
+        compression = declare_choice(self, "compression", Compression.ZSTD, "chunk compression")
         chunk_size = declare_int(self, "chunk_size", 1 << 20, 4096, 1 << 30, "bytes per chunk")
         interval = declare_float(self, "chunk_interval", 10.0, 0.0, 1e6, "sim s per chunk")
         ts = declare_float(self, "sample_time", 0.0, 0.0, 3600.0, "Ts in s (0: infer)")
@@ -76,12 +74,12 @@ class Recorder(Node):
                                    "publish /recorder/ack per complete sample (lockstep)")
         ack_topics = declare_str_list(self, "ack_topics", list(ENGINE_OUTPUTS),
                                       "topics a sample needs before it is acknowledged")
-        if acknowledge and self._stamp != "publication":
+        if acknowledge and self._stamp is not LogStamp.PUBLICATION:
             raise ParameterError("acknowledge needs stamp:=publication (message source times)")
         try:
             self._writer = BagWriter(
                 output or time.strftime("rosbag2_%Y_%m_%d-%H_%M_%S"),
-                compression=compression,
+                compression=compression.value,
                 chunk_size=chunk_size,
                 chunk_interval_ns=round(interval * 1e9),
                 sample_time_ns=round(ts * 1e9) or None,
@@ -96,7 +94,7 @@ class Recorder(Node):
         self.lost = 0
         self._closed = False
         self._stamper: PublicationStamper[str] = PublicationStamper(self._write, self._now_ns)
-        if self._stamp == "publication":
+        if self._stamp is LogStamp.PUBLICATION:
             self.create_subscription(ClockMsg, CLOCK, self._on_clock, self._qos(RELIABLE), raw=True)
         if acknowledge and (missing := sorted(set(ack_topics) - set(self._topics))):
             raise ParameterError(f"ack_topics {missing} are not in 'topics'")
@@ -146,7 +144,7 @@ class Recorder(Node):
             return
         # Closures, not functools.partial: rclpy inspects the callback on every message,
         # and a partial costs several microseconds more there.
-        if self._stamp == "publication":
+        if self._stamp is LogStamp.PUBLICATION:
             def callback(raw: bytes, info: dict[str, Any]) -> None:
                 self._on_message(topic, raw, info)
         else:

@@ -20,11 +20,12 @@ from rclpy.executors import Executor, ExternalShutdownException, SingleThreadedE
 from rclpy.node import Node
 from rclpy.signals import SignalHandlerOptions
 
+from diesel_ros.nodes.options import ExecutorKind
 from diesel_ros.nodes.parameters import (
     ParameterError,
     check_params_files,
     check_undeclared,
-    declare_str,
+    declare_choice,
 )
 
 __all__ = ["EXECUTORS", "StopSignals", "declare_executor", "make_executor", "run_node", "spin"]
@@ -32,7 +33,7 @@ __all__ = ["EXECUTORS", "StopSignals", "declare_executor", "make_executor", "run
 NodeT = TypeVar("NodeT", bound=Node)
 
 #: Executors an executable can spin on (the ``executor`` parameter of a node that offers it).
-EXECUTORS = ("single", "events")
+EXECUTORS = tuple(k.value for k in ExecutorKind)
 
 
 def declare_executor(node: Node, default: str = "single") -> str:
@@ -42,18 +43,18 @@ def declare_executor(node: Node, default: str = "single") -> str:
     lockstep loop across processes runs faster (docs/BENCHMARKS.md), but no message info
     (publication stamps) for subscribers, so only nodes that need none offer it.
     """
-    kind = declare_str(node, "executor", default, "executor this node spins on", EXECUTORS)
+    kind = declare_choice(node, "executor", ExecutorKind(default), "executor this node spins on")
     node.spin_executor = kind  # type: ignore[attr-defined]
-    return kind
+    return kind.value
 
 
 def make_executor(kind: str, context: rclpy.Context | None = None) -> Executor:
     """A SingleThreadedExecutor (``single``) or an EventsExecutor (``events``)."""
-    if kind == "events":
+    if kind == ExecutorKind.EVENTS:
         from rclpy.experimental import EventsExecutor
 
         return EventsExecutor(context=context)
-    if kind == "single":
+    if kind == ExecutorKind.SINGLE:
         return SingleThreadedExecutor(context=context)
     raise ValueError(f"executor must be one of {list(EXECUTORS)}, got {kind!r}")
 

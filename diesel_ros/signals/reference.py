@@ -29,6 +29,7 @@ low limit, optionally lowered further in the transient windows.
 
 from __future__ import annotations
 
+import functools
 import math
 from collections.abc import Mapping
 from dataclasses import dataclass
@@ -279,10 +280,29 @@ class ReferenceProfile:
 
 def acceleration_profile(sample_time: float = 0.1, opacity_limit: float = 1.0
                          ) -> ReferenceProfile:
-    """The accelerations of Figure 11: 1000 -> 1600 -> 2000 rpm, steps with holds."""
-    return ReferenceProfile.from_dict({
-        "sample_time": sample_time,
-        "initial_speed": 1000.0,
-        "segments": [{"hold": 4.0}, {"step": 1600.0, "hold": 6.0}, {"step": 2000.0, "hold": 6.0}],
-        "opacity": {"limit": opacity_limit},
-    })
+    """The accelerations of Figure 11: 1000 -> 1600 -> 2000 rpm, steps with holds.
+
+    Read from ``config/profiles/fig11.yaml`` of the installed package (the file the
+    launch files and ``diesel-ros compare`` use too), sampled at ``sample_time`` and
+    with ``opacity_limit`` as Op_ref.
+    """
+    data = _fig11()
+    opacity = {**(data.get("opacity") or {}), "limit": opacity_limit}
+    return ReferenceProfile.from_dict({**data, "sample_time": sample_time, "opacity": opacity})
+
+
+@functools.lru_cache(maxsize=1)
+def _fig11() -> dict[str, Any]:
+    """The plain data of fig11.yaml, read once per process."""
+    import yaml
+
+    from diesel_ros.share import default_profile
+
+    try:
+        path = default_profile()
+        data = yaml.safe_load(path.read_text(encoding="utf-8"))
+    except (OSError, yaml.YAMLError) as exc:
+        raise ProfileError(f"cannot read the default profile (fig11.yaml): {exc}") from None
+    if not isinstance(data, dict):
+        raise ProfileError(f"{path}: a profile is a mapping, got {type(data).__name__}")
+    return data

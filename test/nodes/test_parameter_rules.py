@@ -223,3 +223,21 @@ def test_a_bad_live_value_is_refused_and_not_applied(ros_context, executor, spin
     assert not result.successful and reason in result.reason.lower()
     assert node.controller.eta_op == 0.2 and node.controller.learning is True
     assert node.get_parameter("eta_op").value == 0.2
+
+
+def test_option_enums_are_the_words_the_core_accepts(tmp_path: Path) -> None:
+    """The nodes' option sets and the core's own checks agree, word for word."""
+    from diesel_ros.bag import BagError, BagWriter
+    from diesel_ros.control import ControlError, ControllerConfig
+    from diesel_ros.nodes.options import Compression, ExcitationSignal, OpacityPenalty
+    from diesel_ros.signals.excitation import KINDS
+
+    for penalty in OpacityPenalty:
+        assert ControllerConfig(opacity_penalty=penalty.value).opacity_penalty == penalty
+    with pytest.raises(ControlError):
+        ControllerConfig(opacity_penalty="one_sided")
+    for i, compression in enumerate(Compression):
+        BagWriter(tmp_path / f"bag{i}", compression=compression.value).close()
+    with pytest.raises(BagError, match="compression"):
+        BagWriter(tmp_path / "bad", compression="gzip")
+    assert sorted(ExcitationSignal) == sorted(KINDS)
