@@ -10,12 +10,12 @@ from diesel_ros.control import (  # noqa: E402
     ControllerConfig,
     NeuralController,
     NeuralDirectModel,
-    bench_control_step,
     closed_loop_metrics,
     fit_surrogate,
     run_closed_loop,
     train_online,
 )
+from diesel_ros.benchmarks.control_step import bench_control_step  # noqa: E402
 from diesel_ros.signals.reference import ReferenceProfile  # noqa: E402
 
 PROFILE = ReferenceProfile.from_dict({
