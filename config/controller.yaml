@@ -1,7 +1,7 @@
 controller:
   ros__parameters:
     use_sim_time: true
-    model: ""            # identified model directory (diesel-ros identify --out MODEL); required
+    model: ""            # identified model directory ("" = the model shipped in the package)
     weights: ""          # controller directory to start from ("" = fresh network)
     save_weights: ""     # save the learned weights and P here on exit
     eta_op: 0.2          # opacity weighting eta_Op of criterion (22); settable live

@@ -27,10 +27,10 @@ _HERE = Path(__file__).resolve().parent  # .../diesel_ros
 
 def _candidates() -> list[Path]:
     found = []
-    for prefix in os.environ.get("AMENT_PREFIX_PATH", "").split(os.pathsep):
-        marker = Path(prefix) / "share" / "ament_index" / "resource_index" / "packages"
-        if prefix and (marker / PACKAGE).is_file():
-            found.append(Path(prefix) / "share" / PACKAGE)
+    for entry in os.environ.get("AMENT_PREFIX_PATH", "").split(os.pathsep):
+        marker = Path(entry) / "share" / "ament_index" / "resource_index" / "packages"
+        if entry and (marker / PACKAGE).is_file():
+            found.append(Path(entry) / "share" / PACKAGE)
     # <prefix>/lib/pythonX.Y/site-packages/diesel_ros: the prefix is four levels up
     installed = _HERE.parents[3] if len(_HERE.parents) > 3 else None
     for prefix in (installed, Path(sys.prefix)):

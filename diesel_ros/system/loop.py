@@ -55,8 +55,9 @@ class LoopSpec:
     """
 
     n_samples: int = 0  #: samples k = 0 .. n-1 (0: until stopped, as under ros2 launch)
-    controller: ControllerKind = ControllerKind.NEURAL  #: who drives the pump
-    plant: PlantKind = PlantKind.PHYSICS  #: what is behind the engine's topics
+    #: who drives the pump (a word is turned into its enum when the spec is made)
+    controller: ControllerKind | str = ControllerKind.NEURAL
+    plant: PlantKind | str = PlantKind.PHYSICS  #: what is behind the engine's topics
     model: Path | None = None  #: identified model (neural controller, neural plant)
     eta_op: float = 0.0
     opacity_weight: float = 10.0  #: the NMPC's weight of the opacity excess
@@ -69,8 +70,8 @@ class LoopSpec:
     sample_time: float = 0.1
     initial_pump_position: float = 0.3
     delay: int = DEFAULT_DELAY  #: d of the model: the opacity preview of the reference node
-    executor: ExecutorKind = ExecutorKind.SINGLE
-    mode: EngineMode = EngineMode.LOCKSTEP  #: how the engine advances
+    executor: ExecutorKind | str = ExecutorKind.SINGLE
+    mode: EngineMode | str = EngineMode.LOCKSTEP  #: how the engine advances
     observers: int = 0  #: extra /engine/speed subscribers the engine waits for (probes)
     start_delay: float = 0.05  #: engine: wall s from "all matched" to sample 0
     controller_params: dict[str, object] = field(default_factory=dict)
@@ -99,7 +100,7 @@ _E = TypeVar("_E", bound=StrEnum)
 
 def _option(cls: type[_E], name: str, value: object) -> _E:
     try:
-        return cls(value)
+        return cls(str(value))
     except ValueError:
         allowed = ", ".join(m.value for m in cls)
         raise ValueError(f"{name} must be one of {allowed}, got {value!r}") from None
@@ -116,19 +117,19 @@ def loop_parameters(spec: LoopSpec) -> dict[str, dict[str, object]]:
     # In lockstep the engine waits for the recorder's per-sample ack, so the bag holds
     # every sample however slow the disk (an EventsExecutor session cannot ack: it gives
     # callbacks no source times).
-    ack = (spec.bag is not None and spec.mode is EngineMode.LOCKSTEP
-           and spec.executor is not ExecutorKind.EVENTS)
+    ack = (spec.bag is not None and spec.mode == EngineMode.LOCKSTEP
+           and spec.executor != ExecutorKind.EVENTS)
     params: dict[str, dict[str, object]] = {
         "reference": {"profile_file": spec.profile_file, "sample_time": spec.sample_time,
                       "opacity_lead": spec.delay, "repeat": spec.repeat},
         spec.controller_node: {**spec.entry.parameters(spec), **spec.controller_params},
-        "engine": {"mode": spec.mode.value, "plant": spec.plant.value,
+        "engine": {"mode": str(spec.mode), "plant": str(spec.plant),
                    "model": str(spec.model or ""),
                    "max_samples": spec.n_samples, "sample_time": spec.sample_time,
                    "initial_pump_position": spec.initial_pump_position,
                    "wait_for_subscribers": subscribers, "start_delay": spec.start_delay,
                    "wait_for_clock_subscribers": 1 + (spec.bag is not None),
-                   "executor": spec.executor.value, "wait_for_recorder": ack,
+                   "executor": str(spec.executor), "wait_for_recorder": ack,
                    "wait_for_driver": True, **spec.engine_params},
     }
     if spec.bag is not None:
