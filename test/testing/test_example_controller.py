@@ -111,3 +111,13 @@ def test_the_example_runs_as_a_script_and_exits_0(diesel_env, sig) -> None:
         out, _ = proc.communicate(timeout=20)
     assert proc.returncode == 0, out
     assert "Traceback" not in out
+
+
+def test_the_driver_example_answers_as_the_hand_written_one(diesel_loop) -> None:
+    """docs/examples/my_driver.py (on DriverNode) gives the hand-written governor's run."""
+    from my_driver import MyDriver
+
+    hand = diesel_loop(PIGovernor, 120)
+    driver = diesel_loop(MyDriver, 120)
+    np.testing.assert_array_equal(driver.pump_position, hand.pump_position)
+    assert driver.node.samples == 120 and driver.node.rejected == 0

@@ -143,3 +143,23 @@ def test_without_a_pump_publisher_the_engine_never_starts() -> None:
 def test_two_answers_per_sample_break_lockstep() -> None:
     with pytest.raises(LockstepError, match="answer each sample exactly once"):
         run_against_engine(Eager, 20, timeout=2.0)
+
+
+def test_a_controller_of_the_registry_by_name_runs_as_diesel_ros_loop(diesel_loop) -> None:
+    """``diesel_loop("baseline", n)``: the shipped baseline, started at rest as the loop is."""
+    from diesel_ros.system.loop import LoopSpec, at_rest, run_loop
+
+    profile = acceleration_profile()
+    n = profile.n_samples
+    run = diesel_loop("baseline", n)
+    loop = run_loop(LoopSpec(n_samples=n, controller="baseline", **at_rest(profile, "baseline")))
+    for name in ("speed", "opacity", "pump_position", "intake_pressure"):
+        np.testing.assert_array_equal(run.signals[name], loop.signals[name], err_msg=name)
+    assert run.rejected == 0 and type(run.node).__name__ == "BaselineNode"
+
+
+def test_an_unknown_controller_name_is_one_clear_error(diesel_loop) -> None:
+    from diesel_ros.system.controllers import UnknownControllerError
+
+    with pytest.raises(UnknownControllerError, match=r"unknown controller 'pid'.*baseline"):
+        diesel_loop("pid", 10)
