@@ -82,7 +82,7 @@ def main() -> None:
         bench_fit_kinds,
         bench_high_order,
         bench_nnoe,
-        bench_nnoe_one_blas_thread,
+        bench_nnoe_plain_api,
     )
     from diesel_ros.benchmarks.recorder import bench_recorder
     from diesel_ros.system.share import default_model
@@ -92,7 +92,8 @@ def main() -> None:
     _run("lockstep vs ping-pong (two processes)", dds.run, results)
     _run("recorder vs bare mcap writer", bench_recorder, results)
     _run("NNOE fit vs scipy MINPACK", bench_nnoe, results)
-    _run("NNOE fit, NNSYSID case, one BLAS thread", bench_nnoe_one_blas_thread, results)
+    _run("NNOE plain API vs OPENBLAS_NUM_THREADS=1, NNSYSID case", bench_nnoe_plain_api,
+         results)
     _run("fit nnoe vs deep, shipped bags", bench_fit_kinds, results)
     _run("fit nnoe vs deep, Wiener-Hammerstein", bench_high_order, results)
     _run("controller step vs bare eq. (21)", bench_control_step, results)

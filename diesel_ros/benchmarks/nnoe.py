@@ -14,6 +14,10 @@ the same budget of 100 criterion evaluations, so the two are compared in one run
 
 from __future__ import annotations
 
+import json
+import os
+import subprocess
+import sys
 import time
 from typing import Any
 
@@ -68,8 +72,8 @@ def bench_nnoe(
     t_fit = time.perf_counter() - t0
 
     # Same problem, same NARX start, for the LM-only comparisons.
-    u_chk, y_chk = model._as_inputs(u), model._as_output(y, len(y))
-    oe, narx, scaling = model._problems(u_chk, y_chk)
+    oe, narx, scaling = model.training_problems(model.check_segments([(u, y)]))
+    assert isinstance(oe, OutputErrorProblem)  # one record: not a stack of several
     var = float(scaling["y_std"]) ** 2
     theta0 = mlp.init_params(np.random.default_rng([seed, 0]), model.n_regressors, hidden)
     t0 = time.perf_counter()
@@ -128,8 +132,11 @@ def _minpack_run(
             fun(theta)
         return -oe.jacobian(theta, memo["cache"])  # d e / d theta
 
+    from diesel_ros.nnsysid import one_blas_thread
+
     t0 = time.perf_counter()
-    s = least_squares(fun, theta0, jac=jac, method="lm", max_nfev=max_iter)
+    with one_blas_thread():  # the thread count our LM runs on, so the two compare
+        s = least_squares(fun, theta0, jac=jac, method="lm", max_nfev=max_iter)
     return {
         "seconds": time.perf_counter() - t0,
         "mse": float(np.mean(s.fun**2)) * var,
@@ -138,35 +145,53 @@ def _minpack_run(
     }
 
 
-def bench_nnoe_one_blas_thread(repeats: int = 3) -> dict[str, Any]:
-    """The NNSYSID case as ``diesel-ros fit`` runs it: BLAS on one thread, best of ``repeats``.
+def plain_fit_seconds(repeats: int = 3) -> dict[str, Any]:
+    """Best of ``repeats`` of the plain API on the NNSYSID case, in this process.
 
-    The LM system is 26 x 26; on two busy cores OpenBLAS's second thread makes its
-    eigendecomposition tens of times slower, so the fit is timed both ways.
+    ``NNOE(na=2, nb=[2], nk=[1], hidden=5, seed=0).fit(u, y, max_iter=100)``: the call a
+    user writes, with nothing around it (the library picks its BLAS threads itself).
     """
-    from diesel_ros.nnsysid.blas import one_blas_thread
-    from diesel_ros.nnsysid.nnoe import NNOE
+    from threadpoolctl import threadpool_info
+
+    from diesel_ros.nnsysid import NNOE
 
     u, y = narendra_data(1000, 0)
-    times: dict[str, list[float]] = {"default_threads": [], "one_blas_thread": []}
-    mse = 0.0
+    times, mse = [], 0.0
     for _ in range(repeats):
-        for name in times:
-            model = NNOE(na=2, nb=[2], nk=[1], hidden=5, seed=0, restarts=1, rel_tol=0.0)
-            with one_blas_thread() if name == "one_blas_thread" else _nothing():
-                t0 = time.perf_counter()
-                model.fit(u, y, max_iter=100)
-                times[name].append(time.perf_counter() - t0)
-            mse = model.mse_
-    best = {name: min(t) for name, t in times.items()}
-    return {**{f"{k}_seconds": v for k, v in best.items()}, "mse": mse,
-            "x_faster_than_octave": 10.8 / best["one_blas_thread"], "repeats": repeats}
+        t0 = time.perf_counter()
+        model = NNOE(na=2, nb=[2], nk=[1], hidden=5, seed=0).fit(u, y, max_iter=100)
+        times.append(time.perf_counter() - t0)
+        mse = model.mse_
+    blas = [int(i["num_threads"]) for i in threadpool_info() if i.get("user_api") == "blas"]
+    return {"seconds": min(times), "mse": mse, "caller_blas_threads": max(blas, default=0)}
 
 
-def _nothing() -> Any:
-    from contextlib import nullcontext
+def bench_nnoe_plain_api(repeats: int = 3) -> dict[str, Any]:
+    """The plain API in this process against the same fit under ``OPENBLAS_NUM_THREADS=1``.
 
-    return nullcontext()
+    The reference runs in a subprocess whose environment pins OpenBLAS to one thread
+    before numpy loads, the fastest a caller could make it; the ratio says how close the
+    library's own choice of threads comes (issue 19's bar: within 1.2x under load).
+    """
+    plain = plain_fit_seconds(repeats)
+    code = ("import json; from diesel_ros.benchmarks.nnoe import plain_fit_seconds; "
+            f"print(json.dumps(plain_fit_seconds({int(repeats)})))")
+    env = dict(os.environ, OPENBLAS_NUM_THREADS="1")
+    done = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True,
+                          text=True, check=True, timeout=600)
+    pinned = json.loads(done.stdout.strip().splitlines()[-1])
+    return {
+        "problem": "Narendra 2nd order, N=1000, NNOE(na=2, nb=[2], nk=[1], hidden=5, seed=0)"
+        ".fit(u, y, max_iter=100), 3 restarts (the default)",
+        "plain_api_seconds": plain["seconds"],
+        "plain_api_caller_blas_threads": plain["caller_blas_threads"],
+        "openblas_num_threads_1_seconds": pinned["seconds"],
+        "plain_over_one_thread": plain["seconds"] / pinned["seconds"],
+        "same_mse": plain["mse"] == pinned["mse"],
+        "mse": plain["mse"],
+        "repeats": repeats,
+        "load_average_1min": os.getloadavg()[0],
+    }
 
 
 def bench_fit_kinds(bag_dir: str | None = None, deep_steps: int | None = None) -> dict[str, Any]:
@@ -253,7 +278,7 @@ if __name__ == "__main__":
             {
                 "nnsysid_case": bench_nnoe(),
                 "engine_size_case": bench_nnoe(n_samples=15000, hidden=10),
-                "nnsysid_case_one_blas_thread": bench_nnoe_one_blas_thread(),
+                "nnsysid_case_plain_api": bench_nnoe_plain_api(),
                 "fit_kinds_shipped_bags": bench_fit_kinds(),
                 "fit_kinds_wiener_hammerstein": bench_high_order(),
             },

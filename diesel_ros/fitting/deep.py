@@ -23,7 +23,7 @@ from typing import Any
 import numpy as np
 
 from ..nnsysid.errors import IdentificationError
-from ..nnsysid.segments import Segment
+from ..nnsysid.segments import Segment, scaling
 
 Progress = Callable[[str], None]
 
@@ -144,14 +144,6 @@ class DeepModel:
         self.net.load_state_dict(state)
 
 
-def _scaling(segments: Sequence[Segment]) -> dict[str, np.ndarray]:
-    u = np.vstack([s[0] for s in segments])
-    y = np.concatenate([s[1] for s in segments])
-    u_std = u.std(axis=0)
-    return {"u_mean": u.mean(axis=0), "u_std": np.where(u_std > 0, u_std, 1.0),
-            "y_mean": np.array(float(y.mean())), "y_std": np.array(float(y.std()) or 1.0)}
-
-
 class _Windows:
     """Every sub-sequence start of the training records, drawn in random batches."""
 
@@ -230,7 +222,7 @@ def _train(
     torch = _torch()
     started = time.perf_counter()
     n_u = train[0][0].shape[1]
-    model = DeepModel(n_u, settings, _scaling(train), device)
+    model = DeepModel(n_u, settings, scaling(train), device)
     windows = _Windows(model, train, settings.horizon)
     opt = torch.optim.Adam(model.net.parameters(), lr=settings.lr)
     sched = torch.optim.lr_scheduler.CosineAnnealingLR(opt, T_max=settings.max_steps)

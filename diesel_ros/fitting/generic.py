@@ -27,10 +27,10 @@ import numpy as np
 
 from .. import __version__
 from ..fileformat import FileFormat, read_header, read_tensors, write_directory
-from ..nnsysid.blas import one_blas_thread
 from ..nnsysid.errors import IdentificationError, ModelFileError
-from ..nnsysid.heldout import SearchSpace, select_nnoe
-from ..nnsysid.nnoe import NNOE
+from ..nnsysid.heldout import SearchSpace, free_run_errors, select_nnoe
+from ..nnsysid.metrics import fit_percent
+from ..nnsysid.nnoe import NNOE, clone
 from ..nnsysid.segments import Segment, make_folds
 from .dataset import Experiment
 
@@ -100,8 +100,6 @@ def check_experiments(experiments: Sequence[Experiment]) -> list[Segment]:
 
 def metrics(y: np.ndarray, yhat: np.ndarray, skip: int) -> dict[str, float]:
     """RMSE, FIT (%, as ``identify`` reports it) and sample count after ``skip``."""
-    from ..nnsysid.metrics import fit_percent
-
     y, yhat = np.asarray(y, dtype=float)[skip:], np.asarray(yhat, dtype=float)[skip:]
     return {"rmse": float(np.sqrt(np.mean((y - yhat) ** 2))),
             "fit": float(fit_percent(y, yhat)), "n": int(y.size)}
@@ -128,8 +126,7 @@ def fit_model(
     ts = experiments[0].sample_time
     candidates: list[_Fitted] = []
     if kind in ("nnoe", "auto"):
-        with one_blas_thread():
-            candidates.append(_fit_nnoe(segments, space, progress, kind == "auto"))
+        candidates.append(_fit_nnoe(segments, space, progress, kind == "auto"))
     if kind in ("deep", "auto"):
         candidates.append(_fit_deep(segments, space, deep_settings, progress))
     best = min(candidates, key=lambda c: c.compared_rmse)
@@ -165,13 +162,9 @@ def _fit_nnoe(
 
 def _last_fold_rmse(m: NNOE, segments: list[Segment], space: SearchSpace) -> float:
     """The chosen structure's held-out RMSE on the last fold (the deep model's split)."""
-    from ..nnsysid.segments import fit_segments, free_run_errors
-
     fold = make_folds(segments, space.tail)[-1]
-    probe = NNOE(m.na, m.nb, m.nk, m.hidden, weight_decay=m.weight_decay, seed=m.seed,
-                 restarts=space.restarts)
-    with one_blas_thread():
-        fit_segments(probe, fold.train, space.max_iter)
+    probe = clone(m).set_params(restarts=space.restarts)
+    probe.fit_segments(fold.train, space.max_iter)
     e = free_run_errors(probe, fold.held, _skip(space, segments))
     return float(np.sqrt(np.mean(e**2)))
 

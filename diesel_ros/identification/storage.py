@@ -79,7 +79,7 @@ def save_model(model: DieselEngineModel, directory: Path | str) -> Path:
     tensors: dict[str, np.ndarray] = {}
     subs: dict[str, Any] = {}
     for name, sub in model.submodels.items():
-        sub.net._check_fitted()
+        sub.net.check_fitted()
         tensors[_weights_key(name, "W1")] = sub.net.weights_["W1"]
         tensors[_weights_key(name, "w2")] = sub.net.weights_["w2"]
         subs[name] = _submodel_header(sub)

@@ -15,12 +15,12 @@ sit on top. Errors derive from :class:`IdentificationError`.
 from .blas import one_blas_thread
 from .errors import IdentificationError, ModelFileError, NotFittedError
 from .fpe import effective_parameters, fpe
-from .heldout import SearchSpace, Selection, select_nnoe
+from .heldout import SearchSpace, Selection, free_run_errors, select_nnoe
 from .marquardt import MarquardtResult, marquardt
 from .metrics import fit_percent
-from .nnoe import NNOE
+from .nnoe import NNOE, clone
 from .problems import nnoe_sensitivities
-from .segments import Fold, Segment, fit_segments, free_run_errors, make_folds
+from .segments import Fold, Segment, make_folds
 from .selection import FitSettings, SelectionProblem, StructureSelection, select_structure
 
 __all__ = [
@@ -36,9 +36,9 @@ __all__ = [
     "Selection",
     "SelectionProblem",
     "StructureSelection",
+    "clone",
     "effective_parameters",
     "fit_percent",
-    "fit_segments",
     "fpe",
     "free_run_errors",
     "make_folds",

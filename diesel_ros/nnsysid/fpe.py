@@ -20,7 +20,10 @@ from __future__ import annotations
 
 import numpy as np
 
+from .blas import on_one_blas_thread
 
+
+@on_one_blas_thread
 def effective_parameters(jacobian: np.ndarray, decay: np.ndarray | float) -> tuple[float, float]:
     """``(gamma1, gamma2)`` of Larsen and Hansen for ``J`` (N x p) and weight decay D."""
     p = jacobian.shape[1]

@@ -3,7 +3,7 @@
 FPE judges a candidate by its training error plus a parameter-count penalty; on a short
 record a large network fits the noise and FPE's penalty does not see it. Here every
 candidate is trained on part of the data and judged by its free-run (simulation) RMSE
-on data it has not seen (:func:`.segments.make_folds`: the time-ordered tail of a single
+on data it has not seen (:func:`~.segments.make_folds`: the time-ordered tail of a single
 record, or cross-validation over records), the quantity the final model is used for.
 
 The search runs in stages, each keeping the best of the previous one:
@@ -41,11 +41,11 @@ from typing import Any
 import numpy as np
 from scipy.signal import lfilter, lfiltic
 
-from .blas import one_blas_thread
+from .blas import on_one_blas_thread
 from .errors import IdentificationError
 from .nnoe import NNOE
 from .problems import input_regressors, output_lags
-from .segments import Fold, Segment, fit_segments, free_run_errors, make_folds
+from .segments import Fold, Segment, make_folds, scaling
 
 Progress = Callable[[str], None]
 
@@ -131,7 +131,7 @@ def _score(
     for fold in folds:
         probe = cand.model(space, 1)
         model = cand.model(space, _residual_count(fold.train, probe.max_lag))
-        fit_segments(model, fold.train, space.max_iter)
+        model.fit_segments(fold.train, space.max_iter)
         e = free_run_errors(model, fold.held, skip)
         sse, n = sse + float(e @ e), n + e.size
         fpes.append(model.fpe_)
@@ -179,6 +179,7 @@ class _Stages:
                           chosen["hidden"], chosen["decay"])
 
 
+@on_one_blas_thread
 def select_nnoe(
     segments: Sequence[Segment], space: SearchSpace | None = None, progress: Progress | None = None
 ) -> Selection:
@@ -192,8 +193,7 @@ def select_nnoe(
     Raises:
         IdentificationError: records too short for the candidates, or bad data.
     """
-    with one_blas_thread():
-        return _select(segments, space or SearchSpace(), progress or (lambda _msg: None))
+    return _select(segments, space or SearchSpace(), progress or (lambda _msg: None))
 
 
 def _select(segments: Sequence[Segment], space: SearchSpace, say: Progress) -> Selection:
@@ -212,7 +212,7 @@ def _select(segments: Sequence[Segment], space: SearchSpace, say: Progress) -> S
         f"hidden={best.hidden} decay={best.decay:g} on all the data")
     probe = best.model(space, 1, final=True)
     final = best.model(space, _residual_count(segments, probe.max_lag), final=True)
-    fit_segments(final, segments, space.final_max_iter)
+    final.fit_segments(segments, space.final_max_iter)
     return Selection(final, heldout, stages.table, delay_rows, time.perf_counter() - started)
 
 
@@ -235,6 +235,22 @@ def _orders(space: SearchSpace) -> list[tuple[int, int]]:
     orders = [(space.na if space.na is not None else na, space.nb if space.nb is not None else nb)
               for na, nb in space.orders]
     return list(dict.fromkeys(orders))
+
+
+def free_run_errors(model: NNOE, held: Sequence[Segment], skip: int) -> np.ndarray:
+    """Free-run errors of ``model`` on records it did not see, from their first outputs.
+
+    Each record starts from its first ``skip >= max_lag`` measured outputs and its errors
+    after them count, so candidates of different lags are judged on the same samples.
+    """
+    errors = []
+    for u, y in held:
+        start = max(skip, model.max_lag)
+        if len(y) <= start:
+            continue
+        yhat = model.simulate(u, y[:start])
+        errors.append(y[start:] - yhat[start:])
+    return np.concatenate(errors) if errors else np.empty(0)
 
 
 def max_candidate_lag(space: SearchSpace, n_u: int) -> int:
@@ -268,10 +284,9 @@ def _linear_heldout(folds: Sequence[Fold], nk: Sequence[int], skip: int, na: int
     lag = max(na, *(k + b - 1 for k, b in zip(nk, nb, strict=True)))
     sse, n = 0.0, 0
     for fold in folds:
-        u_all = np.vstack([u for u, _ in fold.train])
-        y_all = np.concatenate([y for _, y in fold.train])
-        mu, su = u_all.mean(axis=0), np.where(u_all.std(axis=0) > 0, u_all.std(axis=0), 1.0)
-        my, sy = y_all.mean(), y_all.std() or 1.0
+        sc = scaling(fold.train)
+        mu, su = sc["u_mean"], sc["u_std"]
+        my, sy = float(sc["y_mean"]), float(sc["y_std"])
         X, t = [], []
         for u, y in fold.train:
             if len(y) <= lag:

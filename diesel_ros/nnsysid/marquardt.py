@@ -26,6 +26,8 @@ from typing import Any, Protocol
 
 import numpy as np
 
+from .blas import on_one_blas_thread
+
 
 class LeastSquaresProblem(Protocol):
     """A model whose prediction error we minimise; NARX and OE fits both implement it."""
@@ -113,6 +115,7 @@ def _damping(lam: float, ratio: float) -> float:
     return lam
 
 
+@on_one_blas_thread
 def marquardt(
     problem: LeastSquaresProblem,
     theta0: np.ndarray,

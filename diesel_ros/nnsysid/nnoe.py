@@ -18,6 +18,7 @@ restart, by criterion, is kept.
 
 from __future__ import annotations
 
+import copy
 import time
 from collections.abc import Sequence
 from typing import Any
@@ -25,29 +26,78 @@ from typing import Any
 import numpy as np
 
 from . import mlp
+from .blas import on_one_blas_thread
 from .errors import IdentificationError, NotFittedError
 from .fpe import effective_parameters, fpe
 from .marquardt import MarquardtResult, marquardt
-from .problems import NarxProblem, OutputErrorProblem, input_regressors, output_lags
+from .problems import NarxProblem, OutputErrorProblem, input_regressors, max_lag
+from .segments import Segment, SegmentsProblem, scaling, training_problems
+
+#: (na, nb, nk, hidden) as checked integers: the shape of the network.
+_Structure = tuple[int, list[int], list[int], int]
+
+#: The constructor's arguments, in order: what get_params returns and set_params takes.
+PARAMS = ("na", "nb", "nk", "hidden", "weight_decay", "seed", "restarts", "init",
+          "narx_iter", "rel_tol")
 
 
-def _check_structure(na: int, nb: Sequence[int], nk: Sequence[int], hidden: int) -> None:
-    if int(na) != na or na < 0:
+def _check_params(m: NNOE) -> None:
+    """Every constructor argument of ``m``, checked (the scikit-learn place: in ``fit``)."""
+    check_structure(m.na, m.nb, m.nk, m.hidden)
+    if m.init not in ("narx", "random"):
+        raise IdentificationError(f"init must be 'narx' or 'random', got {m.init!r}")
+    if not _is_int(m.restarts) or m.restarts < 1:
+        raise IdentificationError(f"restarts must be an integer of at least 1, got {m.restarts!r}")
+    if not _is_int(m.narx_iter) or m.narx_iter < 0:
+        raise IdentificationError(f"narx_iter must be a non-negative integer, got {m.narx_iter!r}")
+    if not _is_int(m.seed):
+        raise IdentificationError(f"seed must be an integer, got {m.seed!r}")
+    for name in ("weight_decay", "rel_tol"):
+        value = getattr(m, name)
+        if isinstance(value, bool) or not isinstance(value, (int, float)) or not value >= 0:
+            raise IdentificationError(f"{name} must be a number >= 0, got {value!r}")
+
+
+def check_structure(na: Any, nb: Any, nk: Any, hidden: Any) -> None:
+    """Refuse a structure that describes no network, with what is wrong.
+
+    Raises:
+        IdentificationError: na, nb, nk or hidden out of range, or nb and nk of
+            different lengths.
+    """
+    try:
+        nb, nk = list(nb), list(nk)
+    except TypeError:
+        raise IdentificationError(
+            f"nb and nk must be sequences, one entry per input, got nb={nb!r} nk={nk!r}"
+        ) from None
+    if not _is_int(na) or na < 0:
         raise IdentificationError(f"na must be a non-negative integer, got {na!r}")
     if len(nb) != len(nk) or len(nb) == 0:
         raise IdentificationError(
-            f"nb and nk need one entry per input (at least one), got nb={list(nb)} nk={list(nk)}"
+            f"nb and nk need one entry per input (at least one), got nb={nb} nk={nk}"
         )
-    if any(int(b) != b or b < 0 for b in nb) or any(int(k) != k or k < 0 for k in nk):
+    if not all(_is_int(v) and v >= 0 for v in nb + nk):
         raise IdentificationError(f"nb and nk must be non-negative integers: {nb}, {nk}")
     if na + sum(nb) == 0:
         raise IdentificationError("the model has no regressors (na = 0 and all nb = 0)")
-    if int(hidden) != hidden or hidden < 1:
+    if not _is_int(hidden) or hidden < 1:
         raise IdentificationError(f"hidden must be a positive integer, got {hidden!r}")
+
+
+def _is_int(value: Any) -> bool:
+    """An integer, or a float that holds one (2.0 from a JSON file); never a bool."""
+    return (isinstance(value, (int, np.integer, float, np.floating))
+            and not isinstance(value, bool) and float(value).is_integer())
 
 
 class NNOE:
     """Neural MISO output-error model, trained by Levenberg-Marquardt (NNSYSID ``nnoe``).
+
+    A scikit-learn style estimator: the constructor only stores its arguments, ``fit``
+    checks them, :meth:`get_params` / :meth:`set_params` read and change them, and
+    :func:`clone` makes an unfitted copy; what training learns ends in ``_``
+    (``theta_``, ``mse_``, ``fpe_``, ...).
 
     Args:
         na: number of past (simulated) outputs in the regressor; 0 gives a static or FIR
@@ -77,25 +127,39 @@ class NNOE:
         narx_iter: int = 50,
         rel_tol: float = 1e-7,
     ) -> None:
-        nb, nk = list(nb), list(nk)
-        _check_structure(na, nb, nk, hidden)
-        if init not in ("narx", "random"):
-            raise IdentificationError(f"init must be 'narx' or 'random', got {init!r}")
-        if restarts < 1:
-            raise IdentificationError(f"restarts must be at least 1, got {restarts}")
-        if not weight_decay >= 0:
-            raise IdentificationError(f"weight_decay must be >= 0, got {weight_decay}")
-        self.na = int(na)
-        self.nb = [int(b) for b in nb]
-        self.nk = [int(k) for k in nk]
-        self.hidden = int(hidden)
-        self.weight_decay = float(weight_decay)
-        self.seed = int(seed)
-        self.restarts = int(restarts)
+        self.na = na
+        self.nb = nb
+        self.nk = nk
+        self.hidden = hidden
+        self.weight_decay = weight_decay
+        self.seed = seed
+        self.restarts = restarts
         self.init = init
-        self.narx_iter = int(narx_iter)
-        self.rel_tol = float(rel_tol)
+        self.narx_iter = narx_iter
+        self.rel_tol = rel_tol
         self._raw: tuple[np.ndarray, np.ndarray, np.ndarray, float] | None = None
+
+    # ----------------------------------------------------------------- parameters
+    def get_params(self, deep: bool = True) -> dict[str, Any]:
+        """The constructor's arguments as stored (``deep`` is scikit-learn's; no effect)."""
+        return {name: getattr(self, name) for name in PARAMS}
+
+    def set_params(self, **params: Any) -> NNOE:
+        """Change constructor arguments; checked by the next ``fit``. Returns ``self``.
+
+        Raises:
+            IdentificationError: a name that is not a constructor argument.
+        """
+        unknown = sorted(set(params) - set(PARAMS))
+        if unknown:
+            raise IdentificationError(
+                f"NNOE has no parameter {', '.join(map(repr, unknown))} "
+                f"(its parameters: {', '.join(PARAMS)})"
+            )
+        for name, value in params.items():
+            setattr(self, name, value)
+        self._raw = None
+        return self
 
     # ----------------------------------------------------------------- structure
     @property
@@ -106,18 +170,17 @@ class NNOE:
     @property
     def n_regressors(self) -> int:
         """Length of phi: ``na + sum(nb)``."""
-        return self.na + sum(self.nb)
+        return int(self.na) + int(sum(self.nb))
 
     @property
     def max_lag(self) -> int:
         """Samples of history phi(t) needs: ``max(na, nk_i + nb_i - 1)``."""
-        lags = [k + b - 1 for b, k in zip(self.nb, self.nk, strict=True) if b > 0]
-        return max([self.na, *lags])
+        return int(max_lag(self.na, self.nb, self.nk))
 
     @property
     def n_params(self) -> int:
         """Number of weights and biases."""
-        return mlp.n_params(self.n_regressors, self.hidden)
+        return mlp.n_params(self.n_regressors, int(self.hidden))
 
     def regressor_names(self, output: str = "y", inputs: Sequence[str] | None = None) -> list[str]:
         """Readable names of phi's entries, e.g. ``["speed(k-1)", "pump_position(k-1)"]``."""
@@ -126,28 +189,34 @@ class NNOE:
         def lag(name: str, k: int) -> str:
             return f"{name}(k)" if k == 0 else f"{name}(k-{k})"
 
-        names = [lag(output, k) for k in range(1, self.na + 1)]
+        names = [lag(output, k) for k in range(1, int(self.na) + 1)]
         for name, b, k in zip(inputs, self.nb, self.nk, strict=True):
-            names += [lag(name, k + j) for j in range(b)]
+            names += [lag(name, int(k) + j) for j in range(int(b))]
         return names
 
     def structure(self) -> dict[str, Any]:
-        """The configuration as a JSON-serialisable dict (what model.json stores)."""
+        """The checked configuration as a JSON-serialisable dict (what model.json stores)."""
+        _check_params(self)
         return {
-            "na": self.na,
-            "nb": self.nb,
-            "nk": self.nk,
-            "hidden": self.hidden,
-            "weight_decay": self.weight_decay,
-            "seed": self.seed,
-            "restarts": self.restarts,
+            "na": int(self.na),
+            "nb": [int(b) for b in self.nb],
+            "nk": [int(k) for k in self.nk],
+            "hidden": int(self.hidden),
+            "weight_decay": float(self.weight_decay),
+            "seed": int(self.seed),
+            "restarts": int(self.restarts),
             "init": self.init,
-            "narx_iter": self.narx_iter,
-            "rel_tol": self.rel_tol,
+            "narx_iter": int(self.narx_iter),
+            "rel_tol": float(self.rel_tol),
         }
 
     # ----------------------------------------------------------------- data checks
-    def _as_inputs(self, u: Any, what: str = "u") -> np.ndarray:
+    def check_inputs(self, u: Any, what: str = "u") -> np.ndarray:
+        """``u`` as a finite float array of shape (N, n_inputs); a 1-D array for one input.
+
+        Raises:
+            IdentificationError: another shape, NaN or infinite values.
+        """
         arr = np.asarray(u, dtype=float)
         if arr.ndim == 1 and self.n_inputs == 1:
             arr = arr[:, None]
@@ -159,7 +228,12 @@ class NNOE:
             raise IdentificationError(f"{what} contains NaN or infinite values")
         return arr
 
-    def _as_output(self, y: Any, n: int, what: str = "y") -> np.ndarray:
+    def check_output(self, y: Any, n: int, what: str = "y") -> np.ndarray:
+        """``y`` as a finite float array of shape (n,) (an (n, 1) column is accepted).
+
+        Raises:
+            IdentificationError: another length, NaN or infinite values.
+        """
         arr = np.asarray(y, dtype=float)
         if arr.ndim == 2 and arr.shape[1] == 1:
             arr = arr[:, 0]
@@ -169,12 +243,36 @@ class NNOE:
             raise IdentificationError(f"{what} contains NaN or infinite values")
         return arr
 
+    def check_segments(self, segments: Sequence[Segment]) -> list[Segment]:
+        """Checked float arrays of every record; each must be longer than ``max_lag``.
+
+        Raises:
+            IdentificationError: no record, a bad array, or a record too short.
+        """
+        several = len(segments) > 1
+        checked = []
+        for i, (u, y) in enumerate(segments):
+            record = f"record {i + 1}" if several else "the record"
+            where = f"{record}: " if several else ""
+            u = self.check_inputs(u, f"{where}u")
+            y = self.check_output(y, u.shape[0], f"{where}y")
+            if u.shape[0] <= self.max_lag:
+                raise IdentificationError(
+                    f"{record} has {u.shape[0]} samples, the structure needs more than "
+                    f"max_lag = {self.max_lag}"
+                )
+            checked.append((u, y))
+        if not checked:
+            raise IdentificationError("no records to fit")
+        return checked
+
     # ----------------------------------------------------------------- training
     def fit(self, u: Any, y: Any, max_iter: int = 200) -> NNOE:
         """Train on inputs ``u`` (N x n_u) and output ``y`` (N,) by output-error LM.
 
         The first ``max_lag`` measured outputs start the simulation; the criterion covers
         the remaining ``N - max_lag`` samples. The restart of lowest criterion is kept.
+        The solves run on one BLAS thread (:mod:`.blas`), the caller's limits restored.
 
         Args:
             u: inputs, one column per input (a 1-D array for a single input).
@@ -185,51 +283,83 @@ class NNOE:
             ``self``, with the weights and the fit's statistics (``mse_``, ``fpe_``, ...).
 
         Raises:
-            IdentificationError: bad data, fewer residuals than parameters, or a
-                negative ``max_iter``.
+            IdentificationError: bad parameters, bad data, fewer residuals than
+                parameters, or a negative ``max_iter``.
+        """
+        _check_params(self)
+        u = self.check_inputs(u)
+        return self.fit_segments([(u, self.check_output(y, u.shape[0]))], max_iter)
+
+    @on_one_blas_thread
+    def fit_segments(self, segments: Sequence[Segment], max_iter: int = 200) -> NNOE:
+        """:meth:`fit` over several separate records; returns ``self``.
+
+        Each record starts its own simulation from its own first ``max_lag`` outputs, so
+        no regressor reaches from one record into the next; the scaling is computed over
+        all of them together (:mod:`.segments`). One record is exactly :meth:`fit`.
+
+        Raises:
+            IdentificationError: bad parameters, bad data, a record too short for the
+                structure, fewer residuals than parameters, or a negative ``max_iter``.
         """
         started = time.perf_counter()
-        u = self._as_inputs(u)
-        y = self._as_output(y, u.shape[0])
-        M = y.shape[0] - self.max_lag
-        p = self.n_params
+        _check_params(self)
+        checked = self.check_segments(segments)
+        L, p = self.max_lag, self.n_params
+        M = sum(y.shape[0] - L for _, y in checked)
         if p >= M:
+            n = sum(y.shape[0] for _, y in checked)
             raise IdentificationError(
-                f"too little data: {y.shape[0]} samples give {M} residuals for {p} parameters "
-                f"(need more samples than parameters; shorten the structure or record longer)"
+                f"too little data: {M} residuals for {p} parameters ({n} samples in "
+                f"{len(checked)} record(s), the first max_lag = {L} of each only start the "
+                f"simulation): record longer or choose a smaller structure"
             )
         if max_iter < 0:
             raise IdentificationError(f"max_iter must be >= 0, got {max_iter}")
-        oe, narx, scaling = self._problems(u, y)
+        oe, narx, scale = self.training_problems(checked)
         best: MarquardtResult | None = None
         runs = []
-        for r in range(self.restarts):
-            result, run = self._restart(r, oe, narx, max_iter, float(scaling["y_std"]))
+        for r in range(int(self.restarts)):
+            result, run = self._restart(r, oe, narx, max_iter, float(scale["y_std"]))
             runs.append(run)
             if best is None or result.criterion < best.criterion:
                 best = result
         assert best is not None
-        self._keep(best, scaling, M)
+        self._keep(best, scale, M)
         self.restarts_ = runs
         self.fit_seconds_ = time.perf_counter() - started
         return self
 
+    def training_problems(
+        self, segments: Sequence[Segment]
+    ) -> tuple[OutputErrorProblem | SegmentsProblem, NarxProblem, dict[str, np.ndarray]]:
+        """The OE and NARX least-squares problems a fit on checked records solves.
+
+        Returns ``(oe, narx, scaling)``; for benchmarks and diagnostics that run
+        :func:`~.marquardt.marquardt` on the same problem as :meth:`fit`.
+        """
+        scale = scaling(segments)
+        oe, narx = training_problems(segments, scale, int(self.na), [int(b) for b in self.nb],
+                                     [int(k) for k in self.nk], int(self.hidden))
+        return oe, narx, scale
+
     def _restart(
-        self, r: int, oe: OutputErrorProblem, narx: NarxProblem, max_iter: int, y_std: float
+        self, r: int, oe: OutputErrorProblem | SegmentsProblem, narx: NarxProblem,
+        max_iter: int, y_std: float,
     ) -> tuple[MarquardtResult, dict[str, Any]]:
         """Restart ``r``: random weights, the NARX start, then output-error LM.
 
         ``y_std`` (the output's scale) gives the restart's MSE in output units.
         """
-        decay = self.weight_decay
-        rng = np.random.default_rng([self.seed, r])
-        theta0 = mlp.init_params(rng, self.n_regressors, self.hidden)
+        decay = float(self.weight_decay)
+        rng = np.random.default_rng([int(self.seed), r])
+        theta0 = mlp.init_params(rng, self.n_regressors, int(self.hidden))
         narx_iters = 0
         if self.init == "narx" and self.na > 0 and self.narx_iter > 0:
-            start = marquardt(narx, theta0, max_iter=self.narx_iter, decay=decay)
+            start = marquardt(narx, theta0, max_iter=int(self.narx_iter), decay=decay)
             theta0, narx_iters = start.theta, start.n_iter
         oe.forget_reference()
-        result = marquardt(oe, theta0, max_iter=max_iter, decay=decay, rel_tol=self.rel_tol)
+        result = marquardt(oe, theta0, max_iter=max_iter, decay=decay, rel_tol=float(self.rel_tol))
         run = {
             "restart": r,
             "criterion": result.criterion,
@@ -240,16 +370,13 @@ class NNOE:
         }
         return result, run
 
-    def _keep(self, best: MarquardtResult, scaling: dict[str, np.ndarray], M: int) -> None:
+    def _keep(self, best: MarquardtResult, scale: dict[str, np.ndarray], M: int) -> None:
         """Install the best restart's weights and its statistics (FPE, history, ...)."""
-        decay = self.weight_decay
-        y_std = float(scaling["y_std"])
+        decay = float(self.weight_decay)
+        y_std = float(scale["y_std"])
         p = self.n_params
         gamma = effective_parameters(best.jacobian, decay) if decay > 0 else None
-        self.theta_ = best.theta
-        W1, w2 = mlp.unpack(self.theta_, self.n_regressors, self.hidden)
-        self.weights_ = {"W1": W1, "w2": w2}
-        self.scaling_ = scaling
+        self._install(best.theta, scale)
         self.criterion_ = best.criterion  # LM criterion, normalised units
         self.mse_ = best.sse / M * y_std**2  # in the output's units squared
         self.n_samples_ = M
@@ -259,51 +386,50 @@ class NNOE:
         self.history_ = [2.0 * h * y_std**2 for h in best.history]
         self.n_iter_ = best.n_iter
         self.stop_reason_ = best.stop_reason
-        self._raw = None
-
-    def _problems(
-        self, u: np.ndarray, y: np.ndarray
-    ) -> tuple[OutputErrorProblem, NarxProblem, dict[str, np.ndarray]]:
-        """The OE and NARX least-squares problems of checked data, and the scaling."""
-        L = self.max_lag
-        u_mean, u_std = u.mean(axis=0), u.std(axis=0)
-        y_mean, y_std = float(y.mean()), float(y.std())
-        u_std = np.where(u_std > 0, u_std, 1.0)  # a constant input carries no information
-        y_std = y_std if y_std > 0 else 1.0
-        un = (u - u_mean) / u_std
-        yn = (y - y_mean) / y_std
-        Xu = input_regressors(un, L, self.nb, self.nk, 0)
-        target = yn[L:]
-        oe = OutputErrorProblem(Xu, target, yn[L - self.na : L], self.na, self.hidden)
-        narx = NarxProblem(np.hstack([output_lags(yn, L, self.na), Xu]), target, self.hidden)
-        scaling = {
-            "u_mean": u_mean,
-            "u_std": u_std,
-            "y_mean": np.array(y_mean),
-            "y_std": np.array(y_std),
-        }
-        return oe, narx, scaling
 
     @property
     def fpe(self) -> float:
         """Final Prediction Error of the fitted model (output units squared)."""
-        self._check_fitted()
+        self.check_fitted()
         return self.fpe_
 
-    def _check_fitted(self) -> None:
+    def check_fitted(self) -> _Structure:
+        """The structure the weights belong to, as checked integers.
+
+        Refused when there are no weights, or when ``set_params`` changed the structure
+        since they were set (they no longer fit it).
+        """
         if not hasattr(self, "theta_"):
             raise NotFittedError("this NNOE has no weights yet: call fit() or load a model")
+        fitted = self.fitted_structure_
+        if (self.na, list(self.nb), list(self.nk), self.hidden) != fitted:
+            raise NotFittedError(
+                f"the structure changed since the weights were set (they are for na={fitted[0]} "
+                f"nb={fitted[1]} nk={fitted[2]} hidden={fitted[3]}): call fit() again"
+            )
+        return fitted
+
+    def _install(self, theta: np.ndarray, scale: dict[str, np.ndarray]) -> None:
+        """Weights, scaling and the structure they belong to (of checked parameters)."""
+        self.fitted_structure_: _Structure = (
+            int(self.na), [int(b) for b in self.nb], [int(k) for k in self.nk], int(self.hidden))
+        self.theta_ = theta
+        W1, w2 = mlp.unpack(self.theta_, self.n_regressors, int(self.hidden))
+        self.weights_ = {"W1": W1, "w2": w2}
+        self.scaling_ = scale
+        self._raw = None
 
     def set_weights(self, theta: np.ndarray, scaling: dict[str, np.ndarray]) -> None:
-        """Install weights and scaling (used by :func:`load_model`); no training info."""
+        """Install weights and scaling (used by :func:`load_model`); no training info.
+
+        Raises:
+            IdentificationError: bad parameters, or a weight count that does not match.
+        """
+        _check_params(self)
         theta = np.asarray(theta, dtype=float).ravel()
         if theta.size != self.n_params:
             raise IdentificationError(f"expected {self.n_params} weights, got {theta.size}")
-        self.theta_ = theta.copy()
-        W1, w2 = mlp.unpack(self.theta_, self.n_regressors, self.hidden)
-        self.weights_ = {"W1": W1, "w2": w2}
-        self.scaling_ = {k: np.asarray(v, dtype=float) for k, v in scaling.items()}
-        self._raw = None
+        self._install(theta.copy(), {k: np.asarray(v, dtype=float) for k, v in scaling.items()})
 
     # ----------------------------------------------------------------- simulation
     def simulate(self, u: Any, y0: Any = ()) -> np.ndarray:
@@ -314,14 +440,14 @@ class NNOE:
         result; the model computes samples ``n0 .. N-1``, holding ``u`` at its first
         sample where the regressor reaches before sample 0.
         """
-        self._check_fitted()
-        u = self._as_inputs(u)
+        na, nb, nk, hidden = self.check_fitted()
+        u = self.check_inputs(u)
         y0 = np.atleast_1d(np.asarray(y0, dtype=float))
         n0 = y0.shape[0]
         N = u.shape[0]
-        if y0.ndim != 1 or n0 < self.na or n0 > N:
+        if y0.ndim != 1 or n0 < na or n0 > N:
             raise IdentificationError(
-                f"y0 must hold between na={self.na} and N={N} initial outputs, got {y0.shape}"
+                f"y0 must hold between na={na} and N={N} initial outputs, got {y0.shape}"
             )
         if not np.all(np.isfinite(y0)):
             raise IdentificationError("y0 contains NaN or infinite values")
@@ -329,8 +455,8 @@ class NNOE:
         y_mean, y_std = float(sc["y_mean"]), float(sc["y_std"])
         un = (u - sc["u_mean"]) / sc["u_std"]
         yn0 = (y0 - y_mean) / y_std
-        Xu = input_regressors(un, n0, self.nb, self.nk, self.max_lag)
-        problem = OutputErrorProblem(Xu, np.empty(0), yn0[n0 - self.na :], self.na, self.hidden)
+        Xu = input_regressors(un, n0, nb, nk, max_lag(na, nb, nk))
+        problem = OutputErrorProblem(Xu, np.empty(0), yn0[n0 - na :], na, hidden)
         out = np.empty(N)
         out[:n0] = y0
         out[n0:] = problem.simulate(self.theta_) * y_std + y_mean
@@ -344,14 +470,10 @@ class NNOE:
         W1raw = W1 / s, b1raw = b1 - W1raw m, w2raw = y_s w2, b2raw = y_s b2 + y_m.
         """
         if self._raw is None:
-            self._check_fitted()
+            na, nb, _, _ = self.check_fitted()
             sc = self.scaling_
-            m = np.concatenate(
-                [np.full(self.na, float(sc["y_mean"])), np.repeat(sc["u_mean"], self.nb)]
-            )
-            s = np.concatenate(
-                [np.full(self.na, float(sc["y_std"])), np.repeat(sc["u_std"], self.nb)]
-            )
+            m = np.concatenate([np.full(na, float(sc["y_mean"])), np.repeat(sc["u_mean"], nb)])
+            s = np.concatenate([np.full(na, float(sc["y_std"])), np.repeat(sc["u_std"], nb)])
             W1, w2 = self.weights_["W1"], self.weights_["w2"]
             W1raw = W1[:, :-1] / s
             b1raw = W1[:, -1] - W1raw @ m
@@ -367,9 +489,10 @@ class NNOE:
             u_past: per input ``[u_i(t), u_i(t-1), ...]`` (note: starts at lag 0),
                 at least ``nk_i + nb_i`` values where nb_i > 0.
         """
-        parts = [np.asarray(y_past[: self.na], dtype=float)]
-        for hist, b, k in zip(u_past, self.nb, self.nk, strict=True):
-            parts.append(np.asarray(hist[k : k + b], dtype=float))
+        na, nb, nk = int(self.na), self.nb, self.nk
+        parts = [np.asarray(y_past[:na], dtype=float)]
+        for hist, b, k in zip(u_past, nb, nk, strict=True):
+            parts.append(np.asarray(hist[int(k) : int(k) + int(b)], dtype=float))
         phi = np.concatenate(parts)
         if phi.shape[0] != self.n_regressors:
             raise IdentificationError(
@@ -395,3 +518,12 @@ class NNOE:
             f"NNOE(na={self.na}, nb={self.nb}, nk={self.nk}, hidden={self.hidden}, "
             f"weight_decay={self.weight_decay}, seed={self.seed})"
         )
+
+
+def clone(model: NNOE) -> NNOE:
+    """An unfitted NNOE with the same parameters (scikit-learn's ``clone``).
+
+    The parameters are copied, so changing the copy's (``set_params``) leaves
+    ``model`` as it was.
+    """
+    return type(model)(**copy.deepcopy(model.get_params()))

@@ -59,8 +59,8 @@ def run_fit(job: FitJob) -> FitOutcome:
     """Fit one job; failures come back as messages so one bad candidate stops nothing."""
     model = NNOE(
         job.na,
-        job.nb,
-        job.nk,
+        list(job.nb),
+        list(job.nk),
         job.hidden,
         job.weight_decay,
         job.seed,

@@ -59,6 +59,12 @@ def nnoe_sensitivities(dF_dtheta_t: np.ndarray, dF_dy: np.ndarray) -> np.ndarray
     return psi
 
 
+def max_lag(na: int, nb: Sequence[int], nk: Sequence[int]) -> int:
+    """Samples of history phi(t) needs: ``max(na, nk_i + nb_i - 1)``."""
+    lags = [k + b - 1 for b, k in zip(nb, nk, strict=True) if b > 0]
+    return max([na, *lags])
+
+
 def input_regressors(
     u: np.ndarray, t_start: int, nb: Sequence[int], nk: Sequence[int], pad: int
 ) -> np.ndarray:

@@ -1,9 +1,11 @@
-"""An NNOE fitted and simulated on several separate records, and held-out splits of them.
+"""Several separate records as one output-error problem, and held-out splits of them.
 
 Each record (segment) starts its own simulation from its own first ``max_lag`` measured
 outputs, so no regressor reaches across from one record into the next: the output-error
 problem of several segments stacks their residuals and Jacobians, the NARX start stacks
-their regressor rows, and the normalisation is computed over all of them together.
+their regressor rows, and the normalisation is computed once, over all of them together
+(:func:`scaling`). A single record is the case of one segment: ``NNOE.fit`` and
+``NNOE.fit_segments`` build their problems here alike.
 
 :func:`make_folds` gives the held-out splits model selection judges candidates on: a
 time-ordered tail of a single record (the model never sees the future it is judged on),
@@ -12,7 +14,6 @@ or, with several records, cross-validation over records.
 
 from __future__ import annotations
 
-import time
 from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import Any
@@ -20,9 +21,7 @@ from typing import Any
 import numpy as np
 
 from .errors import IdentificationError
-from .marquardt import MarquardtResult
-from .nnoe import NNOE
-from .problems import NarxProblem, OutputErrorProblem, input_regressors, output_lags
+from .problems import NarxProblem, OutputErrorProblem, input_regressors, max_lag, output_lags
 
 #: One record: inputs (N x n_u) and output (N,).
 Segment = tuple[np.ndarray, np.ndarray]
@@ -50,8 +49,12 @@ class SegmentsProblem:
         return np.vstack([p.jacobian(theta, c) for p, c in zip(self.parts, cache, strict=True)])
 
 
-def _scaling(segments: Sequence[Segment]) -> dict[str, np.ndarray]:
-    """Mean and standard deviation of every signal over all records together."""
+def scaling(segments: Sequence[Segment]) -> dict[str, np.ndarray]:
+    """Mean and standard deviation of every signal over all records together.
+
+    A constant signal gets a unit scale: it carries no information, and dividing by zero
+    would turn it into NaN.
+    """
     u = np.vstack([s[0] for s in segments])
     y = np.concatenate([s[1] for s in segments])
     u_std = u.std(axis=0)
@@ -64,69 +67,31 @@ def _scaling(segments: Sequence[Segment]) -> dict[str, np.ndarray]:
     }
 
 
-def _problems(
-    model: NNOE, segments: Sequence[Segment], scaling: dict[str, np.ndarray]
-) -> tuple[SegmentsProblem, NarxProblem]:
-    """The OE problem and the NARX start of ``model`` over every record."""
-    L, na = model.max_lag, model.na
+def training_problems(
+    segments: Sequence[Segment],
+    scale: dict[str, np.ndarray],
+    na: int,
+    nb: Sequence[int],
+    nk: Sequence[int],
+    hidden: int,
+) -> tuple[OutputErrorProblem | SegmentsProblem, NarxProblem]:
+    """The output-error problem and the NARX start of one structure over every record.
+
+    ``segments`` are checked records, each longer than the structure's ``max_lag``; one
+    record gives its :class:`OutputErrorProblem` itself, not a stack of one.
+    """
+    L = max_lag(na, nb, nk)
     oe_parts, narx_rows, narx_target = [], [], []
     for u, y in segments:
-        un = (u - scaling["u_mean"]) / scaling["u_std"]
-        yn = (y - float(scaling["y_mean"])) / float(scaling["y_std"])
-        Xu = input_regressors(un, L, model.nb, model.nk, 0)
-        oe_parts.append(OutputErrorProblem(Xu, yn[L:], yn[L - na : L], na, model.hidden))
+        un = (u - scale["u_mean"]) / scale["u_std"]
+        yn = (y - float(scale["y_mean"])) / float(scale["y_std"])
+        Xu = input_regressors(un, L, nb, nk, 0)
+        oe_parts.append(OutputErrorProblem(Xu, yn[L:], yn[L - na : L], na, hidden))
         narx_rows.append(np.hstack([output_lags(yn, L, na), Xu]))
         narx_target.append(yn[L:])
-    narx = NarxProblem(np.vstack(narx_rows), np.concatenate(narx_target), model.hidden)
-    return SegmentsProblem(oe_parts), narx
-
-
-def check_segments(model: NNOE, segments: Sequence[Segment]) -> list[Segment]:
-    """Checked float arrays of every record; each must be longer than the model's lags."""
-    checked = []
-    for i, (u, y) in enumerate(segments):
-        u = model._as_inputs(u, f"record {i + 1}: u")
-        y = model._as_output(y, u.shape[0], f"record {i + 1}: y")
-        if u.shape[0] <= model.max_lag:
-            raise IdentificationError(
-                f"record {i + 1} has {u.shape[0]} samples, the structure needs more than "
-                f"max_lag = {model.max_lag}"
-            )
-        checked.append((u, y))
-    if not checked:
-        raise IdentificationError("no records to fit")
-    return checked
-
-
-def fit_segments(model: NNOE, segments: Sequence[Segment], max_iter: int = 200) -> NNOE:
-    """:meth:`NNOE.fit` over several records (see the module docstring); returns ``model``.
-
-    Raises:
-        IdentificationError: bad data, a record too short for the structure, or fewer
-            residuals than parameters.
-    """
-    started = time.perf_counter()
-    checked = check_segments(model, segments)
-    M = sum(y.shape[0] - model.max_lag for _, y in checked)
-    if model.n_params >= M:
-        raise IdentificationError(
-            f"too little data: {M} residuals for {model.n_params} parameters (record longer "
-            f"or choose a smaller structure)"
-        )
-    scaling = _scaling(checked)
-    oe, narx = _problems(model, checked, scaling)
-    best: MarquardtResult | None = None
-    runs = []
-    for r in range(model.restarts):
-        result, run = model._restart(r, oe, narx, max_iter, float(scaling["y_std"]))  # type: ignore[arg-type]
-        runs.append(run)
-        if best is None or result.criterion < best.criterion:
-            best = result
-    assert best is not None
-    model._keep(best, scaling, M)
-    model.restarts_ = runs
-    model.fit_seconds_ = time.perf_counter() - started
-    return model
+    narx = NarxProblem(np.vstack(narx_rows), np.concatenate(narx_target), hidden)
+    oe = oe_parts[0] if len(oe_parts) == 1 else SegmentsProblem(oe_parts)
+    return oe, narx
 
 
 @dataclass(frozen=True)
@@ -156,19 +121,3 @@ def make_folds(segments: Sequence[Segment], tail: float = 0.25, max_folds: int =
         train = [s for i, s in enumerate(segments) if i not in set(group.tolist())]
         folds.append(Fold(train, held))
     return folds
-
-
-def free_run_errors(model: NNOE, held: Sequence[Segment], skip: int) -> np.ndarray:
-    """Free-run errors of ``model`` on records it did not see, from their first outputs.
-
-    Each record starts from its first ``skip >= max_lag`` measured outputs and its errors
-    after them count, so candidates of different lags are judged on the same samples.
-    """
-    errors = []
-    for u, y in held:
-        start = max(skip, model.max_lag)
-        if len(y) <= start:
-            continue
-        yhat = model.simulate(u, y[:start])
-        errors.append(y[start:] - yhat[start:])
-    return np.concatenate(errors) if errors else np.empty(0)

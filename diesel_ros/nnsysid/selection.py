@@ -19,8 +19,9 @@ from typing import Any
 
 import numpy as np
 
+from .blas import on_one_blas_thread
 from .errors import IdentificationError
-from .nnoe import NNOE
+from .nnoe import NNOE, check_structure
 from .parallel import FitJob, FitOutcome, FitPool
 
 Structure = tuple[int, tuple[int, ...], tuple[int, ...]]
@@ -36,7 +37,7 @@ def as_structure(candidate: Any) -> Structure:
         raise IdentificationError(
             f"a structure candidate must be (na, nb, nk) with nb, nk sequences: {candidate!r}"
         ) from exc
-    NNOE(structure[0], structure[1], structure[2], 1)  # validates
+    check_structure(structure[0], structure[1], structure[2], 1)
     return structure
 
 
@@ -137,8 +138,8 @@ def _checked_structures(problems: Mapping[str, SelectionProblem]) -> dict[str, l
             raise IdentificationError(f"{name}: hidden-unit counts must be positive integers")
         structures[name] = [as_structure(c) for c in prob.candidates]
         probe = NNOE(*structures[name][0], hidden=1)
-        prob.u = probe._as_inputs(prob.u, f"{name}: u")
-        prob.y = probe._as_output(prob.y, prob.u.shape[0], f"{name}: y")
+        prob.u = probe.check_inputs(prob.u, f"{name}: u")
+        prob.y = probe.check_output(prob.y, prob.u.shape[0], f"{name}: y")
     return structures
 
 
@@ -250,6 +251,7 @@ def _hidden_stage(
     return stages
 
 
+@on_one_blas_thread
 def select_structures(
     problems: Mapping[str, SelectionProblem],
     settings: FitSettings,

@@ -12,15 +12,10 @@ from ident_synthetic import aprbs_like, known_nnoe
 
 from diesel_ros.benchmarks.nnoe import narendra_system
 from diesel_ros.fitting.dataset import Experiment
-from diesel_ros.fitting.generic import (
-    fit_model,
-    load_model_dir,
-    one_blas_thread,
-    save_model_dir,
-)
+from diesel_ros.fitting.generic import fit_model, load_model_dir, save_model_dir
 from diesel_ros.identification import NNOE, IdentificationError, ModelFileError
 from diesel_ros.nnsysid.heldout import SearchSpace, select_nnoe
-from diesel_ros.nnsysid.segments import _problems, fit_segments, make_folds
+from diesel_ros.nnsysid.segments import make_folds, training_problems
 
 UNIT = {"u_mean": np.zeros(1), "u_std": np.ones(1), "y_mean": np.array(0.0),
         "y_std": np.array(1.0)}
@@ -38,11 +33,12 @@ def test_no_regressor_reaches_across_experiments() -> None:
     u_a, u_b = aprbs_like(200, seed=1), aprbs_like(150, seed=2)
     y_a = net.simulate(u_a, [0.0])
     y_b = net.simulate(u_b, [2.5])  # far from where record a ends
-    oe, _ = _problems(net, [(u_a, y_a), (u_b, y_b)], UNIT)
+    oe, _ = training_problems([(u_a, y_a), (u_b, y_b)], UNIT, net.na, net.nb, net.nk, net.hidden)
     e, _ = oe.residuals(net.theta_)
     assert e.size == 199 + 149
     assert float(np.max(np.abs(e))) < 1e-12
-    glued, _ = _problems(net, [(np.vstack([u_a, u_b]), np.concatenate([y_a, y_b]))], UNIT)
+    glued, _ = training_problems([(np.vstack([u_a, u_b]), np.concatenate([y_a, y_b]))], UNIT,
+                                 net.na, net.nb, net.nk, net.hidden)
     assert float(np.max(np.abs(glued.residuals(net.theta_)[0]))) > 0.1
 
 
@@ -52,7 +48,7 @@ def test_fit_over_experiments_recovers_the_system() -> None:
     for seed, y0 in ((1, 0.0), (2, 2.5), (3, -2.0)):
         u = aprbs_like(250, seed=seed)
         segs.append((u, net.simulate(u, [y0])))
-    model = fit_segments(NNOE(1, [1], [1], 3, restarts=2), segs, max_iter=100)
+    model = NNOE(1, [1], [1], 3, restarts=2).fit_segments(segs, max_iter=100)
     assert model.n_samples_ == 3 * 249
     u_t = aprbs_like(400, seed=9)
     y_t = net.simulate(u_t, [0.0])
@@ -88,8 +84,7 @@ def test_heldout_selection_beats_fpe_on_a_short_noisy_record() -> None:
     5 of the 6 seeds (measured: 0.62 0.50 0.99 0.73 0.59 0.42 of it), 35 % on average."""
     space = SearchSpace(orders=((2, 2), (3, 3)), hidden_candidates=(4, 10),
                         decays=(0.0, 1e-2), max_iter=100, final_max_iter=100, nk=1)
-    with one_blas_thread():  # 2 BLAS threads on busy cores: 40x slower here
-        ratios = [_compare_on_seed(space, seed) for seed in range(6)]
+    ratios = [_compare_on_seed(space, seed) for seed in range(6)]
     assert sum(r < 0.9 for r in ratios) >= 5, ratios
     assert float(np.mean(ratios)) < 0.75, ratios
 

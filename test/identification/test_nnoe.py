@@ -148,10 +148,16 @@ def test_bad_data_is_refused(u, y, match):
         dict(init="bogus"),
     ],
 )
-def test_bad_structures_are_refused(kwargs):
+def test_bad_structures_are_refused_by_fit_not_by_the_constructor(kwargs):
+    """scikit-learn's rule: the constructor stores, ``fit`` (and ``set_weights``) check."""
     args = dict(na=1, nb=[1], nk=[1], hidden=3) | kwargs
+    model = NNOE(**args)
+    assert model.get_params() | args == model.get_params()  # stored as given
+    u = np.random.default_rng(0).uniform(-1, 1, (200, 1))
     with pytest.raises(IdentificationError):
-        NNOE(**args)
+        model.fit(u, np.tanh(np.cumsum(u[:, 0]) * 0.1), max_iter=2)
+    with pytest.raises(IdentificationError):
+        model.set_weights(np.zeros(13), {})
 
 
 def test_unfitted_model_says_so():
