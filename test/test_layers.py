@@ -1,11 +1,14 @@
 """The layer rule, checked: the core never imports ROS, nodes, system or cli; no cycles.
 
-Layers, lowest first: the ROS-free core (engine, signals, bag, identification, control and
-the top-level modules), then nodes, then system, then cli and benchmarks. A module may
-import its own layer and the ones below, never above; a private module (``_name``) only
-from its own package; and no two modules may import each other, directly or through
-others. Every import counts, the ones inside functions too: they run as soon as the
-function does.
+Layers, lowest first: the ROS-free core, in floors of its own (engine, signals, bag and
+the top-level modules; then nnsysid, the generic identification engine; then
+identification, the Diesel pipeline, and fitting, the generic fit, which never import
+each other; then control), then nodes, then system, then cli, benchmarks and testing. A
+module may import its own layer and the ones below, never above; a private module
+(``_name``) only from its own package; no module reads a private name (``_x``) that
+another module defines, by import or as an attribute; and no two modules may import each
+other, directly or through others. Every import counts, the ones inside functions too:
+they run as soon as the function does.
 """
 
 from __future__ import annotations
@@ -90,6 +93,129 @@ def test_private_modules_stay_in_their_package(module: str) -> None:
         private = [i for i, p in enumerate(parts) if p.startswith("_") and p != "__init__"]
         if private and not module.startswith(".".join(parts[: private[0]]) + "."):
             pytest.fail(f"{module} imports the private {target}")
+
+
+def _private(name: str) -> bool:
+    return name.startswith("_") and not (name.startswith("__") and name.endswith("__"))
+
+
+def _private_names(tree: ast.AST) -> tuple[set[str], list[tuple[int, str]]]:
+    """The private names a module defines, and the ones it reads from outside itself.
+
+    Defined: functions, classes, assigned names and assigned attributes (``self._x =``).
+    Read from outside: ``from m import _x`` of a name (not a module), and ``obj._x``
+    where ``obj`` is not ``self`` or ``cls``.
+    """
+    defined: set[str] = set()
+    read: list[tuple[int, str]] = []
+    for node in ast.walk(tree):
+        if isinstance(node, (ast.FunctionDef, ast.AsyncFunctionDef, ast.ClassDef)):
+            defined.add(node.name)
+        elif isinstance(node, ast.Name) and isinstance(node.ctx, ast.Store):
+            defined.add(node.id)
+        elif isinstance(node, ast.Attribute) and isinstance(node.ctx, ast.Store):
+            defined.add(node.attr)
+        elif isinstance(node, ast.Attribute) and _private(node.attr):
+            if not (isinstance(node.value, ast.Name) and node.value.id in ("self", "cls")):
+                read.append((node.lineno, node.attr))
+        elif isinstance(node, ast.ImportFrom) and node.level == 0 and node.module:
+            read += [(node.lineno, a.name) for a in node.names if _private(a.name)
+                     and not _is_module(f"{node.module}.{a.name}")]
+        elif isinstance(node, ast.ImportFrom):
+            read += [(node.lineno, a.name) for a in node.names if _private(a.name)]
+    return defined, read
+
+
+PRIVATE = {name: _private_names(ast.parse(path.read_text(encoding="utf-8")))
+           for name, path in MODULES.items()}
+DEFINED_BY: dict[str, set[str]] = {}
+for _module, (_defined, _) in PRIVATE.items():
+    for _name in _defined:
+        DEFINED_BY.setdefault(_name, set()).add(_module)
+# Private attributes of third-party objects whose names one of our modules happens to
+# define too (the checker cannot tell the types apart), each with the reason it is read.
+FOREIGN_PRIVATE = {
+    # rclpy.Node has no public list of the declared names nor of the overrides given
+    ("diesel_ros.nodes.parameters", "_parameters"),
+}
+
+
+@pytest.mark.parametrize("module", sorted(MODULES))
+def test_no_module_reads_a_private_name_of_another(module: str) -> None:
+    defined, read = PRIVATE[module]
+    others = [(line, name) for line, name in read if name not in defined
+              and DEFINED_BY.get(name, set()) - {module}
+              and (module, name) not in FOREIGN_PRIVATE]
+    assert not others, (
+        f"{module} reads private names of other modules: "
+        + ", ".join(f"{name} (line {line}, defined in {sorted(DEFINED_BY[name])})"
+                    for line, name in others))
+
+
+def test_the_private_name_check_sees_a_violation() -> None:
+    defined, read = _private_names(ast.parse(
+        "from diesel_ros.nnsysid.nnoe import _x\nclass A:\n    def f(self, m):\n"
+        "        self._own = m._restart(1)\n        return self._own\n"))
+    assert "_own" in defined and "_restart" not in defined
+    assert {name for _, name in read} == {"_x", "_restart"}
+
+
+def test_the_diesel_pipeline_and_the_generic_fit_stay_apart() -> None:
+    """identification and fitting share nnsysid, never each other's code.
+
+    The one exception is identification's ``__init__``: it re-exports the names that
+    lived there before the split, for code written against the single package.
+    """
+    for module, imports in GRAPH.items():
+        pkg = module.split(".")[1] if "." in module else ""
+        other = {"identification": "fitting", "fitting": "identification"}.get(pkg)
+        if other is None or module == "diesel_ros.identification":
+            continue
+        crossing = sorted(m for m in imports if m.split(".")[1:2] == [other])
+        assert not crossing, f"{module} imports {crossing}"
+
+
+def _reexports() -> dict[str, set[str]]:
+    """Per package ``__init__``, the names it only re-exports from another package."""
+    found: dict[str, set[str]] = {}
+    for module, path in MODULES.items():
+        if path.name != "__init__.py" or module == "diesel_ros":
+            continue
+        for node in ast.parse(path.read_text(encoding="utf-8")).body:
+            if isinstance(node, ast.ImportFrom) and node.level >= 2:
+                found.setdefault(module, set()).update(a.asname or a.name for a in node.names)
+    return found
+
+
+REEXPORTS = _reexports()
+
+
+def _through_reexports(module: str, source: str) -> list[str]:
+    """The names ``module`` imports from a package ``__init__`` that only re-exports them."""
+    init = module in MODULES and MODULES[module].name == "__init__.py"
+    package = module.split(".") if init else module.split(".")[:-1]
+    through = []
+    for node in ast.walk(ast.parse(source)):
+        if not isinstance(node, ast.ImportFrom):
+            continue
+        base = package[: len(package) - node.level + 1] if node.level else []
+        origin = ".".join([*base, *(node.module.split(".") if node.module else [])])
+        through += [a.name for a in node.names if a.name in REEXPORTS.get(origin, ())]
+    return through
+
+
+@pytest.mark.parametrize("module", sorted(MODULES))
+def test_no_module_imports_through_a_compatibility_reexport(module: str) -> None:
+    """A name another package's ``__init__`` re-exports is imported where it lives."""
+    through = _through_reexports(module, MODULES[module].read_text(encoding="utf-8"))
+    assert not through, f"{module} imports {through} through a re-export"
+
+
+def test_the_reexport_check_sees_a_violation() -> None:
+    assert {"NNOE", "fit_model"} <= REEXPORTS["diesel_ros.identification"]
+    bad = ("from ..identification import NNOE, load_model\n"
+           "from diesel_ros.identification import fpe\n")
+    assert _through_reexports("diesel_ros.control.x", bad) == ["NNOE", "fpe"]
 
 
 def _cycles(graph: dict[str, set[str]]) -> list[list[str]]:

@@ -102,6 +102,7 @@ def run(args: argparse.Namespace) -> int:
     stderr, the FIT summary to stdout as JSON.
     """
     from diesel_ros.identification import IdentificationOptions, identify_engine
+    from diesel_ros.progress import Progress
 
     check_args(args)
     train, ts = load_record(args.bag)
@@ -119,7 +120,7 @@ def run(args: argparse.Namespace) -> int:
     started = time.monotonic()
     with output_directory(args.out, args.force) as out:
         report = identify_engine(train, validation, ts, out, options=options,
-                                 progress=lambda msg: print(msg, file=sys.stderr, flush=True))
+                                 progress=Progress())
     _warn_poor_fit(report.get("fit") or {})
     print(json.dumps({"fit": report.get("fit"), "fit_units": "% (100 (1 - ||y - y_sim|| / "
                       "||y - mean y||))", "seconds": round(time.monotonic() - started, 1),

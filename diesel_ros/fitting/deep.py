@@ -16,7 +16,7 @@ from __future__ import annotations
 
 import math
 import time
-from collections.abc import Callable, Sequence
+from collections.abc import Sequence
 from dataclasses import asdict, dataclass
 from typing import Any
 
@@ -24,8 +24,7 @@ import numpy as np
 
 from ..nnsysid.errors import IdentificationError
 from ..nnsysid.segments import Segment, scaling
-
-Progress = Callable[[str], None]
+from ..progress import Report
 
 
 @dataclass(frozen=True)
@@ -193,7 +192,7 @@ def fit_deep(
     held: Sequence[Segment],
     settings: DeepSettings | None = None,
     skip: int = 0,
-    progress: Progress | None = None,
+    progress: Report | None = None,
 ) -> tuple[DeepModel, dict[str, Any]]:
     """Train the deep model on ``train``, early-stopped on its free run over ``held``.
 
@@ -216,7 +215,7 @@ def fit_deep(
 
 def _train(
     train: Sequence[Segment], held: Sequence[Segment], settings: DeepSettings, device: str,
-    skip: int, say: Progress,
+    skip: int, say: Report,
 ) -> tuple[DeepModel, dict[str, Any]]:
     """The Adam loop of :func:`fit_deep`, with early stopping and the time limit."""
     torch = _torch()

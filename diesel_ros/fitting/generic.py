@@ -1,10 +1,11 @@
 """Fit, simulate, save and load a single MISO model of any system (``diesel-ros fit``).
 
 :func:`fit_model` takes experiments (:mod:`.dataset`) and returns a :class:`FittedModel`:
-an NNOE chosen by held-out free-run error (:mod:`.heldout`), a deep SUBNET model
-(:mod:`.deep`), or with ``kind="auto"`` whichever of the two free-runs better on the
-same held-out data. Both are judged on the split :func:`.segments.make_folds` makes
-(the deep model on its last fold), so the comparison is on data neither was trained on.
+an NNOE chosen by held-out free-run error (:mod:`diesel_ros.nnsysid.heldout`), a deep
+SUBNET model (:mod:`.deep`), or with ``kind="auto"`` whichever of the two free-runs better
+on the same held-out data. Both are judged on the split
+:func:`diesel_ros.nnsysid.segments.make_folds` makes (the deep model on its last fold),
+so the comparison is on data neither was trained on.
 
 A model directory is ``model.json`` (kind, columns, structure, scaling, the selection
 report) and ``weights.safetensors``, format ``diesel_ros.generic_model``; loading runs
@@ -18,7 +19,7 @@ import math
 import shutil
 import tempfile
 import time
-from collections.abc import Callable, Sequence
+from collections.abc import Sequence
 from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any
@@ -32,9 +33,9 @@ from ..nnsysid.heldout import SearchSpace, free_run_errors, select_nnoe
 from ..nnsysid.metrics import fit_percent
 from ..nnsysid.nnoe import NNOE, clone
 from ..nnsysid.segments import Segment, make_folds
+from ..progress import Report
 from .dataset import Experiment
 
-Progress = Callable[[str], None]
 KINDS = ("auto", "nnoe", "deep")
 GENERIC_FORMAT = FileFormat(
     name="diesel_ros.generic_model", version=1, header_file="model.json", error=ModelFileError
@@ -112,7 +113,7 @@ def fit_model(
     kind: str = "auto",
     space: SearchSpace | None = None,
     deep_settings: Any = None,
-    progress: Progress | None = None,
+    progress: Report | None = None,
 ) -> FittedModel:
     """Fit a model of ``output`` from ``inputs`` over the experiments (module doc).
 
@@ -149,7 +150,7 @@ class _Fitted:
 
 
 def _fit_nnoe(
-    segments: list[Segment], space: SearchSpace, progress: Progress | None, compare: bool
+    segments: list[Segment], space: SearchSpace, progress: Report | None, compare: bool
 ) -> _Fitted:
     """The NNOE chosen by held-out error; with ``compare``, also scored on the last fold."""
     selection = select_nnoe(segments, space, progress)
@@ -176,7 +177,7 @@ def _skip(space: SearchSpace, segments: list[Segment]) -> int:
 
 
 def _fit_deep(
-    segments: list[Segment], space: SearchSpace, settings: Any, progress: Progress | None
+    segments: list[Segment], space: SearchSpace, settings: Any, progress: Report | None
 ) -> _Fitted:
     """The deep model, trained on the last fold and early-stopped on its held-out part."""
     from .deep import DeepSettings, fit_deep

@@ -17,7 +17,7 @@ from __future__ import annotations
 import json
 import platform
 import time
-from collections.abc import Callable, Mapping, Sequence
+from collections.abc import Mapping, Sequence
 from dataclasses import asdict, dataclass
 from pathlib import Path
 from typing import Any
@@ -31,10 +31,10 @@ from ..nnsysid.metrics import fit_percent
 from ..nnsysid.nnoe import NNOE
 from ..nnsysid.parallel import FitJob, FitPool
 from ..nnsysid.selection import FitSettings, SelectionProblem, StructureSelection, select_structures
+from ..progress import Report
 from .engine_model import N_CYL, PUMP, DieselEngineModel, SubModel, engine_default_u_f_max_mg
 from .storage import save_model
 
-Progress = Callable[[str], None]
 StructureSpec = tuple[int, tuple[int, ...], tuple[int, ...]]
 
 #: Inputs of each sub-model, eq. (5)-(6) plus the airflow estimate.
@@ -200,7 +200,7 @@ def _final_restarts(
     settings: FitSettings,
     opts: IdentificationOptions,
     pool: FitPool,
-    say: Progress,
+    say: Report,
 ) -> dict[str, list[dict[str, Any]]]:
     """Refit each selected structure from more seeds; keep the lowest criterion.
 
@@ -358,7 +358,7 @@ def _fit_settings(opts: IdentificationOptions) -> FitSettings:
 def _select(
     problems: Mapping[str, SelectionProblem],
     opts: IdentificationOptions,
-    say: Progress,
+    say: Report,
     timings: dict[str, float],
 ) -> tuple[dict[str, StructureSelection], dict[str, list[dict[str, Any]]]]:
     """Step 1 of the module docstring: select every sub-model, then refit from more seeds."""
@@ -463,7 +463,7 @@ def identify_engine(
     out_dir: Path,
     *,
     options: IdentificationOptions | None = None,
-    progress: Progress | None = None,
+    progress: Report | None = None,
 ) -> dict[str, Any]:
     """Identify the interconnected engine model and write model, report and figures.
 

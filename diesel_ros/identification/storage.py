@@ -162,7 +162,7 @@ def _network(st: dict[str, Any], where: str) -> NNOE:
             init=str(st.get("init", "narx")),
             narx_iter=int(st.get("narx_iter", 50)),
             rel_tol=float(st.get("rel_tol", 1e-7)),
-        )
+        ).validate()
     except (IdentificationError, TypeError, ValueError) as exc:
         raise ModelFileError(f"{where}: bad structure ({exc})") from None
 

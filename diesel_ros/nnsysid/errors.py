@@ -1,4 +1,4 @@
-"""Exceptions of the identification area.
+"""Exceptions of system identification: the generic engine, the Diesel pipeline, the fit.
 
 Everything the public API raises on bad input or bad files derives from
 :class:`IdentificationError`, so callers (the CLI) can catch one type and print its

@@ -34,20 +34,19 @@ where 100 iterations and 1 restart give 90.7 %.
 from __future__ import annotations
 
 import time
-from collections.abc import Callable, Sequence
+from collections.abc import Sequence
 from dataclasses import asdict, dataclass, field, replace
 from typing import Any
 
 import numpy as np
 from scipy.signal import lfilter, lfiltic
 
+from ..progress import Report
 from .blas import on_one_blas_thread
 from .errors import IdentificationError
 from .nnoe import NNOE
 from .problems import input_regressors, output_lags
 from .segments import Fold, Segment, make_folds, scaling
-
-Progress = Callable[[str], None]
 
 
 @dataclass(frozen=True)
@@ -156,7 +155,7 @@ def _pick(rows: list[dict[str, Any]], tolerance: float) -> dict[str, Any]:
 class _Stages:
     """Scores candidates stage by stage, remembering every row for the report."""
 
-    def __init__(self, folds: list[Fold], space: SearchSpace, skip: int, say: Progress) -> None:
+    def __init__(self, folds: list[Fold], space: SearchSpace, skip: int, say: Report) -> None:
         self.folds, self.space, self.skip, self.say = folds, space, skip, say
         self.table: list[dict[str, Any]] = []
         self.done: dict[_Candidate, dict[str, Any]] = {}
@@ -181,7 +180,7 @@ class _Stages:
 
 @on_one_blas_thread
 def select_nnoe(
-    segments: Sequence[Segment], space: SearchSpace | None = None, progress: Progress | None = None
+    segments: Sequence[Segment], space: SearchSpace | None = None, progress: Report | None = None
 ) -> Selection:
     """Choose and train an NNOE for ``segments`` by held-out free-run error (module doc).
 
@@ -196,7 +195,7 @@ def select_nnoe(
     return _select(segments, space or SearchSpace(), progress or (lambda _msg: None))
 
 
-def _select(segments: Sequence[Segment], space: SearchSpace, say: Progress) -> Selection:
+def _select(segments: Sequence[Segment], space: SearchSpace, say: Report) -> Selection:
     """:func:`select_nnoe` with its defaults resolved."""
     started = time.perf_counter()
     folds = make_folds(segments, space.tail)

@@ -161,6 +161,18 @@ class NNOE:
         self._raw = None
         return self
 
+    def validate(self) -> NNOE:
+        """Check every constructor argument now (``fit`` does it too); returns ``self``.
+
+        For code that builds models from stored or user data and wants the error before
+        any work starts.
+
+        Raises:
+            IdentificationError: an argument out of range, with what is wrong.
+        """
+        _check_params(self)
+        return self
+
     # ----------------------------------------------------------------- structure
     @property
     def n_inputs(self) -> int:

@@ -13,19 +13,19 @@ busy even when one output has few candidates.
 from __future__ import annotations
 
 import math
-from collections.abc import Callable, Iterator, Mapping, Sequence
+from collections.abc import Iterator, Mapping, Sequence
 from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
 
+from ..progress import Report
 from .blas import on_one_blas_thread
 from .errors import IdentificationError
 from .nnoe import NNOE, check_structure
 from .parallel import FitJob, FitOutcome, FitPool
 
 Structure = tuple[int, tuple[int, ...], tuple[int, ...]]
-Progress = Callable[[str], None]
 
 
 def as_structure(candidate: Any) -> Structure:
@@ -159,7 +159,7 @@ class _Fitter:
     """Builds the fits of a selection and reports each one as it ends."""
 
     def __init__(
-        self, problems: Mapping[str, SelectionProblem], settings: FitSettings, say: Progress
+        self, problems: Mapping[str, SelectionProblem], settings: FitSettings, say: Report
     ) -> None:
         self.problems, self.settings, self.say = problems, settings, say
 
@@ -256,7 +256,7 @@ def select_structures(
     problems: Mapping[str, SelectionProblem],
     settings: FitSettings,
     pool: FitPool,
-    progress: Progress | None = None,
+    progress: Report | None = None,
 ) -> dict[str, StructureSelection]:
     """Figure 2 for several outputs at once (see the module docstring).
 
@@ -306,7 +306,7 @@ def select_structure(
     max_iter: int = 100,
     seed: int = 0,
     n_workers: int = 2,
-    progress: Progress | None = None,
+    progress: Report | None = None,
     name: str = "y",
 ) -> StructureSelection:
     """Select (na, nb, nk) and then the hidden-unit count by minimum FPE (Figure 2).

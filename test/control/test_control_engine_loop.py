@@ -5,6 +5,7 @@ import pytest
 
 engine = pytest.importorskip("diesel_ros.engine")
 
+from diesel_ros.benchmarks.control_step import bench_control_step  # noqa: E402
 from diesel_ros.control import (  # noqa: E402
     BaselineController,
     ControllerConfig,
@@ -15,7 +16,6 @@ from diesel_ros.control import (  # noqa: E402
     run_closed_loop,
     train_online,
 )
-from diesel_ros.benchmarks.control_step import bench_control_step  # noqa: E402
 from diesel_ros.signals.reference import ReferenceProfile  # noqa: E402
 
 PROFILE = ReferenceProfile.from_dict({

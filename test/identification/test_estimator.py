@@ -107,3 +107,12 @@ def test_the_limit_is_restored_when_a_fit_fails() -> None:
         with pytest.raises(IdentificationError):
             NNOE(1, [1], [1], 3).fit_segments([(u, y), (u[:1], y[:1])])
         assert set(_blas_threads()) == {2}
+
+
+def test_validate_checks_now_what_fit_would_check() -> None:
+    m = NNOE(1, [1], [1], 3)
+    assert m.validate() is m
+    with pytest.raises(IdentificationError, match="hidden must be a positive integer"):
+        m.set_params(hidden=0).validate()
+    with pytest.raises(IdentificationError, match="nb and nk must be sequences"):
+        NNOE(1, 2, [1], 3).validate()

@@ -40,6 +40,8 @@ def _set_sub(key, value):
     (_set_sub("regressors", ["foo"]), "'regressors' is ['foo']"),
     (_set_sub("n_params", 3), "'n_params' is 3"),
     (_set_sub("inputs", ["foo"]), "speed"),
+    (lambda doc: doc["submodels"]["speed"]["structure"].update(hidden=0), "bad structure"),
+    (lambda doc: doc["submodels"]["speed"]["structure"].update(restarts=0), "restarts"),
 ])
 def test_edited_values_are_refused(tmp_path: Path, edit, needle: str) -> None:
     with pytest.raises(ModelFileError, match=r"model\.json") as err:
