@@ -19,18 +19,16 @@
   <exec_depend>ament_index_python</exec_depend>
   <exec_depend>launch</exec_depend>
   <exec_depend>launch_ros</exec_depend>
-  <!-- Python packages with a distribution package (rosdep keys of rosdistro's python.yaml) -->
+  <!-- Python packages under keys of rosdistro's rosdep/python.yaml (checked with rosdep
+       against the kilted distribution). The ones without a key (safetensors, mcap,
+       zstandard, lz4, threadpoolctl) are pip installs: README.md, "Install". -->
   <exec_depend>python3-numpy</exec_depend>
   <exec_depend>python3-scipy</exec_depend>
   <exec_depend>python3-numba</exec_depend>
   <exec_depend>python3-matplotlib</exec_depend>
   <exec_depend>python3-yaml</exec_depend>
-  <exec_depend>python3-zstandard</exec_depend>
-  <exec_depend>python3-lz4</exec_depend>
-  <!-- pip-only packages, under their -pip rosdep keys -->
-  <exec_depend>python3-safetensors-pip</exec_depend>
-  <exec_depend>python3-mcap-pip</exec_depend>
-  <exec_depend>python3-mcap-ros2-support-pip</exec_depend>
+  <exec_depend>casadi-pip</exec_depend>
+  <exec_depend>mcap-ros2-support</exec_depend>
   <exec_depend>python3-rosbags-pip</exec_depend>
 
   <test_depend>python3-pytest</test_depend>

@@ -38,31 +38,32 @@ if any(cmd in sys.argv for cmd in ("bdist_wheel", "editable_wheel")):
     shims = sorted(str(p) for p in Path("resource/shims").glob("*"))
     data_files.append((f"lib/{PACKAGE}", shims))
 
+# Compatible ranges; requirements.lock pins the exact versions `make` installs. package.xml
+# names the same dependencies by their rosdep keys (test/test_dependencies.py keeps the two
+# lists in step).
+INSTALL_REQUIRES = [
+    "numpy>=1.26,<3",
+    "scipy>=1.11,<2",
+    "threadpoolctl>=3.1,<4",
+    "numba>=0.59",
+    "matplotlib>=3.7,<4",
+    "PyYAML>=6.0,<7",
+    "safetensors>=0.4,<1",
+    "mcap>=1.1,<2",
+    "mcap-ros2-support>=0.5,<1",
+    "rosbags>=0.10,<1",
+    "zstandard>=0.22",
+    "lz4>=4.0,<5",
+    # the NMPC controller (IPOPT ships inside the wheel)
+    "casadi>=3.8,<3.9",
+]
+
 setup(
     name=PACKAGE,
     version="0.1.0",
     packages=find_packages(exclude=["test", "test.*"]),
     data_files=data_files,
-    # Compatible ranges; requirements.lock pins the exact versions `make` installs.
-    install_requires=[
-        "numpy>=1.26,<3",
-        "scipy>=1.11,<2",
-        "threadpoolctl>=3.1,<4",
-        "numba>=0.59",
-        "matplotlib>=3.7,<4",
-        "PyYAML>=6.0,<7",
-        "safetensors>=0.4,<1",
-        "mcap>=1.1,<2",
-        "mcap-ros2-support>=0.5,<1",
-        "rosbags>=0.10,<1",
-        "zstandard>=0.22",
-        "lz4>=4.0,<5",
-        # the NMPC controller (IPOPT ships inside the wheel)
-        "casadi>=3.8,<3.9",
-        # diesel-ros compare --scheduler: fan the runs out to a Dask cluster
-        "dask>=2026.1",
-        "distributed>=2026.1",
-    ],
+    install_requires=INSTALL_REQUIRES,
     extras_require={
         # The ROS 2 (Kilted) wheels from PyPI, for a venv without a ROS 2 install; on a
         # ROS 2 install rclpy and the messages come from ROS (package.xml, rosdep).
@@ -76,6 +77,9 @@ setup(
         "test": ["pytest>=8", "pytest-timeout>=2.3"],
         # diesel-ros fit --kind deep|auto (the SUBNET model); imported only there.
         "deep": ["torch>=2.2"],
+        # diesel-ros compare --scheduler: fan the runs out to a Dask cluster; imported only
+        # there (diesel_ros.system.cluster says which extra is missing).
+        "cluster": ["dask>=2026.1", "distributed>=2026.1"],
     },
     zip_safe=True,
     maintainer="diesel_ros developers",

@@ -66,6 +66,37 @@ METRIC_UNITS = {"samples": "samples", "speed_rmse": "rpm", "speed_rmse_transient
                 "training_criterion": "normalised (half the pass sum of eq. 22 terms)"}
 
 
+#: The optional extras of setup.py, by the modules each brings: what to install when a
+#: command needs one that is missing.
+EXTRAS: dict[str, tuple[str, ...]] = {"cluster": ("dask", "distributed"), "deep": ("torch",)}
+
+
+def require_extra(extra: str, what: str) -> None:
+    """CommandError naming ``pip install 'diesel_ros[EXTRA]'`` when the extra is missing.
+
+    The extras (dask and distributed for ``compare --scheduler``, torch for the deep
+    models) are not installed by a plain ``pip install .``; a command that needs one says
+    so before it starts, in one line, rather than failing with an ImportError mid-run.
+    Only looks the modules up (``find_spec``), so the check costs no import.
+    """
+    import importlib.util
+
+    missing = [name for name in EXTRAS[extra] if importlib.util.find_spec(name) is None]
+    if missing:
+        raise CommandError(
+            f"{what} needs the {extra!r} extra ({', '.join(missing)} not installed): "
+            f"pip install 'diesel_ros[{extra}]' (or pip install {' '.join(EXTRAS[extra])})")
+
+
+def check_scheduler(address: str) -> None:
+    """``--scheduler``: empty (local workers) or a Dask address, with the cluster extra."""
+    if not address:
+        return
+    if not address.startswith(("tcp://", "tls://", "inproc://")):
+        raise CommandError(f"--scheduler must look like tcp://HOST:PORT, got {address!r}")
+    require_extra("cluster", "--scheduler")
+
+
 # -- checked arguments ----------------------------------------------------------------
 def check_number(name: str, value: float, *, lo: float | None = None,
                  hi: float | None = None, lo_open: bool = False) -> float:

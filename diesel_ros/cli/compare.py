@@ -18,6 +18,7 @@ from diesel_ros.cli._run import (
     SafeInterrupt,
     add_force,
     check_number,
+    check_scheduler,
     guarded,
     output_directory,
 )
@@ -55,8 +56,7 @@ def run(args: argparse.Namespace) -> int:
     check_number("--workers", args.workers, lo=1, hi=256)
     if args.seeds is not None:
         check_number("--seeds", args.seeds, lo=1, hi=1000)
-    if args.scheduler and not args.scheduler.startswith(("tcp://", "tls://", "inproc://")):
-        raise CommandError(f"--scheduler must look like tcp://HOST:PORT, got {args.scheduler!r}")
+    check_scheduler(args.scheduler)
     if not (args.model / "model.json").is_file():
         raise CommandError(f"--model {args.model} is not a model directory (no model.json)")
     kw = {"plants": tuple(args.plants), "workers": args.workers, "scheduler": args.scheduler,
