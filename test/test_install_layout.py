@@ -1,8 +1,21 @@
-"""The installed layout that ``ros2 run diesel_ros NAME`` relies on, in the pip install.
+"""The installed layout that ``ros2 run diesel_ros NAME`` relies on, for each install kind.
 
 ros2run finds ``<prefix>/lib/diesel_ros/NAME`` where ``<prefix>`` is the AMENT_PREFIX_PATH
-entry holding the package marker. The Makefile installs the package into the venv, so
-the venv is that prefix here; each executable must start a node and end cleanly.
+entry holding the package marker; ``diesel-ros loop --processes`` starts the nodes from
+the same place (:func:`diesel_ros.system.share.executable`). Three kinds of install lay
+the prefix out differently, and :func:`check_install` checks what each one promises:
+
+- ``pip`` (a wheel into a venv, as the Makefile does): the prefix is that Python's
+  ``sys.prefix``, the console scripts are in ``<prefix>/bin`` and ``lib/diesel_ros/``
+  holds shims that exec them;
+- ``colcon`` (``colcon build``): an isolated prefix ``install/diesel_ros`` with the
+  console scripts themselves in ``lib/diesel_ros/`` and a copy of the package in its
+  site-packages;
+- ``colcon-symlink`` (``colcon build --symlink-install``): the same prefix, but the data
+  files link back to the workspace and the package is imported from the sources.
+
+The tests here check the install this test run sees (the Makefile's pip install, or the
+colcon install under ``colcon test``); test_colcon_layout.py builds both colcon kinds.
 """
 
 from __future__ import annotations
@@ -18,6 +31,8 @@ import pytest
 
 EXECUTABLES = ("engine", "excitation", "reference", "controller", "baseline", "recorder",
                "player", "nmpc")
+#: Everything ``ros2 run diesel_ros NAME`` can start: the nodes and the command line.
+RUNNABLE = (*EXECUTABLES, "diesel-ros")
 
 
 def _prefix() -> Path:
@@ -26,15 +41,76 @@ def _prefix() -> Path:
     return Path(get_package_prefix("diesel_ros"))
 
 
-def test_marker_and_manifest_installed() -> None:
-    prefix = _prefix()
-    assert prefix == Path(sys.prefix)
+def install_kind(prefix: Path) -> str:
+    """``pip``, ``colcon`` or ``colcon-symlink``: who laid out ``prefix``."""
+    if not (prefix / "share/colcon-core/packages/diesel_ros").is_file():
+        return "pip"
+    return "colcon-symlink" if (prefix / "share/diesel_ros/package.xml").is_symlink() \
+        else "colcon"
+
+
+def _site_packages(prefix: Path) -> Path:
+    found = sorted((prefix / "lib").glob("python3*/site-packages"))
+    assert found, f"no site-packages under {prefix}/lib"
+    return found[0]
+
+
+def check_install(prefix: Path, python_prefix: Path | None = None) -> str:
+    """Assert what the install at ``prefix`` promises for its kind; return the kind.
+
+    ``python_prefix`` is the ``sys.prefix`` of the Python a pip install went into.
+    """
+    kind = install_kind(prefix)
     assert (prefix / "share/ament_index/resource_index/packages/diesel_ros").is_file()
     manifest = (prefix / "share/diesel_ros/package.xml").read_text()
     assert "<build_type>ament_python</build_type>" in manifest
-    for name in EXECUTABLES:
+    share = prefix / "share/diesel_ros"
+    assert (share / "models/default/model.json").is_file()
+    assert (share / "launch/closed_loop.launch.py").is_file()
+    assert (share / "config/engine.yaml").is_file()
+    for name in RUNNABLE:
         exe = prefix / "lib" / "diesel_ros" / name
         assert exe.is_file() and os.access(exe, os.X_OK), exe
+        text = exe.read_text()
+        if kind == "pip":  # a shim that execs the console script of the same prefix
+            assert text.startswith("#!/bin/sh") and f"/bin/{name}" in text, exe
+            assert os.access(prefix / "bin" / name, os.X_OK), prefix / "bin" / name
+        else:  # colcon: the console script itself, on a Python interpreter
+            head = text.splitlines()[0]
+            assert head.startswith("#!") and "python" in head, f"{exe}: {head}"
+    if kind == "pip":
+        assert python_prefix is None or prefix == python_prefix, (prefix, python_prefix)
+    site = _site_packages(prefix)
+    if kind in ("pip", "colcon"):  # a copy of the package in the prefix's site-packages
+        assert (site / "diesel_ros/system/share.py").is_file()
+        assert not (site / "diesel_ros").is_symlink()
+    if kind == "colcon-symlink":
+        assert (share / "config/engine.yaml").is_symlink()
+        link = next(site.glob("*.egg-link"), None) or next(site.glob("__editable__*"), None)
+        assert link is not None, f"no development link in {site}"
+    return kind
+
+
+def test_the_installed_prefix_keeps_its_promises() -> None:
+    """The prefix the ament index gives holds what this kind of install promises."""
+    check_install(_prefix(), python_prefix=Path(sys.prefix))
+
+
+def test_processes_start_the_nodes_of_the_ament_prefix() -> None:
+    """``diesel-ros loop --processes`` runs what ``ros2 run`` would, from the same prefix."""
+    from diesel_ros.system.processes import executable
+
+    for name in EXECUTABLES:
+        assert Path(executable(name)) == _prefix() / "lib" / "diesel_ros" / name
+
+
+def test_a_missing_executable_is_named(monkeypatch: pytest.MonkeyPatch,
+                                       tmp_path: Path) -> None:
+    from diesel_ros.system import share
+
+    monkeypatch.setattr(share, "package_prefix", lambda: tmp_path)
+    with pytest.raises(FileNotFoundError, match=f"no executable 'engine' in {tmp_path}"):
+        share.executable("engine")
 
 
 def _extra_args(name: str, tmp_path: Path, model: Path) -> list[str]:

@@ -18,7 +18,6 @@ import sys
 import time
 from collections.abc import Iterator
 from contextlib import contextmanager
-from pathlib import Path
 
 from rclpy.node import Node
 from std_msgs.msg import Float64
@@ -28,6 +27,7 @@ from diesel_ros.nodes.gate import SampleGate
 from diesel_ros.nodes.qos import SAMPLE_QOS
 from diesel_ros.nodes.runtime import EXECUTORS
 from diesel_ros.system.session import LocalSession
+from diesel_ros.system.share import executable
 
 
 @contextmanager
@@ -71,7 +71,7 @@ def ping_pong(n: int = 3000, executor: str = "single", echo_executor: str = "sin
 
 def lockstep(n: int = 2000, executor: str = "single", engine_executor: str = "single") -> float:
     """Engine samples per second, engine in another process, driven one command a sample."""
-    exe = Path(sys.prefix) / "lib" / "diesel_ros" / "engine"
+    exe = executable("engine")
     cmd = [str(exe), "--ros-args", "-p", "mode:=lockstep", "-p", f"executor:={engine_executor}"]
     with _partner(cmd, executor) as session:
         node = session.add(lambda **kw: Node("bench_driver", **kw))

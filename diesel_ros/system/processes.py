@@ -1,22 +1,22 @@
 """The closed loop with one process per node: the installed executables, as ``ros2 run``.
 
 For users who want the deployed topology without ros2 launch (``diesel-ros loop
---processes``): each node is started from ``<prefix>/lib/diesel_ros/NAME`` with the
-parameters of :func:`diesel_ros.system.loop.loop_parameters`, and a probe in this process
-collects the samples until the last one.
+--processes``): each node is started from ``<prefix>/lib/diesel_ros/NAME``, the prefix
+being the package's in the ament index (:func:`diesel_ros.system.share.package_prefix`),
+with the parameters of :func:`diesel_ros.system.loop.loop_parameters`, and a probe in
+this process collects the samples until the last one.
 """
 
 from __future__ import annotations
 
 import signal
 import subprocess
-import sys
 import time
 from dataclasses import replace
-from pathlib import Path
 
 import numpy as np
 
+from diesel_ros.system import share
 from diesel_ros.system.loop import LoopSpec, loop_parameters
 from diesel_ros.system.probe import Probe
 from diesel_ros.system.session import LocalSession
@@ -29,8 +29,12 @@ class NodeProcessError(RuntimeError):
 
 
 def executable(name: str) -> str:
-    """Where ``ros2 run diesel_ros NAME`` finds the executable in this installation."""
-    return str(Path(sys.prefix) / "lib" / "diesel_ros" / name)
+    """Where ``ros2 run diesel_ros NAME`` finds the executable: the package's ament prefix.
+
+    Wherever the package was installed (pip into a venv, ``colcon build``, ``colcon build
+    --symlink-install``), not necessarily under this Python's ``sys.prefix``.
+    """
+    return str(share.executable(name))
 
 
 def ros_args(params: dict[str, object]) -> list[str]:

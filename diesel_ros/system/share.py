@@ -1,9 +1,11 @@
-"""Where the installed package keeps its data: config, launch files, the default model.
+"""Where the installed package keeps its files: executables, config, launch, the model.
 
-``ros2 launch`` and ``diesel-ros loop`` find the default model in the same place, the
-package's share directory: ``<prefix>/share/diesel_ros`` after ``pip install`` or
-``colcon build`` alike (the ament index when it knows the package, else this Python's
-prefix).
+``ros2 run``, ``ros2 launch`` and ``diesel-ros loop`` find the package the same way: its
+prefix in the ament index (the ``AMENT_PREFIX_PATH`` entry holding the package marker),
+which is the venv after ``pip install``, ``install/diesel_ros`` after ``colcon build``
+(plain or ``--symlink-install``). When the index does not know the package (a pip install
+with no ``AMENT_PREFIX_PATH``), this Python's prefix is the one pip installed into.
+Executables are in ``<prefix>/lib/diesel_ros``, data in ``<prefix>/share/diesel_ros``.
 """
 
 from __future__ import annotations
@@ -11,31 +13,47 @@ from __future__ import annotations
 import sys
 from pathlib import Path
 
-__all__ = ["PACKAGE", "default_model", "share_directory"]
+__all__ = ["PACKAGE", "default_model", "executable", "package_prefix", "share_directory"]
 
 PACKAGE = "diesel_ros"
 
 
-def share_directory() -> Path:
-    """The package's share directory; FileNotFoundError if the package is not installed."""
+def package_prefix() -> Path:
+    """The install prefix of the package; FileNotFoundError if it is not installed."""
     try:
-        from ament_index_python.packages import (
-            PackageNotFoundError,
-            get_package_share_directory,
-        )
+        from ament_index_python.packages import PackageNotFoundError, get_package_prefix
     except ImportError:  # a plain Python install without the ament index
         pass
     else:
         try:
-            return Path(get_package_share_directory(PACKAGE))
+            return Path(get_package_prefix(PACKAGE))
         except (PackageNotFoundError, LookupError, ValueError, OSError):
             pass  # not in the index, or no AMENT_PREFIX_PATH at all: try this prefix
-    candidate = Path(sys.prefix) / "share" / PACKAGE
-    if (candidate / "package.xml").is_file():
+    candidate = Path(sys.prefix)
+    if (candidate / "share" / PACKAGE / "package.xml").is_file():
         return candidate
     raise FileNotFoundError(
-        f"the {PACKAGE} share directory is not installed (looked in the ament index and "
-        f"{candidate}); install the package with pip or colcon")
+        f"the {PACKAGE} package is not installed (looked in the ament index and "
+        f"{candidate}); install it with pip or colcon and source the workspace")
+
+
+def share_directory() -> Path:
+    """The package's share directory; FileNotFoundError if the package is not installed."""
+    return package_prefix() / "share" / PACKAGE
+
+
+def executable(name: str) -> Path:
+    """``<prefix>/lib/diesel_ros/NAME``, what ``ros2 run diesel_ros NAME`` runs.
+
+    FileNotFoundError naming the prefix when the install has no such executable.
+    """
+    prefix = package_prefix()
+    exe = prefix / "lib" / PACKAGE / name
+    if not exe.is_file():
+        raise FileNotFoundError(
+            f"no executable {name!r} in {exe.parent} (the {PACKAGE} prefix found through "
+            f"the ament index); reinstall the package (make install or colcon build)")
+    return exe
 
 
 def default_model() -> Path:

@@ -2,11 +2,8 @@
 
 from __future__ import annotations
 
-import shutil
 import signal
 import subprocess
-import sys
-from pathlib import Path
 
 import pytest
 from rclpy.node import Node
@@ -16,11 +13,12 @@ from diesel_ros import topics
 from diesel_ros.engine import EngineConfig, VirtualEngine
 from diesel_ros.nodes.gate import SampleGate
 from diesel_ros.nodes.qos import SAMPLE_QOS
+from diesel_ros.system.share import executable
 
 
 def _engine_exe() -> str:
-    exe = Path(sys.prefix) / "lib" / "diesel_ros" / "engine"
-    return str(exe) if exe.exists() else shutil.which("engine") or "engine"
+    """The installed engine wherever the package is (pip, colcon): its ament prefix."""
+    return str(executable("engine"))
 
 
 @pytest.mark.parametrize("engine_executor", ["single", "events"])
