@@ -78,7 +78,7 @@ def _column_index(path: Path, header: list[str] | None, name: str) -> int:
     """The index of column ``name``: a header name, else a 0-based number."""
     if header is not None and name in header:
         return header.index(name)
-    if name.isdigit():
+    if name.isascii() and name.isdigit():  # str.isdigit() also takes "²", which int() refuses
         return int(name)
     known = ", ".join(repr(h) for h in (header or []) if h) or "none (no header row)"
     raise DataError(f"{path}: no column {name!r} (columns: {known})")
