@@ -15,7 +15,7 @@ export MPLBACKEND := Agg
 # Runs a command on a freshly locked, localhost-only ROS domain.
 ROS := $(PY) -m diesel_ros.ros_env --
 
-.PHONY: venv install test pytest demo bench lint model clean
+.PHONY: venv install test pytest fuzz demo bench lint model clean
 
 $(STAMP): requirements.txt requirements.lock
 	test -x $(PY) || $(PYTHON) -m venv $(VENV)
@@ -34,6 +34,11 @@ test: install
 # Tests of the working tree without reinstalling: make pytest T=test/identification
 pytest: $(STAMP)
 	$(ROS) $(PY) -m pytest -q $(T)
+
+# Every parser of user input under generated input (test/fuzz, hypothesis): the same tests
+# as make test runs with a fixed few hundred cases, here 25x as many and new ones each run.
+fuzz: $(STAMP)
+	DIESEL_FUZZ=fuzz $(ROS) $(PY) -m pytest -q test/fuzz --hypothesis-show-statistics $(T)
 
 # The default model that ships in the package (share/diesel_ros/models/default):
 # identified from the shipped bags, written aside and swapped in only when complete.

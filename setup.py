@@ -73,7 +73,7 @@ setup(
             "ros-rmw-fastrtps-cpp>=9.3,<10",
             "ros-ament-index-python>=1.11,<2",
         ],
-        "test": ["pytest>=8", "pytest-timeout>=2.3"],
+        "test": ["pytest>=8", "pytest-timeout>=2.3", "hypothesis>=6.100"],
         # diesel-ros fit --kind deep|auto (the SUBNET model); imported only there.
         "deep": ["torch>=2.2"],
     },
