@@ -218,15 +218,20 @@ class ReferenceProfile:
         if isinstance(source, Path) or ("\n" not in source and (
                 source.endswith((".yaml", ".yml")) or Path(source).is_file())):
             try:
-                text = Path(source).read_text()
+                text = Path(source).read_text(encoding="utf-8")
             except OSError as exc:
                 raise ProfileError(f"cannot read profile {source}: {exc.strerror}") from None
+            except UnicodeDecodeError as exc:  # a binary file given as --profile
+                raise ProfileError(
+                    f"profile {source} is not a text (UTF-8) YAML file ({exc.reason})") from None
         else:
             text = source
         try:
             data = yaml.safe_load(text)
         except yaml.YAMLError as exc:
             raise ProfileError(f"profile is not valid YAML: {exc}") from None
+        except RecursionError:  # PyYAML recurses once per level: "[[[[..." of a few hundred
+            raise ProfileError("profile is not valid YAML: nested too deeply") from None
         return cls.from_dict(data)
 
     def as_dict(self) -> dict[str, Any]:
