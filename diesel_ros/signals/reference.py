@@ -45,6 +45,9 @@ class ProfileError(ValueError):
 _TOP_KEYS = {"sample_time", "initial_speed", "segments", "opacity"}
 _OPACITY_KEYS = {"limit", "transient_limit", "transient_window"}
 _SEGMENT_KEYS = {"hold", "step", "ramp", "duration"}
+#: The longest profile, in samples (about 11.6 days at Ts = 0.1 s): a hold of 1e9 s, or a
+#: sample time of 1e-300 s, would otherwise ask numpy for terabytes before any check.
+MAX_SAMPLES = 10**7
 
 
 @dataclass(frozen=True)
@@ -148,10 +151,16 @@ class ReferenceProfile:
         if not segments:
             raise ProfileError("segments: at least one segment is needed")
         self.segments = list(segments)
+        length = sum(s.duration + s.hold for s in self.segments) / self.sample_time
+        if not length < MAX_SAMPLES:
+            raise ProfileError(f"the profile is {length:.3g} samples long; at most {MAX_SAMPLES} "
+                               f"({MAX_SAMPLES * self.sample_time:g} s at this sample_time)")
         self._speed = self._sample_speed()
         if len(self._speed) < 2:
             raise ProfileError("the profile is shorter than two samples")
-        self.window_samples = round(self.transient_window / self.sample_time)
+        # capped at the profile's length, which it covers whole: 1e300 s / 1e-300 s is inf
+        self.window_samples = round(min(self.transient_window / self.sample_time,
+                                        len(self._speed)))
         self._transient = transient_mask(self._speed, self.window_samples)
         self._opacity = np.where(
             self._transient, self.transient_opacity_limit, self.opacity_limit
