@@ -44,19 +44,19 @@ def examples(ci: int) -> settings:
     return settings(max_examples=ci * (FUZZ_FACTOR if PROFILE == "fuzz" else 1))
 
 
-class CaseTimeout(Exception):
+class CaseTimeoutError(Exception):
     """A generated case ran past its time limit: the parser hangs (or nearly) on it."""
 
 
 @contextmanager
 def case_time_limit(seconds: float = 10.0) -> Iterator[None]:
-    """Raise :class:`CaseTimeout` in the main thread if the block runs past ``seconds``.
+    """Raise :class:`CaseTimeoutError` in the main thread if the block runs past ``seconds``.
 
     SIGALRM, as pytest-timeout's signal method also uses: its handler and the time left
     on its timer are put back afterwards, so the per-test timeout keeps running.
     """
     def _expired(_signum: int, _frame: FrameType | None) -> None:
-        raise CaseTimeout(f"case ran past its {seconds} s limit")
+        raise CaseTimeoutError(f"case ran past its {seconds} s limit")
 
     previous = signal.signal(signal.SIGALRM, _expired)
     left, interval = signal.setitimer(signal.ITIMER_REAL, seconds)
