@@ -164,7 +164,7 @@ def _check_identity(fmt: FileFormat, doc: Mapping[str, Any], where: str) -> None
     """Refuse a header of another format, or of this format at another version."""
     name = doc.get("format")
     keys = {fmt.name: VERSION_KEY, **dict(fmt.legacy)}
-    if name not in keys:
+    if not isinstance(name, str) or name not in keys:  # a list or object is no format name
         raise fmt.corrupt(f"{where}: not a {fmt.name} file (format {name!r})")
     version = doc.get(keys[name])
     if version != fmt.version or isinstance(version, bool):
