@@ -258,6 +258,9 @@ def _scaling(doc: dict[str, Any], n_u: int, where: str) -> dict[str, np.ndarray]
         out = {k: np.asarray(sc[k], dtype=float) for k in ("u_mean", "u_std", "y_mean", "y_std")}
     except (KeyError, TypeError, ValueError):
         raise ModelFileError(f"{where}: 'scaling' lacks a field or holds a non-number") from None
+    if out["y_mean"].size != 1 or out["y_std"].size != 1:  # [] or [1, 2]: not one number
+        raise ModelFileError(f"{where}: 'scaling' y_mean and y_std must be one number each")
+    out["y_mean"], out["y_std"] = out["y_mean"].reshape(()), out["y_std"].reshape(())
     if out["u_mean"].shape != (n_u,) or out["u_std"].shape != (n_u,) or not all(
         np.all(np.isfinite(v)) for v in out.values()) or np.any(out["u_std"] <= 0) or not (
             float(out["y_std"]) > 0):
