@@ -74,6 +74,16 @@ def _build(cls: type[_Config], data: Any, where: str) -> _Config:
     if unknown:
         raise CorruptControllerFileError(f"{where}: unknown fields {sorted(unknown)}")
     kwargs: dict[str, Any] = {k: (math.inf if v is None else v) for k, v in data.items()}
+    defaults = cls()
+    for name, value in kwargs.items():
+        # the dataclasses trust their callers' types; a file is no such caller
+        default = getattr(defaults, name)
+        want: type | tuple[type, ...] = (
+            bool if isinstance(default, bool) else int if isinstance(default, int)
+            else (int, float) if isinstance(default, float) else type(default))
+        if not isinstance(value, want) or (isinstance(value, bool) and want is not bool):
+            raise CorruptControllerFileError(
+                f"{where}: {name} must be {getattr(want, '__name__', 'a number')}, got {value!r}")
     try:
         return cls(**kwargs)
     except (ControlError, TypeError, ValueError) as exc:
