@@ -16,14 +16,17 @@ off, since this shared 2-core machine makes wall-clock deadlines flaky.
 
 from __future__ import annotations
 
+import copy
 import os
 import signal
 import time
 from collections.abc import Iterator
 from contextlib import contextmanager
 from types import FrameType
+from typing import Any
 
 from hypothesis import HealthCheck, settings
+from hypothesis import strategies as st
 
 #: ``make fuzz`` runs each test with this many times its CI number of cases.
 FUZZ_FACTOR = 25
@@ -69,3 +72,74 @@ def case_time_limit(seconds: float = 10.0) -> Iterator[None]:
         if left > 0:
             signal.setitimer(signal.ITIMER_REAL,
                              max(left - (time.monotonic() - start), 1e-3), interval)
+
+
+# -- mutations ---------------------------------------------------------------------------
+#: JSON values a hand edit or a damaged file may leave where a number, list or object was.
+JSON_VALUES = st.recursive(
+    st.one_of(st.none(), st.booleans(), st.integers(-2**70, 2**70),
+              st.floats(allow_nan=True, allow_infinity=True), st.text(max_size=6),
+              st.sampled_from([0, -1, 1, 2, 10**9, 10**18, 1e300, -0.0, "", "nan", "²"])),
+    lambda inner: st.one_of(st.lists(inner, max_size=3),
+                            st.dictionaries(st.text(max_size=4), inner, max_size=3)),
+    max_leaves=6)
+
+
+def _paths(doc: Any, prefix: tuple[Any, ...] = ()) -> list[tuple[Any, ...]]:
+    """Every key path of a JSON document (dict keys and list indices), the root excluded."""
+    out: list[tuple[Any, ...]] = []
+    items = (doc.items() if isinstance(doc, dict)
+             else enumerate(doc) if isinstance(doc, list) else ())
+    for key, value in items:
+        out.append((*prefix, key))
+        out.extend(_paths(value, (*prefix, key)))
+    return out
+
+
+@st.composite
+def mutated_json(draw: st.DrawFn, doc: dict[str, Any]) -> Any:
+    """``doc`` after one to three edits: a value replaced, a key deleted or renamed."""
+    doc = copy.deepcopy(doc)
+    for _ in range(draw(st.integers(1, 3))):
+        paths = _paths(doc)
+        if not paths:
+            break
+        path = draw(st.sampled_from(paths))
+        parent = doc
+        for key in path[:-1]:
+            parent = parent[key]
+        how = draw(st.sampled_from(["replace", "replace", "delete", "rename"]))
+        if how == "replace":
+            parent[path[-1]] = draw(JSON_VALUES)
+        elif how == "delete":
+            del parent[path[-1]]
+        elif isinstance(parent, dict):
+            parent[draw(st.text(max_size=4))] = parent.pop(path[-1])
+    return doc
+
+
+@st.composite
+def mutated_bytes(draw: st.DrawFn, data: bytes, head: int | None = None) -> bytes:
+    """``data`` with bytes flipped, inserted or deleted, or cut short.
+
+    ``head`` (when given) draws most positions from the first ``head`` bytes, where a
+    file's header lies and most checks are.
+    """
+    buf = bytearray(data)
+    if draw(st.integers(0, 4)) == 0:
+        return bytes(buf[: draw(st.integers(0, max(len(buf) - 1, 0)))])
+    for _ in range(draw(st.integers(1, 4))):
+        top = len(buf) if head is None or draw(st.booleans()) else min(head, len(buf))
+        if top == 0:
+            break
+        at = draw(st.integers(0, top - 1))
+        how = draw(st.sampled_from(["flip", "set", "insert", "delete"]))
+        if how == "flip":
+            buf[at] ^= 1 << draw(st.integers(0, 7))
+        elif how == "set":
+            buf[at] = draw(st.sampled_from([0x00, 0xFF, 0x7F, 0x80, ord("9"), ord('"')]))
+        elif how == "insert":
+            buf[at:at] = draw(st.binary(min_size=1, max_size=8))
+        else:
+            del buf[at: at + draw(st.integers(1, 16))]
+    return bytes(buf)
