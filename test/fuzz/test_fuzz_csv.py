@@ -14,7 +14,7 @@ from fuzzing import case_time_limit, examples
 from hypothesis import given
 from hypothesis import strategies as st
 
-from diesel_ros.identification.dataset import DataError, read_csv_columns
+from diesel_ros.fitting.dataset import DataError, read_csv_columns
 
 DELIMITERS = [",", ";", "\t", " "]
 #: Cells that a hand-made or exported CSV may hold: numbers in every spelling, text,

@@ -31,8 +31,8 @@ SHIPPED = ROOT / "models" / "default"
 
 def _generic(kind: str, directory: Path) -> Path:
     """A small ``diesel-ros fit`` model directory of ``kind`` with random weights."""
-    from diesel_ros.identification.generic import FittedModel, save_model_dir
-    from diesel_ros.identification.nnoe import NNOE
+    from diesel_ros.fitting.generic import FittedModel, save_model_dir
+    from diesel_ros.nnsysid.nnoe import NNOE
 
     scaling = {"u_mean": np.zeros(1), "u_std": np.ones(1), "y_mean": np.array(0.0),
                "y_std": np.array(1.0)}
@@ -40,7 +40,7 @@ def _generic(kind: str, directory: Path) -> Path:
         net: Any = NNOE(na=1, nb=[2], nk=[1], hidden=3)
         net.set_weights(np.random.default_rng(0).normal(size=net.n_params), scaling)
     else:
-        from diesel_ros.identification.deep import DeepModel, DeepSettings
+        from diesel_ros.fitting.deep import DeepModel, DeepSettings
 
         net = DeepModel(1, DeepSettings(n_lag=2, nx=2, hidden=4), scaling)
     return save_model_dir(FittedModel(kind, ["u"], "y", net, 0.5, {}, 0.1), directory)
@@ -61,8 +61,8 @@ def seeds(tmp_path_factory: pytest.TempPathFactory) -> dict[str, tuple[Path, Cal
     """kind -> (an intact directory of that kind, the function that loads it)."""
     from diesel_ros.control import load_controller
     from diesel_ros.control.direct_model import NeuralDirectModel
+    from diesel_ros.fitting.generic import load_model_dir
     from diesel_ros.identification import load_model
-    from diesel_ros.identification.generic import load_model_dir
 
     base = tmp_path_factory.mktemp("seeds")
     model = shutil.copytree(SHIPPED, base / "engine")
