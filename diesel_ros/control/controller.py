@@ -186,6 +186,8 @@ class NeuralController:
         self._inv_speed = 1.0 / self.config.network.speed_scale
         self._inv_opacity = 1.0 / self.config.network.opacity_scale
         self._excess_only = self.config.opacity_penalty == "excess"
+        self._extended = self.config.network.inputs == "extended"
+        self._init_command = self.config.network.init_command
         self._trace_p = float(np.einsum("ij,ij->", self._S, self._S))
         self.skipped_updates = 0
         self.model_faults = 0
@@ -355,7 +357,11 @@ class NeuralController:
                  refs: ReferenceWindow) -> tuple[float, float, bool]:
         """Part (b): T(k) = NN_U(...) of eq. (23), saturated; keeps dU(k)/dW for k+1."""
         hist = self._history
-        x = (refs.speed_next, speed, hist.value("speed", k - 1), refs.opacity_next, op_hat)
+        x: tuple[float, ...] = (refs.speed_next, speed, hist.value("speed", k - 1),
+                                refs.opacity_next, op_hat)
+        if self._extended:
+            pump_prev = hist.value("pump_position", k - 1) if k > 0 else self._init_command
+            x = (*x, hist.value("airflow", k), self._pressure(k), pump_prev)
         u_raw, grad = self.net.output_and_gradient(x)
         cfg = self.config
         command = min(max(u_raw, cfg.pump_min), cfg.pump_max)
@@ -364,6 +370,41 @@ class NeuralController:
         self._sat_prev = 0 if not saturated else (1 if u_raw > command else -1)
         hist.push("pump_position", k, command)
         return command, u_raw, saturated
+
+    def shadow_step(self, speed: float, airflow: float, opacity: float, refs: ReferenceWindow,
+                    intake_pressure: float | None, applied: float) -> np.ndarray:
+        """Record a sample another controller commanded: NN_U's inputs x(k), no learning.
+
+        For imitation (:mod:`.imitation`): the measurements go into the histories as in
+        :meth:`step`, but the command recorded as T(k) is ``applied`` (what the plant
+        got), so Op_hat and T(k-1) at the next samples are the ones that controller
+        caused. Returns the network's inputs in engineering units.
+        """
+        self._check_inputs(speed, airflow, opacity, refs, intake_pressure)
+        if not (math.isfinite(applied) and self.config.pump_min <= applied
+                <= self.config.pump_max):
+            raise ControlInputError(f"applied command {applied!r} outside the pump range")
+        k = self._k
+        self._record(k, speed, airflow, opacity, intake_pressure)
+        op_hat = float(opacity)
+        if k > 0:
+            op_hat, _ = self._predicted_opacity(opacity)
+        hist = self._history
+        x: list[float] = [refs.speed_next, speed, hist.value("speed", k - 1),
+                          refs.opacity_next, op_hat]
+        if self._extended:
+            pump_prev = hist.value("pump_position", k - 1) if k > 0 else self._init_command
+            x += [hist.value("airflow", k), self._pressure(k), pump_prev]
+        hist.push("pump_position", k, float(applied))
+        self._k = k + 1
+        return np.array(x)
+
+    def _pressure(self, k: int) -> float:
+        """P(k) for the extended inputs; the network's centre when it was not measured."""
+        hist = self._history
+        if hist.has("intake_pressure") and hist.latest("intake_pressure") == k:
+            return hist.value("intake_pressure", k)
+        return self.config.network.pressure_centre
 
     @staticmethod
     def _raise_bad_input(speed: Any, airflow: Any, opacity: Any, refs: ReferenceWindow,

@@ -40,10 +40,18 @@ import numpy as np
 
 from .errors import ControlConfigError
 
+#: The learning laws :class:`LearningConfig` knows (``law``).
+LAWS = ("paper", "robust")
+
 
 @dataclass(frozen=True)
 class LearningConfig:
-    """Parameters of the learning law; defaults follow the paper (no forgetting, no limits).
+    """Parameters of the learning law.
+
+    ``law="paper"`` is eq. (21) as the paper writes it, with the optional guards below
+    (all off by default: no forgetting, no limits). ``law="robust"`` (the default) is
+    the trust-region law of :func:`update_eq21_along`: it does not diverge at large
+    eta_Op, where the paper's law does (docs/COMPARE.md has both measured).
 
     ``p0``: P0 = p0 * I, i.e. R_0 = I / p0, the initial inverse Hessian. With normalised
     signals and weights of order one, p0 = 10 lets the first samples move the weights by
@@ -60,6 +68,14 @@ class LearningConfig:
     trace_max: float = math.inf  #: P is scaled down when trace(P) exceeds this
     step_max: float = math.inf  #: bound on ||W^t - W^{t-1}||_2 (the step is scaled down)
     weighted_hessian: bool = False
+    #: "paper": eq. (21) as written, with the guards above. "robust": the trust-region
+    #: law of :func:`update_eq21_along` (weighted Hessian, bounded output and weight
+    #: steps); the controller's default.
+    law: str = "robust"
+    #: robust law: bound on |U(k-1; W^t) - U(k-1; W^{t-1})| to first order, pump units
+    output_step_max: float = 0.02
+    #: robust law: bound on ||W^t - W^{t-1}|| relative to max(||W^{t-1}||, 1)
+    trust_radius: float = 0.05
 
     def __post_init__(self) -> None:
         if not (math.isfinite(self.p0) and self.p0 > 0):
@@ -70,6 +86,11 @@ class LearningConfig:
             raise ControlConfigError(f"trace_max must be > 0, got {self.trace_max!r}")
         if not self.step_max > 0:
             raise ControlConfigError(f"step_max must be > 0, got {self.step_max!r}")
+        if self.law not in LAWS:
+            raise ControlConfigError(f"law must be one of {LAWS}, got {self.law!r}")
+        for name in ("output_step_max", "trust_radius"):
+            if not getattr(self, name) > 0:
+                raise ControlConfigError(f"{name} must be > 0, got {getattr(self, name)!r}")
 
 
 def _st_times(S: np.ndarray, v: np.ndarray) -> np.ndarray:
@@ -123,6 +144,11 @@ def update_eq21(
     (forgetting, trace bound, step bound) are applied around the equations.
     """
     cfg = config or _DEFAULT
+    if cfg.law != "paper":
+        raise ControlConfigError(
+            f"update_eq21 is the paper's law for any Psi_y, Psi_z; law={cfg.law!r} is defined "
+            "for the controller's shared direction: use update_eq21_along"
+        )
     S = np.array(S, dtype=float, order="C")  # private copy, updated in place below
     if cfg.forgetting != 1.0:
         S *= 1.0 / math.sqrt(cfg.forgetting)
@@ -172,12 +198,18 @@ def update_eq21_along(
     W^t = W^{t-1} - gamma S (S^T g) / den with gamma = eta_y e_y c_y + eta_z e_z c_z.
     Exactly eq. (21) in exact arithmetic, at about half the cost of the general form.
 
+    With ``config.law == "robust"`` the Hessian is the weighted one (``weighted_hessian``)
+    and the step is shrunk into the trust regions of :func:`_trust_region`; P itself is
+    updated as eq. (21) says.
+
     Returns:
         (w, S, trace(P_t)), or None when the update is not finite.
     """
     cfg = config or _DEFAULT
+    robust = cfg.law == "robust"
     # q^2 of the combined rank-one term (eta-weighted for the exact Gauss-Newton Hessian)
-    q2 = (eta_y * c_y * c_y + eta_z * c_z * c_z) if cfg.weighted_hessian else c_y * c_y + c_z * c_z
+    weighted = cfg.weighted_hessian or robust
+    q2 = (eta_y * c_y * c_y + eta_z * c_z * c_z) if weighted else c_y * c_y + c_z * c_z
     gamma = eta_y * e_y * c_y + eta_z * e_z * c_z
     with np.errstate(all="ignore"):  # non-finite results are refused below, not warned
         S = np.array(S, dtype=float, order="C")
@@ -190,7 +222,10 @@ def update_eq21_along(
         if q2 * hh > 0.0 and math.isfinite(den):
             a = q2 / (den + math.sqrt(den))
             S -= (a * Ph)[:, None] * h[None, :]  # Potter: S (I - a' h h^T)
-        step = Ph * (gamma / den)  # P_t g gamma
+        scale = gamma / den  # step = P_t g gamma = P_{t-1} g gamma / den
+        if robust:
+            scale *= _trust_region(scale, hh, Ph, w, cfg)
+        step = Ph * scale
         trace = float(np.einsum("ij,ij->", S, S))  # trace(P_t) = ||S||_F^2
     if cfg.step_max != math.inf:
         norm = math.sqrt(float(np.einsum("i,i->", step, step)))
@@ -202,6 +237,28 @@ def update_eq21_along(
     if not (math.isfinite(den) and math.isfinite(trace) and np.isfinite(step).all()):
         return None
     return w - step, S, trace
+
+
+def _trust_region(scale: float, hh: float, Ph: np.ndarray, w: np.ndarray,
+                  cfg: LearningConfig) -> float:
+    """The factor (<= 1) that keeps a robust-law step inside its two trust regions.
+
+    The step is ``scale * P g``. To first order it moves the output U(k-1) by
+    g . step = scale * g^T P g = scale * hh, the only change of the command the learning
+    signal of this sample speaks about: bounded by ``output_step_max``. Its norm is
+    bounded relative to the weights by ``trust_radius``, so that one sample can never
+    throw the network far from where the Jacobians were taken (a Gauss-Newton step of
+    the one-sample linearisation can, at any eta_Op once P is large).
+    """
+    factor = 1.0
+    du = abs(scale) * hh
+    if du > cfg.output_step_max:
+        factor = cfg.output_step_max / du
+    norm = abs(scale) * factor * math.sqrt(float(np.einsum("i,i->", Ph, Ph)))
+    radius = cfg.trust_radius * max(math.sqrt(float(np.einsum("i,i->", w, w))), 1.0)
+    if norm > radius:
+        factor *= radius / norm
+    return factor
 
 
 def update_eq21_covariance(
@@ -312,4 +369,4 @@ def factor_from_p(P: np.ndarray) -> np.ndarray:
         return root
 
 
-_DEFAULT = LearningConfig()
+_DEFAULT = LearningConfig(law="paper")  #: the functions' default: eq. (21) as written

@@ -27,6 +27,18 @@ INPUT_NAMES: tuple[str, ...] = (
     "opacity_predicted",  # Op_hat(k+d-1), %
 )
 
+#: ``inputs="extended"``: eq. (23)'s five, then what the model state of the NMPC holds
+#: beyond them: the air path (airflow(k), intake pressure P(k)) and the last command.
+EXTENDED_INPUT_NAMES: tuple[str, ...] = (
+    *INPUT_NAMES,
+    "airflow",  # airflow(k), kg/s
+    "intake_pressure",  # P(k), kPa
+    "pump_prev",  # T(k-1)
+)
+
+#: input set name -> input names
+INPUT_SETS: dict[str, tuple[str, ...]] = {"paper": INPUT_NAMES, "extended": EXTENDED_INPUT_NAMES}
+
 
 @dataclass(frozen=True)
 class NetworkConfig:
@@ -52,39 +64,59 @@ class NetworkConfig:
     init_feedforward: float = 0.2  #: pump position per normalised reference, initial law
     init_weight_scale: float = 1.0  #: std of the hidden weights times sqrt(n_inputs)
     seed: int = 0
+    #: "paper": the five inputs of eq. (23); "extended": those and airflow, P, T(k-1)
+    inputs: str = "paper"
+    airflow_centre: float = 0.17  #: kg/s subtracted from airflow (extended inputs)
+    airflow_scale: float = 0.1  #: kg/s per normalised unit
+    pressure_centre: float = 180.0  #: kPa subtracted from the intake pressure
+    pressure_scale: float = 60.0  #: kPa per normalised unit
+    pump_centre: float = 0.4  #: subtracted from T(k-1)
+    pump_scale: float = 0.3  #: per normalised unit
 
     def __post_init__(self) -> None:
         if not isinstance(self.hidden, int) or self.hidden < 1:
             raise ControlConfigError(f"hidden must be a positive int, got {self.hidden!r}")
-        for name in ("speed_scale", "opacity_scale", "init_weight_scale"):
+        if self.inputs not in INPUT_SETS:
+            raise ControlConfigError(
+                f"inputs must be one of {sorted(INPUT_SETS)}, got {self.inputs!r}")
+        for name in ("speed_scale", "opacity_scale", "init_weight_scale", "airflow_scale",
+                     "pressure_scale", "pump_scale"):
             value = getattr(self, name)
             if not np.isfinite(value) or value <= 0:
                 raise ControlConfigError(f"{name} must be finite and > 0, got {value!r}")
         for name in ("speed_centre", "opacity_centre", "init_command", "init_gain",
-                     "init_feedforward"):
+                     "init_feedforward", "airflow_centre", "pressure_centre", "pump_centre"):
             if not np.isfinite(getattr(self, name)):
                 raise ControlConfigError(f"{name} must be finite, got {getattr(self, name)!r}")
 
 
 class ControllerNetwork:
-    """NN_U: 5 inputs -> ``hidden`` tanh units -> 1 linear output (the pump position).
+    """NN_U: 5 (or 8) inputs -> ``hidden`` tanh units -> 1 linear output (the pump position).
 
-    ``w`` layout: W1 (hidden x 5, row-major), b1 (hidden), w2 (hidden), b2 (1); for 10
-    hidden units that is 71 weights, the size docs/BENCHMARKS.md timed.
+    ``w`` layout: W1 (hidden x n_inputs, row-major), b1 (hidden), w2 (hidden), b2 (1); for
+    10 hidden units and the paper's inputs that is 71 weights, the size
+    docs/BENCHMARKS.md timed (101 with the extended inputs).
 
     Args:
         config: shape, scaling and initial law (default: :class:`NetworkConfig`).
         w: the weights to start from (default: drawn and fitted as the config says).
     """
 
-    n_inputs = len(INPUT_NAMES)
+    n_inputs = len(INPUT_NAMES)  #: of the paper's input set; instances set their own
 
     def __init__(self, config: NetworkConfig | None = None, w: np.ndarray | None = None):
         self.config = config or NetworkConfig()
-        self.n_weights = self.weight_count(self.config.hidden)
         c = self.config
-        self._centre = np.array([c.speed_centre] * 3 + [c.opacity_centre] * 2)
-        self._inv_scale = 1.0 / np.array([c.speed_scale] * 3 + [c.opacity_scale] * 2)
+        self.input_names = INPUT_SETS[c.inputs]
+        self.n_inputs = len(self.input_names)
+        self.n_weights = self.weight_count(c.hidden, self.n_inputs)
+        centre = [c.speed_centre] * 3 + [c.opacity_centre] * 2
+        scale = [c.speed_scale] * 3 + [c.opacity_scale] * 2
+        if c.inputs == "extended":
+            centre += [c.airflow_centre, c.pressure_centre, c.pump_centre]
+            scale += [c.airflow_scale, c.pressure_scale, c.pump_scale]
+        self._centre = np.array(centre)
+        self._inv_scale = 1.0 / np.array(scale)
         self.w = np.empty(self.n_weights)
         if w is None:
             self._initialise()
@@ -96,9 +128,10 @@ class ControllerNetwork:
         self._gW1, self._gb1, self._gw2, self._gb2 = self._views(self._grad)
 
     @classmethod
-    def weight_count(cls, hidden: int) -> int:
+    def weight_count(cls, hidden: int, n_inputs: int | None = None) -> int:
         """Length of ``w`` for ``hidden`` units: W1, b1, w2 and b2 (what a file must hold)."""
-        return hidden * cls.n_inputs + 2 * hidden + 1
+        n = cls.n_inputs if n_inputs is None else n_inputs
+        return hidden * n + 2 * hidden + 1
 
     # -- weights ---------------------------------------------------------------------
     def _views(self, w: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
@@ -131,7 +164,7 @@ class ControllerNetwork:
         # Fit the output layer to the initial law on samples of the normalised input box.
         x = rng.uniform(-1.5, 1.5, (400, self.n_inputs))
         target = c.init_command + c.init_gain * (x[:, 0] - x[:, 1]) + c.init_feedforward * x[:, 0]
-        feats = np.hstack([np.tanh(x @ W1.T + b1), np.ones((len(x), 1))])
+        feats = np.hstack([np.tanh(np.einsum("ij,kj->ik", x, W1) + b1), np.ones((len(x), 1))])
         ridge = 1e-3 * np.eye(feats.shape[1])
         sol = np.linalg.solve(feats.T @ feats + ridge, feats.T @ target)
         w2[:] = sol[:-1]
@@ -146,18 +179,21 @@ class ControllerNetwork:
     def output(self, inputs: Sequence[float] | np.ndarray) -> float:
         """Unsaturated network output for engineering-unit ``inputs``."""
         x = self.normalise(inputs)
-        return float(self._w2 @ np.tanh(self._W1 @ x + self._b1) + self._b2[0])
+        hid = np.tanh(np.einsum("ij,j->i", self._W1, x) + self._b1)
+        return float(np.einsum("i,i->", self._w2, hid) + self._b2[0])
 
     def output_and_gradient(self, inputs: Sequence[float] | np.ndarray) -> tuple[float, np.ndarray]:
         """Unsaturated output U and dU/dw (a fresh array, layout of ``w``).
 
         dU/dW1 = (w2 * (1 - h^2)) x^T, dU/db1 = w2 * (1 - h^2), dU/dw2 = h, dU/db2 = 1.
+        The products are numpy's own (einsum), not BLAS: the command then does not depend
+        on the OpenBLAS kernel the CPU selects.
         """
         x = (np.array(inputs, dtype=float) - self._centre) * self._inv_scale
-        hid = np.tanh(self._W1 @ x + self._b1)
+        hid = np.tanh(np.einsum("ij,j->i", self._W1, x) + self._b1)
         gb1 = self._gb1
         np.multiply(self._w2, 1.0 - hid * hid, out=gb1)
         np.outer(gb1, x, out=self._gW1)
         self._gw2[:] = hid
         self._gb2[0] = 1.0
-        return float(self._w2 @ hid + self._b2[0]), self._grad.copy()
+        return float(np.einsum("i,i->", self._w2, hid) + self._b2[0]), self._grad.copy()

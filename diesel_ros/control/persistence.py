@@ -27,7 +27,7 @@ from .controller import ControllerConfig, NeuralController
 from .direct_model import DirectModel
 from .errors import ControlError, ControllerFileNotFoundError, CorruptControllerFileError
 from .learning import LearningConfig
-from .network import ControllerNetwork, NetworkConfig
+from .network import INPUT_SETS, ControllerNetwork, NetworkConfig
 
 CONTROLLER_FORMAT = FileFormat(
     name="diesel_ros.controller",
@@ -78,6 +78,8 @@ def _build(cls: type[_Config], data: Any, where: str) -> _Config:
     if unknown:
         raise CorruptControllerFileError(f"{where}: unknown fields {sorted(unknown)}")
     kwargs: dict[str, Any] = {k: (math.inf if v is None else v) for k, v in data.items()}
+    if cls is LearningConfig:
+        kwargs.setdefault("law", "paper")  # files from before the robust law used the paper's
     try:
         return cls(**kwargs)
     except (ControlError, TypeError, ValueError) as exc:
@@ -129,7 +131,8 @@ def load_controller(directory: str | Path, direct_model: DirectModel) -> NeuralC
             f"{where}: trained with delay d={meta.get('delay')}, the model has "
             f"d={direct_model.delay}"
         )
-    n = ControllerNetwork.weight_count(config.network.hidden)
+    n = ControllerNetwork.weight_count(config.network.hidden,
+                                       len(INPUT_SETS[config.network.inputs]))
     shapes = {"w": (n,), "P": (n, n)}
     if meta.get("p_factor"):
         shapes["S"] = (n, n)

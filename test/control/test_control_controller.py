@@ -34,7 +34,7 @@ def _drive(ctrl, n, seed=0):
 
 def test_update_uses_psi_equal_to_finite_differences_through_the_model():
     fake = paper_like_model(delay=4, q=0.05)  # the nets behind the direct model
-    ctrl, model = _controller(fake=fake)
+    ctrl, model = _controller(fake=fake, learning=LearningConfig(law="paper"))
     _drive(ctrl, 8)
     # state before sample k: weights, P, the input x(k-1) the last command came from
     hist = ctrl.history
@@ -143,7 +143,8 @@ def test_diagnostics_report_the_criterion_terms():
     assert d.speed_sensitivity == pytest.approx(300.0)
 
 
-def test_learns_to_track_a_linear_plant():
+@pytest.mark.parametrize("law", ["paper", "robust"])
+def test_learns_to_track_a_linear_plant(law):
     plant, model = LinearPlant(), LinearDirectModel()
     profile = ReferenceProfile.from_dict({
         "initial_speed": 1200, "segments": [
@@ -151,7 +152,7 @@ def test_learns_to_track_a_linear_plant():
             {"step": 1300, "hold": 3}, {"step": 1500, "hold": 3}]})
     cfg = ControllerConfig(network=NetworkConfig(init_gain=0.0, init_feedforward=0.0,
                                                  init_command=0.3),
-                           learning=LearningConfig(p0=10.0))
+                           learning=LearningConfig(p0=10.0, law=law))
     frozen = NeuralController(model, cfg)
     frozen.learning = False
     run = run_closed_loop(plant, frozen, profile)

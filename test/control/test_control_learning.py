@@ -17,6 +17,11 @@ from diesel_ros.control.learning import (
 )
 
 
+def _paper(**kw):
+    """The paper's law (the functions' default too; the controller's default is robust)."""
+    return LearningConfig(law="paper", **kw)
+
+
 def _sequence(n_weights, n_steps, seed):
     rng = np.random.default_rng(seed)
     for _ in range(n_steps):
@@ -25,7 +30,7 @@ def _sequence(n_weights, n_steps, seed):
 
 @pytest.mark.parametrize("two_outputs", [False, True])
 def test_eq21_equals_direct_solve_of_eq16(two_outputs):
-    n, cfg, eta_z = 8, LearningConfig(p0=10.0), 0.3
+    n, cfg, eta_z = 8, _paper(p0=10.0), 0.3
     w, S = np.zeros(n), initial_factor(n, cfg)
     w16, R = np.zeros(n), np.linalg.inv(initial_p(n, cfg))  # R_0 = P0^-1
     wc, Pc = np.zeros(n), initial_p(n, cfg)
@@ -43,9 +48,9 @@ def test_eq21_equals_direct_solve_of_eq16(two_outputs):
 
 
 @pytest.mark.parametrize("cfg", [
-    LearningConfig(),
-    LearningConfig(weighted_hessian=True),
-    LearningConfig(forgetting=0.97, trace_max=5.0, step_max=0.2),
+    _paper(),
+    _paper(weighted_hessian=True),
+    _paper(forgetting=0.97, trace_max=5.0, step_max=0.2),
 ], ids=["paper", "weighted", "guarded"])
 def test_shared_direction_form_is_the_general_form(cfg):
     """update_eq21_along (Psi_y = c_y g, Psi_z = c_z g) = update_eq21 with those Psi."""
@@ -75,7 +80,7 @@ def test_weighted_hessian_variant_matches_weighted_eq16():
     sqrt(eta) Psi with unit weights. Weights and P must both follow it.
     """
     n, eta_y, eta_z = 6, 0.7, 0.5
-    cfg = LearningConfig(p0=5.0, weighted_hessian=True)
+    cfg = _paper(p0=5.0, weighted_hessian=True)
     w, S = np.zeros(n), initial_factor(n, cfg)
     w16, R = np.zeros(n), np.eye(n) / 5.0
     plain_w = np.zeros(n)
@@ -85,7 +90,7 @@ def test_weighted_hessian_variant_matches_weighted_eq16():
         sy, sz = np.sqrt(eta_y), np.sqrt(eta_z)
         w16, R = update_eq16(w16, R, sy * e_y, sy * psi_y, sz * e_z, sz * psi_z, 1.0, 1.0)
         plain_w, plain_S = update_eq21(plain_w, plain_S, e_y, psi_y, e_z, psi_z, eta_y, eta_z,
-                                       LearningConfig(p0=5.0))
+                                       _paper(p0=5.0))
     P, plain_P = p_from_factor(S), p_from_factor(plain_S)
     np.testing.assert_allclose(w, w16, rtol=1e-8, atol=1e-10)
     np.testing.assert_allclose(P, np.linalg.inv(R), rtol=1e-7, atol=1e-12)
@@ -101,13 +106,13 @@ def test_inputs_are_not_modified():
     np.testing.assert_array_equal(S, np.eye(3))
 
 
-_GUARDED = LearningConfig(forgetting=0.99, trace_max=710.0, step_max=1.0)
+_GUARDED = _paper(forgetting=0.99, trace_max=710.0, step_max=1.0)
 
 
 @pytest.mark.parametrize(
     ("cfg", "steps"),
-    [(LearningConfig(), 100_000), (_GUARDED, 100_000),
-     (LearningConfig(forgetting=0.95, trace_max=50.0, weighted_hessian=True), 100_000)],
+    [(_paper(), 100_000), (_GUARDED, 100_000),
+     (_paper(forgetting=0.95, trace_max=50.0, weighted_hessian=True), 100_000)],
     ids=["paper", "guarded", "forgetting-weighted"],
 )
 def test_100000_noisy_updates_stay_finite(cfg, steps):
@@ -159,7 +164,7 @@ def test_controller_form_stays_finite_under_forgetting():
 
 
 def test_step_bound_and_trace_bound():
-    cfg = LearningConfig(step_max=0.1, trace_max=2.0, forgetting=0.5)
+    cfg = _paper(step_max=0.1, trace_max=2.0, forgetting=0.5)
     w, S = update_eq21(np.zeros(4), np.eye(4), 100.0, np.ones(4), 0.0, np.zeros(4), 1.0, 0.0,
                        cfg)
     assert np.linalg.norm(w) == pytest.approx(0.1)
@@ -191,6 +196,40 @@ def test_factor_round_trip_and_bad_p():
 
 
 def test_config_is_validated():
-    for bad in ({"p0": 0.0}, {"forgetting": 1.5}, {"trace_max": -1.0}, {"step_max": 0.0}):
+    for bad in ({"p0": 0.0}, {"forgetting": 1.5}, {"trace_max": -1.0}, {"step_max": 0.0},
+                {"law": "newton"}, {"output_step_max": 0.0}, {"trust_radius": -1.0}):
         with pytest.raises(ControlConfigError):
             LearningConfig(**bad)
+
+
+def test_general_form_refuses_the_robust_law():
+    with pytest.raises(ControlConfigError, match="update_eq21_along"):
+        update_eq21(np.zeros(2), np.eye(2), 1.0, np.ones(2), 0.0, np.zeros(2),
+                    config=LearningConfig(law="robust"))
+
+
+def test_robust_law_keeps_p_of_the_weighted_hessian_and_bounds_the_step():
+    """Robust: P as eq. (21) with the weighted Hessian; the step shrunk, never enlarged."""
+    rng = np.random.default_rng(5)
+    n, eta_z = 10, 4.0
+    robust = LearningConfig(law="robust", output_step_max=0.01, trust_radius=0.02)
+    weighted = _paper(weighted_hessian=True)
+    w_r = rng.normal(size=n)
+    S_r = S_w = initial_factor(n, robust)
+    bound_hit = 0
+    for _ in range(300):
+        g = rng.normal(size=n)
+        c_y, c_z, e_y, e_z = rng.normal(size=4) * [1.0, 3.0, 1.0, 1.0]
+        w_full, S_w, _ = update_eq21_along(w_r, S_w, g, e_y, c_y, e_z, c_z, 1.0, eta_z, weighted)
+        w_new, S_r, _ = update_eq21_along(w_r, S_r, g, e_y, c_y, e_z, c_z, 1.0, eta_z, robust)
+        step, full = w_new - w_r, w_full - w_r
+        # the same direction, a fraction of the length
+        ratio = float(step @ full) / float(full @ full)
+        np.testing.assert_allclose(step, ratio * full, rtol=1e-9, atol=1e-15)
+        assert 0.0 < ratio <= 1.0 + 1e-12
+        bound_hit += ratio < 1.0 - 1e-9
+        assert abs(float(g @ step)) <= 0.01 * (1 + 1e-9)
+        assert np.linalg.norm(step) <= 0.02 * max(np.linalg.norm(w_r), 1.0) * (1 + 1e-9)
+        w_r = w_new
+    np.testing.assert_allclose(p_from_factor(S_r), p_from_factor(S_w), rtol=1e-9, atol=1e-15)
+    assert bound_hit > 100  # the bounds did act in this test

@@ -44,3 +44,25 @@ def test_seeded_init_is_repeatable_and_weights_are_checked():
         a.set_weights(np.full(71, np.nan))
     with pytest.raises(ControlConfigError):
         NetworkConfig(hidden=0)
+
+
+def test_extended_inputs_have_their_own_weights_and_gradient():
+    net = ControllerNetwork(NetworkConfig(inputs="extended", seed=2))
+    assert net.n_inputs == 8 and net.n_weights == 101
+    assert ControllerNetwork.weight_count(10, 8) == 101
+    x = np.array([1600.0, 1250.0, 1230.0, 1.0, 4.0, 0.2, 190.0, 0.45])
+    u, g = net.output_and_gradient(x)
+    w0 = net.w.copy()
+    fd = np.empty_like(w0)
+    for i in range(len(w0)):
+        net.w[:] = w0
+        net.w[i] += 1e-6
+        up = net.output(x)
+        net.w[i] -= 2e-6
+        fd[i] = (up - net.output(x)) / 2e-6
+    net.w[:] = w0
+    np.testing.assert_allclose(g, fd, rtol=1e-6, atol=1e-8)
+    # the air path does move the command (the inputs are used, not padded)
+    assert net.output(x) != net.output(np.r_[x[:5], 0.4, 250.0, 0.1])
+    with pytest.raises(ControlConfigError, match="inputs"):
+        NetworkConfig(inputs="all")
