@@ -1,4 +1,4 @@
-"""Nonlinear model predictive control on the identified model (CasADi + IPOPT).
+"""Nonlinear model predictive control on the identified model (CasADi: SQP or IPOPT).
 
 The controller a control engineer would reach for next to the paper's NN_U: at every
 sample k it plans the pump positions T(k) .. T(k+H-1) through the same identified model
@@ -16,16 +16,29 @@ past pump positions, so only j >= d carries a slack. The references are what the
 publish and NN_U gets: the previews R_ref(k+1) and Op_ref(k+d), each held over the rest
 of the horizon (no knowledge of the profile's future beyond them).
 
-Each sample IPOPT (exact Hessian) starts from the previous plan shifted by one sample
-and, when ``second_start`` is on, again from the steady-state feedforward T_ss(R_ref)
-held over the horizon; the better successful solution wins. The shifted start alone
-falls into a local minimum with a full-travel pulse of T at times, the feedforward start
-does not. A start that runs out of IPOPT iterations still yields a plan inside the
-bounds; it is used (and counted as ``inexact``) when its exact cost, the slack being the
-predicted excess, is below its starting plan's. A failed solve (IPOPT status, non-finite
-result, no improvement) or one slower than
-``max_solve_time`` is counted and logged, and the previous plan shifted by one sample is
-applied instead: the command is always finite and inside [0, 1].
+Each sample the solver starts from the previous plan shifted by one sample and, when
+``second_start`` is on, for a horizon after a reference step also from the steady-state
+feedforward T_ss(R_ref) held over the horizon; the better successful solution wins. The
+shifted start alone falls into a local minimum with a full-travel pulse of T at times, the
+feedforward start does not; at the sample of the step itself the shifted plan was made for
+the old reference, so only the feedforward start is tried there. A start that runs out of
+iterations still yields a plan inside the bounds; it is used (and counted as ``inexact``)
+when its exact cost, the slack being the predicted excess, is below its starting plan's. A
+failed solve (solver status, non-finite result, no improvement) is counted and logged, and
+the previous plan shifted by one sample is applied instead: the command is always finite
+and inside [0, 1].
+
+Solvers (``solver``): ``sqp``, the default, is CasADi's SQP method with the exact Hessian
+(its negative curvature clipped, ``eigen-clip``) and a dense QP solver (``qp_solver``:
+daqp, the default, qrqp, qpoases or osqp); ``ipopt`` is the interior-point route of the
+first version (exact Hessian, MUMPS), kept as the fallback and the reference. With
+``codegen`` the problem's functions are compiled once with gcc and cached
+(:mod:`.nmpc_codegen`); without a compiler the SX functions are used (same results).
+
+The budget of a sample is counted in iterations (``max_iter`` per start), so a run gives
+the same result on a quiet and on a busy machine. Only where a wall clock is waiting
+(``max_solve_time`` set: the node in real time) is a slower sample replaced by the shifted
+plan, and IPOPT told to stop at that time.
 """
 
 from __future__ import annotations
@@ -40,13 +53,16 @@ from typing import Any
 import casadi as ca
 import numpy as np
 
+from . import nmpc_codegen
 from .errors import ControlConfigError, ControlInputError
 from .nmpc_model import PUMP, ModelLayout, predict_symbolic, steady_speed_table
 
 _LOG = logging.getLogger(__name__)
-#: (model fingerprint, horizon, rate weight, max_iter, max_solve_time) -> built solvers
-_BUILT: dict[tuple[Any, ...], tuple[dict[bool, Any], Any, np.ndarray, np.ndarray]] = {}
+#: (model fingerprint, config's solver fields) -> built solvers
+_BUILT: dict[tuple[Any, ...], tuple[dict[bool, Any], Any, np.ndarray, np.ndarray, str]] = {}
 _OK = ("Solve_Succeeded", "Solved_To_Acceptable_Level")
+SOLVERS = ("sqp", "ipopt")  #: NmpcConfig.solver
+QP_SOLVERS = ("daqp", "qrqp", "qpoases", "osqp")  #: NmpcConfig.qp_solver (sqp only)
 SPEED_SCALE = 500.0  #: rpm, as NN_U's criterion
 #: a reference move larger than this in one sample is a step: the feedforward start is
 #: tried for a horizon after it (a ramp's small moves keep the shifted plan good)
@@ -60,16 +76,21 @@ class NmpcConfig:
 
     ``horizon`` H (samples) must exceed the model's delay d so that the opacity
     constraint bites at all; d + 6 covers the speed response of one step at Ts = 0.1 s.
-    ``max_solve_time`` (s) is the real-time budget of one sample, both starts together.
+    ``max_iter`` is the budget of one start in solver iterations. ``max_solve_time`` (s)
+    is a wall-clock budget of one sample, both starts together, for real time only: None
+    (the default) means none, so that nothing but the inputs decides the result.
     """
 
     horizon: int = 10
     opacity_weight: float = 10.0
     rate_weight: float = 0.05
     max_iter: int = 50
-    max_solve_time: float = 0.1
+    max_solve_time: float | None = None
     second_start: bool = True
     init_command: float = 0.3  #: T before the first plan (the engine's start)
+    solver: str = "sqp"  #: "sqp" or "ipopt" (module docstring)
+    qp_solver: str = "daqp"  #: the SQP's QP solver: daqp, qrqp, qpoases or osqp
+    codegen: bool = True  #: compile the problem's functions with gcc (cached)
 
     def __post_init__(self) -> None:
         if int(self.horizon) != self.horizon or not 2 <= self.horizon <= 200:
@@ -78,12 +99,24 @@ class NmpcConfig:
             v = getattr(self, name)
             if not (math.isfinite(v) and v >= 0):
                 raise ControlConfigError(f"{name} must be finite and >= 0, got {v!r}")
-        if not (math.isfinite(self.max_solve_time) and self.max_solve_time > 0):
-            raise ControlConfigError(f"max_solve_time must be > 0 s, got {self.max_solve_time}")
+        t = self.max_solve_time
+        if t is not None and not (math.isfinite(t) and t > 0):
+            raise ControlConfigError(f"max_solve_time must be > 0 s or None, got {t}")
         if int(self.max_iter) != self.max_iter or self.max_iter < 1:
             raise ControlConfigError(f"max_iter must be a positive integer, got {self.max_iter}")
         if not 0.0 <= self.init_command <= 1.0:
             raise ControlConfigError(f"init_command must lie in [0, 1], got {self.init_command}")
+        if self.solver not in SOLVERS:
+            raise ControlConfigError(f"solver must be one of {SOLVERS}, got {self.solver!r}")
+        if self.qp_solver not in QP_SOLVERS:
+            raise ControlConfigError(
+                f"qp_solver must be one of {QP_SOLVERS}, got {self.qp_solver!r}")
+
+    @property
+    def route(self) -> str:
+        """e.g. ``sqp-daqp-codegen``: the solver route, as the benchmark names it."""
+        parts = [self.solver] + ([self.qp_solver] if self.solver == "sqp" else [])
+        return "-".join([*parts, "codegen" if self.codegen else "sx"])
 
 
 @dataclass(frozen=True)
@@ -92,7 +125,7 @@ class NmpcStep:
 
     command: float
     solve_ms: float  #: wall time of the solves of this sample, ms
-    status: str  #: IPOPT's status of the solution used, or why the fallback was taken
+    status: str  #: the solver's status of the solution used, or why the fallback was taken
     fallback: bool  #: True when the shifted previous plan was applied
     start: str  #: "shifted" or "feedforward": the start whose solution was used
     cost: float  #: objective of the plan used (nan on a fallback)
@@ -117,8 +150,8 @@ class NmpcController:
         self.horizon = H
         self.opacity_weight = self.config.opacity_weight
         self._n_slack = H - self.delay + 1
-        self._solvers, self._cost, self._ss_speed, self._ss_pump = self._built()
-        self.inexact = 0  #: plans taken from an IPOPT run out of iterations (see _solve_from)
+        self._solvers, self._cost, self._ss_speed, self._ss_pump, self.route = self._built()
+        self.inexact = 0  #: plans taken from a solve out of iterations (see _solve_from)
         #: wall time of each sample's solves, ms: what real time sees
         self.solve_ms: deque[float] = deque(maxlen=100_000)
         #: CPU time of the same, ms: the solver's own cost, whatever else the machine runs
@@ -128,24 +161,31 @@ class NmpcController:
         self.reset()
 
     # -- construction ------------------------------------------------------------------
-    def _built(self) -> tuple[dict[bool, Any], Any, np.ndarray, np.ndarray]:
+    def _built(self) -> tuple[dict[bool, Any], Any, np.ndarray, np.ndarray, str]:
         """Solvers, cost function and feedforward table, built once per model and config.
 
-        Building them takes about a second (the CasADi graphs, IPOPT's setup, the steady
-        states); a loop that starts many runs in one process (``diesel-ros compare``)
-        reuses them. CasADi Functions keep no state between calls, so sharing is safe.
+        Building them takes about a second (the CasADi graphs, the solver's setup, the
+        steady states; a first compile much longer, see :mod:`.nmpc_codegen`); a loop
+        that starts many runs in one process (``diesel-ros compare``) reuses them. CasADi
+        Functions keep no state between calls, so sharing is safe.
         """
-        key = (self.layout.fingerprint(), self.horizon, self.config.rate_weight,
-               self.config.max_iter, self.config.max_solve_time)
+        c = self.config
+        key = (self.layout.fingerprint(), self.horizon, c.rate_weight, c.max_iter,
+               c.max_solve_time, c.solver, c.qp_solver, c.codegen)
         if key not in _BUILT:
             # w_Op = 0 gets a solver without the opacity rows: an unpenalised slack makes
-            # the constrained problem degenerate (many more IPOPT iterations, same plan)
-            solvers = {True: self._build_solver(True), False: self._build_solver(False)}
+            # the constrained problem degenerate (many more iterations, same plan)
+            built = {flag: self._build_solver(flag) for flag in (True, False)}
+            solvers = {flag: solver for flag, (solver, _) in built.items()}
+            # the route in use: "-sx" where the compiled functions were asked for but
+            # could not be had (no compiler), so a benchmark never misnames what it ran
+            route = c.route if all(ok for _, ok in built.values()) else (
+                c.route.replace("codegen", "sx"))
             grid, speeds = steady_speed_table(self.layout)
             order = np.argsort(speeds)
             if len(_BUILT) >= 8:
                 _BUILT.pop(next(iter(_BUILT)))
-            _BUILT[key] = (solvers, self._build_cost(), speeds[order], grid[order])
+            _BUILT[key] = (solvers, self._build_cost(), speeds[order], grid[order], route)
         return _BUILT[key]
 
     def _objective(self, plan: Any, slack: Any | None, p: Any) -> tuple[Any, Any]:
@@ -168,8 +208,11 @@ class NmpcController:
                 + self.config.rate_weight * ca.sumsqr(rate))
         return cost, excess - s
 
-    def _build_solver(self, opacity: bool) -> Any:
-        """IPOPT over x = [T(0..H-1), s_d..s_H], parameters = history, references, weights.
+    def _build_solver(self, opacity: bool) -> tuple[Any, bool]:
+        """(solver, compiled) over x = [T(0..H-1), s_d..s_H], p = history, references, w_Op.
+
+        ``compiled`` is False where ``codegen`` is off or the compiled functions could
+        not be had (the SX solver is returned then: same results, slower).
 
         Without ``opacity`` the slacks only carry their own cost (they stay at 0) and
         there is no constraint: the tracking problem of w_Op = 0.
@@ -183,10 +226,43 @@ class NmpcController:
             cost, _ = self._objective(plan, ca.SX.zeros(self._n_slack), p)
             cost, g = cost + ca.sumsqr(slack), ca.SX(0, 1)
         nlp = {"x": ca.vertcat(plan, slack), "p": p, "f": cost, "g": g}
+        plugin, opts = (("ipopt", self._ipopt_options(opacity)) if self.config.solver == "ipopt"
+                        else ("sqpmethod", self._sqp_options()))
+        solver = ca.nlpsol("nmpc", plugin, nlp, opts)
+        if not self.config.codegen:
+            return solver, False
+        return nmpc_codegen.load("nmpc", plugin, solver, opts)
+
+    def _sqp_options(self) -> dict[str, Any]:
+        """SQP options: exact Hessian, eigen-clipped, and a line search of up to 10 steps.
+
+        Clipping the Hessian's negative eigenvalues keeps each QP convex; the default
+        line search of 3 steps leaves a few solves after a reference step cycling until
+        ``max_iter``.
+        """
+        qp = self.config.qp_solver
+        qp_opts: dict[str, Any] = {"error_on_fail": False}
+        if qp == "qrqp":
+            qp_opts.update(print_iter=False, print_header=False, print_info=False)
+        elif qp == "qpoases":
+            qp_opts.update(printLevel="none")
+        elif qp == "osqp":
+            qp_opts["osqp"] = {"verbose": False, "eps_abs": 1e-9, "eps_rel": 1e-9,
+                               "max_iter": 20000, "polish": True}
+        return {"print_time": False, "print_header": False, "print_iteration": False,
+                "print_status": False, "error_on_fail": False,
+                "qpsol": qp, "qpsol_options": qp_opts, "convexify_strategy": "eigen-clip",
+                "max_iter_ls": 10, "max_iter": int(self.config.max_iter),
+                "tol_pr": 1e-8, "tol_du": 1e-6}
+
+    def _ipopt_options(self, opacity: bool) -> dict[str, Any]:
+        """IPOPT as in the first version; its wall-clock stop only where real time waits."""
         opts: dict[str, Any] = {
             "print_time": False, "ipopt.print_level": 0, "ipopt.sb": "yes",
             "ipopt.max_iter": int(self.config.max_iter), "ipopt.tol": 1e-6,
-            "ipopt.acceptable_tol": 1e-4, "ipopt.max_wall_time": float(self.config.max_solve_time)}
+            "ipopt.acceptable_tol": 1e-4}
+        if self.config.max_solve_time is not None:
+            opts["ipopt.max_wall_time"] = float(self.config.max_solve_time)
         if not opacity:
             # tracking alone: the starts are near the optimum, and a small barrier and
             # bound push keep IPOPT from first walking away from them (p99 30 -> 16 ms
@@ -194,7 +270,7 @@ class NmpcController:
             opts.update({"ipopt.mu_init": 1e-3, "ipopt.warm_start_init_point": "yes",
                          "ipopt.warm_start_bound_push": 1e-6,
                          "ipopt.warm_start_mult_bound_push": 1e-6})
-        return ca.nlpsol("nmpc", "ipopt", nlp, opts)
+        return opts
 
     def _build_cost(self) -> Any:
         """The exact objective of a plan (slack = the predicted excess), for vetting."""
@@ -286,9 +362,11 @@ class NmpcController:
     def _starts(self, r_next: float) -> tuple[list[tuple[str, np.ndarray]], np.ndarray]:
         """The starts to try first, and the feedforward plan T_ss(R_ref(k+1)).
 
-        The shifted previous plan is always tried; the feedforward too while a step of
-        the reference (``STEP_RPM``) lies less than a horizon back (where the shifted
-        plan's local minima live) or when there is no plan yet.
+        The shifted previous plan is tried, and the feedforward too while a step of the
+        reference (``STEP_RPM``) lies less than a horizon back (where the shifted plan's
+        local minima live) or when there is no plan yet. At the sample of the step the
+        shifted plan is the old reference's: with ``second_start`` only the feedforward
+        is tried there.
         """
         H, starts = self.horizon, []
         if self._r_last is None or abs(r_next - self._r_last) > STEP_RPM:
@@ -297,9 +375,10 @@ class NmpcController:
             self._since_change += 1
         self._r_last = r_next
         feedforward = np.full(H, self.steady_pump(r_next))
-        if self._plan is not None:
+        second = self.config.second_start
+        if self._plan is not None and not (second and self._since_change == 0):
             starts.append(("shifted", np.append(self._plan[1:], self._plan[-1])))
-        if (self.config.second_start and self._since_change < H) or not starts:
+        if (second and self._since_change < H) or not starts:
             starts.append(("feedforward", feedforward))
         return starts, feedforward
 
@@ -328,7 +407,7 @@ class NmpcController:
 
     def _solve_from(self, name: str, plan0: np.ndarray, params: np.ndarray
                     ) -> tuple[str, str, np.ndarray, float] | None:
-        """One IPOPT solve from ``plan0``; None unless it succeeded with finite values."""
+        """One solve from ``plan0``; None unless it succeeded with finite values."""
         use_opacity = self._w_op > 0
         solver, ng = self._solvers[use_opacity], self._n_slack if use_opacity else 0
         x0 = np.concatenate([plan0, np.zeros(self._n_slack)])
@@ -347,7 +426,7 @@ class NmpcController:
         cost = float(self._cost(plan, params))
         if status in _OK and math.isfinite(cost):
             return name, status, x, cost
-        # Out of iterations, IPOPT's iterate is still a plan inside the bounds (the slack
+        # Out of iterations, the iterate is still a plan inside the bounds (the slack
         # is recomputed as the exact excess): it is used when it improves on its start.
         if status == "Maximum_Iterations_Exceeded" and cost < float(self._cost(plan0, params)):
             return name, status, x, cost
@@ -364,7 +443,8 @@ class NmpcController:
     def _apply(self, best: tuple[str, str, np.ndarray, float] | None, elapsed: float
                ) -> NmpcStep:
         ms = 1e3 * elapsed
-        if best is not None and elapsed <= self.config.max_solve_time:
+        budget = self.config.max_solve_time
+        if best is not None and (budget is None or elapsed <= budget):
             start, status, x, cost = best
             self._plan = np.clip(x[: self.horizon], 0.0, 1.0)
             self._slack = x[self.horizon:]
