@@ -16,16 +16,15 @@ from __future__ import annotations
 
 import math
 import time
-from collections.abc import Callable, Sequence
+from collections.abc import Sequence
 from dataclasses import asdict, dataclass
 from typing import Any
 
 import numpy as np
 
 from ..nnsysid.errors import IdentificationError
-from ..nnsysid.segments import Segment
-
-Progress = Callable[[str], None]
+from ..nnsysid.segments import Segment, scaling
+from ..progress import Report
 
 
 @dataclass(frozen=True)
@@ -144,14 +143,6 @@ class DeepModel:
         self.net.load_state_dict(state)
 
 
-def _scaling(segments: Sequence[Segment]) -> dict[str, np.ndarray]:
-    u = np.vstack([s[0] for s in segments])
-    y = np.concatenate([s[1] for s in segments])
-    u_std = u.std(axis=0)
-    return {"u_mean": u.mean(axis=0), "u_std": np.where(u_std > 0, u_std, 1.0),
-            "y_mean": np.array(float(y.mean())), "y_std": np.array(float(y.std()) or 1.0)}
-
-
 class _Windows:
     """Every sub-sequence start of the training records, drawn in random batches."""
 
@@ -201,7 +192,7 @@ def fit_deep(
     held: Sequence[Segment],
     settings: DeepSettings | None = None,
     skip: int = 0,
-    progress: Progress | None = None,
+    progress: Report | None = None,
 ) -> tuple[DeepModel, dict[str, Any]]:
     """Train the deep model on ``train``, early-stopped on its free run over ``held``.
 
@@ -224,13 +215,13 @@ def fit_deep(
 
 def _train(
     train: Sequence[Segment], held: Sequence[Segment], settings: DeepSettings, device: str,
-    skip: int, say: Progress,
+    skip: int, say: Report,
 ) -> tuple[DeepModel, dict[str, Any]]:
     """The Adam loop of :func:`fit_deep`, with early stopping and the time limit."""
     torch = _torch()
     started = time.perf_counter()
     n_u = train[0][0].shape[1]
-    model = DeepModel(n_u, settings, _scaling(train), device)
+    model = DeepModel(n_u, settings, scaling(train), device)
     windows = _Windows(model, train, settings.horizon)
     opt = torch.optim.Adam(model.net.parameters(), lr=settings.lr)
     sched = torch.optim.lr_scheduler.CosineAnnealingLR(opt, T_max=settings.max_steps)
