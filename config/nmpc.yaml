@@ -7,7 +7,7 @@ nmpc:
     opacity_weight: 10.0   # weight of the opacity excess over Op_ref (errors /10 %); settable live
     rate_weight: 0.05      # weight of (T(k+j) - T(k+j-1))^2
     max_iter: 50           # IPOPT iterations per start
-    max_solve_time: 0.1    # s per sample (both starts); slower: the shifted plan is applied
+    max_solve_time: 0.1    # wall s per sample (both starts); slower: the shifted plan (0: none)
     second_start: true     # also start from the steady-state feedforward near reference changes
     init_command: 0.3      # T before the first plan
     stale_periods: 10      # a begun sample missing topics this long: hold T and warn

@@ -61,14 +61,23 @@ def _declare_config(node: Node) -> NmpcConfig:
                                       "weight of (T(k+j) - T(k+j-1))^2"),
             max_iter=declare_int(node, "max_iter", d.max_iter, 1, 10000,
                                  "IPOPT iterations per start"),
-            max_solve_time=declare_float(node, "max_solve_time", d.max_solve_time, 1e-3, 60.0,
-                                         "s per sample; slower: the shifted plan is applied"),
+            max_solve_time=_budget(declare_float(
+                node, "max_solve_time", d.max_solve_time or 0.0, 0.0, 60.0,
+                "wall s per sample (0: none, the result depends on the inputs only); "
+                "slower: the shifted plan is applied")),
             second_start=declare_bool(node, "second_start", d.second_start,
                                       "also start from the steady-state feedforward"),
             init_command=declare_float(node, "init_command", d.init_command, 0.0, 1.0,
                                        "T before the first plan"))
     except ControlError as exc:
         raise ParameterError(str(exc)) from exc
+
+
+def _budget(seconds: float) -> float | None:
+    """The ROS value of ``max_solve_time`` (a double, 0 for none) as the core takes it."""
+    if 0.0 < seconds < 1e-3:
+        raise ParameterError(f"max_solve_time must be 0 (none) or at least 1e-3 s, got {seconds}")
+    return seconds or None
 
 
 class NmpcNode(DriverNode):
