@@ -31,7 +31,7 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
     p.add_argument("--out", required=True, type=Path, help="output directory")
     p.add_argument("--plants", nargs="+", default=["neural", "physics"],
                    choices=("neural", "physics"))
-    p.add_argument("--seeds", type=int, default=None, help="seeds per setting (default 3)")
+    p.add_argument("--seeds", type=int, default=None, help="seeds per setting (default 10)")
     p.add_argument("--quick", action="store_true",
                    help="two knob values each, one seed, fig11 only, one training pass (for tests)")
     p.add_argument("--workers", type=int, default=min(2, os.cpu_count() or 1),
@@ -43,6 +43,10 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
                         "config/profiles: fig11, tip_in_out, ramps; training)")
     p.add_argument("--no-noise", action="store_true",
                    help="no measurement noise on the physics plant")
+    p.add_argument("--route", default="core", choices=("core", "nodes"),
+                   help="run the bulk through the ROS-free core (default) or the nodes")
+    p.add_argument("--no-cross-check", action="store_true",
+                   help="skip re-running one job per plant and controller through the nodes")
     add_force(p)
     p.set_defaults(func=guarded(run))
 
@@ -60,7 +64,8 @@ def run(args: argparse.Namespace) -> int:
     if not (args.model / "model.json").is_file():
         raise CommandError(f"--model {args.model} is not a model directory (no model.json)")
     kw = {"plants": tuple(args.plants), "workers": args.workers, "scheduler": args.scheduler,
-          "noise": not args.no_noise, "profile_dir": args.profile_dir}
+          "noise": not args.no_noise, "profile_dir": args.profile_dir,
+          "route": args.route, "cross_check": not args.no_cross_check}
     if args.seeds is not None:
         kw["seeds"] = args.seeds
     if args.profile_dir is not None:

@@ -18,9 +18,14 @@ against the opacity excess. Steps:
    on the noise-free neural plant the baseline and the NMPC run once (seed 0): a second
    seed would repeat the run bit for bit;
 3. the jobs go to a ``concurrent.futures`` executor: worker processes here, or a Dask
-   cluster's executor with ``scheduler`` (the workers must see ``out``: shared disk);
-4. ``compare.json`` holds every run, the fronts with their hypervolumes, the NMPC's
-   solve times and the tuning search; ``fronts_<plant>.png`` draws the fronts.
+   cluster's executor with ``scheduler`` (the workers must see ``out``: shared disk).
+   They run through the ROS-free core (``route="core"``, the objects the nodes wrap in
+   ``control.run_closed_loop``); with ``cross_check`` the first job of every (plant,
+   controller) runs again through the nodes in lockstep with a bag, and its figures
+   are compared with the core's (``compare.json["cross_check"]``, equal to 1e-9);
+4. ``compare.json`` holds every run (each with the ``route`` it took), the fronts with
+   their hypervolumes, the NMPC's solve times, the tuning search and the cross-check;
+   ``fronts_<plant>.png`` draws the fronts.
 """
 
 from __future__ import annotations
@@ -37,7 +42,7 @@ from typing import Any
 
 import numpy as np
 
-from diesel_ros.system.compare_jobs import Job, run_job, with_out
+from diesel_ros.system.compare_jobs import Job, cross_check, run_job, with_out
 from diesel_ros.system.compare_report import fronts, nmpc_stats
 
 __all__ = ["CompareConfig", "profile_directory", "run_compare", "tune_baseline"]
@@ -56,7 +61,7 @@ class CompareConfig:
     model: Path
     out: Path
     plants: tuple[str, ...] = ("neural", "physics")
-    seeds: int = 3
+    seeds: int = 10
     eta_op: tuple[float, ...] = (0.0, 0.2, 0.5, 1.0, 3.0, 10.0)
     lambda_min: tuple[float, ...] = (0.0, 1.1, 1.2, 1.3, 1.4, 1.5)  #: 0: no limiter
     opacity_weight: tuple[float, ...] = (0.0, 0.3, 3.0, 30.0)
@@ -68,6 +73,8 @@ class CompareConfig:
     scheduler: str = ""
     noise: bool = True
     profile_dir: Path | None = None
+    route: str = "core"  #: the bulk's route: "core" (ROS-free) or "nodes"
+    cross_check: bool = True  #: one job per (plant, controller) through the nodes too
     report: Callable[[str], None] = field(
         default=lambda line: print(line, file=sys.stderr, flush=True))
 
@@ -200,7 +207,35 @@ def _base_job(cfg: CompareConfig) -> Job:
     return Job(plant="", controller="neural", value=0.0, seed=0, model=str(cfg.model),
                out="", evaluate=tuple((n, paths[n]) for n in cfg.profiles),
                train=(TRAINING_PROFILE, paths[TRAINING_PROFILE]), delay=delay,
-               noise=cfg.noise, passes=cfg.passes)
+               noise=cfg.noise, passes=cfg.passes, route=cfg.route)
+
+
+def cross_check_jobs(jobs: Sequence[Job], root: Path) -> list[Job]:
+    """The first job of each (plant, controller), to run again through the nodes."""
+    seen: dict[tuple[str, str], Job] = {}
+    for job in jobs:
+        seen.setdefault((job.plant, job.controller), job)
+    return [with_out(replace(job, route="nodes"), root) for job in seen.values()]
+
+
+def run_cross_check(cfg: CompareConfig, pool: cf.Executor, jobs: Sequence[Job],
+                    runs: Sequence[dict[str, Any]]) -> list[dict[str, Any]]:
+    """Node runs of :func:`cross_check_jobs`, compared with the same jobs' core records."""
+    checks = cross_check_jobs(jobs, cfg.out / "cross_check")
+    node_records = fan_out(pool, checks, cfg.report, "cross-check")
+    out = []
+    for job in checks:
+        def mine(r: dict[str, Any], job: Job = job) -> bool:
+            return (r["plant"], r["controller"], r["value"], r["seed"]) == (
+                job.plant, job.controller, job.value, job.seed)
+        core = [r for r in runs if mine(r)]
+        nodes = [r for r in node_records if mine(r)]
+        check = cross_check(core, nodes)
+        if not check["equal"]:
+            cfg.report(f"[cross-check] {job.plant} {job.controller}: core and nodes differ "
+                       f"by {max(check['max_abs_diff'].values()):.3g}")
+        out.append(check)
+    return out
 
 
 def run_compare(cfg: CompareConfig) -> dict[str, Any]:
@@ -209,16 +244,20 @@ def run_compare(cfg: CompareConfig) -> dict[str, Any]:
     cfg.out.mkdir(parents=True, exist_ok=True)
     with executor(cfg.workers, cfg.scheduler) as pool:
         tuning = tune_baseline(cfg, pool, base)
-        runs = fan_out(pool, _jobs(cfg, base, (tuning["kp"], tuning["ti"])), cfg.report,
-                       "run")
+        jobs = _jobs(cfg, base, (tuning["kp"], tuning["ti"]))
+        runs = fan_out(pool, jobs, cfg.report, "run")
+        checks = (run_cross_check(cfg, pool, jobs, runs)
+                  if cfg.cross_check and cfg.route == "core" else [])
     solve_ms = [x for r in runs for x in r.pop("solve_ms")]
     solve_cpu_ms = [x for r in runs for x in r.pop("solve_cpu_ms")]
     for r in runs:  # relative: the output directory may be moved into place afterwards
-        r["bag"] = str(Path(r["bag"]).relative_to(cfg.out))
+        if "bag" in r:
+            r["bag"] = str(Path(r["bag"]).relative_to(cfg.out))
     result = {"runs": runs, "fronts": fronts(runs), "nmpc": nmpc_stats(solve_ms, solve_cpu_ms),
               "baseline_tuning": tuning,
               "profiles": {"evaluation": list(cfg.profiles), "training": TRAINING_PROFILE},
-              "seeds": cfg.seeds, "noise": cfg.noise}
+              "seeds": cfg.seeds, "noise": cfg.noise, "route": cfg.route,
+              "cross_check": checks}
     from diesel_ros.system.compare_report import draw_fronts
 
     result["figures"] = [p.name for p in draw_fronts(result, cfg.out)]

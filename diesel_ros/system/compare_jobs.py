@@ -8,6 +8,14 @@ profile with frozen weights while the recorder writes a bag; the metrics are com
 from each bag, as ``metrics.json`` does. Every job runs its loops in its own process's
 ROS domain and writes its nodes' logs to a file beside its runs, so parallel workers
 never cross-talk and the terminal keeps one line per finished run.
+
+Two routes give the same figures. ``route="core"`` (the default) runs the very objects
+the nodes wrap (:class:`~diesel_ros.control.NeuralController`, the baseline, the NMPC,
+the plants) in :func:`diesel_ros.control.runner.run_closed_loop`, in this process, with
+no ROS, no bag: about 1 s a run where the nodes take 25. ``route="nodes"`` launches the
+nodes in lockstep and computes the metrics from the recorded bag; ``diesel-ros compare``
+runs a cross-check job per (plant, controller) that way and compares the two
+(:func:`cross_check`). Every record says which route it took.
 """
 
 from __future__ import annotations
@@ -25,7 +33,10 @@ import numpy as np
 
 from diesel_ros.system.loop import LoopSpec, at_rest, load_profile, run_loop
 
-__all__ = ["KNOBS", "Job", "run_job"]
+__all__ = ["KNOBS", "ROUTES", "Job", "cross_check", "run_job"]
+
+#: how a job runs: the ROS-free core, or the nodes with a bag (module docstring)
+ROUTES = ("core", "nodes")
 
 #: controller -> the knob its front is drawn over.
 KNOBS = {"neural": "eta_op", "baseline": "lambda_min", "nmpc": "opacity_weight"}
@@ -56,6 +67,7 @@ class Job:
     passes: tuple[int, int, float] = (3, 6, 0.02)  #: NN_U training: min, max, tolerance
     nmpc_solve_limit: float = 1.0  #: s; lockstep waits, so the budget only guards hangs
     extra: dict[str, object] = field(default_factory=dict)  #: more controller parameters
+    route: str = "core"  #: "core" or "nodes" (module docstring)
 
     @property
     def knob(self) -> str:
@@ -166,7 +178,7 @@ def evaluate(job: Job, name: str, path: str, weights: Path | None) -> dict[str, 
             "train_profile": job.train[0] if job.controller == "neural" else None,
             **{k: float(v) for k, v in metrics.items()},
             "overshoot": overshoot(record["speed"], record["speed_ref"]),
-            "samples": int(n), "wall_s": wall, "bag": str(bag),
+            "samples": int(n), "wall_s": wall, "bag": str(bag), "route": "nodes",
             "solve_ms": [float(x) for x in result.solve_ms],
             "solve_cpu_ms": [float(x) for x in result.solve_cpu_ms]}
 
@@ -183,8 +195,160 @@ def overshoot(speed: np.ndarray, speed_ref: np.ndarray, window: int = 30) -> flo
     return float(max(0.0, over[keep].max())) if keep.any() else 0.0
 
 
+def _core_plant(job: Job, profile: Any) -> Any:
+    """The plant the engine node would build for ``job`` on ``profile``."""
+    from diesel_ros.system.loop import pump_for_speed
+
+    t0 = pump_for_speed(profile.speed(0), profile.sample_time)
+    if job.plant == "physics":
+        from diesel_ros.engine import EngineConfig, VirtualEngine
+
+        noise: dict[str, Any] = {}
+        if job.noise:
+            noise = {**PHYSICS_NOISE, "noise_seed": 1000 + job.seed}
+        return VirtualEngine(EngineConfig(sample_time=profile.sample_time,
+                                          initial_pump_position=t0, **noise))
+    from diesel_ros.identification import NeuralEnginePlant
+
+    return NeuralEnginePlant(_model(job), profile.sample_time, t0)
+
+
+def _model(job: Job) -> Any:
+    """The identified model of ``job`` (loaded once per process)."""
+    key = ("model", job.model)
+    if key not in _PREPARED:
+        from diesel_ros.identification import load_model
+
+        _PREPARED[key] = load_model(Path(job.model))
+    return _PREPARED[key]
+
+
+def _core_controller(job: Job, profile: Any) -> Any:
+    """The baseline or NMPC object its node would build for ``job`` on ``profile``."""
+    from diesel_ros.system.loop import pump_for_speed
+
+    t0 = pump_for_speed(profile.speed(0), profile.sample_time)
+    params = {**_controller_params(job), **job.extra}
+    if job.controller == "baseline":
+        from diesel_ros.control import BaselineConfig, BaselineController
+
+        return BaselineController(BaselineConfig(sample_time=profile.sample_time,
+                                                 initial_integral=t0, **params))
+    from diesel_ros.control.nmpc import NmpcConfig, NmpcController
+
+    return NmpcController(_model(job), NmpcConfig(
+        opacity_weight=float(job.value), max_solve_time=float(params["max_solve_time"]),
+        init_command=t0))
+
+
+def _core_neural(job: Job) -> tuple[Any, list[float]]:
+    """NN_U trained online on the training profile, pass after pass (as train_neural)."""
+    from dataclasses import fields as dc_fields
+
+    from diesel_ros.control import ControllerConfig, NeuralController, save_controller
+    from diesel_ros.control.direct_model import NeuralDirectModel
+    from diesel_ros.control.learning import LearningConfig
+    from diesel_ros.control.network import NetworkConfig
+    from diesel_ros.control.runner import run_closed_loop
+    from diesel_ros.system.loop import pump_for_speed
+
+    profile = load_profile(job.train[1])
+    t0 = pump_for_speed(profile.speed(0), profile.sample_time)
+    params: dict[str, Any] = {"network.init_command": t0, **_controller_params(job),
+                              **job.extra}
+    groups: dict[str, dict[str, Any]] = {"network": {}, "learning": {}}
+    top: dict[str, Any] = {}
+    for key, value in params.items():
+        head, _, name = key.partition(".")
+        if name and head in groups:
+            groups[head][name] = value
+        else:
+            top[key] = value
+    known = {f.name for f in dc_fields(ControllerConfig)} - {"network", "learning"}
+    unknown = set(top) - known
+    if unknown:
+        raise ValueError(f"unknown controller parameters for the core route: {sorted(unknown)}")
+    config = ControllerConfig(network=NetworkConfig(**groups["network"]),
+                              learning=LearningConfig(**groups["learning"]),
+                              eta_op=float(job.value), **top)
+    ctrl = NeuralController(NeuralDirectModel(_model(job)), config)
+    plant = _core_plant(job, profile)
+    lo, hi, tol = job.passes
+    history: list[float] = []
+    for i in range(hi):
+        run = run_closed_loop(plant, ctrl, profile)
+        history.append(0.5 * float(np.sum(run["speed_error_sq"]
+                                          + run["opacity_error_sq_weighted"])))
+        settled = len(history) > 1 and (
+            abs(history[-1] - history[-2]) / max(abs(history[-2]), 1e-12) < tol)
+        if i + 1 >= lo and settled:
+            break
+    save_controller(ctrl, Path(job.out) / "controller")
+    ctrl.learning = False
+    return ctrl, history
+
+
+def evaluate_core(job: Job, name: str, path: str, controller: Any) -> dict[str, Any]:
+    """One run of ``job`` on a profile through the ROS-free core; metrics from the trace."""
+    from diesel_ros.control import closed_loop_metrics
+    from diesel_ros.control.runner import run_closed_loop
+
+    profile = load_profile(path)
+    if controller is None:
+        controller = _core_controller(job, profile)
+    started = time.perf_counter()
+    run = run_closed_loop(_core_plant(job, profile), controller, profile)
+    wall = time.perf_counter() - started
+    metrics = closed_loop_metrics(run, profile.sample_time)
+    solve_ms = [float(x) for x in getattr(controller, "solve_ms", ())]
+    solve_cpu_ms = [float(x) for x in getattr(controller, "solve_cpu_ms", ())]
+    return {"plant": job.plant, "controller": job.controller, "knob": job.knob,
+            "value": float(job.value), "seed": int(job.seed), "profile": name,
+            "train_profile": job.train[0] if job.controller == "neural" else None,
+            **{k: float(v) for k, v in metrics.items()},
+            "overshoot": overshoot(run["speed"], run["speed_ref"]),
+            "samples": len(run["speed"]), "wall_s": wall, "route": "core",
+            "solve_ms": solve_ms, "solve_cpu_ms": solve_cpu_ms}
+
+
+def _run_core(job: Job) -> list[dict[str, Any]]:
+    Path(job.out).mkdir(parents=True, exist_ok=True)
+    records = []
+    ctrl, history = _core_neural(job) if job.controller == "neural" else (None, [])
+    for name, path in job.evaluate:
+        rec = evaluate_core(job, name, path, ctrl)
+        if history:
+            rec.update(training_passes=len(history), training_criterion=history)
+        if job.controller == "baseline":
+            rec.update(kp=job.gains[0], ti=job.gains[1])
+        records.append(rec)
+    return records
+
+
+#: metrics the cross-check compares between the two routes
+CHECKED = ("speed_rmse", "speed_rmse_transient", "opacity_peak", "opacity_excess",
+           "overshoot")
+
+
+def cross_check(core: list[dict[str, Any]], nodes: list[dict[str, Any]],
+                tol: float = 1e-9) -> dict[str, Any]:
+    """Compare the records of one job run both ways: max abs difference per metric."""
+    if len(core) != len(nodes):
+        raise ValueError(f"{len(core)} core records against {len(nodes)} node records")
+    diff = {k: max(abs(a[k] - b[k]) for a, b in zip(core, nodes, strict=True))
+            for k in CHECKED}
+    first = core[0]
+    return {"plant": first["plant"], "controller": first["controller"],
+            "value": first["value"], "seed": first["seed"], "max_abs_diff": diff,
+            "tolerance": tol, "equal": all(d <= tol for d in diff.values())}
+
+
 def run_job(job: Job) -> list[dict[str, Any]]:
     """Train (NN_U) and evaluate on every evaluation profile; one record per profile."""
+    if job.route not in ROUTES:
+        raise ValueError(f"route must be one of {ROUTES}, got {job.route!r}")
+    if job.route == "core":
+        return _run_core(job)
     out = Path(job.out)
     _prepare_worker(out.parents[1] / "logs" / f"worker_{os.getpid()}.log")
     out.mkdir(parents=True, exist_ok=True)

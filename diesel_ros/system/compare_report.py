@@ -115,6 +115,11 @@ def format_table(result: dict[str, Any]) -> str:
                      f"(H = {n['horizon']}, {n['samples']} samples); CPU time median "
                      f"{n.get('solve_cpu_ms_median', float('nan')):.1f} ms, p99 "
                      f"{n.get('solve_cpu_ms_p99', float('nan')):.1f} ms")
+    for c in result.get("cross_check", []):
+        worst = max(c["max_abs_diff"].values())
+        lines.append(f"cross-check {c['plant']} {c['controller']} (value {c['value']:g}, seed "
+                     f"{c['seed']}): core vs nodes max |diff| {worst:.3g} "
+                     f"({'equal' if c['equal'] else 'DIFFERENT'} to {c['tolerance']:g})")
     return "\n".join(lines)
 
 

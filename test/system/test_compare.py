@@ -112,7 +112,16 @@ def test_a_dask_cluster_gives_the_local_results(tmp_path, monkeypatch, capsys) -
                for r in runs if r["controller"] == "neural")
     assert (tmp_path / "local" / "fronts_neural.png").stat().st_size > 1000
     assert local["nmpc"]["solve_ms_p99"] > 0 and local["nmpc"]["horizon"] == 10
-    assert all((tmp_path / "local" / r["bag"]).is_dir() for r in runs)
+    # the bulk ran through the core; one job per controller again through the nodes,
+    # with a bag, and the figures agree
+    assert {r["route"] for r in runs} == {"core"} and local["route"] == "core"
+    checks = local["cross_check"]
+    assert {c["controller"] for c in checks} == {"neural", "baseline", "nmpc"}
+    for c in checks:
+        assert c["equal"] and max(c["max_abs_diff"].values()) <= 1e-9, c
+    bags = list((tmp_path / "local" / "cross_check").glob("*/*/*/bag"))
+    assert len(bags) == 3 and all(b.is_dir() for b in bags)
+    assert "cross-check" in out.out
 
     monkeypatch.setenv("PYTHONPATH", os.pathsep.join([str(ROOT), os.environ.get("PYTHONPATH",
                                                                                  "")]))
@@ -122,3 +131,17 @@ def test_a_dask_cluster_gives_the_local_results(tmp_path, monkeypatch, capsys) -
         remote = _compare(tmp_path, "dask", "--scheduler", cluster.scheduler_address)
     assert _comparable(remote) == _comparable(local)
     assert remote["baseline_tuning"]["kp"] == local["baseline_tuning"]["kp"]
+
+
+def test_cross_check_reports_the_largest_difference() -> None:
+    from diesel_ros.system.compare_jobs import CHECKED, cross_check
+
+    core = [{**_run("a", 1.0, 0, p, 50.0, 2.0), "overshoot": 1.0} for p in ("x", "y")]
+    same = cross_check(core, [dict(r) for r in core])
+    assert same["equal"] and all(same["max_abs_diff"][k] == 0.0 for k in CHECKED)
+    moved = [dict(r) for r in core]
+    moved[1]["opacity_excess"] += 1e-6
+    diff = cross_check(core, moved)
+    assert not diff["equal"] and diff["max_abs_diff"]["opacity_excess"] == pytest.approx(1e-6)
+    with pytest.raises(ValueError):
+        cross_check(core, core[:1])
