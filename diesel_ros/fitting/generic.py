@@ -1,10 +1,11 @@
 """Fit, simulate, save and load a single MISO model of any system (``diesel-ros fit``).
 
 :func:`fit_model` takes experiments (:mod:`.dataset`) and returns a :class:`FittedModel`:
-an NNOE chosen by held-out free-run error (:mod:`.heldout`), a deep SUBNET model
-(:mod:`.deep`), or with ``kind="auto"`` whichever of the two free-runs better on the
-same held-out data. Both are judged on the split :func:`.segments.make_folds` makes
-(the deep model on its last fold), so the comparison is on data neither was trained on.
+an NNOE chosen by held-out free-run error (:mod:`diesel_ros.nnsysid.heldout`), a deep
+SUBNET model (:mod:`.deep`), or with ``kind="auto"`` whichever of the two free-runs better
+on the same held-out data. Both are judged on the split
+:func:`diesel_ros.nnsysid.segments.make_folds` makes (the deep model on its last fold),
+so the comparison is on data neither was trained on.
 
 A model directory is ``model.json`` (kind, columns, structure, scaling, the selection
 report) and ``weights.safetensors``, format ``diesel_ros.generic_model``; loading runs
@@ -18,7 +19,7 @@ import math
 import shutil
 import tempfile
 import time
-from collections.abc import Callable, Sequence
+from collections.abc import Sequence
 from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any
@@ -27,14 +28,14 @@ import numpy as np
 
 from .. import __version__
 from ..fileformat import FileFormat, read_header, read_tensors, write_directory
-from ..nnsysid.blas import one_blas_thread
 from ..nnsysid.errors import IdentificationError, ModelFileError
-from ..nnsysid.heldout import SearchSpace, select_nnoe
-from ..nnsysid.nnoe import NNOE
+from ..nnsysid.heldout import SearchSpace, free_run_errors, select_nnoe
+from ..nnsysid.metrics import fit_percent
+from ..nnsysid.nnoe import NNOE, clone
 from ..nnsysid.segments import Segment, make_folds
+from ..progress import Report
 from .dataset import Experiment
 
-Progress = Callable[[str], None]
 KINDS = ("auto", "nnoe", "deep")
 GENERIC_FORMAT = FileFormat(
     name="diesel_ros.generic_model", version=1, header_file="model.json", error=ModelFileError
@@ -100,8 +101,6 @@ def check_experiments(experiments: Sequence[Experiment]) -> list[Segment]:
 
 def metrics(y: np.ndarray, yhat: np.ndarray, skip: int) -> dict[str, float]:
     """RMSE, FIT (%, as ``identify`` reports it) and sample count after ``skip``."""
-    from ..nnsysid.metrics import fit_percent
-
     y, yhat = np.asarray(y, dtype=float)[skip:], np.asarray(yhat, dtype=float)[skip:]
     return {"rmse": float(np.sqrt(np.mean((y - yhat) ** 2))),
             "fit": float(fit_percent(y, yhat)), "n": int(y.size)}
@@ -114,7 +113,7 @@ def fit_model(
     kind: str = "auto",
     space: SearchSpace | None = None,
     deep_settings: Any = None,
-    progress: Progress | None = None,
+    progress: Report | None = None,
 ) -> FittedModel:
     """Fit a model of ``output`` from ``inputs`` over the experiments (module doc).
 
@@ -128,8 +127,7 @@ def fit_model(
     ts = experiments[0].sample_time
     candidates: list[_Fitted] = []
     if kind in ("nnoe", "auto"):
-        with one_blas_thread():
-            candidates.append(_fit_nnoe(segments, space, progress, kind == "auto"))
+        candidates.append(_fit_nnoe(segments, space, progress, kind == "auto"))
     if kind in ("deep", "auto"):
         candidates.append(_fit_deep(segments, space, deep_settings, progress))
     best = min(candidates, key=lambda c: c.compared_rmse)
@@ -152,7 +150,7 @@ class _Fitted:
 
 
 def _fit_nnoe(
-    segments: list[Segment], space: SearchSpace, progress: Progress | None, compare: bool
+    segments: list[Segment], space: SearchSpace, progress: Report | None, compare: bool
 ) -> _Fitted:
     """The NNOE chosen by held-out error; with ``compare``, also scored on the last fold."""
     selection = select_nnoe(segments, space, progress)
@@ -165,13 +163,9 @@ def _fit_nnoe(
 
 def _last_fold_rmse(m: NNOE, segments: list[Segment], space: SearchSpace) -> float:
     """The chosen structure's held-out RMSE on the last fold (the deep model's split)."""
-    from ..nnsysid.segments import fit_segments, free_run_errors
-
     fold = make_folds(segments, space.tail)[-1]
-    probe = NNOE(m.na, m.nb, m.nk, m.hidden, weight_decay=m.weight_decay, seed=m.seed,
-                 restarts=space.restarts)
-    with one_blas_thread():
-        fit_segments(probe, fold.train, space.max_iter)
+    probe = clone(m).set_params(restarts=space.restarts)
+    probe.fit_segments(fold.train, space.max_iter)
     e = free_run_errors(probe, fold.held, _skip(space, segments))
     return float(np.sqrt(np.mean(e**2)))
 
@@ -183,7 +177,7 @@ def _skip(space: SearchSpace, segments: list[Segment]) -> int:
 
 
 def _fit_deep(
-    segments: list[Segment], space: SearchSpace, settings: Any, progress: Progress | None
+    segments: list[Segment], space: SearchSpace, settings: Any, progress: Report | None
 ) -> _Fitted:
     """The deep model, trained on the last fold and early-stopped on its held-out part."""
     from .deep import DeepSettings, fit_deep
@@ -258,6 +252,9 @@ def _scaling(doc: dict[str, Any], n_u: int, where: str) -> dict[str, np.ndarray]
         out = {k: np.asarray(sc[k], dtype=float) for k in ("u_mean", "u_std", "y_mean", "y_std")}
     except (KeyError, TypeError, ValueError):
         raise ModelFileError(f"{where}: 'scaling' lacks a field or holds a non-number") from None
+    if out["y_mean"].size != 1 or out["y_std"].size != 1:  # [] or [1, 2]: not one number
+        raise ModelFileError(f"{where}: 'scaling' y_mean and y_std must be one number each")
+    out["y_mean"], out["y_std"] = out["y_mean"].reshape(()), out["y_std"].reshape(())
     if out["u_mean"].shape != (n_u,) or out["u_std"].shape != (n_u,) or not all(
         np.all(np.isfinite(v)) for v in out.values()) or np.any(out["u_std"] <= 0) or not (
             float(out["y_std"]) > 0):

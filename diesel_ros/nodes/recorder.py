@@ -29,9 +29,12 @@ from diesel_ros.bag import BagError, BagWriter, Qos, qos_yaml
 from diesel_ros.bag.cdr import decode_clock
 from diesel_ros.bag.metadata import LOST_KEY, UNPLACED_KEY
 from diesel_ros.bag.stamp import PublicationStamper
+from diesel_ros.lockstep import SampleAck
+from diesel_ros.nodes.options import Compression, LogStamp
 from diesel_ros.nodes.parameters import (
     ParameterError,
     declare_bool,
+    declare_choice,
     declare_float,
     declare_int,
     declare_str,
@@ -61,12 +64,8 @@ class Recorder(Node):
         scan = declare_float(self, "discovery_period", 0.5, 0.0, 60.0, "wall s per scan (0: off)")
         stats = declare_float(self, "stats_period", 1.0, 0.01, 3600.0, "wall s per ~/received")
         self._depth = declare_int(self, "queue_depth", 1000, 1, 1_000_000, "subscription depth")
-        self._stamp = declare_str(
-            self, "stamp", "publication", "log time source", ("publication", "reception")
-        )
-        compression = declare_str(
-            self, "compression", "zstd", "chunk compression", ("zstd", "lz4", "none")
-        )
+        self._stamp = declare_choice(self, "stamp", LogStamp.PUBLICATION, "log time source")
+        compression = declare_choice(self, "compression", Compression.ZSTD, "chunk compression")
         chunk_size = declare_int(self, "chunk_size", 1 << 20, 4096, 1 << 30, "bytes per chunk")
         interval = declare_float(self, "chunk_interval", 10.0, 0.0, 1e6, "sim s per chunk")
         ts = declare_float(self, "sample_time", 0.0, 0.0, 3600.0, "Ts in s (0: infer)")
@@ -75,12 +74,12 @@ class Recorder(Node):
                                    "publish /recorder/ack per complete sample (lockstep)")
         ack_topics = declare_str_list(self, "ack_topics", list(ENGINE_OUTPUTS),
                                       "topics a sample needs before it is acknowledged")
-        if acknowledge and self._stamp != "publication":
+        if acknowledge and self._stamp is not LogStamp.PUBLICATION:
             raise ParameterError("acknowledge needs stamp:=publication (message source times)")
         try:
             self._writer = BagWriter(
                 output or time.strftime("rosbag2_%Y_%m_%d-%H_%M_%S"),
-                compression=compression,
+                compression=compression.value,
                 chunk_size=chunk_size,
                 chunk_interval_ns=round(interval * 1e9),
                 sample_time_ns=round(ts * 1e9) or None,
@@ -95,12 +94,14 @@ class Recorder(Node):
         self.lost = 0
         self._closed = False
         self._stamper: PublicationStamper[str] = PublicationStamper(self._write, self._now_ns)
-        if self._stamp == "publication":
+        if self._stamp is LogStamp.PUBLICATION:
             self.create_subscription(ClockMsg, CLOCK, self._on_clock, self._qos(RELIABLE), raw=True)
         if acknowledge and (missing := sorted(set(ack_topics) - set(self._topics))):
             raise ParameterError(f"ack_topics {missing} are not in 'topics'")
-        self._ack = _SampleAck(self.create_publisher(Int64, RECORDER_ACK, SAMPLE_QOS),
-                               ack_topics) if acknowledge else None
+        self._ack: SampleAck | None = None
+        if acknowledge:
+            ack_pub = self.create_publisher(Int64, RECORDER_ACK, SAMPLE_QOS)
+            self._ack = SampleAck(lambda ns: ack_pub.publish(Int64(data=ns)), ack_topics)
         self._received_pub = self.create_publisher(Int64, "~/received", 10)
         self._lost_pub = self.create_publisher(Int64, "~/lost", 10)
         steady = Clock(clock_type=ClockType.STEADY_TIME)  # sim time may stand still
@@ -143,7 +144,7 @@ class Recorder(Node):
             return
         # Closures, not functools.partial: rclpy inspects the callback on every message,
         # and a partial costs several microseconds more there.
-        if self._stamp == "publication":
+        if self._stamp is LogStamp.PUBLICATION:
             def callback(raw: bytes, info: dict[str, Any]) -> None:
                 self._on_message(topic, raw, info)
         else:
@@ -243,47 +244,6 @@ class Recorder(Node):
         """Close the bag before the node goes: destroying never loses what was received."""
         self.close()
         super().destroy_node()
-
-
-class _SampleAck:
-    """Acknowledges each engine sample once all of its messages have been received.
-
-    A lockstep engine with ``wait_for_recorder`` sends sample k+1 only after this ack of
-    sample k, so the engine can never be more than one sample ahead of the recorder and
-    no DDS history overflows, however slow the disk. Membership is decided by source
-    times: the engine publishes /clock k before the outputs of k and nothing of k+1
-    before the ack, so an output sent at or after /clock k's source time is of sample k,
-    whatever order the executor serves the subscriptions in (and repeats of sample 0
-    before the loop starts are harmless). The same holds for what other nodes send in
-    answer to sample k (its command, its reference previews): with them in
-    ``ack_topics`` the engine waits until the bag holds the whole sample.
-    """
-
-    def __init__(self, publisher: Any, topics: list[str]) -> None:
-        self._pub = publisher
-        self._latest: dict[str, int] = dict.fromkeys(topics, -1)
-        self._clock_source = -1
-        self._clock_sim = -1
-        self._acked = -1
-
-    def clock(self, source_ns: int, sim_ns: int) -> None:
-        """A /clock arrived: the outputs that follow belong to ``sim_ns``."""
-        if source_ns >= self._clock_source:
-            self._clock_source, self._clock_sim = source_ns, sim_ns
-            self._check()
-
-    def message(self, topic: str, source_ns: int) -> None:
-        """An engine output arrived (other topics are ignored)."""
-        if topic in self._latest and source_ns > self._latest[topic]:
-            self._latest[topic] = source_ns
-            self._check()
-
-    def _check(self) -> None:
-        if self._clock_sim <= self._acked:
-            return
-        if all(s >= self._clock_source for s in self._latest.values()):
-            self._acked = self._clock_sim
-            self._pub.publish(Int64(data=self._clock_sim))
 
 
 def _offered(qos: QoSProfile) -> Qos:
