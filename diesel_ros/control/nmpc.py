@@ -386,15 +386,20 @@ class NmpcController:
                       ) -> tuple[str, str, np.ndarray, float] | None:
         """(start, status, x, cost) of the best successful start, or None; no exceptions.
 
-        When every start tried fails, the feedforward start gets its chance too.
+        When every start tried fails, the start not tried (feedforward, or the shifted
+        plan at a step) gets its chance too.
         """
         best: tuple[str, str, np.ndarray, float] | None = None
         starts, feedforward = self._starts(r_next)
         self._last_status = "no start"
         for name, plan0 in starts:
             best = self._better(best, self._solve_from(name, plan0, params))
-        if best is None and starts[-1][0] != "feedforward":
+        tried = {name for name, _ in starts}
+        if best is None and "feedforward" not in tried:
             best = self._solve_from("feedforward", feedforward, params)
+        elif best is None and "shifted" not in tried and self._plan is not None:
+            shifted = np.append(self._plan[1:], self._plan[-1])
+            best = self._solve_from("shifted", shifted, params)
         return best
 
     @staticmethod

@@ -87,7 +87,8 @@ def compiled_library(solver: Any, kind: str) -> Path | None:
         _once("no C compiler (set CC or install gcc)")
         return None
     source = _source(solver, "nmpc")
-    digest = hashlib.sha256(("\0".join((source, ca.__version__, cc, *FLAGS))).encode())
+    version = str(getattr(ca, "__version__", ""))
+    digest = hashlib.sha256("\0".join((source, version, cc, *FLAGS)).encode())
     key = f"nmpc_{kind}_{digest.hexdigest()[:24]}"
     folder = cache_directory()
     lib = folder / f"{key}.so"

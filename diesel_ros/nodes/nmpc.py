@@ -1,4 +1,4 @@
-"""``nmpc`` node: nonlinear model predictive control on the identified model (CasADi/IPOPT).
+"""``nmpc`` node: nonlinear model predictive control on the identified model (CasADi).
 
 The same inputs and output as the ``controller`` node, so either drives the engine: per
 engine sample k it takes R(k), P(k), airflow(k), Op(k) and the reference previews
@@ -25,7 +25,7 @@ from std_msgs.msg import Float64
 
 from diesel_ros import topics
 from diesel_ros.control import ControlError
-from diesel_ros.control.nmpc import NmpcConfig, NmpcController, NmpcStep
+from diesel_ros.control.nmpc import QP_SOLVERS, SOLVERS, NmpcConfig, NmpcController, NmpcStep
 from diesel_ros.nodes.gate import SampleGate
 from diesel_ros.nodes.parameters import (
     ParameterError,
@@ -47,6 +47,12 @@ _MEASURED = {"speed": topics.SPEED, "intake_pressure": topics.INTAKE_PRESSURE,
 def _declare_config(node: Node) -> NmpcConfig:
     """The NMPC's ROS parameters, each with its range; the config validates the rest."""
     d = NmpcConfig()
+    # lockstep: nothing waits in real time, so no wall-clock budget may change a result
+    mode = declare_str(node, "mode", "lockstep", "the engine's pacing: the solve budget is "
+                       "max_iter in lockstep, max_iter and max_solve_time in realtime",
+                       ("lockstep", "realtime"))
+    budget = declare_float(node, "max_solve_time", 0.1, 1e-3, 60.0,
+                           "realtime only: s per sample; slower: the shifted plan is applied")
     try:
         return NmpcConfig(
             horizon=declare_int(node, "horizon", d.horizon, 2, 200,
@@ -56,9 +62,13 @@ def _declare_config(node: Node) -> NmpcConfig:
             rate_weight=declare_float(node, "rate_weight", d.rate_weight, 0.0, 1e3,
                                       "weight of (T(k+j) - T(k+j-1))^2"),
             max_iter=declare_int(node, "max_iter", d.max_iter, 1, 10000,
-                                 "IPOPT iterations per start"),
-            max_solve_time=declare_float(node, "max_solve_time", d.max_solve_time, 1e-3, 60.0,
-                                         "s per sample; slower: the shifted plan is applied"),
+                                 "solver iterations per start"),
+            max_solve_time=budget if mode == "realtime" else None,
+            solver=declare_str(node, "solver", d.solver, "sqp or ipopt", SOLVERS),
+            qp_solver=declare_str(node, "qp_solver", d.qp_solver, "the SQP's QP solver",
+                                  QP_SOLVERS),
+            codegen=declare_bool(node, "codegen", d.codegen,
+                                 "compile the problem's functions with gcc (cached)"),
             second_start=declare_bool(node, "second_start", d.second_start,
                                       "also start from the steady-state feedforward"),
             init_command=declare_float(node, "init_command", d.init_command, 0.0, 1.0,
@@ -140,7 +150,8 @@ class NmpcNode(Node):
                 except (ControlError, TypeError, ValueError) as exc:
                     return SetParametersResult(successful=False, reason=str(exc))
             elif p.name in ("horizon", "rate_weight", "max_iter", "max_solve_time",
-                            "second_start", "model", "sample_time"):
+                            "second_start", "model", "sample_time", "mode", "solver",
+                            "qp_solver", "codegen"):
                 return SetParametersResult(
                     successful=False, reason=f"{p.name} is fixed at start: restart the node")
         return SetParametersResult(successful=True)

@@ -124,7 +124,8 @@ def _controller_parameters(spec: LoopSpec) -> dict[str, object]:
                 "save_weights": str(spec.save_weights or ""), **spec.controller_params}
     if spec.controller == "nmpc":
         return {"model": str(spec.model or ""), "sample_time": spec.sample_time,
-                "opacity_weight": float(spec.opacity_weight), **spec.controller_params}
+                "opacity_weight": float(spec.opacity_weight), "mode": spec.mode,
+                **spec.controller_params}
     return {"sample_time": spec.sample_time, **spec.controller_params}
 
 

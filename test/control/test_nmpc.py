@@ -1,14 +1,17 @@
-"""The NMPC on the shipped identified model: predictions, bounds, fallbacks, tracking."""
+"""The NMPC on the shipped identified model: predictions, bounds, fallbacks, tracking,
+its solver routes, and a lockstep result that no machine load changes."""
 
 from __future__ import annotations
 
 import math
+import subprocess
+import sys
 from pathlib import Path
 
 import numpy as np
 import pytest
 
-from diesel_ros.control import closed_loop_metrics, run_closed_loop
+from diesel_ros.control import closed_loop_metrics, nmpc, nmpc_codegen, run_closed_loop
 from diesel_ros.control.errors import ControlConfigError, ControlInputError
 from diesel_ros.control.nmpc import NmpcConfig, NmpcController
 from diesel_ros.control.nmpc_model import PUMP, ModelLayout, prediction_function
@@ -26,7 +29,7 @@ def model():
 
 @pytest.fixture(scope="module")
 def controller(model):
-    return NmpcController(model, NmpcConfig(opacity_weight=1.0, max_solve_time=10.0))
+    return NmpcController(model, NmpcConfig(opacity_weight=1.0))
 
 
 def _step_profile(target: float = 1400.0) -> ReferenceProfile:
@@ -59,7 +62,8 @@ def test_horizon_must_exceed_the_delay_and_bad_config_is_refused(model):
     with pytest.raises(ControlConfigError, match="exceed the model's delay"):
         NmpcController(model, NmpcConfig(horizon=model.delay))
     for bad in ({"opacity_weight": -1.0}, {"rate_weight": math.nan}, {"horizon": 1},
-                {"max_solve_time": 0.0}, {"init_command": 1.5}):
+                {"max_solve_time": 0.0}, {"max_solve_time": math.nan},
+                {"init_command": 1.5}, {"solver": "snopt"}, {"qp_solver": "gurobi"}):
         with pytest.raises(ControlConfigError):
             NmpcConfig(**bad)
 
@@ -110,7 +114,7 @@ class _Broken:
 
 @pytest.mark.parametrize("mode", ["raise", "nan"])
 def test_a_failed_solve_applies_the_shifted_previous_plan(model, mode):
-    ctrl = NmpcController(model, NmpcConfig(opacity_weight=1.0, max_solve_time=10.0))
+    ctrl = NmpcController(model, NmpcConfig(opacity_weight=1.0))
     out = NeuralEnginePlant(model, 0.1, ctrl.steady_pump(1000.0)).reset()
     y = {s: float(getattr(out, s)) for s in ("speed", "intake_pressure", "airflow", "opacity")}
     first = ctrl.step(y, 1000.0, 1.0)  # at rest: the loop starts at its reference
@@ -119,13 +123,28 @@ def test_a_failed_solve_applies_the_shifted_previous_plan(model, mode):
     good = ctrl._solvers
     ctrl._solvers = {True: _Broken(mode), False: _Broken(mode)}
     try:
-        second = ctrl.step(y, 1400.0, 1.0)
-        third = ctrl.step(y, 1400.0, 1.0)
+        second = ctrl.step(y, 1400.0, 1.0)  # the step: the feedforward start alone
+        third = ctrl.step(y, 1400.0, 1.0)  # both starts
     finally:
         ctrl._solvers = good
     assert second.fallback and third.fallback
     assert second.command == plan[1] and third.command == plan[2]
     assert ctrl.failures == 2 and math.isfinite(third.command)
+
+
+def test_no_wall_clock_budget_unless_one_is_set(model, monkeypatch):
+    """Without max_solve_time a sample that takes an hour of wall time is still used;
+    with one (real time) it is replaced by the shifted plan and counted as slow."""
+    clock = iter(np.arange(0.0, 1e6, 3600.0))
+    monkeypatch.setattr(nmpc.time, "perf_counter", lambda: float(next(clock)))
+    y = {"speed": 1000.0, "intake_pressure": 110.0, "airflow": 0.1, "opacity": 1.0}
+    lockstep = NmpcController(model, NmpcConfig(opacity_weight=1.0))
+    assert lockstep.config.max_solve_time is None
+    s = lockstep.step(y, 1400.0, 1.0)
+    assert not s.fallback and lockstep.slow == 0 and s.solve_ms == pytest.approx(3.6e6)
+    realtime = NmpcController(model, NmpcConfig(opacity_weight=1.0, max_solve_time=0.1))
+    s = realtime.step(y, 1400.0, 1.0)
+    assert s.fallback and realtime.slow == 1
 
 
 def test_a_slow_solve_is_counted_and_falls_back(model):
@@ -142,9 +161,7 @@ def test_tracks_a_step_on_the_neural_plant_and_the_weight_cuts_smoke(model):
     for w in (0.0, 10.0):
         ctrl = NmpcController(model, NmpcConfig(opacity_weight=w))
         t0 = ctrl.steady_pump(1000.0)
-        # what is tested is the control, not the timing of a loaded machine: no deadline
-        ctrl = NmpcController(model, NmpcConfig(opacity_weight=w, init_command=t0,
-                                                max_solve_time=10.0))
+        ctrl = NmpcController(model, NmpcConfig(opacity_weight=w, init_command=t0))
         run = run_closed_loop(NeuralEnginePlant(model, 0.1, t0), ctrl, profile)
         results[w] = closed_loop_metrics(run, 0.1)
         assert abs(run["speed"][-1] - 1400.0) < 5.0
@@ -154,8 +171,96 @@ def test_tracks_a_step_on_the_neural_plant_and_the_weight_cuts_smoke(model):
 
 
 def test_solvers_are_built_once_per_model_and_config(model):
-    a = NmpcController(model, NmpcConfig(opacity_weight=1.0, max_solve_time=10.0))
-    b = NmpcController(model, NmpcConfig(opacity_weight=5.0, max_solve_time=10.0))
-    c = NmpcController(model, NmpcConfig(horizon=12, max_solve_time=10.0))
+    a = NmpcController(model, NmpcConfig(opacity_weight=1.0))
+    b = NmpcController(model, NmpcConfig(opacity_weight=5.0))
+    c = NmpcController(model, NmpcConfig(horizon=12, codegen=False))
     assert a._solvers is b._solvers and a._solvers is not c._solvers
     assert b.opacity_weight == 5.0 and a.opacity_weight == 1.0
+
+
+def _step_run(model, weight: float = 3.0, **config):
+    """A 1000 -> 1400 rpm step on the neural plant: (commands, controller)."""
+    probe = NmpcController(model, NmpcConfig(opacity_weight=weight, codegen=False))
+    t0 = probe.steady_pump(1000.0)
+    ctrl = NmpcController(model, NmpcConfig(opacity_weight=weight, init_command=t0, **config))
+    run = run_closed_loop(NeuralEnginePlant(model, 0.1, t0), ctrl, _step_profile(), 40)
+    return run["pump_position"], ctrl
+
+
+@pytest.mark.parametrize(("weight", "atol"), [(0.0, 1e-5), (3.0, 5e-3)])
+def test_the_sqp_and_ipopt_routes_find_the_same_plans(model, weight, atol):
+    """The same problem, two solvers: the same closed loop, to the solvers' tolerances
+    (at w_Op = 3 IPOPT runs out of iterations once at the step and keeps its iterate)."""
+    sqp, a = _step_run(model, weight, solver="sqp", codegen=False)
+    ipopt, b = _step_run(model, weight, solver="ipopt", codegen=False)
+    assert a.route == "sqp-daqp-sx" and b.route == "ipopt-sx"
+    assert a.failures + b.failures == 0 and a.inexact == 0
+    np.testing.assert_allclose(sqp, ipopt, rtol=0, atol=atol)
+
+
+def test_compiled_functions_give_the_sx_results(model):
+    """Code generation changes the speed, not the plans (where a compiler exists)."""
+    if nmpc_codegen.compiler() is None:
+        pytest.skip("no C compiler")
+    compiled, a = _step_run(model)
+    sx, b = _step_run(model, codegen=False)
+    assert a.route == "sqp-daqp-codegen" and b.route == "sqp-daqp-sx"
+    np.testing.assert_allclose(compiled, sx, rtol=0, atol=1e-9)
+    assert any(nmpc_codegen.cache_directory().glob("nmpc_sqpmethod_*.so"))
+
+
+def test_without_a_compiler_the_sx_functions_are_used(model, monkeypatch, tmp_path, caplog):
+    monkeypatch.setenv("CC", str(tmp_path / "no-such-cc"))
+    monkeypatch.setenv("DIESEL_ROS_CACHE_DIR", str(tmp_path / "cache"))
+    monkeypatch.setattr(nmpc, "_BUILT", {})
+    monkeypatch.setattr(nmpc_codegen, "_WARNED", set())
+    commands, ctrl = _step_run(model)
+    assert ctrl.route == "sqp-daqp-sx" and ctrl.failures == 0
+    assert "no C compiler" in caplog.text and not (tmp_path / "cache").exists()
+    assert np.all((commands >= 0) & (commands <= 1))
+
+
+def test_a_broken_cached_library_is_rebuilt_or_skipped(model, monkeypatch, tmp_path):
+    """A damaged file in the cache never breaks the controller: SX now, rebuilt later."""
+    monkeypatch.setenv("DIESEL_ROS_CACHE_DIR", str(tmp_path))
+    monkeypatch.setattr(nmpc, "_BUILT", {})
+    ctrl = NmpcController(model, NmpcConfig(horizon=6, codegen=False))
+    solver = ctrl._solvers[False]
+    lib = nmpc_codegen.compiled_library(solver, "sqpmethod") if nmpc_codegen.compiler() else None
+    if lib is None:
+        pytest.skip("no C compiler")
+    lib.write_bytes(b"not a library")
+    loaded, ok = nmpc_codegen.load("nmpc", "sqpmethod", solver, {})
+    assert loaded is solver and not ok and not lib.exists()
+
+
+HOG = "import time\nend = time.time() + 120\nwhile time.time() < end:\n    pass\n"
+
+
+def test_lockstep_loop_is_the_same_beside_a_cpu_hog(tmp_path):
+    """The lockstep NMPC loop, quiet and with a busy process per core beside it: the same
+    figures, although max_solve_time (2 ms) is below many of its solves under load."""
+    from diesel_ros.system.loop import LoopSpec, at_rest, load_profile, run_loop
+
+    yaml = tmp_path / "step.yaml"
+    yaml.write_text("initial_speed: 1000\nsegments:\n  - {hold: 0.5}\n  - {step: 1400, hold: 2}\n"
+                    "opacity: {limit: 1.0}\n")
+    profile = load_profile(str(yaml))
+
+    def run() -> dict[str, np.ndarray]:
+        spec = LoopSpec(n_samples=profile.n_samples, controller="nmpc", plant="neural",
+                        model=MODEL, opacity_weight=3.0, profile_file=str(yaml),
+                        **at_rest(profile, "nmpc"))
+        spec.controller_params["max_solve_time"] = 0.002
+        return run_loop(spec).signals
+
+    quiet = run()
+    hogs = [subprocess.Popen([sys.executable, "-c", HOG]) for _ in range(2)]
+    try:
+        busy = run()
+    finally:
+        for h in hogs:
+            h.kill()
+            h.wait()
+    for name in ("speed", "opacity", "pump_position"):
+        np.testing.assert_allclose(busy[name], quiet[name], rtol=1e-12, atol=0)
