@@ -75,17 +75,16 @@ def main() -> None:
     from diesel_ros.ros_env import localhost_environment
 
     localhost_environment(claim=True)
-    from diesel_ros.control import bench_control_step
-    from diesel_ros.control.bench_nmpc import bench_nmpc
-    from diesel_ros.identification.bench import (
+    from diesel_ros.benchmarks import dds, realtime
+    from diesel_ros.benchmarks.control_step import bench_control_step
+    from diesel_ros.benchmarks.nmpc import bench_nmpc
+    from diesel_ros.benchmarks.nnoe import (
         bench_fit_kinds,
         bench_high_order,
         bench_nnoe,
-        bench_nnoe_one_blas_thread,
+        bench_nnoe_plain_api,
     )
-    from diesel_ros.system import bench_dds as dds
-    from diesel_ros.system import bench_realtime as realtime
-    from diesel_ros.system.bench_recorder import bench_recorder
+    from diesel_ros.benchmarks.recorder import bench_recorder
     from diesel_ros.system.share import default_model
 
     results: dict[str, Any] = {}
@@ -93,7 +92,8 @@ def main() -> None:
     _run("lockstep vs ping-pong (two processes)", dds.run, results)
     _run("recorder vs bare mcap writer", bench_recorder, results)
     _run("NNOE fit vs scipy MINPACK", bench_nnoe, results)
-    _run("NNOE fit, NNSYSID case, one BLAS thread", bench_nnoe_one_blas_thread, results)
+    _run("NNOE plain API vs OPENBLAS_NUM_THREADS=1, NNSYSID case", bench_nnoe_plain_api,
+         results)
     _run("fit nnoe vs deep, shipped bags", bench_fit_kinds, results)
     _run("fit nnoe vs deep, Wiener-Hammerstein", bench_high_order, results)
     _run("controller step vs bare eq. (21)", bench_control_step, results)

@@ -17,7 +17,7 @@ from __future__ import annotations
 import json
 import platform
 import time
-from collections.abc import Callable, Mapping, Sequence
+from collections.abc import Mapping, Sequence
 from dataclasses import asdict, dataclass
 from pathlib import Path
 from typing import Any
@@ -26,14 +26,15 @@ import numpy as np
 
 from .. import __version__
 from ..fileformat import json_safe
+from ..nnsysid.errors import IdentificationError
+from ..nnsysid.metrics import fit_percent
+from ..nnsysid.nnoe import NNOE
+from ..nnsysid.parallel import FitJob, FitPool
+from ..nnsysid.selection import FitSettings, SelectionProblem, StructureSelection, select_structures
+from ..progress import Report
 from .engine_model import N_CYL, PUMP, DieselEngineModel, SubModel, engine_default_u_f_max_mg
-from .errors import IdentificationError
-from .nnoe import NNOE
-from .parallel import FitJob, FitPool
-from .selection import FitSettings, SelectionProblem, StructureSelection, select_structures
 from .storage import save_model
 
-Progress = Callable[[str], None]
 StructureSpec = tuple[int, tuple[int, ...], tuple[int, ...]]
 
 #: Inputs of each sub-model, eq. (5)-(6) plus the airflow estimate.
@@ -124,16 +125,6 @@ class IdentificationOptions:
         }
 
 
-def fit_percent(measured: np.ndarray, simulated: np.ndarray) -> float:
-    """FIT = 100 (1 - ||y - y_sim|| / ||y - mean(y)||), in %."""
-    y = np.asarray(measured, dtype=float)
-    ys = np.asarray(simulated, dtype=float)
-    denom = float(np.linalg.norm(y - y.mean()))
-    if denom == 0.0:
-        return float("nan")
-    return float(100.0 * (1.0 - np.linalg.norm(y - ys) / denom))
-
-
 def _check_record(record: Mapping[str, np.ndarray], what: str) -> dict[str, np.ndarray]:
     missing = [s for s in REQUIRED if s not in record]
     if missing:
@@ -209,7 +200,7 @@ def _final_restarts(
     settings: FitSettings,
     opts: IdentificationOptions,
     pool: FitPool,
-    say: Progress,
+    say: Report,
 ) -> dict[str, list[dict[str, Any]]]:
     """Refit each selected structure from more seeds; keep the lowest criterion.
 
@@ -367,7 +358,7 @@ def _fit_settings(opts: IdentificationOptions) -> FitSettings:
 def _select(
     problems: Mapping[str, SelectionProblem],
     opts: IdentificationOptions,
-    say: Progress,
+    say: Report,
     timings: dict[str, float],
 ) -> tuple[dict[str, StructureSelection], dict[str, list[dict[str, Any]]]]:
     """Step 1 of the module docstring: select every sub-model, then refit from more seeds."""
@@ -472,7 +463,7 @@ def identify_engine(
     out_dir: Path,
     *,
     options: IdentificationOptions | None = None,
-    progress: Progress | None = None,
+    progress: Report | None = None,
 ) -> dict[str, Any]:
     """Identify the interconnected engine model and write model, report and figures.
 

@@ -5,12 +5,12 @@ import pytest
 
 engine = pytest.importorskip("diesel_ros.engine")
 
+from diesel_ros.benchmarks.control_step import bench_control_step  # noqa: E402
 from diesel_ros.control import (  # noqa: E402
     BaselineController,
     ControllerConfig,
     NeuralController,
     NeuralDirectModel,
-    bench_control_step,
     closed_loop_metrics,
     fit_surrogate,
     run_closed_loop,
