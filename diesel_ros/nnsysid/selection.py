@@ -13,18 +13,19 @@ busy even when one output has few candidates.
 from __future__ import annotations
 
 import math
-from collections.abc import Callable, Iterator, Mapping, Sequence
+from collections.abc import Iterator, Mapping, Sequence
 from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
 
+from ..progress import Report
+from .blas import on_one_blas_thread
 from .errors import IdentificationError
-from .nnoe import NNOE
+from .nnoe import NNOE, check_structure
 from .parallel import FitJob, FitOutcome, FitPool
 
 Structure = tuple[int, tuple[int, ...], tuple[int, ...]]
-Progress = Callable[[str], None]
 
 
 def as_structure(candidate: Any) -> Structure:
@@ -36,7 +37,7 @@ def as_structure(candidate: Any) -> Structure:
         raise IdentificationError(
             f"a structure candidate must be (na, nb, nk) with nb, nk sequences: {candidate!r}"
         ) from exc
-    NNOE(structure[0], structure[1], structure[2], 1)  # validates
+    check_structure(structure[0], structure[1], structure[2], 1)
     return structure
 
 
@@ -137,8 +138,8 @@ def _checked_structures(problems: Mapping[str, SelectionProblem]) -> dict[str, l
             raise IdentificationError(f"{name}: hidden-unit counts must be positive integers")
         structures[name] = [as_structure(c) for c in prob.candidates]
         probe = NNOE(*structures[name][0], hidden=1)
-        prob.u = probe._as_inputs(prob.u, f"{name}: u")
-        prob.y = probe._as_output(prob.y, prob.u.shape[0], f"{name}: y")
+        prob.u = probe.check_inputs(prob.u, f"{name}: u")
+        prob.y = probe.check_output(prob.y, prob.u.shape[0], f"{name}: y")
     return structures
 
 
@@ -158,7 +159,7 @@ class _Fitter:
     """Builds the fits of a selection and reports each one as it ends."""
 
     def __init__(
-        self, problems: Mapping[str, SelectionProblem], settings: FitSettings, say: Progress
+        self, problems: Mapping[str, SelectionProblem], settings: FitSettings, say: Report
     ) -> None:
         self.problems, self.settings, self.say = problems, settings, say
 
@@ -250,11 +251,12 @@ def _hidden_stage(
     return stages
 
 
+@on_one_blas_thread
 def select_structures(
     problems: Mapping[str, SelectionProblem],
     settings: FitSettings,
     pool: FitPool,
-    progress: Progress | None = None,
+    progress: Report | None = None,
 ) -> dict[str, StructureSelection]:
     """Figure 2 for several outputs at once (see the module docstring).
 
@@ -304,7 +306,7 @@ def select_structure(
     max_iter: int = 100,
     seed: int = 0,
     n_workers: int = 2,
-    progress: Progress | None = None,
+    progress: Report | None = None,
     name: str = "y",
 ) -> StructureSelection:
     """Select (na, nb, nk) and then the hidden-unit count by minimum FPE (Figure 2).
