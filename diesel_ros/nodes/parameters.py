@@ -358,6 +358,8 @@ def check_params_files(node: Node, argv: Sequence[str]) -> None:
             data = yaml.safe_load(Path(path).read_text(encoding="utf-8"))
         except (OSError, yaml.YAMLError):
             continue  # rcl itself reported an unreadable or malformed file already
+        except UnicodeDecodeError:
+            continue  # rcl read it as UTF-16 (a \xff\xfe BOM): it has no section to check
         if not isinstance(data, dict):
             continue
         for key in data:
