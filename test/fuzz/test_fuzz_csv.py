@@ -11,7 +11,7 @@ from pathlib import Path
 
 import numpy as np
 from fuzzing import case_time_limit, examples
-from hypothesis import given
+from hypothesis import assume, given
 from hypothesis import strategies as st
 
 from diesel_ros.fitting.dataset import DataError, read_csv_columns
@@ -101,3 +101,27 @@ def test_a_table_of_numbers_reads_back_exactly(tmp_path: Path, table: list[list[
     for j, name in enumerate(names, start=1):
         assert columns[name].tolist() == expected[:, j].tolist()
     assert all(math.isfinite(v) for v in columns[names[0]])
+
+
+@examples(5)
+@given(text=csv_texts())
+def test_fit_on_a_refused_csv_prints_one_error_line(tmp_path: Path, capsys, text: str) -> None:
+    """``diesel-ros fit`` on a file the reader refuses: one ``error:`` line, exit 2, no model."""
+    from diesel_ros.cli import main
+
+    path = tmp_path / "data.csv"
+    path.write_text(text, encoding="utf-8", newline="")
+    try:
+        read_csv_columns(path, ["u", "y"])
+    except DataError:
+        pass
+    else:
+        assume(False)  # a file the reader takes would start a fit: not this test's business
+    out = tmp_path / "model"
+    capsys.readouterr()
+    with case_time_limit(60):
+        code = main(["fit", str(path), "--inputs", "u", "--output", "y", "--out", str(out)])
+    err = capsys.readouterr().err
+    lines = [line for line in err.splitlines() if line.startswith("error: ")]
+    assert code == 2 and len(lines) == 1 and "Traceback" not in err, err
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["data.csv"]

@@ -11,7 +11,7 @@ from pathlib import Path
 import numpy as np
 import yaml
 from fuzzing import case_time_limit, examples
-from hypothesis import example, given
+from hypothesis import example, given, settings
 from hypothesis import strategies as st
 
 from diesel_ros.signals import ProfileError, ReferenceProfile
@@ -95,3 +95,19 @@ def test_loop_with_a_binary_profile_prints_one_error_line(tmp_path: Path, data: 
     assert code == 2 and "Traceback" not in err, err
     lines = err.strip().splitlines()
     assert len(lines) == 1 and lines[0].startswith("error: ") and "UTF-8" in lines[0], lines
+
+
+@settings(max_examples=2)  # a process start costs seconds: two seeds under either profile
+@given(data=st.binary(min_size=1, max_size=64).map(lambda b: b"\xff" + b))
+def test_the_diesel_ros_process_on_a_binary_profile_exits_2(tmp_path: Path, data: bytes) -> None:
+    """The issue's reproduction as a process: ``diesel-ros loop --profile BINARY``."""
+    import subprocess
+    import sys
+
+    path = tmp_path / "profile.bin"
+    path.write_bytes(data)
+    done = subprocess.run([sys.executable, "-m", "diesel_ros", "loop", "--profile", str(path)],
+                          capture_output=True, text=True, timeout=120, check=False)
+    assert done.returncode == 2 and "Traceback" not in done.stderr, done.stderr
+    errors = [line for line in done.stderr.splitlines() if line.startswith("error: ")]
+    assert len(errors) == 1 and str(path) in errors[0], done.stderr
