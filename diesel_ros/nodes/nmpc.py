@@ -1,4 +1,4 @@
-"""``nmpc`` node: nonlinear model predictive control on the identified model (CasADi/IPOPT).
+"""``nmpc`` node: nonlinear model predictive control on the identified model (CasADi).
 
 The same inputs and output as the ``controller`` node, so either drives the engine: per
 engine sample k it takes R(k), P(k), airflow(k), Op(k) and the reference previews
@@ -27,7 +27,7 @@ from std_msgs.msg import Float64
 
 from diesel_ros import topics
 from diesel_ros.control import ControlError
-from diesel_ros.control.nmpc import NmpcConfig, NmpcController, NmpcStep
+from diesel_ros.control.nmpc import QP_SOLVERS, SOLVERS, NmpcConfig, NmpcController, NmpcStep
 from diesel_ros.nodes.driver import DriverNode, DriverStats
 from diesel_ros.nodes.parameters import (
     LiveParameter,
@@ -36,6 +36,7 @@ from diesel_ros.nodes.parameters import (
     declare_float,
     declare_int,
     declare_model,
+    declare_str,
     serve_live_parameters,
 )
 from diesel_ros.nodes.qos import SAMPLE_QOS
@@ -50,6 +51,12 @@ _MEASURED = {"speed": topics.SPEED, "intake_pressure": topics.INTAKE_PRESSURE,
 def _declare_config(node: Node) -> NmpcConfig:
     """The NMPC's ROS parameters, each with its range; the config validates the rest."""
     d = NmpcConfig()
+    # lockstep: nothing waits in real time, so no wall-clock budget may change a result
+    mode = declare_str(node, "mode", "lockstep", "the engine's pacing: the solve budget is "
+                       "max_iter in lockstep, max_iter and max_solve_time in realtime",
+                       ("lockstep", "realtime"))
+    budget = declare_float(node, "max_solve_time", 0.1, 1e-3, 60.0,
+                           "realtime only: s per sample; slower: the shifted plan is applied")
     try:
         return NmpcConfig(
             horizon=declare_int(node, "horizon", d.horizon, 2, 200,
@@ -60,24 +67,19 @@ def _declare_config(node: Node) -> NmpcConfig:
             rate_weight=declare_float(node, "rate_weight", d.rate_weight, 0.0, 1e3,
                                       "weight of (T(k+j) - T(k+j-1))^2"),
             max_iter=declare_int(node, "max_iter", d.max_iter, 1, 10000,
-                                 "IPOPT iterations per start"),
-            max_solve_time=_budget(declare_float(
-                node, "max_solve_time", d.max_solve_time or 0.0, 0.0, 60.0,
-                "wall s per sample (0: none, the result depends on the inputs only); "
-                "slower: the shifted plan is applied")),
+                                 "solver iterations per start"),
+            max_solve_time=budget if mode == "realtime" else None,
+            solver=declare_str(node, "solver", d.solver, "sqp or ipopt", SOLVERS),
+            qp_solver=declare_str(node, "qp_solver", d.qp_solver, "the SQP's QP solver",
+                                  QP_SOLVERS),
+            codegen=declare_bool(node, "codegen", d.codegen,
+                                 "compile the problem's functions with gcc (cached)"),
             second_start=declare_bool(node, "second_start", d.second_start,
                                       "also start from the steady-state feedforward"),
             init_command=declare_float(node, "init_command", d.init_command, 0.0, 1.0,
                                        "T before the first plan"))
     except ControlError as exc:
         raise ParameterError(str(exc)) from exc
-
-
-def _budget(seconds: float) -> float | None:
-    """The ROS value of ``max_solve_time`` (a double, 0 for none) as the core takes it."""
-    if 0.0 < seconds < 1e-3:
-        raise ParameterError(f"max_solve_time must be 0 (none) or at least 1e-3 s, got {seconds}")
-    return seconds or None
 
 
 class NmpcNode(DriverNode):
