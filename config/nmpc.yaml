@@ -1,7 +1,7 @@
 nmpc:
   ros__parameters:
     use_sim_time: true
-    model: ""              # identified model directory (diesel-ros identify --out MODEL); required
+    model: ""              # identified model directory ("" = the model shipped in the package)
     sample_time: 0.1       # must equal the model's
     horizon: 10            # H, samples; must exceed the model's delay d (4): d + 6
     opacity_weight: 10.0   # weight of the opacity excess over Op_ref (errors /10 %); settable live

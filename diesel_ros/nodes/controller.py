@@ -41,6 +41,7 @@ from diesel_ros.nodes.options import OpacityPenalty
 from diesel_ros.nodes.parameters import (
     LiveParameter,
     ParameterError,
+    check_number,
     declare_bool,
     declare_choice,
     declare_dataclass,
@@ -83,7 +84,9 @@ class ControllerNode(DriverNode):
         # e_y^2 + eta_Op e_z^2 of each sample (the newest term of criterion (22))
         self.criterion: deque[float] = deque(maxlen=1_000_000)
         serve_live_parameters(self, {
-            "eta_op": LiveParameter(self._check_eta, self._set_eta),
+            # checked by the core's own rule (a config with the new value), not applied
+            "eta_op": LiveParameter(check_number(
+                lambda v: replace(self.controller.config, eta_op=v)), self._set_eta),
             "learning": LiveParameter(_check_bool, self._set_learning)})
         self.start_driving(ts, self.controller.config.network.init_command)
         self.get_logger().info(f"controller started: model {model_dir}, eta_op {eta_op}, "
@@ -115,16 +118,6 @@ class ControllerNode(DriverNode):
     def stats(self) -> DriverStats:
         """The driver's counters and the per-sample criterion."""
         return replace(super().stats(), criterion=list(self.criterion))
-
-    def _check_eta(self, value: object) -> float:
-        """eta_op as the core accepts it (its config's own check), without applying it."""
-        if isinstance(value, bool) or not isinstance(value, int | float):
-            raise TypeError(f"must be a number, got {value!r}")
-        try:
-            replace(self.controller.config, eta_op=float(value))
-        except ControlError as exc:
-            raise ValueError(str(exc)) from exc
-        return float(value)
 
     def _set_eta(self, value: float) -> None:
         self.controller.eta_op = value

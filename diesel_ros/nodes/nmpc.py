@@ -29,10 +29,13 @@ from diesel_ros import topics
 from diesel_ros.control import ControlError
 from diesel_ros.control.nmpc import QP_SOLVERS, SOLVERS, NmpcConfig, NmpcController, NmpcStep
 from diesel_ros.nodes.driver import DriverNode, DriverStats
+from diesel_ros.nodes.options import EngineMode
 from diesel_ros.nodes.parameters import (
     LiveParameter,
     ParameterError,
+    check_number,
     declare_bool,
+    declare_choice,
     declare_float,
     declare_int,
     declare_model,
@@ -52,9 +55,9 @@ def _declare_config(node: Node) -> NmpcConfig:
     """The NMPC's ROS parameters, each with its range; the config validates the rest."""
     d = NmpcConfig()
     # lockstep: nothing waits in real time, so no wall-clock budget may change a result
-    mode = declare_str(node, "mode", "lockstep", "the engine's pacing: the solve budget is "
-                       "max_iter in lockstep, max_iter and max_solve_time in realtime",
-                       ("lockstep", "realtime"))
+    mode = declare_choice(node, "mode", EngineMode.LOCKSTEP, "the engine's pacing: the solve "
+                          "budget is max_iter in lockstep, max_iter and max_solve_time in "
+                          "realtime")
     budget = declare_float(node, "max_solve_time", 0.1, 1e-3, 60.0,
                            "realtime only: s per sample; slower: the shifted plan is applied")
     try:
@@ -68,7 +71,7 @@ def _declare_config(node: Node) -> NmpcConfig:
                                       "weight of (T(k+j) - T(k+j-1))^2"),
             max_iter=declare_int(node, "max_iter", d.max_iter, 1, 10000,
                                  "solver iterations per start"),
-            max_solve_time=budget if mode == "realtime" else None,
+            max_solve_time=budget if mode is EngineMode.REALTIME else None,
             solver=declare_str(node, "solver", d.solver, "sqp or ipopt", SOLVERS),
             qp_solver=declare_str(node, "qp_solver", d.qp_solver, "the SQP's QP solver",
                                   QP_SOLVERS),
@@ -92,8 +95,9 @@ class NmpcNode(DriverNode):
         self.controller = _build(model_dir, ts, _declare_config(self))
         self.diag_pubs = {n: self.create_publisher(Float64, f"/nmpc/{n}", SAMPLE_QOS)
                           for n in DIAGNOSTICS}
-        serve_live_parameters(self, {"opacity_weight": LiveParameter(
-            self._check_weight, self._set_weight)})
+        # checked by the core's own rule (a config with the new value), not applied
+        serve_live_parameters(self, {"opacity_weight": LiveParameter(check_number(
+            lambda v: replace(self.controller.config, opacity_weight=v)), self._set_weight)})
         self.start_driving(ts, self.controller.command)
         c = self.controller
         self.get_logger().info(f"nmpc started: model {model_dir}, H = {c.horizon}, "
@@ -122,16 +126,6 @@ class NmpcNode(DriverNode):
                   "cost": step.cost, "opacity_predicted": step.opacity_predicted}
         for name, pub in self.diag_pubs.items():
             pub.publish(Float64(data=float(values[name])))
-
-    def _check_weight(self, value: object) -> float:
-        """opacity_weight as the core accepts it (its config's own check), not applied."""
-        if isinstance(value, bool) or not isinstance(value, int | float):
-            raise TypeError(f"must be a number, got {value!r}")
-        try:
-            replace(self.controller.config, opacity_weight=float(value))
-        except ControlError as exc:
-            raise ValueError(str(exc)) from exc
-        return float(value)
 
     def _set_weight(self, value: float) -> None:
         self.controller.opacity_weight = value

@@ -39,6 +39,7 @@ from rclpy.parameter import Parameter
 __all__ = [
     "LiveParameter",
     "ParameterError",
+    "check_number",
     "check_params_files",
     "check_undeclared",
     "declare_bool",
@@ -241,6 +242,21 @@ class LiveParameter:
 
     check: Callable[[Any], Any]
     apply: Callable[[Any], None]
+
+
+def check_number(validate: Callable[[float], object]) -> Callable[[Any], float]:
+    """A :attr:`LiveParameter.check` for a number that ``validate`` accepts or refuses.
+
+    ``validate(value)`` raises ``ValueError`` (the core's config errors are ones) for a
+    value the node cannot use, and changes nothing: a config built to check it, say.
+    """
+    def check(value: Any) -> float:
+        if isinstance(value, bool) or not isinstance(value, int | float):
+            raise TypeError(f"must be a number, got {value!r}")
+        validate(float(value))
+        return float(value)
+
+    return check
 
 
 def serve_live_parameters(node: Node, live: Mapping[str, LiveParameter]) -> None:

@@ -56,22 +56,14 @@ class LoopSettings(Protocol):
     of an import of the loop module (which imports the table).
     """
 
-    @property
-    def model(self) -> Path | None: ...  # noqa: D102
-    @property
-    def sample_time(self) -> float: ...  # noqa: D102
-    @property
-    def eta_op(self) -> float: ...  # noqa: D102
-    @property
-    def learning(self) -> bool: ...  # noqa: D102
-    @property
-    def weights(self) -> Path | None: ...  # noqa: D102
-    @property
-    def save_weights(self) -> Path | None: ...  # noqa: D102
-    @property
-    def opacity_weight(self) -> float: ...  # noqa: D102
-    @property
-    def mode(self) -> str: ...  # noqa: D102
+    model: Path | None
+    sample_time: float
+    eta_op: float
+    learning: bool
+    weights: Path | None
+    save_weights: Path | None
+    opacity_weight: float
+    mode: str  #: the engine's mode (an EngineMode, itself a str)
 
 
 def _path(value: Path | None) -> str:
