@@ -52,7 +52,7 @@ bench: install
 # before the target fails, so one pass shows every finding.
 MYPY_CORE := diesel_ros/engine diesel_ros/signals diesel_ros/bag diesel_ros/nnsysid \
 	diesel_ros/identification diesel_ros/fitting diesel_ros/progress.py \
-	diesel_ros/control diesel_ros/topics.py diesel_ros/ros_env.py $(wildcard diesel_ros/fileformat.py)
+	diesel_ros/control diesel_ros/topics.py diesel_ros/ros_env.py diesel_ros/outputs.py $(wildcard diesel_ros/fileformat.py)
 
 lint: $(STAMP)
 	@status=0; \

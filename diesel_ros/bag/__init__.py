@@ -22,7 +22,7 @@ from .info import BagInfo, TopicInfo, bag_info
 from .msgtypes import KNOWN_TYPES, MessageType, message_type
 from .qos import Qos, qos_yaml
 from .reader import RawMessage, iter_raw
-from .recover import RecoverReport, recover
+from .recover import RecoverReport, bag_directories, recover
 from .signals import BagSignals, read_signals, write_signals
 from .writer import BagWriter
 
@@ -42,6 +42,7 @@ __all__ = [
     "TopicInfo",
     "TruncatedBagError",
     "WriterError",
+    "bag_directories",
     "bag_info",
     "decode_float64",
     "encode_clock",

@@ -91,6 +91,27 @@ def recover(path: str | os.PathLike[str]) -> RecoverReport:
     return report
 
 
+def bag_directories(path: str | os.PathLike[str]) -> list[Path]:
+    """The bags at ``path``: itself when it is a bag, else every bag below it, sorted.
+
+    A bag is a directory holding an ``.mcap`` file. A command that records several bags
+    (``sweep``, ``compare``, ``demo``) keeps them in subdirectories of its output, so
+    ``diesel-ros bag recover OUT`` after a kill finds them all. ReaderError when there is
+    no bag at all.
+    """
+    root = Path(path)
+    if not root.is_dir():
+        raise ReaderError(f"bag {root} does not exist or is not a directory")
+    if any(root.glob("*.mcap")):
+        return [root]
+    found = sorted({p.parent for p in root.rglob("*.mcap")
+                    if not any(part.startswith(".") for part in p.relative_to(root).parts)})
+    if not found:
+        raise ReaderError(f"no bag in {root}: neither it nor a directory below it holds an "
+                          ".mcap file")
+    return found
+
+
 def _mcap_file(directory: Path) -> Path:
     if not directory.is_dir():
         raise ReaderError(f"bag {directory} does not exist or is not a directory")
@@ -127,6 +148,7 @@ class _Rebuild:
                 sample_time_ns=int(stored) if stored.isdigit() else None,
                 custom_data={k: v for k, v in self.custom.items() if k != SAMPLE_TIME_KEY},
                 file_name=self.report.file_name,
+                max_open_fraction=None,  # a rewrite, replacing the file only when complete
             )
         return self.writer
 

@@ -1,8 +1,10 @@
 """What every sub-command shares: one line and exit code 2 for errors a user can fix.
 
 And the rules every command follows for its options (:func:`check_number`) and its
-output directory (:func:`add_force`, :func:`output_directory`: refused when it exists
-unless ``--force``, written atomically so a failed or interrupted run leaves nothing).
+output (:func:`add_force`: refused when it exists unless ``--force``). Small results
+(:func:`output_directory`, a model) are written atomically, so a failed or interrupted
+run leaves nothing; recordings (:func:`recording_directory`) are written at the named
+path from the first message, so a killed run leaves its bags there to recover.
 """
 
 from __future__ import annotations
@@ -14,12 +16,13 @@ import os
 import shutil
 import signal
 import sys
-import tempfile
 import time
 from collections.abc import Callable, Iterator
 from pathlib import Path
 from types import FrameType
 from typing import TypeVar
+
+from diesel_ros.outputs import atomic_directory
 
 T = TypeVar("T")
 
@@ -128,8 +131,8 @@ def _fmt(v: float) -> str:
 def add_force(parser: argparse.ArgumentParser) -> None:
     """The ``--force`` option of every command that writes an output directory."""
     parser.add_argument("--force", action="store_true",
-                        help="replace an existing output directory (only once the run "
-                             "succeeded)")
+                        help="replace an existing output (a model: once the run "
+                             "succeeded; a recording: moved aside, removed at the end)")
 
 
 def check_output(path: Path, force: bool, option: str = "--out") -> None:
@@ -142,47 +145,80 @@ def check_output(path: Path, force: bool, option: str = "--out") -> None:
 
 
 @contextlib.contextmanager
-def output_directory(path: Path, force: bool, *, create: bool = True,
-                     option: str = "--out") -> Iterator[Path]:
-    """Write an output directory atomically: into a staging directory, renamed at the end.
+def output_directory(path: Path, force: bool, *, option: str = "--out") -> Iterator[Path]:
+    """An output directory of small results (a model), written atomically.
 
-    Yields the directory to write into (created when ``create``; otherwise a path whose
-    parent exists, for writers that create their directory themselves, like a bag). On
+    Yields an empty staging directory (:func:`diesel_ros.outputs.atomic_directory`). On
     success it replaces ``path`` (which may exist only with ``force``); on any error or
     interrupt the staging directory is removed, so ``path`` is either the old one or
-    the complete new one, never half-written or empty.
+    the complete new one, never half-written or empty. Recordings use
+    :func:`recording_directory` instead.
     """
     check_output(path, force, option)
-    parent = path.absolute().parent
+    entered = False
     try:
-        parent.mkdir(parents=True, exist_ok=True)
-        staging = Path(tempfile.mkdtemp(prefix=f".{path.name}.", suffix=".partial",
-                                        dir=parent))
+        with atomic_directory(path.absolute()) as staging:
+            entered = True
+            yield staging
+            if not any(staging.iterdir()):
+                raise CommandError(f"the run wrote nothing to {path}")
     except OSError as exc:
+        if entered:
+            raise
         raise CommandError(f"cannot write {option} {path}: {exc.strerror or exc}") from None
-    target = staging / path.name  # a bag names its files after its directory
-    if create:
-        target.mkdir()
+
+
+@contextlib.contextmanager
+def recording_directory(path: Path, force: bool, *, option: str = "--out") -> Iterator[Path]:
+    """Where a command records its bags: ``path`` itself, from the first message.
+
+    A recording may be the only copy of a long run, so, as rosbag2 does, it is written
+    where the user named it: a run killed at any moment (SIGKILL, the OOM killer, power
+    loss) leaves its bags at ``path``, and ``diesel-ros bag recover PATH`` rebuilds them.
+    The command's rule stays: an existing ``path`` is refused unless ``force``; with it,
+    the old one is moved aside (``.NAME.replaced-PID``, named on stderr) and removed when
+    the run ends. A run that ends in an error or an interrupt keeps what it recorded; one
+    that leaves ``path`` without a file (nothing recorded yet) gets the old one back.
+
+    Yields ``path``, created empty before anything runs (so an unwritable place is one
+    error line at once): a directory of bags, or the bag directory itself, which the bag
+    writer accepts while it is empty.
+    """
+    check_output(path, force, option)
+    old: Path | None = None
     try:
-        yield target
-        if not target.exists():
-            raise CommandError(f"the run wrote nothing to {path}")
-        _replace(target, path)
+        if path.exists() or path.is_symlink():
+            old = path.with_name(f".{path.name}.replaced-{os.getpid()}")
+            os.replace(path, old)
+            print(f"{option} {path} exists: moved to {old} until this run ends",
+                  file=sys.stderr, flush=True)
+        path.mkdir(parents=True)
+    except OSError as exc:
+        _put_back(old, path)
+        raise CommandError(f"cannot write {option} {path}: {exc.strerror or exc}") from None
+    try:
+        yield path
+    except BaseException:
+        if not _holds_files(path):
+            shutil.rmtree(path, ignore_errors=True)
+            _put_back(old, path)
+            old = None
+        raise
     finally:
-        shutil.rmtree(staging, ignore_errors=True)
+        if old is not None:
+            shutil.rmtree(old, ignore_errors=True)
 
 
-def _replace(new: Path, path: Path) -> None:
-    """Move ``new`` to ``path``, removing an old ``path`` (allowed by ``force``) first."""
-    if path.is_dir() and not path.is_symlink():
-        old = path.with_name(f".{path.name}.old-{os.getpid()}")
-        os.replace(path, old)
-        os.replace(new, path)
-        shutil.rmtree(old, ignore_errors=True)
-        return
-    if path.exists() or path.is_symlink():
-        path.unlink()
-    os.replace(new, path)
+def _holds_files(path: Path) -> bool:
+    """Whether ``path`` holds any file at any depth (a recording started there)."""
+    return path.is_dir() and any(p.is_file() for p in path.rglob("*"))
+
+
+def _put_back(old: Path | None, path: Path) -> None:
+    """Return a moved-aside output to ``path`` (a run that recorded nothing)."""
+    if old is not None and not (path.exists() or path.is_symlink()):
+        with contextlib.suppress(OSError):
+            os.replace(old, path)
 
 
 # -- interrupts -------------------------------------------------------------------------

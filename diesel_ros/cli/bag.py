@@ -1,7 +1,8 @@
 """``diesel-ros bag info BAG`` and ``diesel-ros bag recover BAG``.
 
 ``info`` prints what ``ros2 bag info`` would plus the chunk compression and the sample
-time; ``recover`` rebuilds a bag whose recorder was killed. A bag problem prints one
+time; ``recover`` rebuilds a bag whose recorder was killed, or every bag below an output
+directory (a killed ``sweep``, ``compare`` or ``demo``). A bag problem prints one
 line on stderr and exits 2; nothing here needs ROS.
 """
 
@@ -13,7 +14,7 @@ import sys
 from dataclasses import asdict
 from typing import Any
 
-from diesel_ros.bag import BagError, bag_info, recover
+from diesel_ros.bag import BagError, bag_directories, bag_info, recover
 
 
 def register(subparsers: Any) -> None:
@@ -25,7 +26,7 @@ def register(subparsers: Any) -> None:
     info.add_argument("--json", action="store_true", help="print the summary as JSON")
     info.set_defaults(func=run_info)
     rec = tools.add_parser("recover", help="rebuild summary and metadata.yaml after a kill")
-    rec.add_argument("bag", help="bag directory")
+    rec.add_argument("bag", help="bag directory, or an output directory: every bag below it")
     rec.set_defaults(func=run_recover)
 
 
@@ -45,13 +46,24 @@ def run_info(args: argparse.Namespace) -> int:
 
 
 def run_recover(args: argparse.Namespace) -> int:
-    """Rebuild a bag in place; 2 when there is nothing an MCAP reader could use."""
+    """Rebuild a bag (or every bag below a directory) in place.
+
+    2 when there is no bag, or a bag holds nothing an MCAP reader could use; the other
+    bags of a directory are still rebuilt and reported before that exit.
+    """
     try:
-        report = recover(args.bag)
+        bags = bag_directories(args.bag)
     except BagError as exc:
         return _fail(exc)
-    print(report.summary())
-    return 0
+    code = 0
+    for bag in bags:
+        try:
+            report = recover(bag)
+        except BagError as exc:
+            code = _fail(exc)
+            continue
+        print(report.summary())
+    return code
 
 
 def _fail(exc: BagError) -> int:

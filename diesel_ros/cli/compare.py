@@ -20,7 +20,7 @@ from diesel_ros.cli._run import (
     check_number,
     check_scheduler,
     guarded,
-    output_directory,
+    recording_directory,
 )
 
 
@@ -68,7 +68,7 @@ def run(args: argparse.Namespace) -> int:
             raise CommandError(f"--profile-dir {args.profile_dir} is not a directory")
         kw["profile_dir"] = args.profile_dir.absolute()
     model = args.model.absolute()
-    with SafeInterrupt(), output_directory(args.out, args.force) as out:
+    with SafeInterrupt(), recording_directory(args.out, args.force) as out:
         cfg = (CompareConfig.quick(model, out, **kw) if args.quick
                else CompareConfig(model=model, out=out, **kw))
         try:

@@ -12,7 +12,7 @@ from diesel_ros.cli._run import (
     check_number,
     check_output,
     guarded,
-    output_directory,
+    recording_directory,
 )
 
 
@@ -33,8 +33,9 @@ def run(args: argparse.Namespace) -> int:
 
     Each step goes through :func:`diesel_ros.cli.main`, exactly as typed on the command
     line, so the demo exercises the commands users run. Like every command it refuses
-    an existing ``args.out`` unless ``--force``, and writes into a staging directory that
-    becomes ``args.out`` only when every step succeeded.
+    an existing ``args.out`` unless ``--force``. Its recordings are written in
+    ``args.out`` from the first message (a killed demo leaves them there for ``diesel-ros
+    bag recover``); the model appears whole or not at all.
 
     Returns:
         0, or the exit code of the first step that failed.
@@ -45,10 +46,10 @@ def run(args: argparse.Namespace) -> int:
         check_number("--eta-op", eta, lo=0.0)
     check_output(args.out, args.force)
     try:
-        with SafeInterrupt(), output_directory(args.out, args.force) as out:
+        with SafeInterrupt(), recording_directory(args.out, args.force) as out:
             code = _steps(out, args)
             if code:
-                raise _StepFailedError(code)  # the staging directory goes with it
+                raise _StepFailedError(code)  # what was recorded stays in args.out
     except _StepFailedError as failed:
         return failed.code
     print(f"\ndemo done: {args.out}/model/report.json, {args.out}/sweep/metrics.json and "

@@ -20,7 +20,7 @@ from diesel_ros.cli._run import (
     check_number,
     check_output,
     guarded,
-    output_directory,
+    recording_directory,
 )
 from diesel_ros.system.loop import (
     DEFAULT_DELAY,
@@ -104,13 +104,13 @@ def run(args: argparse.Namespace) -> int:
 
 
 def _run(spec: LoopSpec, args: argparse.Namespace) -> dict[str, np.ndarray]:
-    """Run the loop; a ``--bag`` is written aside and moved into place once complete."""
+    """Run the loop; a ``--bag`` is written in place from the first message."""
     from dataclasses import replace
 
     with SafeInterrupt():
         if args.bag is None:
             return _run_processes(spec) if args.processes else run_loop(spec).signals
-        with output_directory(args.bag, args.force, create=False, option="--bag") as bag:
+        with recording_directory(args.bag, args.force, option="--bag") as bag:
             spec = replace(spec, bag=bag)
             return _run_processes(spec) if args.processes else run_loop(spec).signals
 

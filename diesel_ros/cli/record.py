@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import shutil
 import sys
 from pathlib import Path
 
@@ -12,7 +13,7 @@ from diesel_ros.cli._run import (
     add_force,
     check_number,
     guarded,
-    output_directory,
+    recording_directory,
 )
 
 
@@ -58,15 +59,16 @@ def run(args: argparse.Namespace) -> int:
     """Record ``args.duration`` engine seconds to a new bag and print its summary.
 
     An existing ``args.out`` is refused unless ``--force``: a bag may be the only copy of
-    a long run. The bag is written aside and moved to ``args.out`` once closed; Ctrl-C
-    stops the recording, closes the bag (what was recorded so far) and exits 130.
+    a long run. The bag is written at ``args.out`` from the first message, so a killed
+    run leaves it there for ``diesel-ros bag recover``; Ctrl-C stops the recording, closes
+    the bag (what was recorded so far) and exits 130.
     """
     check_args(args)
     from diesel_ros.system.record import record
 
     n = round(args.duration / args.sample_time) + 1
     interrupted = 0
-    with output_directory(args.out, args.force, create=False) as bag, SafeInterrupt():
+    with recording_directory(args.out, args.force) as bag, SafeInterrupt():
         try:
             record(bag, n, seed=args.seed, signal=args.signal, noise=args.noise,
                    sample_time=args.sample_time, executor=args.executor,
@@ -74,8 +76,9 @@ def run(args: argparse.Namespace) -> int:
                                "min_hold": args.min_hold, "max_hold": args.max_hold})
         except KeyboardInterrupt:
             interrupted = _recorded_samples(bag)
-            if not interrupted:
-                raise  # stopped before the first sample: nothing worth keeping
+            if not interrupted:  # stopped before the first sample: nothing worth keeping
+                shutil.rmtree(bag, ignore_errors=True)
+                raise
     if interrupted:
         print(f"interrupted: bag closed at {args.out} ({interrupted} samples recorded)",
               file=sys.stderr)

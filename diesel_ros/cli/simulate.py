@@ -11,8 +11,6 @@ from __future__ import annotations
 import argparse
 import csv
 import json
-import shutil
-import tempfile
 from pathlib import Path
 from typing import Any
 
@@ -20,6 +18,7 @@ import numpy as np
 
 from diesel_ros.cli._run import CommandError, guarded
 from diesel_ros.cli.fit import columns
+from diesel_ros.outputs import atomic_directory
 
 
 def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
@@ -80,30 +79,19 @@ def run(args: argparse.Namespace) -> int:
     yhat = model.simulate(exp.u, exp.y)
     if not np.all(np.isfinite(yhat)):
         raise CommandError("the simulation diverged (non-finite output)")
-    args.out.parent.mkdir(parents=True, exist_ok=True)
-    tmp = Path(tempfile.mkdtemp(prefix=f".{args.out.name}.", dir=args.out.parent))
-    try:
+    result: dict[str, Any] = {"kind": model.kind, "out": str(args.out)}
+    # Our three files replace their namesakes in --out; other files there are kept, and
+    # a file this run does not write (metrics.json without --output) is not left stale.
+    with atomic_directory(args.out, merge=True) as tmp:
         _write_csv(tmp / "prediction.csv", model, yhat, exp.y)
-        result: dict[str, Any] = {"kind": model.kind, "out": str(args.out)}
         if exp.y is not None:
             result.update(metrics(exp.y, yhat, model.max_lag))
             (tmp / "metrics.json").write_text(json.dumps(
                 {k: result[k] for k in ("rmse", "fit", "n")}, indent=2) + "\n")
         if not args.no_figure:
             _figure(tmp / "prediction.png", model, yhat, exp.y)
-        _move_into_place(tmp, args.out)
-    except BaseException:
-        shutil.rmtree(tmp, ignore_errors=True)
-        raise
+        written = {f.name for f in tmp.iterdir()}
+    for name in {"prediction.csv", "metrics.json", "prediction.png"} - written:
+        (args.out / name).unlink(missing_ok=True)
     print(json.dumps(result, indent=2))
     return 0
-
-
-def _move_into_place(tmp: Path, out: Path) -> None:
-    """Replace our files in ``out`` with the new ones (other files there are kept)."""
-    out.mkdir(parents=True, exist_ok=True)
-    for name in ("prediction.csv", "metrics.json", "prediction.png"):
-        (out / name).unlink(missing_ok=True)
-    for f in tmp.iterdir():
-        f.replace(out / f.name)
-    tmp.rmdir()

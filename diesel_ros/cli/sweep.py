@@ -25,8 +25,9 @@ from diesel_ros.cli._run import (
     check_number,
     check_output,
     guarded,
-    output_directory,
+    recording_directory,
 )
+from diesel_ros.outputs import write_atomic
 from diesel_ros.system.loop import LoopSpec, at_rest, load_profile, run_loop
 
 if TYPE_CHECKING:
@@ -70,16 +71,16 @@ def run(args: argparse.Namespace) -> int:
     """Run every plant x eta_Op pair plus the baseline, write metrics.json and figures.
 
     The options are checked before any run starts, so a typo does not surface only
-    after the first plant has been trained. Everything is written into a staging
-    directory that becomes ``args.out`` once the sweep is complete (paths in
-    metrics.json name the final place).
+    after the first plant has been trained. The bags are written in ``args.out`` from
+    the first message (a killed sweep leaves them there for ``diesel-ros bag recover``);
+    metrics.json appears whole, and last.
     """
     from diesel_ros.identification import load_model
 
     check_args(args)
     model = load_model(args.model)
     profile = load_profile(args.profile)
-    with SafeInterrupt(), output_directory(args.out, args.force) as work:
+    with SafeInterrupt(), recording_directory(args.out, args.force) as work:
         args.work = work
         runs = []
         for plant in args.plants:
@@ -90,7 +91,7 @@ def run(args: argparse.Namespace) -> int:
 
         figures = [path.name for path in sweep_figures(work, runs, profile)]
         runs = [{**r, "bag": str(args.out / Path(r["bag"]).relative_to(work))} for r in runs]
-        (work / "metrics.json").write_text(json.dumps(
+        write_atomic(work / "metrics.json", json.dumps(
             {"runs": runs, "units": _units(runs)}, indent=2))
     for name in figures:
         print(f"figure: {args.out / name}", file=sys.stderr)

@@ -31,7 +31,10 @@ N = 400
 @pytest.fixture(scope="module")
 def good_bag(tmp_path_factory: pytest.TempPathFactory) -> Path:
     path = tmp_path_factory.mktemp("good") / "run"
-    with BagWriter(path, chunk_interval_ns=50 * TS, sample_time_ns=TS) as writer:
+    # Chunks by interval only (whole samples each, which the cut test counts on); the
+    # fraction rule's tiny first chunks are covered by test_bag_durability.py.
+    with BagWriter(path, chunk_interval_ns=50 * TS, sample_time_ns=TS,
+                   max_open_fraction=None) as writer:
         ids = [writer.add_connection(t, "std_msgs/msg/Float64")
                for t in ("/engine/speed", "/engine/pump_position")]
         for k in range(N):
@@ -129,7 +132,8 @@ def test_metadata_problems(good_bag: Path, tmp_path: Path) -> None:
 
 
 def test_unfinished_writer_is_recovered_to_its_last_closed_chunk(tmp_path: Path) -> None:
-    writer = BagWriter(tmp_path / "live", chunk_interval_ns=10 * TS, custom_data={"run": "7"})
+    writer = BagWriter(tmp_path / "live", chunk_interval_ns=10 * TS, custom_data={"run": "7"},
+                       max_open_fraction=None)  # the interval alone: 9 closed chunks
     cid = writer.add_connection("/engine/speed", "std_msgs/msg/Float64")
     for k in range(95):
         writer.write(cid, k * TS, encode_float64(float(k)))

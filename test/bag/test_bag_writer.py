@@ -98,7 +98,8 @@ def test_sample_time_is_inferred_when_not_given(tmp_path: Path) -> None:
 
 @pytest.mark.parametrize("compression", ["zstd", "lz4", "none"])
 def test_chunks_close_by_sim_time_interval(tmp_path: Path, compression: str) -> None:
-    bag = _write(tmp_path / "run", compression=compression, chunk_interval_ns=10 * TS)
+    bag = _write(tmp_path / "run", compression=compression, chunk_interval_ns=10 * TS,
+                 max_open_fraction=None)  # the interval alone
     with (bag / "run_0.mcap").open("rb") as stream:
         chunks = make_reader(stream).get_summary().chunk_indexes
     assert len(chunks) == 3
@@ -109,7 +110,8 @@ def test_chunks_close_by_sim_time_interval(tmp_path: Path, compression: str) -> 
 
 
 def test_chunks_close_by_size(tmp_path: Path) -> None:
-    bag = _write(tmp_path / "run", n=300, chunk_size=4096, chunk_interval_ns=0)
+    bag = _write(tmp_path / "run", n=300, chunk_size=4096, chunk_interval_ns=0,
+                 max_open_fraction=None)  # the size alone
     with (bag / "run_0.mcap").open("rb") as stream:
         chunks = make_reader(stream).get_summary().chunk_indexes
     assert len(chunks) > 3

@@ -64,23 +64,35 @@ def test_record_into_a_read_only_directory_says_why(tmp_path: Path, capsys) -> N
     _error(capsys, ["record", "--out", str(ro / "bag"), "--duration", "1"], "Permission denied")
 
 
-def test_a_failing_run_leaves_nothing_and_force_replaces(tmp_path: Path, capsys,
-                                                        monkeypatch) -> None:
+def test_a_failing_run_keeps_what_it_recorded_and_force_replaces(tmp_path: Path, capsys,
+                                                                monkeypatch) -> None:
+    """A recording is written in place: a failure before any data leaves nothing, a
+    failure after some keeps it at the named path (as a SIGKILL would), refused again
+    unless --force."""
     import diesel_ros.system.record as system_record
     from diesel_ros.nodes.parameters import ParameterError
 
-    def fails_half_way(out: Path, *_args: object, **_kw: object) -> None:
-        out.mkdir()
-        (out / "bag_0.mcap").write_bytes(b"half")
+    def fails_at_start(out: Path, *_args: object, **_kw: object) -> None:
+        assert out.is_dir() and not any(out.iterdir())  # the named path, from the start
         raise ParameterError("a node refused its parameters")
 
+    def fails_half_way(out: Path, *_args: object, **_kw: object) -> None:
+        (out / "bag_0.mcap").write_bytes(b"half")
+        raise ParameterError("a node failed half way")
+
     with monkeypatch.context() as patch:
-        patch.setattr(system_record, "record", fails_half_way)
+        patch.setattr(system_record, "record", fails_at_start)
         _error(capsys, ["record", "--out", str(tmp_path / "bag"), "--duration", "2"],
                "refused")
-    assert _leftovers(tmp_path) == []
+        assert _leftovers(tmp_path) == []
+        patch.setattr(system_record, "record", fails_half_way)
+        _error(capsys, ["record", "--out", str(tmp_path / "bag"), "--duration", "2"],
+               "half way")
+        assert _leftovers(tmp_path) == ["bag"]
+        assert (tmp_path / "bag" / "bag_0.mcap").read_bytes() == b"half"
     bag = tmp_path / "bag"
-    assert main(["record", "--out", str(bag), "--duration", "1"]) == 0
+    _error(capsys, ["record", "--out", str(bag), "--duration", "1"], "exists", "--force")
+    assert main(["record", "--out", str(bag), "--duration", "1", "--force"]) == 0
     first = (bag / "metadata.yaml").read_text()
     _error(capsys, ["record", "--out", str(bag), "--duration", "2"], "exists", "--force")
     assert main(["record", "--out", str(bag), "--duration", "2", "--force"]) == 0
