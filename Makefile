@@ -15,7 +15,7 @@ export MPLBACKEND := Agg
 # Runs a command on a freshly locked, localhost-only ROS domain.
 ROS := $(PY) -m diesel_ros.ros_env --
 
-.PHONY: venv install test pytest demo bench lint model clean
+.PHONY: venv install test pytest fuzz demo bench lint model clean
 
 $(STAMP): requirements.txt requirements.lock
 	test -x $(PY) || $(PYTHON) -m venv $(VENV)
@@ -35,6 +35,11 @@ test: install
 pytest: $(STAMP)
 	$(ROS) $(PY) -m pytest -q $(T)
 
+# Every parser of user input under generated input (test/fuzz, hypothesis): the same tests
+# as make test runs with a fixed few hundred cases, here 25x as many and new ones each run.
+fuzz: $(STAMP)
+	DIESEL_FUZZ=fuzz $(ROS) $(PY) -m pytest -q test/fuzz --hypothesis-show-statistics $(T)
+
 # The default model that ships in the package (share/diesel_ros/models/default):
 # identified from the shipped bags, written aside and swapped in only when complete.
 model: install
@@ -52,7 +57,8 @@ bench: install
 # before the target fails, so one pass shows every finding.
 MYPY_CORE := diesel_ros/engine diesel_ros/signals diesel_ros/bag diesel_ros/nnsysid \
 	diesel_ros/identification diesel_ros/fitting diesel_ros/progress.py \
-	diesel_ros/control diesel_ros/topics.py diesel_ros/ros_env.py diesel_ros/outputs.py $(wildcard diesel_ros/fileformat.py)
+	diesel_ros/control diesel_ros/topics.py diesel_ros/ros_env.py $(wildcard diesel_ros/fileformat.py) \
+	diesel_ros/share.py diesel_ros/lockstep.py diesel_ros/interrupt.py diesel_ros/outputs.py
 
 lint: $(STAMP)
 	@status=0; \

@@ -79,7 +79,7 @@ def save_model(model: DieselEngineModel, directory: Path | str) -> Path:
     tensors: dict[str, np.ndarray] = {}
     subs: dict[str, Any] = {}
     for name, sub in model.submodels.items():
-        sub.net._check_fitted()
+        sub.net.check_fitted()
         tensors[_weights_key(name, "W1")] = sub.net.weights_["W1"]
         tensors[_weights_key(name, "w2")] = sub.net.weights_["w2"]
         subs[name] = _submodel_header(sub)
@@ -162,7 +162,7 @@ def _network(st: dict[str, Any], where: str) -> NNOE:
             init=str(st.get("init", "narx")),
             narx_iter=int(st.get("narx_iter", 50)),
             rel_tol=float(st.get("rel_tol", 1e-7)),
-        )
+        ).validate()
     except (IdentificationError, TypeError, ValueError) as exc:
         raise ModelFileError(f"{where}: bad structure ({exc})") from None
 

@@ -5,7 +5,9 @@ prefix in the ament index (the ``AMENT_PREFIX_PATH`` entry holding the package m
 which is the venv after ``pip install``, ``install/diesel_ros`` after ``colcon build``
 (plain or ``--symlink-install``). When the index does not know the package (a pip install
 with no ``AMENT_PREFIX_PATH``), this Python's prefix is the one pip installed into.
-Executables are in ``<prefix>/lib/diesel_ros``, data in ``<prefix>/share/diesel_ros``.
+Executables are in ``<prefix>/lib/diesel_ros``. The data lookup itself (share directory,
+default model and profile) lives in the ROS-free core (:mod:`diesel_ros.share`), so that
+the nodes and the reference profiles use the very same one.
 """
 
 from __future__ import annotations
@@ -13,9 +15,10 @@ from __future__ import annotations
 import sys
 from pathlib import Path
 
-__all__ = ["PACKAGE", "default_model", "executable", "package_prefix", "share_directory"]
+from diesel_ros.share import PACKAGE, default_model, default_profile, share_directory
 
-PACKAGE = "diesel_ros"
+__all__ = ["PACKAGE", "default_model", "default_profile", "executable", "package_prefix",
+           "share_directory"]
 
 
 def package_prefix() -> Path:
@@ -37,11 +40,6 @@ def package_prefix() -> Path:
         f"{candidate}); install it with pip or colcon and source the workspace")
 
 
-def share_directory() -> Path:
-    """The package's share directory; FileNotFoundError if the package is not installed."""
-    return package_prefix() / "share" / PACKAGE
-
-
 def executable(name: str) -> Path:
     """``<prefix>/lib/diesel_ros/NAME``, what ``ros2 run diesel_ros NAME`` runs.
 
@@ -54,8 +52,3 @@ def executable(name: str) -> Path:
             f"no executable {name!r} in {exe.parent} (the {PACKAGE} prefix found through "
             f"the ament index); reinstall the package (make install or colcon build)")
     return exe
-
-
-def default_model() -> Path:
-    """The identified model shipped in the package (``make model`` regenerates it)."""
-    return share_directory() / "models" / "default"
