@@ -42,7 +42,8 @@ ROSDEP_KEYS: dict[str, str | None] = {
 ROS_PACKAGES = {"rclpy", "rcl_interfaces", "std_msgs", "rosgraph_msgs", "ament_index_python",
                 "launch", "launch_ros"}
 #: Test-only keys, against setup.py's ``test`` extra.
-TEST_KEYS = {"pytest": "python3-pytest", "pytest-timeout": "python3-pytest-timeout"}
+TEST_KEYS = {"pytest": "python3-pytest", "pytest-timeout": "python3-pytest-timeout",
+             "hypothesis": "python3-hypothesis"}
 
 
 def _name(requirement: str) -> str:
