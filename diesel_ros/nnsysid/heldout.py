@@ -39,7 +39,6 @@ from dataclasses import asdict, dataclass, field, replace
 from typing import Any
 
 import numpy as np
-from scipy.signal import lfilter, lfiltic
 
 from ..progress import Report
 from .blas import on_one_blas_thread
@@ -304,6 +303,8 @@ def _linear_heldout(folds: Sequence[Fold], nk: Sequence[int], skip: int, na: int
             un, yn = (u - mu) / su, (y - my) / sy
             c = input_regressors(un, start, nb, nk, 0) @ coef[na:-1] + coef[-1]
             den = np.concatenate([[1.0], -coef[:na]])
+            from scipy.signal import lfilter, lfiltic  # here: seconds of import for a node
+
             zi = lfiltic([1.0], den, yn[start - 1 :: -1][:na])
             sim = lfilter([1.0], den, c, zi=zi)[0]
             e = yn[start:] - sim

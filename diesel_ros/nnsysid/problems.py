@@ -19,7 +19,6 @@ from collections.abc import Sequence
 from typing import Any
 
 import numpy as np
-from scipy.linalg.lapack import dtbtrs
 
 from . import mlp
 from ._kernels import simulate_recursion
@@ -53,6 +52,8 @@ def nnoe_sensitivities(dF_dtheta_t: np.ndarray, dF_dy: np.ndarray) -> np.ndarray
         band[k, : M - k] = -dF_dy[k:, k - 1]  # entry (t, t-k) of I - A
     psi: np.ndarray
     info: int
+    from scipy.linalg.lapack import dtbtrs  # here: 0.4 s of import a node does not need
+
     psi, info = dtbtrs(band, dF_dtheta_t.T, uplo="L", diag="U", overwrite_b=1)
     if info != 0:  # unit diagonal: cannot be singular; guard against misuse
         raise FloatingPointError(f"dtbtrs failed with info={info}")
@@ -227,6 +228,8 @@ def newton_trajectory(
     y = np.array(guess, dtype=float)
     band = np.zeros((na + 1, M))
     band[0] = 1.0
+    from scipy.linalg.lapack import dtbtrs  # here: 0.4 s of import a node does not need
+
     for sweep in range(1, max_sweeps + 1):
         y_full = np.concatenate([y_init, y])
         lags = output_lags(y_full, na, na)
