@@ -85,6 +85,7 @@ def main() -> None:
         bench_nnoe_plain_api,
     )
     from diesel_ros.benchmarks.recorder import bench_recorder
+    from diesel_ros.benchmarks.startup import run as bench_startup
     from diesel_ros.system.share import default_model
 
     results: dict[str, Any] = {}
@@ -100,6 +101,8 @@ def main() -> None:
     _run("NMPC solve per sample (shipped model, H = 10)", lambda: bench_nmpc(default_model()),
          results)
     _run("realtime mode 100 Hz", lambda: realtime.run(100.0, args.realtime_seconds), results)
+    _run("start-up: nodes vs a bare rclpy node; ros2 launch to the first sample",
+         bench_startup, results)
     args.out.parent.mkdir(parents=True, exist_ok=True)
     header = (f"<!-- written by `make bench` on {time.strftime('%Y-%m-%d %H:%M')} "
               f"({platform.machine()}, {platform.python_version()}) -->\n")

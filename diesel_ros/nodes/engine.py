@@ -268,11 +268,16 @@ class LockstepPacing:
 class RealtimePacing:
     """Realtime: one sample per Ts of wall time, holding the last command.
 
-    The wall-clock timer starts once the subscribers are there (and a driver, with
-    ``wait_for_driver``), so the reference, the controller and the recorder all see
-    sample 0. A command older than ``command_timeout`` hands the pump to the limp-home
-    governor until a fresh one arrives.
+    Sample 0 goes out once the subscribers are there (and a driver, with
+    ``wait_for_driver``), so the reference, the controller and the recorder all see it.
+    With a driver the wall-clock timer starts only at the driver's first command (sample 0
+    re-sent every ``_RESEND_S`` until then): a driver still loading its model has not
+    answered, so no fixed start delay has to guess how long it takes. A command older
+    than ``command_timeout`` hands the pump to the limp-home governor until a fresh one
+    arrives.
     """
+
+    _RESEND_S = 1.0
 
     def __init__(self, engine: EngineNode, command_timeout: float,
                  wait_for_driver: bool) -> None:
@@ -285,24 +290,41 @@ class RealtimePacing:
         self.tick_lateness: deque[float] = deque(maxlen=1_000_000)  # s per tick
         self._steady = Clock(clock_type=ClockType.STEADY_TIME)
         self._next_deadline = 0.0
+        self._sent_zero_at: float | None = None
         self._waiting = engine.create_timer(0.01, self.on_waiting, clock=self._steady)
 
     def on_command(self) -> None:
-        """Nothing: the timer applies the newest command at the next tick."""
+        """The first command starts the timer; later ones wait for the next tick."""
+        if not self._engine.started and self._sent_zero_at is not None:
+            self._start(resend=False)
 
     def on_waiting(self) -> None:
-        """Start the wall-clock timer once the subscribers (and a driver) are matched.
+        """Send sample 0 once matched; start the timer (at once without a driver).
 
         Without ``wait_for_driver`` the engine starts without commands, holding its
         initial pump position.
         """
         engine = self._engine
-        if not engine.ready(time.monotonic(), driver=self._wait_for_driver):
-            return
+        now = time.monotonic()
+        if self._sent_zero_at is None:
+            if not engine.ready(now, driver=self._wait_for_driver):
+                return
+            if self._wait_for_driver:  # the driver's first answer starts the clock
+                self._sent_zero_at = now
+                engine.publish_sample(engine.output)
+                return
+            self._start(resend=True)
+        elif now - self._sent_zero_at >= self._RESEND_S:
+            self._sent_zero_at = now
+            engine.publish_sample(engine.output)
+
+    def _start(self, resend: bool) -> None:
+        engine = self._engine
         self._waiting.cancel()
         engine.started = True
         ts = engine.plant.sample_time
-        engine.publish_sample(engine.output)
+        if resend:
+            engine.publish_sample(engine.output)
         engine.create_timer(ts, self.on_tick, clock=self._steady)
         self._next_deadline = time.monotonic() + ts  # the timer's own grid starts now
         engine.get_logger().info(f"realtime loop started: sample 0 sent, one every {ts} s")

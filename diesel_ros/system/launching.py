@@ -153,10 +153,9 @@ def closed_loop_spec(values: dict[str, str]) -> LoopSpec:
         weights=Path(values["weights"]) if values["weights"] else None,
         save_weights=Path(values["save_weights"]) if values["save_weights"] else None,
         profile_file=values["profile"], repeat=parse_bool("repeat", values["repeat"]),
-        bag=_default_bag(values["bag"]), delay=delay, sample_time=sample_time,
-        # real time cannot wait for a node that is still warming up (imports, first
-        # callbacks): give every node a moment once all are matched
-        start_delay=2.0)
+        # no fixed start delay: a realtime engine starts its clock at the driver's first
+        # answer to sample 0 (nodes/engine.py, RealtimePacing), however long it loads
+        bag=_default_bag(values["bag"]), delay=delay, sample_time=sample_time)
 
 
 def closed_loop_parameters(values: dict[str, str]) -> dict[str, dict[str, object]]:

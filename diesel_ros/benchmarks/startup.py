@@ -1,0 +1,128 @@
+"""Start-up: each executable to its "started" line, beside a bare rclpy node; the launch.
+
+A node's start-up is the interpreter, its imports, the node's construction and its first
+log line; a bare rclpy node (the interpreter, rclpy, one node, one log line) is the
+floor every ROS 2 Python node pays, so each executable is measured beside it in the same
+run. The launch figure is what a user waits for: from ``ros2 launch diesel_ros
+closed_loop.launch.py`` to the first engine sample seen on ``/engine/speed``, measured
+only where the ``ros2`` command is on PATH (a ROS 2 install, or a venv with ros2cli).
+"""
+
+from __future__ import annotations
+
+import contextlib
+import os
+import shutil
+import signal
+import statistics
+import subprocess
+import sys
+import time
+from pathlib import Path
+from typing import Any
+
+from diesel_ros.system.share import executable, share_directory
+
+#: The floor: what any rclpy node costs before its own code runs.
+BARE_NODE = ("import rclpy, rclpy.node; rclpy.init(); n = rclpy.node.Node('bare'); "
+             "n.get_logger().info('bare started'); rclpy.shutdown()")
+NODES = ("engine", "reference", "baseline", "controller", "nmpc", "recorder")
+
+
+def _until_line(cmd: list[str], marker: str, timeout: float = 60.0,
+                env: dict[str, str] | None = None) -> float:
+    """Seconds from spawning ``cmd`` to its first output line holding ``marker``."""
+    t0 = time.perf_counter()
+    proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
+                            env=dict(env or os.environ, PYTHONUNBUFFERED="1"))
+    try:
+        assert proc.stdout is not None
+        deadline = t0 + timeout
+        for line in proc.stdout:
+            if marker in line:
+                return time.perf_counter() - t0
+            if time.perf_counter() > deadline:
+                break
+        raise RuntimeError(f"{cmd[0]} printed no {marker!r} within {timeout:g} s")
+    finally:
+        proc.send_signal(signal.SIGINT)
+        try:
+            proc.wait(timeout=15)
+        except subprocess.TimeoutExpired:
+            proc.kill()
+            proc.wait()
+
+
+def _node_args(name: str, tmp: Path) -> list[str]:
+    config = share_directory() / "config"
+    args = ["--ros-args"]
+    if (config / f"{name}.yaml").is_file():
+        args += ["--params-file", str(config / f"{name}.yaml")]
+    if name == "recorder":
+        args += ["-p", f"output:={tmp / 'bag'}"]
+    return args
+
+
+def node_startups(repeats: int = 3) -> dict[str, Any]:
+    """Median seconds to "started" of each executable and of a bare rclpy node."""
+    import tempfile
+
+    out: dict[str, Any] = {}
+    bare = [_until_line([sys.executable, "-c", BARE_NODE], "bare started")
+            for _ in range(repeats)]
+    out["bare_rclpy_node_s"] = statistics.median(bare)
+    for name in NODES:
+        times = []
+        for _ in range(repeats):
+            with tempfile.TemporaryDirectory() as tmp:
+                times.append(_until_line([str(executable(name)), *_node_args(name, Path(tmp))],
+                                         "started"))
+        out[f"{name}_s"] = statistics.median(times)
+        out[f"{name}_over_bare"] = out[f"{name}_s"] / out["bare_rclpy_node_s"]
+    return out
+
+
+def launch_first_sample(timeout: float = 60.0) -> dict[str, Any]:
+    """Seconds from ``ros2 launch diesel_ros closed_loop.launch.py`` to the first sample."""
+    ros2 = shutil.which("ros2")
+    if ros2 is None:
+        return {"skipped": "no ros2 command on PATH (a ROS 2 install or a ros2cli venv)"}
+    from rclpy.node import Node
+    from std_msgs.msg import Float64
+
+    from diesel_ros import topics
+    from diesel_ros.nodes.qos import SAMPLE_QOS
+    from diesel_ros.system.session import LocalSession
+
+    first: list[float] = []
+    with LocalSession() as session:
+        node = session.add(lambda **kw: Node("bench_start", **kw))
+        node.create_subscription(Float64, topics.SPEED,
+                                 lambda _m: first or first.append(time.perf_counter()),
+                                 SAMPLE_QOS)
+        t0 = time.perf_counter()
+        proc = subprocess.Popen([ros2, "launch", "diesel_ros", "closed_loop.launch.py"],
+                                stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
+                                start_new_session=True)
+        try:
+            session.spin_until(lambda: bool(first) or proc.poll() is not None, timeout,
+                               "the launch's first sample")
+        finally:
+            with contextlib.suppress(ProcessLookupError):
+                os.killpg(proc.pid, signal.SIGINT)
+            try:
+                proc.wait(timeout=20)
+            except subprocess.TimeoutExpired:
+                os.killpg(proc.pid, signal.SIGKILL)
+                proc.wait()
+    if not first:
+        return {"error": f"ros2 launch exited {proc.returncode} before a sample"}
+    return {"first_sample_s": first[0] - t0, "ros2": ros2}
+
+
+def run(repeats: int = 3) -> dict[str, Any]:
+    """Node start-ups beside a bare rclpy node, the launch's first sample, the load."""
+    load = os.getloadavg()[0]
+    return {**node_startups(repeats), **{f"launch_{k}": v
+                                          for k, v in launch_first_sample().items()},
+            "load_average_1min": load, "cpus": os.cpu_count()}
