@@ -21,7 +21,8 @@ Each sample the solver starts from the previous plan shifted by one sample and, 
 feedforward T_ss(R_ref) held over the horizon; the better successful solution wins. The
 shifted start alone falls into a local minimum with a full-travel pulse of T at times, the
 feedforward start does not; at the sample of the step itself the shifted plan was made for
-the old reference, so only the feedforward start is tried there. A start that runs out of
+the old reference, and the SQP starts from the feedforward alone there (see
+:meth:`NmpcController._starts`). A start that runs out of
 iterations still yields a plan inside the bounds; it is used (and counted as ``inexact``)
 when its exact cost, the slack being the predicted excess, is below its starting plan's. A
 failed solve (solver status, non-finite result, no improvement) is counted and logged, and
@@ -247,8 +248,9 @@ class NmpcController:
         elif qp == "qpoases":
             qp_opts.update(printLevel="none")
         elif qp == "osqp":
+            # no polish: it prints a line per solve, and the tolerances suffice here
             qp_opts["osqp"] = {"verbose": False, "eps_abs": 1e-9, "eps_rel": 1e-9,
-                               "max_iter": 20000, "polish": True}
+                               "max_iter": 20000, "polish": False}
         return {"print_time": False, "print_header": False, "print_iteration": False,
                 "print_status": False, "error_on_fail": False,
                 "qpsol": qp, "qpsol_options": qp_opts, "convexify_strategy": "eigen-clip",
@@ -365,8 +367,10 @@ class NmpcController:
         The shifted previous plan is tried, and the feedforward too while a step of the
         reference (``STEP_RPM``) lies less than a horizon back (where the shifted plan's
         local minima live) or when there is no plan yet. At the sample of the step the
-        shifted plan is the old reference's: with ``second_start`` only the feedforward
-        is tried there.
+        shifted plan is the old reference's; the SQP converges from it to a full-travel
+        pulse where IPOPT runs out of iterations and the feedforward's plan wins, so the
+        SQP (with ``second_start``) starts from the feedforward alone there and the two
+        routes follow the same branch.
         """
         H, starts = self.horizon, []
         if self._r_last is None or abs(r_next - self._r_last) > STEP_RPM:
@@ -376,7 +380,8 @@ class NmpcController:
         self._r_last = r_next
         feedforward = np.full(H, self.steady_pump(r_next))
         second = self.config.second_start
-        if self._plan is not None and not (second and self._since_change == 0):
+        at_step = second and self._since_change == 0 and self.config.solver == "sqp"
+        if self._plan is not None and not at_step:
             starts.append(("shifted", np.append(self._plan[1:], self._plan[-1])))
         if (second and self._since_change < H) or not starts:
             starts.append(("feedforward", feedforward))
