@@ -14,7 +14,7 @@ from types import FrameType
 from typing import Any, TypeVar
 
 import rclpy
-from rclpy._rclpy_pybind11 import RCLError
+from rclpy._rclpy_pybind11 import RCLError, UnknownROSArgsError
 from rclpy.exceptions import ParameterException
 from rclpy.executors import Executor, ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
@@ -135,6 +135,9 @@ def run_node(
         except RCLError as exc:
             # A malformed --params-file or bad --ros-args: say so, without a traceback.
             print(f"error: could not start ROS: {exc}", file=sys.stderr)
+            return 2
+        except UnknownROSArgsError as exc:  # a stray token: `--ros-args foo`, `--ros-args :=`
+            print(f"error: could not start ROS: unknown --ros-args {exc}", file=sys.stderr)
             return 2
         with context:
             try:
