@@ -142,3 +142,9 @@ def test_params_file_bytes_start_or_are_refused(tmp_path: Path, capfd, name: str
     path = tmp_path / "params.yaml"
     path.write_bytes(data)
     _run(name, ["--params-file", str(path)], capfd)
+
+
+@pytest.mark.parametrize("stray", [["foo"], [":="], ["-p", "mode:=lockstep", "x"]])
+def test_a_stray_ros_args_token_is_one_error(capfd, stray: list[str]) -> None:
+    """What the fuzzer found: rcl's UnknownROSArgsError escaped run_node as a traceback."""
+    _run("baseline", stray, capfd)
