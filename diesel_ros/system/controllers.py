@@ -42,7 +42,7 @@ class ControllerKind(StrEnum):
 
     NEURAL = "neural"  #: NN_U of eq. (23), learning online by eq. (21)
     BASELINE = "baseline"  #: PI governor under the smoke-limiter map
-    NMPC = "nmpc"  #: nonlinear MPC on the identified model (CasADi + IPOPT)
+    NMPC = "nmpc"  #: nonlinear MPC on the identified model (CasADi: SQP or IPOPT)
 
 
 class UnknownControllerError(ValueError):
@@ -70,6 +70,8 @@ class LoopSettings(Protocol):
     def save_weights(self) -> Path | None: ...  # noqa: D102
     @property
     def opacity_weight(self) -> float: ...  # noqa: D102
+    @property
+    def mode(self) -> str: ...  # noqa: D102
 
 
 def _path(value: Path | None) -> str:
@@ -83,8 +85,9 @@ def _neural_parameters(s: LoopSettings) -> dict[str, object]:
 
 
 def _nmpc_parameters(s: LoopSettings) -> dict[str, object]:
+    # the engine's mode: in lockstep no wall-clock budget may change the NMPC's result
     return {"model": _path(s.model), "sample_time": float(s.sample_time),
-            "opacity_weight": float(s.opacity_weight)}
+            "opacity_weight": float(s.opacity_weight), "mode": str(s.mode)}
 
 
 def _baseline_parameters(s: LoopSettings) -> dict[str, object]:
@@ -141,7 +144,7 @@ CONTROLLERS: Mapping[ControllerKind, ControllerEntry] = {
                         "lambda_min", "PI governor under the smoke-limiter map",
                         _baseline_parameters, _baseline_node),
         ControllerEntry(ControllerKind.NMPC, "nmpc", True, "init_command",
-                        "opacity_weight", "nonlinear MPC on the model (CasADi/IPOPT)",
+                        "opacity_weight", "nonlinear MPC on the model (CasADi)",
                         _nmpc_parameters, _nmpc_node),
     )
 }
