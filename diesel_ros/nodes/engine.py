@@ -10,6 +10,12 @@ In realtime a command watchdog guards the loop: once a command older than
 arrives. Whatever it applied over sample k goes out on /engine/applied_pump_position in
 both modes, before sample k+1's /clock, so a bag files it under sample k.
 
+In realtime the engine also counts the commands that came after their sample's deadline
+(:class:`LateCommands`: a driver that lags behind /clock answers sample k after the tick
+of sample k+1, so sample k went on with the held command and a bag files the late one
+under k+1) and publishes that count, the stale episodes and the overruns on
+/engine/diagnostics/* (std_msgs/Int64, cumulative) once a second and whenever one changes.
+
 The node itself holds what both modes share (the plant, the topics, the command guard,
 stepping and publishing a sample); each mode is one small class that decides *when* a
 sample advances: :class:`LockstepPacing` and :class:`RealtimePacing`. Every parameter is
@@ -123,6 +129,11 @@ class EngineNode(Node):
         return self.pacing.overruns
 
     @property
+    def late_commands(self) -> int:
+        """Realtime: commands that arrived after their sample's tick (always 0 in lockstep)."""
+        return self.pacing.late.late
+
+    @property
     def tick_lateness(self) -> deque[float]:
         """Realtime: wall s each tick came after its deadline (empty in lockstep)."""
         return self.pacing.tick_lateness
@@ -200,6 +211,53 @@ class EngineNode(Node):
                 f"pump publishers {self.count_publishers(topics.PUMP_POSITION)}")
 
 
+class LateCommands:
+    """Counts the commands that arrived after their sample's deadline (realtime).
+
+    A driver answers sample k with one command, due before the tick that starts sample
+    k+1. Messages carry no sample number, so the count is kept by balance: a tick that
+    finds no command since the previous tick leaves one answer owed, and the next
+    command to arrive pays it (a late command) instead of answering the current sample.
+    A driver that stays one sample behind is thus counted late on every sample, and one
+    that catches up (two commands in one period) stops being counted at once. Nothing is
+    owed before the first command (the engine holds its initial position then) nor while
+    the watchdog has the pump: those samples are a stale episode, not late commands.
+    ROS-free, so the accounting is tested without timers.
+    """
+
+    #: At most this many answers owed: the samples a SAMPLE_QOS queue can still deliver.
+    MAX_OWED = 100
+
+    def __init__(self) -> None:
+        self.late = 0  #: commands that arrived after their sample's tick
+        self.missed = 0  #: ticks that found their sample unanswered (late or never)
+        self.owed = 0  #: samples unanswered at their tick whose command may still come
+        self._answered = False  # a command for the current sample has arrived
+        self._active = False  # a command has ever arrived
+
+    def on_command(self) -> None:
+        """A valid or refused command arrived: it pays an owed answer, else answers now."""
+        self._active = True
+        if self.owed:
+            self.owed -= 1
+            self.late += 1
+        else:
+            self._answered = True
+
+    def on_tick(self) -> bool:
+        """The current sample's deadline: whether its command came; a new sample starts."""
+        answered = self._answered or not self._active
+        if not answered:
+            self.missed += 1
+            self.owed = min(self.owed + 1, self.MAX_OWED)
+        self._answered = False
+        return answered
+
+    def forgive(self) -> None:
+        """The watchdog has the pump: what is owed is lost with the episode, not late."""
+        self.owed = 0
+
+
 class LockstepPacing:
     """Lockstep: sample k+1 goes out once sample k has its command (and its ack).
 
@@ -212,12 +270,14 @@ class LockstepPacing:
 
     stale_episodes = 0  # no command watchdog: lockstep waits for the command
     overruns = 0
+    late: LateCommands  # never counts: lockstep waits for the command
 
     def __init__(self, engine: EngineNode, republish: float, wait_for_recorder: bool) -> None:
         self._engine = engine
         self._republish = republish
         self._wait_for_recorder = wait_for_recorder
         self.tick_lateness: deque[float] = deque(maxlen=0)
+        self.late = LateCommands()
         self.acked_ns = -1  # newest sample the recorder acknowledged (sim ns)
         self._commanded = False  # a command for the current sample has arrived
         self._sent_zero_at: float | None = None
@@ -287,6 +347,8 @@ class RealtimePacing:
         self.limp = LimpHome(LimpHomeConfig(sample_time=engine.plant.sample_time))
         self.stale_episodes = 0
         self.overruns = 0
+        self.late = LateCommands()
+        self._diagnostics = Diagnostics(engine, round(1.0 / engine.plant.sample_time))
         self.tick_lateness: deque[float] = deque(maxlen=1_000_000)  # s per tick
         self._steady = Clock(clock_type=ClockType.STEADY_TIME)
         self._next_deadline = 0.0
@@ -295,8 +357,18 @@ class RealtimePacing:
 
     def on_command(self) -> None:
         """The first command starts the timer; later ones wait for the next tick."""
-        if not self._engine.started and self._sent_zero_at is not None:
-            self._start(resend=False)
+        if not self._engine.started:
+            if self._sent_zero_at is not None:  # the driver's answer to sample 0
+                self.late.on_command()
+                self._start(resend=False)
+            return
+        before = self.late.late
+        self.late.on_command()
+        if self.late.late != before:
+            self._engine.get_logger().warning(
+                f"pump command late: arrived after its sample's tick, so sample "
+                f"{self._engine.k - 1} went on with the held one ({self.late.late} so far)",
+                throttle_duration_sec=2.0)
 
     def on_waiting(self) -> None:
         """Send sample 0 once matched; start the timer (at once without a driver).
@@ -347,8 +419,11 @@ class RealtimePacing:
                                         throttle_duration_sec=2.0)
         self._next_deadline += ts
         if not engine.finished:
+            self.late.on_tick()
             engine.apply(self._watchdog_command())
         engine.advance()
+        self._diagnostics.publish(engine.k, (self.late.late, self.stale_episodes,
+                                             self.overruns))
 
     def _watchdog_command(self) -> float:
         """The controller's command while fresh, else the limp-home governor's.
@@ -367,6 +442,7 @@ class RealtimePacing:
                 log.info(f"pump command back (episode {self.stale_episodes}): applying "
                          f"the controller's T = {engine.command:.3f} again")
             return engine.command
+        self.late.forgive()  # the samples of an episode are the watchdog's, not late
         if not self.limp.engaged:
             self.stale_episodes += 1
             held = self.limp.engage(engine.output.speed, engine.applied)
@@ -375,6 +451,30 @@ class RealtimePacing:
                 f"s): limp-home governor holds {held:.0f} rpm "
                 f"(stale episode {self.stale_episodes})")
         return self.limp.step(engine.output.speed, engine.output.intake_pressure)
+
+
+class Diagnostics:
+    """The realtime engine's counters on /engine/diagnostics/* (std_msgs/Int64 each).
+
+    Cumulative counts, sent whenever one changes and every ``every`` samples (1 s of
+    engine time) besides, so a subscriber that joins late, ``ros2 topic echo`` or a bag
+    (the recorder records everything under /engine/) sees them within a second.
+    """
+
+    TOPICS = topics.ENGINE_DIAGNOSTICS
+
+    def __init__(self, engine: Node, every: int) -> None:
+        self._pubs = [engine.create_publisher(Int64, t, SAMPLE_QOS) for t in self.TOPICS]
+        self._every = max(1, every)
+        self._sent: tuple[int, ...] | None = None
+
+    def publish(self, k: int, counts: tuple[int, int, int]) -> None:
+        """Send the counts at sample ``k`` if they changed or a period has passed."""
+        if counts == self._sent and k % self._every:
+            return
+        self._sent = counts
+        for pub, value in zip(self._pubs, counts, strict=True):
+            pub.publish(Int64(data=value))
 
 
 def _values(out: PlantOutput) -> tuple[float, ...]:
