@@ -22,14 +22,18 @@ CLOCK = "/clock"
 #: a lockstep engine with ``wait_for_recorder`` advances only past acknowledged samples.
 RECORDER_ACK = "/recorder/ack"
 #: std_msgs/Int64, cumulative, realtime engine only (once a second and on change): commands
-#: that arrived after their sample's tick (that sample went on with the held command) ...
+#: sent during sample k but taken after k's tick (k went on with the held command) ...
 LATE_COMMANDS = "/engine/diagnostics/late_commands"
+#: ... ticks that found no command sent during their sample (late, sent only after the
+#: next /clock by a lagging driver, or never sent) ...
+UNANSWERED_SAMPLES = "/engine/diagnostics/unanswered_samples"
 #: ... times the command watchdog handed the pump to the limp-home governor ...
 STALE_EPISODES = "/engine/diagnostics/stale_episodes"
 #: ... and timer ticks more than one period late.
 OVERRUNS = "/engine/diagnostics/overruns"
 #: The engine's diagnostic topics, in that order.
-ENGINE_DIAGNOSTICS: tuple[str, ...] = (LATE_COMMANDS, STALE_EPISODES, OVERRUNS)
+ENGINE_DIAGNOSTICS: tuple[str, ...] = (LATE_COMMANDS, UNANSWERED_SAMPLES, STALE_EPISODES,
+                                       OVERRUNS)
 
 #: Engine output topics in publication order (pump position is the input).
 ENGINE_OUTPUTS: tuple[str, ...] = (SPEED, INTAKE_PRESSURE, AIRFLOW, FUEL_FLOW, OPACITY)

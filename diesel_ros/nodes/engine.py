@@ -10,10 +10,9 @@ In realtime a command watchdog guards the loop: once a command older than
 arrives. Whatever it applied over sample k goes out on /engine/applied_pump_position in
 both modes, before sample k+1's /clock, so a bag files it under sample k.
 
-In realtime the engine also counts the commands that came after their sample's deadline
-(:class:`LateCommands`: a driver that lags behind /clock answers sample k after the tick
-of sample k+1, so sample k went on with the held command and a bag files the late one
-under k+1) and publishes that count, the stale episodes and the overruns on
+In realtime the engine also counts the commands taken after the tick of the sample they
+were sent in, and the samples that went on without a command of their own
+(:class:`LateCommands`), and publishes both, the stale episodes and the overruns on
 /engine/diagnostics/* (std_msgs/Int64, cumulative) once a second and whenever one changes.
 
 The node itself holds what both modes share (the plant, the topics, the command guard,
@@ -30,6 +29,7 @@ from collections import deque
 
 from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
+from rclpy.subscription import MessageInfo
 from rosgraph_msgs.msg import Clock as ClockMsg
 from std_msgs.msg import Float64, Int64
 
@@ -80,7 +80,7 @@ class EngineNode(Node):
             self, "command_timeout", 0.5, 0.0, 3600.0,
             "realtime: wall s after the last command before the limp-home governor "
             "takes over (0: never)")
-        declare_executor(self)
+        executor = declare_executor(self)
         config = declare_dataclass(self, EngineConfig)
         self.plant = build_plant(plant_kind, model, config)
         self._out_pubs = {t: self.create_publisher(Float64, t, SAMPLE_QOS)
@@ -88,7 +88,11 @@ class EngineNode(Node):
         self._clock_pub = self.create_publisher(ClockMsg, topics.CLOCK, SAMPLE_QOS)
         self._applied_pub = self.create_publisher(Float64, topics.APPLIED_PUMP_POSITION,
                                                   SAMPLE_QOS)
-        self.create_subscription(Float64, topics.PUMP_POSITION, self.on_command, SAMPLE_QOS)
+        # With its source timestamp (which sample it was sent in), where the executor gives
+        # one: the EventsExecutor hands callbacks no message info.
+        self.create_subscription(
+            Float64, topics.PUMP_POSITION,
+            self.on_command if executor == "events" else self.on_command_info, SAMPLE_QOS)
         self.guard = CommandGuard(self, "pump_position", 0.0, 1.0)
         self.k = 0
         self.command = config.initial_pump_position  # held until a valid command arrives
@@ -130,8 +134,13 @@ class EngineNode(Node):
 
     @property
     def late_commands(self) -> int:
-        """Realtime: commands that arrived after their sample's tick (always 0 in lockstep)."""
+        """Realtime: commands taken after their sample's tick (always 0 in lockstep)."""
         return self.pacing.late.late
+
+    @property
+    def unanswered_samples(self) -> int:
+        """Realtime: samples that went on without a command of their own (0 in lockstep)."""
+        return self.pacing.late.unanswered
 
     @property
     def tick_lateness(self) -> deque[float]:
@@ -151,14 +160,21 @@ class EngineNode(Node):
         self._ready_at = self._ready_at or now
         return now - self._ready_at >= self.start_delay
 
-    def on_command(self, msg: Float64) -> None:
-        """Take the pump position (a bad one is refused and the last one held)."""
+    def on_command(self, msg: Float64, source_ns: int | None = None) -> None:
+        """Take the pump position (a bad one is refused and the last one held).
+
+        ``source_ns`` is when it was published (wall ns), for the late-command count.
+        """
         if not self.started:
             self.get_logger().debug(f"first command {msg.data}")
         if self.guard.accept(msg.data):
             self.command = float(msg.data)
             self.last_command_at = time.monotonic()
-        self.pacing.on_command()
+        self.pacing.on_command(source_ns)
+
+    def on_command_info(self, msg: Float64, info: MessageInfo) -> None:
+        """:meth:`on_command` with the message's source timestamp."""
+        self.on_command(msg, info.get("source_timestamp"))
 
     def apply(self, command: float) -> None:
         """Fix the command of the current sample and publish it (before sample k+1)."""
@@ -199,6 +215,7 @@ class EngineNode(Node):
         stamp = ClockMsg()
         ns = self.sample_ns(self.k)
         stamp.clock.sec, stamp.clock.nanosec = divmod(ns, 1_000_000_000)
+        self.pacing.late.on_sample(self.k, time.time_ns())  # the clock DDS stamps with
         self._clock_pub.publish(stamp)
         for topic, value in zip(topics.ENGINE_OUTPUTS, _values(out), strict=True):
             self._out_pubs[topic].publish(Float64(data=value))
@@ -212,50 +229,67 @@ class EngineNode(Node):
 
 
 class LateCommands:
-    """Counts the commands that arrived after their sample's deadline (realtime).
+    """Realtime: commands that missed their sample, and samples that went without one.
 
-    A driver answers sample k with one command, due before the tick that starts sample
-    k+1. Messages carry no sample number, so the count is kept by balance: a tick that
-    finds no command since the previous tick leaves one answer owed, and the next
-    command to arrive pays it (a late command) instead of answering the current sample.
-    A driver that stays one sample behind is thus counted late on every sample, and one
-    that catches up (two commands in one period) stops being counted at once. Nothing is
-    owed before the first command (the engine holds its initial position then) nor while
-    the watchdog has the pump: those samples are a stale episode, not late commands.
+    A driver answers sample k with one command, due before the tick that ends sample k.
+    Messages carry no sample number, so a command is given the sample that was current
+    when it was *published* (its DDS source timestamp against the wall times at which the
+    engine sent each /clock), the rule the recorder files it by. Two counts follow:
+
+    - ``late``: commands published during sample k but taken by the engine only after
+      k's tick (slow delivery, or an engine that woke with its tick and the command both
+      ready): the bag files the command under k, yet k went on with the held one;
+    - ``unanswered``: ticks that found no command published during their sample, however
+      it came to be missing: late as above, or published only after the next /clock by
+      a driver lagging behind it (its answer is then filed, and taken, one sample late),
+      or never sent. A driver that stays exactly one sample behind cannot be told from an
+      on-time one this way; no bag can tell it either.
+
+    Nothing counts before the first command (the engine holds its initial position) nor
+    while the watchdog holds the pump (a stale episode, counted as such). Without source
+    timestamps (the EventsExecutor gives none) a command is given the current sample.
     ROS-free, so the accounting is tested without timers.
     """
 
-    #: At most this many answers owed: the samples a SAMPLE_QOS queue can still deliver.
-    MAX_OWED = 100
-
     def __init__(self) -> None:
-        self.late = 0  #: commands that arrived after their sample's tick
-        self.missed = 0  #: ticks that found their sample unanswered (late or never)
-        self.owed = 0  #: samples unanswered at their tick whose command may still come
-        self._answered = False  # a command for the current sample has arrived
+        self.late = 0  #: commands taken after the tick of the sample they were sent in
+        self.unanswered = 0  #: ticks that found no command of their own sample
+        self._sent: deque[tuple[int, int]] = deque(maxlen=256)  # (k, wall ns of /clock k)
+        self._answered = False  # a command of the current sample has arrived
         self._active = False  # a command has ever arrived
 
-    def on_command(self) -> None:
-        """A valid or refused command arrived: it pays an owed answer, else answers now."""
+    def on_sample(self, k: int, wall_ns: int) -> None:
+        """/clock of sample ``k`` goes out now (``wall_ns``: the publisher's clock)."""
+        self._sent.append((k, wall_ns))
+
+    def sample_of(self, source_ns: int, current: int) -> int:
+        """The sample that was current when a command was published at ``source_ns``."""
+        for k, sent_ns in reversed(self._sent):
+            if sent_ns <= source_ns:
+                return k
+        return self._sent[0][0] - 1 if self._sent else current
+
+    def on_command(self, current: int, source_ns: int | None) -> bool:
+        """A command (valid or refused) is taken during sample ``current``; whether late."""
         self._active = True
-        if self.owed:
-            self.owed -= 1
+        sample = current if not source_ns else self.sample_of(source_ns, current)
+        if sample < current:
             self.late += 1
-        else:
-            self._answered = True
+            return True
+        self._answered = True
+        return False
 
     def on_tick(self) -> bool:
         """The current sample's deadline: whether its command came; a new sample starts."""
         answered = self._answered or not self._active
         if not answered:
-            self.missed += 1
-            self.owed = min(self.owed + 1, self.MAX_OWED)
+            self.unanswered += 1
         self._answered = False
         return answered
 
     def forgive(self) -> None:
-        """The watchdog has the pump: what is owed is lost with the episode, not late."""
-        self.owed = 0
+        """The watchdog holds the pump: this sample is the episode's, not unanswered."""
+        self._answered = True
 
 
 class LockstepPacing:
@@ -286,7 +320,7 @@ class LockstepPacing:
         self._resend = engine.create_timer(0.01, self.on_resend,
                                            clock=Clock(clock_type=ClockType.STEADY_TIME))
 
-    def on_command(self) -> None:
+    def on_command(self, _source_ns: int | None = None) -> None:
         """The first command of a sample is the one applied; then try to advance."""
         if not self._commanded:
             self._commanded = True
@@ -355,20 +389,19 @@ class RealtimePacing:
         self._sent_zero_at: float | None = None
         self._waiting = engine.create_timer(0.01, self.on_waiting, clock=self._steady)
 
-    def on_command(self) -> None:
+    def on_command(self, source_ns: int | None = None) -> None:
         """The first command starts the timer; later ones wait for the next tick."""
-        if not self._engine.started:
+        engine = self._engine
+        if not engine.started:
             if self._sent_zero_at is not None:  # the driver's answer to sample 0
-                self.late.on_command()
+                self.late.on_command(engine.k, source_ns)
                 self._start(resend=False)
             return
-        before = self.late.late
-        self.late.on_command()
-        if self.late.late != before:
-            self._engine.get_logger().warning(
-                f"pump command late: arrived after its sample's tick, so sample "
-                f"{self._engine.k - 1} went on with the held one ({self.late.late} so far)",
-                throttle_duration_sec=2.0)
+        if self.late.on_command(engine.k, source_ns):
+            engine.get_logger().warning(
+                f"pump command late: sent during sample "
+                f"{self.late.sample_of(source_ns or 0, engine.k)}, taken after its tick "
+                f"({self.late.late} so far)", throttle_duration_sec=2.0)
 
     def on_waiting(self) -> None:
         """Send sample 0 once matched; start the timer (at once without a driver).
@@ -419,11 +452,12 @@ class RealtimePacing:
                                         throttle_duration_sec=2.0)
         self._next_deadline += ts
         if not engine.finished:
+            command = self._watchdog_command()
             self.late.on_tick()
-            engine.apply(self._watchdog_command())
+            engine.apply(command)
         engine.advance()
-        self._diagnostics.publish(engine.k, (self.late.late, self.stale_episodes,
-                                             self.overruns))
+        self._diagnostics.publish(engine.k, (self.late.late, self.late.unanswered,
+                                             self.stale_episodes, self.overruns))
 
     def _watchdog_command(self) -> float:
         """The controller's command while fresh, else the limp-home governor's.
@@ -442,7 +476,7 @@ class RealtimePacing:
                 log.info(f"pump command back (episode {self.stale_episodes}): applying "
                          f"the controller's T = {engine.command:.3f} again")
             return engine.command
-        self.late.forgive()  # the samples of an episode are the watchdog's, not late
+        self.late.forgive()  # a sample of the episode: the watchdog's, not unanswered
         if not self.limp.engaged:
             self.stale_episodes += 1
             held = self.limp.engage(engine.output.speed, engine.applied)
@@ -468,7 +502,7 @@ class Diagnostics:
         self._every = max(1, every)
         self._sent: tuple[int, ...] | None = None
 
-    def publish(self, k: int, counts: tuple[int, int, int]) -> None:
+    def publish(self, k: int, counts: tuple[int, ...]) -> None:
         """Send the counts at sample ``k`` if they changed or a period has passed."""
         if counts == self._sent and k % self._every:
             return
