@@ -15,7 +15,7 @@ export MPLBACKEND := Agg
 # Runs a command on a freshly locked, localhost-only ROS domain.
 ROS := $(PY) -m diesel_ros.ros_env --
 
-.PHONY: venv install test pytest fuzz demo bench lint model clean
+.PHONY: venv install test pytest fuzz soak demo bench lint model clean
 
 $(STAMP): requirements.txt requirements.lock
 	test -x $(PY) || $(PYTHON) -m venv $(VENV)
@@ -39,6 +39,13 @@ pytest: $(STAMP)
 # as make test runs with a fixed few hundred cases, here 25x as many and new ones each run.
 fuzz: $(STAMP)
 	DIESEL_FUZZ=fuzz $(ROS) $(PY) -m pytest -q test/fuzz --hypothesis-show-statistics $(T)
+
+# The real-time loop (one process per node, recording a bag) for DURATION s of engine time
+# beside one busy loop per core; soak.json and soak.png in SOAK_OUT (docs/FAULTS.md). Not CI.
+DURATION ?= 1800
+SOAK_OUT ?= runs/soak
+soak: install
+	$(ROS) $(PY) -m diesel_ros.system.soak --duration $(DURATION) --out $(SOAK_OUT) --force
 
 # The default model that ships in the package (share/diesel_ros/models/default):
 # identified from the shipped bags, written aside and swapped in only when complete.

@@ -16,8 +16,10 @@ late command is filed one sample late, so one sample has no command and the next
 watchdog episodes, overruns, the largest gap between samples (wall s between /clock
 messages as the monitor received them: an upper bound of the engine's, since the monitor
 is loaded too), and each node's RSS at 1 min and at the end. It passes when every sample
-of every recorded topic is in the bag, every node's RSS grew under ``max_rss_growth``
-from 1 min to the end, and every node exited 0 on SIGINT.
+of the engine's topics is in the bag (the command and the references are counted, not
+required: a lagging driver's answer is filed a sample late, and it may answer two samples
+with one command), the recorder lost nothing, and every node's RSS grew under
+``max_rss_growth`` from 1 min to the end.
 
     python -m diesel_ros.system.soak --duration 1800 --out runs/soak
 """
@@ -38,7 +40,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-__all__ = ["SoakConfig", "SoakError", "main", "run_soak"]
+__all__ = ["SoakConfig", "SoakError", "main", "run_soak", "summarise"]
 
 #: A plain busy loop that ends by itself after argv[1] s (the soak also stops it).
 HOG = ("import sys, time\n"
@@ -237,7 +239,25 @@ def run_soak(cfg: SoakConfig) -> dict[str, Any]:
     finally:
         _stop(nodes, wait_s=5.0)
         _stop({f"hog{i}": h for i, h in enumerate(hogs)}, sig=signal.SIGTERM, wait_s=5.0)
-    report.update(_summarise(cfg, spec.bag, n, ts, arrivals, diagnostics, rss))
+    # what was measured, kept before it is summarised (``--summarise`` redoes the rest)
+    (cfg.out / "series.json").write_text(json.dumps(
+        {"report": report, "arrivals": arrivals, "diagnostics": diagnostics, "rss": rss}))
+    return summarise(cfg)
+
+
+def summarise(cfg: SoakConfig) -> dict[str, Any]:
+    """Read a finished soak's series.json and bag; write soak.json and soak.png."""
+    try:
+        series = json.loads((cfg.out / "series.json").read_text())
+    except (OSError, ValueError) as exc:
+        raise SoakError(f"{cfg.out} holds no readable series.json of a soak: {exc}") from None
+    report = series["report"]
+    n, ts = int(report["samples_expected"]), float(report["sample_time_s"])
+    arrivals = [(int(k), float(t)) for k, t in series["arrivals"]]
+    diagnostics = {t: [(int(k), int(c)) for k, c in v] for t, v in series["diagnostics"].items()}
+    rss = {name: [(float(t), float(mb)) for t, mb in v] for name, v in series["rss"].items()}
+    report.update(_summarise(cfg, cfg.out / "bag", n, ts, arrivals, diagnostics, rss,
+                             report.get("exit_codes", {})))
     (cfg.out / "soak.json").write_text(json.dumps(report, indent=2) + "\n")
     _figure(cfg.out / "soak.png", ts, arrivals, diagnostics, rss, report)
     return report
@@ -310,23 +330,31 @@ def _bag_counts(bag: Path, wanted: tuple[str, ...], ts: float
     return per_k, diag, values
 
 
-def _summarise(cfg: SoakConfig, bag: Path | None, n: int, ts: float,
+def _summarise(cfg: SoakConfig, bag: Path, n: int, ts: float,
                arrivals: list[tuple[int, float]],
                diagnostics: dict[str, list[tuple[int, int]]],
-               rss: dict[str, list[tuple[float, float]]]) -> dict[str, Any]:
+               rss: dict[str, list[tuple[float, float]]],
+               report_codes: dict[str, int | None]) -> dict[str, Any]:
     """The figures of the report and whether the soak passed."""
     import numpy as np
 
     from diesel_ros import topics
     from diesel_ros.system.loop import RECORDED
 
-    assert bag is not None
     per_k, bag_diag, values = _bag_counts(bag, RECORDED, ts)
     asked, applied = values[topics.PUMP_POSITION], values[topics.APPLIED_PUMP_POSITION]
     expected = set(range(n))
-    recorded = {t: len(expected & set(c)) for t, c in per_k.items()}
-    missing = {t: sorted(expected - set(c))[:20] for t, c in per_k.items()
-               if expected - set(c)}
+    # The engine's own topics are filed by the sample they belong to: all n must be there.
+    # The others (command, references) are filed by the sample current when they were
+    # sent: a late one lands a sample later, so what must be there is n messages.
+    engine_topics = (*topics.ENGINE_OUTPUTS, topics.APPLIED_PUMP_POSITION)
+    recorded = {t: len(expected & set(c)) for t, c in per_k.items() if t in engine_topics}
+    messages = {t: min(c[0], 1) + sum(v for k, v in c.items() if 0 < k < n)
+                for t, c in per_k.items() if t not in engine_topics}
+    filed_later = {t: sum(1 for k in range(1, n) if per_k[t][k] == 0) for t in messages}
+    from diesel_ros.bag.metadata import LOST_KEY, custom_data_of, load_metadata_file
+
+    lost = int(custom_data_of(load_metadata_file(bag)).get(LOST_KEY, "0") or 0)
     pump = per_k[topics.PUMP_POSITION]
     k_arr = np.array([k for k, _ in arrivals], dtype=float)
     t_arr = np.array([t for _, t in arrivals])
@@ -344,13 +372,21 @@ def _summarise(cfg: SoakConfig, bag: Path | None, n: int, ts: float,
                         "max_mb": round(max(mb for _, mb in series), 1),
                         "growth": round(end / first - 1.0, 4)}
     failures = [f"{t}: {n - r} of {n} samples missing" for t, r in recorded.items() if r < n]
+    failures += [f"the recorder lost {lost} message(s)"] if lost else []
+    failures += [f"{name} exited {code} on SIGINT" for name, code in
+                 report_codes.items() if code != 0]
     failures += [f"{name}: RSS grew {m['growth']:.1%} from 1 min to the end"
                  for name, m in memory.items() if m["growth"] >= cfg.max_rss_growth]
     failures += [f"{name} ended the soak without an RSS reading at "
                  f"{cfg.first_rss_at:g} s" for name in rss if name not in memory]
     return {
         "samples_recorded": recorded,
-        "samples_missing": missing,
+        "messages_recorded": messages,
+        "samples_without_own_message": filed_later,
+        # a driver that falls behind may answer two samples with one command (its
+        # SampleGate keeps the newest value of a topic repeated before a sample completes)
+        "command_messages_short_of_samples": n - messages[topics.PUMP_POSITION],
+        "recorder_lost_messages": lost,
         "late_commands": final.get("late_commands", 0),
         "unanswered_samples": final.get("unanswered_samples", 0),
         "stale_episodes": final.get("stale_episodes", 0),
@@ -387,15 +423,18 @@ def _figure(path: Path, ts: float, arrivals: list[tuple[int, float]],
     if arrivals:
         k = np.array([a[0] for a in arrivals], dtype=float)
         t = np.array([a[1] for a in arrivals])
-        lag = (t - t[0]) - (k - k[0]) * ts
-        axes[0].plot(k * ts / 60.0, lag * 1e3, lw=0.6, label="arrival - k*Ts (monitor)")
+        i1 = int(np.searchsorted(k, 1))  # the timer starts with the driver's first answer
+        i1 = min(i1, len(k) - 1)
+        lag = (t - t[i1]) - (k - k[i1]) * ts
+        axes[0].plot(k * ts / 60.0, lag * 1e3, lw=0.6,
+                     label="arrival of /clock k - k*Ts, from sample 1 (monitor)")
         gaps = np.diff(t, prepend=t[0])
         axes[0].plot(k * ts / 60.0, gaps * 1e3, lw=0.4, alpha=0.6,
                      label="gap to previous sample")
     axes[0].set_ylabel("ms")
-    axes[0].set_title(f"soak: {report['samples_expected']} samples, {report['hogs']} CPU "
-                      f"hog(s); recorded {min(report['samples_recorded'].values())} of each "
-                      "topic at least")
+    axes[0].set_title(f"soak: {report['samples_expected']} samples beside {report['hogs']} "
+                      f"CPU hog(s); engine samples in the bag: "
+                      f"{min(report['samples_recorded'].values())}")
     axes[0].legend(loc="upper left", fontsize=8)
     for topic, series in diagnostics.items():
         if series:
@@ -425,6 +464,8 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--controller", default="neural",
                         help="who drives the pump (neural, baseline, nmpc)")
     parser.add_argument("--force", action="store_true", help="replace an existing --out")
+    parser.add_argument("--summarise", action="store_true",
+                        help="only redo soak.json and soak.png from the soak in --out")
     args = parser.parse_args(argv)
     from diesel_ros.ros_env import localhost_environment
 
@@ -432,7 +473,7 @@ def main(argv: list[str] | None = None) -> int:
     cfg = SoakConfig(out=args.out, duration=args.duration, hogs=args.hogs,
                      controller=args.controller, force=args.force)
     try:
-        report = run_soak(cfg)
+        report = summarise(cfg) if args.summarise else run_soak(cfg)
     except (SoakError, ValueError) as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2
