@@ -50,6 +50,18 @@ def _physics_compiled_vs_interpreted() -> dict[str, float]:
             "compiled": compiled["compiled"] and not interpreted["compiled"]}
 
 
+def _soak(seconds: float) -> dict[str, Any]:
+    """A short ``make soak``: the realtime loop beside a CPU hog per core (docs/FAULTS.md)."""
+    from diesel_ros.system.soak import SoakConfig, run_soak
+
+    report = run_soak(SoakConfig(out=Path("runs/bench-soak"), duration=seconds, force=True))
+    keep = ("samples_expected", "samples_recorded", "command_messages_short_of_samples",
+            "late_commands", "unanswered_samples", "stale_episodes", "overruns",
+            "max_gap_between_samples_s", "gap_p99_s", "rss", "load_at_start", "load_at_end",
+            "failures", "passed")
+    return {k: report[k] for k in keep if k in report}
+
+
 def _run(name: str, fn: Callable[[], dict[str, Any]], results: dict[str, Any]) -> None:
     print(f"== {name}", flush=True)
     t0 = time.perf_counter()
@@ -71,6 +83,8 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__)
     parser.add_argument("--out", type=Path, default=Path("docs/BENCHMARKS.md"))
     parser.add_argument("--realtime-seconds", type=float, default=60.0)
+    parser.add_argument("--soak-seconds", type=float, default=180.0,
+                        help="engine time of the short soak (0: skip it)")
     args = parser.parse_args()
     from diesel_ros.ros_env import localhost_environment
 
@@ -103,6 +117,9 @@ def main() -> None:
     _run("realtime mode 100 Hz", lambda: realtime.run(100.0, args.realtime_seconds), results)
     _run("start-up: nodes vs a bare rclpy node; ros2 launch to the first sample",
          bench_startup, results)
+    if args.soak_seconds > 0:
+        _run(f"soak {args.soak_seconds:g} s beside a CPU hog per core (runs/bench-soak)",
+             lambda: _soak(args.soak_seconds), results)
     args.out.parent.mkdir(parents=True, exist_ok=True)
     header = (f"<!-- written by `make bench` on {time.strftime('%Y-%m-%d %H:%M')} "
               f"({platform.machine()}, {platform.python_version()}) -->\n")
