@@ -20,8 +20,9 @@ from diesel_ros.cli._run import (
     check_number,
     check_output,
     guarded,
-    output_directory,
+    recording_directory,
 )
+from diesel_ros.system.controllers import CONTROLLERS, controller_entry
 from diesel_ros.system.loop import (
     DEFAULT_DELAY,
     LoopSpec,
@@ -41,7 +42,8 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
                        description=__doc__)
     p.add_argument("--model", type=Path, default=None,
                    help="identified model (default: the model shipped in the package)")
-    p.add_argument("--controller", default="neural", choices=("neural", "baseline", "nmpc"))
+    p.add_argument("--controller", default="neural", choices=[k.value for k in CONTROLLERS],
+                   help="; ".join(f"{k}: {e.description}" for k, e in CONTROLLERS.items()))
     p.add_argument("--opacity-weight", type=float, default=10.0,
                    help="nmpc: weight of the opacity excess over Op_ref")
     p.add_argument("--plant", default="physics", choices=("physics", "neural"))
@@ -74,7 +76,8 @@ def run(args: argparse.Namespace) -> int:
     loop runs with the timing the model was identified with.
     """
     check_args(args)
-    if (args.controller in ("neural", "nmpc") or args.plant == "neural") and args.model is None:
+    needs_model = controller_entry(args.controller).needs_model or args.plant == "neural"
+    if needs_model and args.model is None:
         from diesel_ros.system.share import default_model
 
         try:
@@ -104,13 +107,13 @@ def run(args: argparse.Namespace) -> int:
 
 
 def _run(spec: LoopSpec, args: argparse.Namespace) -> dict[str, np.ndarray]:
-    """Run the loop; a ``--bag`` is written aside and moved into place once complete."""
+    """Run the loop; a ``--bag`` is written in place from the first message."""
     from dataclasses import replace
 
     with SafeInterrupt():
         if args.bag is None:
             return _run_processes(spec) if args.processes else run_loop(spec).signals
-        with output_directory(args.bag, args.force, create=False, option="--bag") as bag:
+        with recording_directory(args.bag, args.force, option="--bag") as bag:
             spec = replace(spec, bag=bag)
             return _run_processes(spec) if args.processes else run_loop(spec).signals
 
