@@ -25,7 +25,10 @@ $(STAMP): requirements.txt requirements.lock
 venv: $(STAMP)
 
 # A real (non-editable) install, so data files and the ros2-run shims land in the prefix.
+# setuptools builds into build/lib and never removes a file from there, so a module that
+# moved or was deleted would still ship: the build tree goes first.
 install: $(STAMP)
+	rm -rf build
 	$(PY) -m pip install --quiet --disable-pip-version-check --no-deps --no-build-isolation --force-reinstall .
 
 test: install

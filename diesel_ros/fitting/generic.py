@@ -9,15 +9,14 @@ so the comparison is on data neither was trained on.
 
 A model directory is ``model.json`` (kind, columns, structure, scaling, the selection
 report) and ``weights.safetensors``, format ``diesel_ros.generic_model``; loading runs
-no code from it. :func:`save_model_dir` writes into a temporary directory beside the
-target and renames it at the end, so a failed or interrupted fit leaves nothing behind.
+no code from it. :func:`save_model_dir` writes it through
+:func:`diesel_ros.outputs.atomic_directory` (a staging directory beside the target,
+renamed at the end), so a failed or interrupted fit leaves nothing behind.
 """
 
 from __future__ import annotations
 
 import math
-import shutil
-import tempfile
 import time
 from collections.abc import Sequence
 from dataclasses import dataclass, field, replace
@@ -33,6 +32,7 @@ from ..nnsysid.heldout import SearchSpace, free_run_errors, select_nnoe
 from ..nnsysid.metrics import fit_percent
 from ..nnsysid.nnoe import NNOE, clone
 from ..nnsysid.segments import Segment, make_folds
+from ..outputs import atomic_directory
 from ..progress import Report
 from .dataset import Experiment
 
@@ -206,37 +206,25 @@ def _header(model: FittedModel) -> dict[str, Any]:
 
 
 def save_model_dir(model: FittedModel, directory: Path | str) -> Path:
-    """Write the model; the directory appears complete or not at all (module doc)."""
-    target = Path(directory)
-    target.parent.mkdir(parents=True, exist_ok=True)
-    tmp = Path(tempfile.mkdtemp(prefix=f".{target.name}.", dir=target.parent))
-    try:
-        tensors = ({"theta": model.net.theta_} if model.kind == "nnoe" else model.net.tensors())
-        write_directory(GENERIC_FORMAT, tmp, _header(model), tensors)
-        _replace_dir(tmp, target)
-    except BaseException:
-        shutil.rmtree(tmp, ignore_errors=True)
-        raise
-    return target
+    """Write the model; the directory appears complete or not at all (module doc).
+
+    Raises:
+        IdentificationError: ``directory`` exists and is not a model directory (a file,
+            or a directory that holds other things): it is never replaced.
+    """
+    tensors = ({"theta": model.net.theta_} if model.kind == "nnoe" else model.net.tensors())
+    with atomic_directory(directory, replaceable=_check_replaceable) as staging:
+        write_directory(GENERIC_FORMAT, staging, _header(model), tensors)
+    return Path(directory)
 
 
-def _replace_dir(new: Path, target: Path) -> None:
-    """Put ``new`` in place of ``target`` (a model directory, or nothing)."""
-    if target.exists():
-        foreign = not target.is_dir() or (
-            any(target.iterdir()) and not (target / "model.json").exists()
-        )
-        if foreign:
-            raise IdentificationError(
-                f"{target} exists and is not a model directory: not replaced"
-            )
-        old = target.with_name(f".{target.name}.old")
-        shutil.rmtree(old, ignore_errors=True)
-        target.rename(old)
-        new.rename(target)
-        shutil.rmtree(old, ignore_errors=True)
-    else:
-        new.rename(target)
+def _check_replaceable(target: Path) -> None:
+    """Only a model directory (or an empty one) is replaced by a new model."""
+    foreign = not target.is_dir() or (
+        any(target.iterdir()) and not (target / "model.json").exists()
+    )
+    if foreign:
+        raise IdentificationError(f"{target} exists and is not a model directory: not replaced")
 
 
 def _need(doc: dict[str, Any], key: str, kind: type | tuple[type, ...], where: str) -> Any:

@@ -198,3 +198,19 @@ def test_nnoe_fits_never_load_torch() -> None:
     done = subprocess.run([sys.executable, "-c", code], cwd=root, capture_output=True,
                           text=True, timeout=120, env=env)
     assert done.returncode == 0, done.stderr
+
+
+def test_a_model_replaces_a_model_never_other_files(tmp_path: Path) -> None:
+    model = fit_model(_experiments(), ["u"], "y", "nnoe", replace(SMALL, na=1, nb=1, nk=1,
+                                                                      hidden=2, decays=(0.0,)))
+    path = save_model_dir(model, tmp_path / "m")
+    (path / "stale.txt").write_text("from the model before")
+    save_model_dir(model, path)  # a model directory: replaced whole
+    assert not (path / "stale.txt").exists() and (path / "model.json").exists()
+    foreign = tmp_path / "notes"
+    foreign.mkdir()
+    (foreign / "mine.txt").write_text("keep me")
+    with pytest.raises(IdentificationError, match="not a model directory: not replaced"):
+        save_model_dir(model, foreign)
+    assert [p.name for p in foreign.iterdir()] == ["mine.txt"]
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["m", "notes"]  # no staging left
