@@ -28,7 +28,7 @@ from .. import __version__
 from ..fileformat import json_safe
 from ..nnsysid.errors import IdentificationError
 from ..nnsysid.metrics import fit_percent
-from ..nnsysid.nnoe import NNOE
+from ..nnsysid.nnoe import NNOE, clone
 from ..nnsysid.parallel import FitJob, FitPool
 from ..nnsysid.selection import FitSettings, SelectionProblem, StructureSelection, select_structures
 from ..progress import Report
@@ -210,21 +210,9 @@ def _final_restarts(
     ``final_restarts`` starts, the selection's own fit counting as the first.
     """
     jobs = [
-        FitJob(
-            problems[name].u,
-            problems[name].y,
-            sel.na,
-            sel.nb,
-            sel.nk,
-            sel.hidden,
-            weight_decay=settings.weight_decay,
-            seed=settings.seed + r,
-            restarts=1,
-            max_iter=settings.max_iter,
-            narx_iter=settings.narx_iter,
-            rel_tol=settings.rel_tol,
-            tag=(name, settings.seed + r),
-        )
+        FitJob(problems[name].u, problems[name].y,
+               clone(sel.model).set_params(seed=settings.seed + r, restarts=1),
+               settings.max_iter, tag=(name, settings.seed + r))
         for name, sel in selections.items()
         for r in range(1, opts.final_restarts)
     ]

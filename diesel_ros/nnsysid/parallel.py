@@ -22,27 +22,23 @@ from typing import Any
 
 import numpy as np
 
-from .nnoe import NNOE
+from .nnoe import NNOE, clone
 
 _THREAD_VARS = ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS")
 
 
 @dataclass
 class FitJob:
-    """One NNOE fit: data, structure and training settings; ``tag`` travels with it."""
+    """One NNOE fit: the data and an unfitted model to train; ``tag`` travels with it.
+
+    The model is a template: :func:`run_fit` trains a :func:`~.nnoe.clone` of it, so the
+    job's own model stays unfitted whether the fit runs here or in a worker.
+    """
 
     u: np.ndarray
     y: np.ndarray
-    na: int
-    nb: Sequence[int]
-    nk: Sequence[int]
-    hidden: int
-    weight_decay: float = 0.0
-    seed: int = 0
-    restarts: int = 1
+    model: NNOE
     max_iter: int = 100
-    narx_iter: int = 50
-    rel_tol: float = 1e-7
     tag: Any = field(default=None)
 
 
@@ -57,17 +53,7 @@ class FitOutcome:
 
 def run_fit(job: FitJob) -> FitOutcome:
     """Fit one job; failures come back as messages so one bad candidate stops nothing."""
-    model = NNOE(
-        job.na,
-        list(job.nb),
-        list(job.nk),
-        job.hidden,
-        job.weight_decay,
-        job.seed,
-        restarts=job.restarts,
-        narx_iter=job.narx_iter,
-        rel_tol=job.rel_tol,
-    )
+    model = clone(job.model)
     try:
         model.fit(job.u, job.y, max_iter=job.max_iter)
     except (ValueError, FloatingPointError, np.linalg.LinAlgError) as exc:
@@ -155,5 +141,5 @@ class FitPool:
 
 def _cost(job: FitJob) -> float:
     """Rough relative cost of a job: samples x (parameters) x restarts."""
-    n_reg = job.na + sum(job.nb)
-    return float(len(job.y)) * (job.hidden * (n_reg + 2)) * job.restarts
+    m = job.model
+    return float(len(job.y)) * (int(m.hidden) * (m.n_regressors + 2)) * int(m.restarts)

@@ -52,6 +52,12 @@ class FitSettings:
     rel_tol: float = 1e-7
     seed: int = 0
 
+    def model(self, structure: Structure, hidden: int) -> NNOE:
+        """An unfitted NNOE of ``structure`` and ``hidden`` units, trained these ways."""
+        na, nb, nk = structure
+        return NNOE(na, list(nb), list(nk), int(hidden), self.weight_decay, self.seed,
+                    restarts=self.restarts, narx_iter=self.narx_iter, rel_tol=self.rel_tol)
+
 
 @dataclass
 class SelectionProblem:
@@ -166,21 +172,8 @@ class _Fitter:
     def job(self, name: str, structure: Structure, hidden: int, stage: str) -> FitJob:
         """One fit of output ``name``; the tag carries what the report needs."""
         prob, st = self.problems[name], self.settings
-        return FitJob(
-            prob.u,
-            prob.y,
-            structure[0],
-            structure[1],
-            structure[2],
-            int(hidden),
-            weight_decay=st.weight_decay,
-            seed=st.seed,
-            restarts=st.restarts,
-            max_iter=st.max_iter,
-            narx_iter=st.narx_iter,
-            rel_tol=st.rel_tol,
-            tag=(stage, name, structure, int(hidden)),
-        )
+        return FitJob(prob.u, prob.y, st.model(structure, hidden), st.max_iter,
+                      tag=(stage, name, structure, int(hidden)))
 
     def run(self, pool: FitPool, jobs: list[FitJob]) -> Iterator[FitOutcome]:
         """The outcomes of ``jobs``, in job order, with one progress line per fit."""
