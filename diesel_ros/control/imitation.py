@@ -127,6 +127,35 @@ def pretrained_controller(model: Any, config: ControllerConfig, demos: Demonstra
     return ctrl
 
 
+def random_profiles(n: int, seed: int = 0, speeds: tuple[float, float] = (1000.0, 2300.0),
+                    segments: int = 6, sample_time: float = 0.1) -> list[Any]:
+    """``n`` seeded profiles of random steps and ramps between ``speeds`` (rpm).
+
+    Demonstrations on these cover the speeds, step sizes and directions an evaluation
+    profile may bring, which the one training profile does not; none is an evaluation
+    profile. Each holds 2 to 4 s after a step or a 1 to 3 s ramp; opacity limit 1 %.
+    """
+    from diesel_ros.signals.reference import ReferenceProfile
+
+    rng = np.random.default_rng(seed)
+    lo, hi = speeds
+    out = []
+    for _ in range(int(n)):
+        segs: list[dict[str, float]] = [{"hold": 3.0}]
+        for _ in range(segments):
+            target = float(np.round(rng.uniform(lo, hi), -1))
+            hold = float(np.round(rng.uniform(2.0, 4.0), 1))
+            if rng.random() < 0.6:
+                segs.append({"step": target, "hold": hold})
+            else:
+                segs.append({"ramp": target, "duration": float(np.round(rng.uniform(1, 3), 1)),
+                             "hold": hold})
+        out.append(ReferenceProfile.from_dict({
+            "sample_time": sample_time, "initial_speed": float(np.round(rng.uniform(lo, hi), -1)),
+            "segments": segs, "opacity": {"limit": 1.0, "transient_window": 2.0}}))
+    return out
+
+
 def training_variants(profile: Any, offsets: Sequence[float] = (-150.0, 0.0, 150.0),
                       ) -> list[Any]:
     """The profile and copies shifted in speed by ``offsets`` rpm ("around it")."""

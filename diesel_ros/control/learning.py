@@ -73,9 +73,9 @@ class LearningConfig:
     #: steps); the controller's default.
     law: str = "robust"
     #: robust law: bound on |U(k-1; W^t) - U(k-1; W^{t-1})| to first order, pump units
-    output_step_max: float = 0.02
+    output_step_max: float = 0.1
     #: robust law: bound on ||W^t - W^{t-1}|| relative to max(||W^{t-1}||, 1)
-    trust_radius: float = 0.05
+    trust_radius: float = 0.1
 
     def __post_init__(self) -> None:
         if not (math.isfinite(self.p0) and self.p0 > 0):

@@ -81,6 +81,7 @@ class Job:
 
 
 _PREPARED: dict[str, Any] = {}
+_MODELS: dict[str, Any] = {}  #: identified models loaded by this process, by directory
 
 
 def _prepare_worker(log: Path) -> None:
@@ -215,12 +216,11 @@ def _core_plant(job: Job, profile: Any) -> Any:
 
 def _model(job: Job) -> Any:
     """The identified model of ``job`` (loaded once per process)."""
-    key = ("model", job.model)
-    if key not in _PREPARED:
+    if job.model not in _MODELS:
         from diesel_ros.identification import load_model
 
-        _PREPARED[key] = load_model(Path(job.model))
-    return _PREPARED[key]
+        _MODELS[job.model] = load_model(Path(job.model))
+    return _MODELS[job.model]
 
 
 def _core_controller(job: Job, profile: Any) -> Any:
@@ -228,7 +228,7 @@ def _core_controller(job: Job, profile: Any) -> Any:
     from diesel_ros.system.loop import pump_for_speed
 
     t0 = pump_for_speed(profile.speed(0), profile.sample_time)
-    params = {**_controller_params(job), **job.extra}
+    params: dict[str, Any] = {**_controller_params(job), **job.extra}
     if job.controller == "baseline":
         from diesel_ros.control import BaselineConfig, BaselineController
 
@@ -237,7 +237,7 @@ def _core_controller(job: Job, profile: Any) -> Any:
     from diesel_ros.control.nmpc import NmpcConfig, NmpcController
 
     return NmpcController(_model(job), NmpcConfig(
-        opacity_weight=float(job.value), max_solve_time=float(params["max_solve_time"]),
+        opacity_weight=float(job.value), max_solve_time=float(job.nmpc_solve_limit),
         init_command=t0))
 
 

@@ -52,6 +52,7 @@ def test_extended_inputs_have_their_own_weights_and_gradient():
     assert ControllerNetwork.weight_count(10, 8) == 101
     x = np.array([1600.0, 1250.0, 1230.0, 1.0, 4.0, 0.2, 190.0, 0.45])
     u, g = net.output_and_gradient(x)
+    assert u == pytest.approx(net.output(x))
     w0 = net.w.copy()
     fd = np.empty_like(w0)
     for i in range(len(w0)):
