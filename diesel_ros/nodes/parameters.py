@@ -39,6 +39,7 @@ from rclpy.parameter import Parameter
 __all__ = [
     "LiveParameter",
     "ParameterError",
+    "check_number",
     "check_params_files",
     "check_undeclared",
     "declare_bool",
@@ -243,6 +244,21 @@ class LiveParameter:
     apply: Callable[[Any], None]
 
 
+def check_number(validate: Callable[[float], object]) -> Callable[[Any], float]:
+    """A :attr:`LiveParameter.check` for a number that ``validate`` accepts or refuses.
+
+    ``validate(value)`` raises ``ValueError`` (the core's config errors are ones) for a
+    value the node cannot use, and changes nothing: a config built to check it, say.
+    """
+    def check(value: Any) -> float:
+        if isinstance(value, bool) or not isinstance(value, int | float):
+            raise TypeError(f"must be a number, got {value!r}")
+        validate(float(value))
+        return float(value)
+
+    return check
+
+
 def serve_live_parameters(node: Node, live: Mapping[str, LiveParameter]) -> None:
     """Validate live sets in the on-set callback, apply them in the post-set callback.
 
@@ -358,6 +374,8 @@ def check_params_files(node: Node, argv: Sequence[str]) -> None:
             data = yaml.safe_load(Path(path).read_text(encoding="utf-8"))
         except (OSError, yaml.YAMLError):
             continue  # rcl itself reported an unreadable or malformed file already
+        except UnicodeDecodeError:
+            continue  # rcl read it as UTF-16 (a \xff\xfe BOM): it has no section to check
         if not isinstance(data, dict):
             continue
         for key in data:

@@ -42,7 +42,7 @@ class ControllerKind(StrEnum):
 
     NEURAL = "neural"  #: NN_U of eq. (23), learning online by eq. (21)
     BASELINE = "baseline"  #: PI governor under the smoke-limiter map
-    NMPC = "nmpc"  #: nonlinear MPC on the identified model (CasADi + IPOPT)
+    NMPC = "nmpc"  #: nonlinear MPC on the identified model (CasADi: SQP or IPOPT)
 
 
 class UnknownControllerError(ValueError):
@@ -56,20 +56,14 @@ class LoopSettings(Protocol):
     of an import of the loop module (which imports the table).
     """
 
-    @property
-    def model(self) -> Path | None: ...  # noqa: D102
-    @property
-    def sample_time(self) -> float: ...  # noqa: D102
-    @property
-    def eta_op(self) -> float: ...  # noqa: D102
-    @property
-    def learning(self) -> bool: ...  # noqa: D102
-    @property
-    def weights(self) -> Path | None: ...  # noqa: D102
-    @property
-    def save_weights(self) -> Path | None: ...  # noqa: D102
-    @property
-    def opacity_weight(self) -> float: ...  # noqa: D102
+    model: Path | None
+    sample_time: float
+    eta_op: float
+    learning: bool
+    weights: Path | None
+    save_weights: Path | None
+    opacity_weight: float
+    mode: str  #: the engine's mode (an EngineMode, itself a str)
 
 
 def _path(value: Path | None) -> str:
@@ -83,8 +77,9 @@ def _neural_parameters(s: LoopSettings) -> dict[str, object]:
 
 
 def _nmpc_parameters(s: LoopSettings) -> dict[str, object]:
+    # the engine's mode: in lockstep no wall-clock budget may change the NMPC's result
     return {"model": _path(s.model), "sample_time": float(s.sample_time),
-            "opacity_weight": float(s.opacity_weight)}
+            "opacity_weight": float(s.opacity_weight), "mode": str(s.mode)}
 
 
 def _baseline_parameters(s: LoopSettings) -> dict[str, object]:
@@ -141,7 +136,7 @@ CONTROLLERS: Mapping[ControllerKind, ControllerEntry] = {
                         "lambda_min", "PI governor under the smoke-limiter map",
                         _baseline_parameters, _baseline_node),
         ControllerEntry(ControllerKind.NMPC, "nmpc", True, "init_command",
-                        "opacity_weight", "nonlinear MPC on the model (CasADi/IPOPT)",
+                        "opacity_weight", "nonlinear MPC on the model (CasADi)",
                         _nmpc_parameters, _nmpc_node),
     )
 }
