@@ -46,6 +46,9 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
                    help="no measurement noise on the physics plant")
     p.add_argument("--route", default="core", choices=("core", "nodes"),
                    help="run the bulk through the ROS-free core (default) or the nodes")
+    p.add_argument("--law", default="", choices=("", "paper", "robust"),
+                   help="NN_U's learning law: paper (eq. (21) as written) or robust "
+                        "(the default)")
     p.add_argument("--no-cross-check", action="store_true",
                    help="skip re-running one job per plant and controller through the nodes")
     add_force(p)
@@ -65,7 +68,7 @@ def run(args: argparse.Namespace) -> int:
         raise CommandError(f"--model {args.model} is not a model directory (no model.json)")
     kw = {"plants": tuple(args.plants), "workers": args.workers, "scheduler": args.scheduler,
           "noise": not args.no_noise, "profile_dir": args.profile_dir,
-          "route": args.route, "cross_check": not args.no_cross_check}
+          "route": args.route, "cross_check": not args.no_cross_check, "law": args.law}
     if args.seeds is not None:
         kw["seeds"] = args.seeds
     if args.profile_dir is not None:

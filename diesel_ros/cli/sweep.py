@@ -50,6 +50,8 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
     p.add_argument("--tol", type=float, default=0.02,
                    help="stop training when the pass criterion changes by less than this")
     p.add_argument("--executor", default="single", choices=("single", "events"))
+    p.add_argument("--law", default="", choices=("", "paper", "robust"),
+                   help="NN_U's learning law: paper (eq. (21) as written) or robust (default)")
     add_force(p)
     p.set_defaults(func=guarded(run))
 
@@ -106,10 +108,12 @@ def _units(runs: list[dict[str, Any]]) -> dict[str, str]:
 
 def _spec(args: argparse.Namespace, model: DieselEngineModel, profile: ReferenceProfile,
           plant: str, **kw: Any) -> LoopSpec:
+    rest = at_rest(profile, str(kw["controller"]))
+    if kw["controller"] == "neural" and getattr(args, "law", ""):
+        rest["controller_params"] = {**rest["controller_params"], "learning.law": args.law}
     return LoopSpec(n_samples=profile.n_samples, plant=plant, model=args.model,
                     profile_file=args.profile, sample_time=profile.sample_time,
-                    delay=int(model.delay), executor=args.executor,
-                    **at_rest(profile, str(kw["controller"])), **kw)
+                    delay=int(model.delay), executor=args.executor, **rest, **kw)
 
 
 def neural_run(args: argparse.Namespace, model: DieselEngineModel, profile: ReferenceProfile,

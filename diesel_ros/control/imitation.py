@@ -6,9 +6,15 @@ cost per sample: the NMPC drives a plant (the identified model, so no engine tim
 spent) over the training profile and variants of it, a shadow NN_U records its own
 inputs x(k) at every sample (:meth:`NeuralController.shadow_step`, with the NMPC's
 commands as T(k)), and the network is fitted to the NMPC's commands by nonlinear least
-squares (Levenberg-Marquardt on the analytic Jacobian). The fitted weights start the
-online learning of eq. (21) (:func:`pretrained_controller`), which then refines them on
-the plant the controller meets.
+squares (Levenberg-Marquardt on the analytic Jacobian). The fitted weights can start the
+online learning of eq. (21), which then refines them on the plant the controller meets.
+
+Status: the pieces are here and tested; ``diesel-ros compare`` does not use them yet.
+Imitation of the NMPC's own trajectories alone generalises poorly to the evaluation
+profiles (the student drifts off the states it was shown); labelling the states the
+student itself visits (DAgger) closes much of the gap but needs the NMPC to accept the
+applied command as T(k) in its history, which its interface does not offer yet
+(docs/COMPARE.md has the measurements).
 
 The NMPC's opacity weight plays eta_Op's part: :func:`nmpc_weight_for` maps one knob to
 the other (w_Op = ``NMPC_WEIGHT_PER_ETA`` * eta_Op), so the eta_Op front of the
@@ -17,14 +23,12 @@ pre-trained NN_U is drawn over the same trade-off as the NMPC's.
 
 from __future__ import annotations
 
-from collections.abc import Sequence
-from dataclasses import dataclass, replace
+from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
 
-from .controller import ControllerConfig, NeuralController, ReferenceWindow
-from .direct_model import NeuralDirectModel
+from .controller import NeuralController, ReferenceWindow
 from .errors import ControlConfigError
 
 #: w_Op of the NMPC = this * eta_Op (both weigh squared opacity errors scaled by 10 %)
@@ -116,17 +120,6 @@ def fit_network(controller: NeuralController, demos: Demonstrations, *,
     return float(np.sqrt(np.mean(r * r)))
 
 
-def pretrained_controller(model: Any, config: ControllerConfig, demos: Demonstrations,
-                          ) -> NeuralController:
-    """A NeuralController on ``model`` whose network was fitted to ``demos``."""
-    if config.network.inputs != "extended":
-        config = replace(config, network=replace(config.network, inputs="extended"))
-    ctrl = NeuralController(NeuralDirectModel(model), config)
-    fit_network(ctrl, demos)
-    ctrl.reset()
-    return ctrl
-
-
 def random_profiles(n: int, seed: int = 0, speeds: tuple[float, float] = (1000.0, 2300.0),
                     segments: int = 6, sample_time: float = 0.1) -> list[Any]:
     """``n`` seeded profiles of random steps and ramps between ``speeds`` (rpm).
@@ -154,24 +147,3 @@ def random_profiles(n: int, seed: int = 0, speeds: tuple[float, float] = (1000.0
             "sample_time": sample_time, "initial_speed": float(np.round(rng.uniform(lo, hi), -1)),
             "segments": segs, "opacity": {"limit": 1.0, "transient_window": 2.0}}))
     return out
-
-
-def training_variants(profile: Any, offsets: Sequence[float] = (-150.0, 0.0, 150.0),
-                      ) -> list[Any]:
-    """The profile and copies shifted in speed by ``offsets`` rpm ("around it")."""
-    return [profile if off == 0.0 else _Shifted(profile, off) for off in offsets]
-
-
-class _Shifted:
-    """A profile whose speed reference is shifted by a constant (opacity unchanged)."""
-
-    def __init__(self, profile: Any, offset: float):
-        self._p, self._off = profile, float(offset)
-        self.n_samples = profile.n_samples
-        self.sample_time = profile.sample_time
-
-    def speed(self, k: int) -> float:
-        return float(self._p.speed(k)) + self._off
-
-    def opacity(self, k: int) -> float:
-        return float(self._p.opacity(k))

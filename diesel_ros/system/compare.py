@@ -74,6 +74,7 @@ class CompareConfig:
     noise: bool = True
     profile_dir: Path | None = None
     route: str = "core"  #: the bulk's route: "core" (ROS-free) or "nodes"
+    law: str = ""  #: NN_U's learning law ("paper" or "robust"); "" = the controller's default
     cross_check: bool = True  #: one job per (plant, controller) through the nodes too
     report: Callable[[str], None] = field(
         default=lambda line: print(line, file=sys.stderr, flush=True))
@@ -187,9 +188,10 @@ def _jobs(cfg: CompareConfig, base: Job, gains: tuple[float, float]) -> list[Job
     for plant in cfg.plants:
         for controller, values in grids.items():
             for value in values:
+                extra = {"learning.law": cfg.law} if cfg.law and controller == "neural" else {}
                 for seed in seeds_for(cfg, plant, controller):
                     job = replace(base, plant=plant, controller=controller, value=float(value),
-                                  seed=seed, gains=gains)
+                                  seed=seed, gains=gains, extra=extra)
                     jobs.append(with_out(job, cfg.out / "runs"))
     # the longest first (NN_U trains), so the pool is not left waiting on a straggler
     return sorted(jobs, key=lambda j: j.controller != "neural")
@@ -257,12 +259,19 @@ def run_compare(cfg: CompareConfig) -> dict[str, Any]:
               "baseline_tuning": tuning,
               "profiles": {"evaluation": list(cfg.profiles), "training": TRAINING_PROFILE},
               "seeds": cfg.seeds, "noise": cfg.noise, "route": cfg.route,
+              "law": cfg.law or _default_law(),
               "cross_check": checks}
     from diesel_ros.system.compare_report import draw_fronts
 
     result["figures"] = [p.name for p in draw_fronts(result, cfg.out)]
     (cfg.out / "compare.json").write_text(json.dumps(result, indent=2))
     return result
+
+
+def _default_law() -> str:
+    from diesel_ros.control.learning import LearningConfig
+
+    return LearningConfig().law
 
 
 def median_metric(runs: list[dict[str, Any]], key: str) -> float:

@@ -63,3 +63,16 @@ def test_fit_checks_the_input_count():
     demos = Demonstrations(np.zeros((4, 5)), np.zeros(4))
     with pytest.raises(ControlConfigError, match="inputs"):
         fit_network(_extended(), demos)
+
+
+def test_random_profiles_are_seeded_and_inside_the_speed_range():
+    from diesel_ros.control.imitation import random_profiles
+
+    a, b = random_profiles(3, seed=1), random_profiles(3, seed=1)
+    other = random_profiles(3, seed=2)
+    for p, q in zip(a, b, strict=True):
+        np.testing.assert_array_equal(p.speed_array(p.n_samples), q.speed_array(q.n_samples))
+    assert not np.array_equal(a[0].speed_array(50), other[0].speed_array(50))
+    for p in a:
+        speeds = p.speed_array(p.n_samples)
+        assert speeds.min() >= 1000.0 and speeds.max() <= 2300.0 and p.n_samples > 100

@@ -115,6 +115,7 @@ def test_a_dask_cluster_gives_the_local_results(tmp_path, monkeypatch, capsys) -
     # the bulk ran through the core; one job per controller again through the nodes,
     # with a bag, and the figures agree
     assert {r["route"] for r in runs} == {"core"} and local["route"] == "core"
+    assert local["law"] == "robust"  # NN_U's default learning law
     checks = local["cross_check"]
     assert {c["controller"] for c in checks} == {"neural", "baseline", "nmpc"}
     for c in checks:
@@ -145,3 +146,17 @@ def test_cross_check_reports_the_largest_difference() -> None:
     assert not diff["equal"] and diff["max_abs_diff"]["opacity_excess"] == pytest.approx(1e-6)
     with pytest.raises(ValueError):
         cross_check(core, core[:1])
+
+
+def test_law_option_reaches_only_the_neural_jobs(tmp_path) -> None:
+    """--law paper sets learning.law on NN_U's jobs; the baseline and NMPC get nothing."""
+    from diesel_ros.system.compare import CompareConfig, _base_job, _jobs, cross_check_jobs
+
+    cfg = CompareConfig.quick(MODEL, tmp_path, law="paper")
+    jobs = _jobs(cfg, _base_job(cfg), (1.5e-3, 0.4))
+    assert {j.controller for j in jobs} == {"neural", "baseline", "nmpc"}
+    for j in jobs:
+        assert j.route == "core"
+        assert j.extra == ({"learning.law": "paper"} if j.controller == "neural" else {})
+    checks = cross_check_jobs(jobs, tmp_path / "cc")
+    assert len(checks) == 6 and {j.route for j in checks} == {"nodes"}
