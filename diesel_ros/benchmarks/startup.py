@@ -83,11 +83,17 @@ def node_startups(repeats: int = 3) -> dict[str, Any]:
 
 
 def launch_first_sample(timeout: float = 60.0) -> dict[str, Any]:
-    """Seconds from ``ros2 launch diesel_ros closed_loop.launch.py`` to the first sample."""
+    """Seconds from ``ros2 launch diesel_ros closed_loop.launch.py`` to its first samples.
+
+    ``first_sample_s``: sample 0 on ``/engine/speed`` (sent once every node is matched);
+    ``loop_running_s``: sample 1 on ``/clock`` (sim time Ts), the realtime clock running,
+    which it does from the controller's first answer to sample 0.
+    """
     ros2 = shutil.which("ros2")
     if ros2 is None:
         return {"skipped": "no ros2 command on PATH (a ROS 2 install or a ros2cli venv)"}
     from rclpy.node import Node
+    from rosgraph_msgs.msg import Clock
     from std_msgs.msg import Float64
 
     from diesel_ros import topics
@@ -95,18 +101,25 @@ def launch_first_sample(timeout: float = 60.0) -> dict[str, Any]:
     from diesel_ros.system.session import LocalSession
 
     first: list[float] = []
+    running: list[float] = []
+
+    def on_clock(msg: Clock) -> None:
+        if not running and msg.clock.sec * 1_000_000_000 + msg.clock.nanosec > 0:
+            running.append(time.perf_counter())
+
     with LocalSession() as session:
         node = session.add(lambda **kw: Node("bench_start", **kw))
         node.create_subscription(Float64, topics.SPEED,
                                  lambda _m: first or first.append(time.perf_counter()),
                                  SAMPLE_QOS)
+        node.create_subscription(Clock, topics.CLOCK, on_clock, SAMPLE_QOS)
         t0 = time.perf_counter()
         proc = subprocess.Popen([ros2, "launch", "diesel_ros", "closed_loop.launch.py"],
                                 stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
                                 start_new_session=True)
         try:
-            session.spin_until(lambda: bool(first) or proc.poll() is not None, timeout,
-                               "the launch's first sample")
+            session.spin_until(lambda: bool(running) or proc.poll() is not None, timeout,
+                               "the launch's first samples")
         finally:
             with contextlib.suppress(ProcessLookupError):
                 os.killpg(proc.pid, signal.SIGINT)
@@ -115,9 +128,9 @@ def launch_first_sample(timeout: float = 60.0) -> dict[str, Any]:
             except subprocess.TimeoutExpired:
                 os.killpg(proc.pid, signal.SIGKILL)
                 proc.wait()
-    if not first:
-        return {"error": f"ros2 launch exited {proc.returncode} before a sample"}
-    return {"first_sample_s": first[0] - t0, "ros2": ros2}
+    if not (first and running):
+        return {"error": f"ros2 launch exited {proc.returncode} before its first samples"}
+    return {"first_sample_s": first[0] - t0, "loop_running_s": running[0] - t0, "ros2": ros2}
 
 
 def run(repeats: int = 3) -> dict[str, Any]:

@@ -10,7 +10,11 @@ tens of milliseconds) and runs the whole sample, opacimeter lag included, in one
 Compiled and interpreted give the same bits: no fast-math, the same libm ``exp`` and
 ``pow``, IEEE ``sqrt`` (``test_integrator`` checks). Without numba, or with
 ``DIESEL_ROS_JIT=0`` (to step through the model in a debugger), the same functions run
-interpreted, about ten times slower.
+interpreted, about ten times slower. A copy of this module executed with
+``_INTERPRETED = True`` in its namespace (:class:`~diesel_ros.engine.VirtualEngine` with
+``compiled=False``) runs interpreted without importing numba at all: what a realtime
+engine uses, for which 0.4 ms a sample is nothing beside its period, while importing
+numba and loading the cached code is over a second of its start-up.
 """
 
 from __future__ import annotations
@@ -27,7 +31,7 @@ _F = TypeVar("_F", bound=Callable[..., Any])
 
 
 def _compiler() -> Callable[[_F], _F]:
-    if os.environ.get("DIESEL_ROS_JIT", "1") == "0":
+    if globals().get("_INTERPRETED") or os.environ.get("DIESEL_ROS_JIT", "1") == "0":
         return lambda fn: fn
     try:
         import numba
@@ -100,3 +104,4 @@ def rk4_sample(
 
 #: True when :func:`rk4_sample` runs compiled (numba dispatchers keep the ``py_func``).
 COMPILED: bool = hasattr(rk4_sample, "py_func")
+

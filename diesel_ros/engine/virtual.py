@@ -13,8 +13,10 @@ exhaust manifold) and accurate (outputs within 2e-5 of full scale of 0.1 ms step
 
 from __future__ import annotations
 
+import importlib.util
 import math
 import numbers
+from collections.abc import Callable
 
 import numpy as np
 
@@ -55,10 +57,13 @@ class VirtualEngine:
     intake pressure P = p_im (kPa), inlet air flow = compressor flow (kg/s), injected fuel
     flow (kg/s) and opacity at the opacimeter (%, delayed). Noise is added to these
     published values only; :attr:`true_output` keeps the noise-free sample.
+    ``compiled=False`` integrates interpreted (same bits, no numba import: see
+    :func:`_rk4_sample`).
     """
 
     def __init__(
-        self, config: EngineConfig | None = None, params: EngineParams | None = None
+        self, config: EngineConfig | None = None, params: EngineParams | None = None,
+        *, compiled: bool = True,
     ) -> None:
         self.config = config if config is not None else EngineConfig()
         self.params = params if params is not None else EngineParams()
@@ -77,9 +82,7 @@ class VirtualEngine:
         self._fuel_constants = fuel_constants(cfg)
         self._opacimeter = Opacimeter(cfg, self._h)
         self._lag = np.empty(self._substeps)  # the opacimeter's lag after each sub-step
-        from diesel_ros.engine import integrator  # numba loads on first use, not on import
-
-        self._rk4_sample = integrator.rk4_sample
+        self._rk4_sample = _rk4_sample(compiled)
         self._steady_cache: dict[tuple[float, Load], State] = {}
         self.reset()
 
@@ -332,3 +335,29 @@ class VirtualEngine:
             self._clamped_count += 1
             return min(1.0, max(0.0, number))
         return number
+
+
+def _rk4_sample(compiled: bool) -> Callable[..., tuple[float, float, float, float]]:
+    """The integrator's sample step, compiled (numba) or interpreted (the same bits).
+
+    Compiled imports numba and loads the cached machine code (over a second at start-up,
+    then about ten times faster a sample): for lockstep runs. Interpreted runs a copy of
+    the integrator module executed without numba: for a realtime engine, whose 0.4 ms a
+    sample is nothing beside its period.
+    """
+    if compiled:
+        from diesel_ros.engine import integrator  # numba loads on first use, not on import
+
+        return integrator.rk4_sample
+    global _INTERPRETED_RK4
+    if _INTERPRETED_RK4 is None:
+        spec = importlib.util.find_spec("diesel_ros.engine.integrator")
+        assert spec is not None and spec.loader is not None
+        module = importlib.util.module_from_spec(spec)
+        module._INTERPRETED = True  # type: ignore[attr-defined]  # read by its _compiler()
+        spec.loader.exec_module(module)
+        _INTERPRETED_RK4 = module.rk4_sample
+    return _INTERPRETED_RK4
+
+
+_INTERPRETED_RK4: Callable[..., tuple[float, float, float, float]] | None = None

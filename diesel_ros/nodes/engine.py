@@ -76,7 +76,8 @@ class EngineNode(Node):
             "takes over (0: never)")
         declare_executor(self)
         config = declare_dataclass(self, EngineConfig)
-        self.plant = build_plant(plant_kind, model, config)
+        self.plant = build_plant(plant_kind, model, config,
+                                 compiled=self.mode == EngineMode.LOCKSTEP)
         self._out_pubs = {t: self.create_publisher(Float64, t, SAMPLE_QOS)
                           for t in topics.ENGINE_OUTPUTS}
         self._clock_pub = self.create_publisher(ClockMsg, topics.CLOCK, SAMPLE_QOS)
