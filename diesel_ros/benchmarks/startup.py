@@ -17,6 +17,7 @@ import signal
 import statistics
 import subprocess
 import sys
+import tempfile
 import time
 from pathlib import Path
 from typing import Any
@@ -65,8 +66,6 @@ def _node_args(name: str, tmp: Path) -> list[str]:
 
 def node_startups(repeats: int = 3) -> dict[str, Any]:
     """Median seconds to "started" of each executable and of a bare rclpy node."""
-    import tempfile
-
     out: dict[str, Any] = {}
     bare = [_until_line([sys.executable, "-c", BARE_NODE], "bare started")
             for _ in range(repeats)]
@@ -87,7 +86,10 @@ def launch_first_sample(timeout: float = 60.0) -> dict[str, Any]:
 
     ``first_sample_s``: sample 0 on ``/engine/speed`` (sent once every node is matched);
     ``loop_running_s``: sample 1 on ``/clock`` (sim time Ts), the realtime clock running,
-    which it does from the controller's first answer to sample 0.
+    which it does from the controller's first answer to sample 0. Beside them,
+    ``ros2_floor_s``: ``ros2 launch ... --show-args``, what the ros2 command and the
+    launch file cost before any node starts. The launch runs in a scratch directory (its
+    recorder writes a bag there).
     """
     ros2 = shutil.which("ros2")
     if ros2 is None:
@@ -113,10 +115,13 @@ def launch_first_sample(timeout: float = 60.0) -> dict[str, Any]:
                                  lambda _m: first or first.append(time.perf_counter()),
                                  SAMPLE_QOS)
         node.create_subscription(Clock, topics.CLOCK, on_clock, SAMPLE_QOS)
+        scratch = tempfile.TemporaryDirectory()
+        log = Path(scratch.name) / "launch.log"
         t0 = time.perf_counter()
-        proc = subprocess.Popen([ros2, "launch", "diesel_ros", "closed_loop.launch.py"],
-                                stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
-                                start_new_session=True)
+        with log.open("w") as sink:
+            proc = subprocess.Popen([ros2, "launch", "diesel_ros", "closed_loop.launch.py"],
+                                    stdout=sink, stderr=subprocess.STDOUT,
+                                    start_new_session=True, cwd=scratch.name)
         try:
             session.spin_until(lambda: bool(running) or proc.poll() is not None, timeout,
                                "the launch's first samples")
@@ -128,14 +133,34 @@ def launch_first_sample(timeout: float = 60.0) -> dict[str, Any]:
             except subprocess.TimeoutExpired:
                 os.killpg(proc.pid, signal.SIGKILL)
                 proc.wait()
+            said = log.read_text()[-1500:]
+            scratch.cleanup()
     if not (first and running):
-        return {"error": f"ros2 launch exited {proc.returncode} before its first samples"}
-    return {"first_sample_s": first[0] - t0, "loop_running_s": running[0] - t0, "ros2": ros2}
+        return {"error": f"ros2 launch exited {proc.returncode} before its first samples",
+                "launch_output": said}
+    t1 = time.perf_counter()
+    subprocess.run([ros2, "launch", "diesel_ros", "closed_loop.launch.py", "--show-args"],
+                   stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, check=True, timeout=60)
+    return {"first_sample_s": first[0] - t0, "loop_running_s": running[0] - t0,
+            "ros2_floor_s": time.perf_counter() - t1, "ros2": ros2}
 
 
 def run(repeats: int = 3) -> dict[str, Any]:
-    """Node start-ups beside a bare rclpy node, the launch's first sample, the load."""
+    """Node start-ups beside a bare rclpy node, the launch's first samples, the load.
+
+    The launch is measured ``repeats`` times too; its median (and worst) are reported.
+    """
     load = os.getloadavg()[0]
-    return {**node_startups(repeats), **{f"launch_{k}": v
-                                          for k, v in launch_first_sample().items()},
-            "load_average_1min": load, "cpus": os.cpu_count()}
+    out: dict[str, Any] = node_startups(repeats)
+    launches = [launch_first_sample() for _ in range(repeats)]
+    good = [r for r in launches if "loop_running_s" in r]
+    if not good:
+        out["launch"] = launches[0]
+    else:
+        for key in ("first_sample_s", "loop_running_s", "ros2_floor_s"):
+            values = [r[key] for r in good]
+            out[f"launch_{key}"] = statistics.median(values)
+            out[f"launch_{key}_worst"] = max(values)
+        out["launch_failed_runs"] = len(launches) - len(good)
+    return {**out, "load_average_1min": load, "load_average_1min_after": os.getloadavg()[0],
+            "cpus": os.cpu_count()}

@@ -313,6 +313,7 @@ class RealtimePacing:
             if self._wait_for_driver:  # the driver's first answer starts the clock
                 self._sent_zero_at = now
                 engine.publish_sample(engine.output)
+                engine.get_logger().info("sample 0 sent: waiting for the driver's first command")
                 return
             self._start(resend=True)
         elif now - self._sent_zero_at >= self._RESEND_S:
