@@ -264,3 +264,13 @@ def test_lockstep_loop_is_the_same_beside_a_cpu_hog(tmp_path):
             h.wait()
     for name in ("speed", "opacity", "pump_position"):
         np.testing.assert_allclose(busy[name], quiet[name], rtol=1e-12, atol=0)
+
+
+def test_the_loop_gives_the_nmpc_the_engines_mode():
+    """The NMPC's budget follows the engine's pacing wherever a loop is described."""
+    from diesel_ros.system.loop import LoopSpec, loop_parameters
+
+    for mode in ("lockstep", "realtime"):
+        params = loop_parameters(LoopSpec(controller="nmpc", model=MODEL, mode=mode,
+                                          n_samples=10))
+        assert params["nmpc"]["mode"] == mode == params["engine"]["mode"]
