@@ -81,7 +81,6 @@ class Job:
 
 
 _PREPARED: dict[str, Any] = {}
-_MODELS: dict[str, Any] = {}  #: identified models loaded by this process, by directory
 
 
 def _prepare_worker(log: Path) -> None:
@@ -216,11 +215,12 @@ def _core_plant(job: Job, profile: Any) -> Any:
 
 def _model(job: Job) -> Any:
     """The identified model of ``job`` (loaded once per process)."""
-    if job.model not in _MODELS:
+    key = ("model", job.model)
+    if key not in _PREPARED:
         from diesel_ros.identification import load_model
 
-        _MODELS[job.model] = load_model(Path(job.model))
-    return _MODELS[job.model]
+        _PREPARED[key] = load_model(Path(job.model))
+    return _PREPARED[key]
 
 
 def _core_controller(job: Job, profile: Any) -> Any:
@@ -228,7 +228,7 @@ def _core_controller(job: Job, profile: Any) -> Any:
     from diesel_ros.system.loop import pump_for_speed
 
     t0 = pump_for_speed(profile.speed(0), profile.sample_time)
-    params: dict[str, Any] = {**_controller_params(job), **job.extra}
+    params = {**_controller_params(job), **job.extra}
     if job.controller == "baseline":
         from diesel_ros.control import BaselineConfig, BaselineController
 
@@ -236,9 +236,10 @@ def _core_controller(job: Job, profile: Any) -> Any:
                                                  initial_integral=t0, **params))
     from diesel_ros.control.nmpc import NmpcConfig, NmpcController
 
-    return NmpcController(_model(job), NmpcConfig(
-        opacity_weight=float(job.value), max_solve_time=float(job.nmpc_solve_limit),
-        init_command=t0))
+    # offline, nothing waits in real time: no wall-clock budget (max_iter alone), so the
+    # result never depends on the machine's load (the lockstep node does the same)
+    return NmpcController(_model(job), NmpcConfig(opacity_weight=float(job.value),
+                                                  init_command=t0))
 
 
 def _core_neural(job: Job) -> tuple[Any, list[float]]:
