@@ -36,7 +36,7 @@ pytest: $(STAMP)
 	$(ROS) $(PY) -m pytest -q $(T)
 
 # Every parser of user input under generated input (test/fuzz, hypothesis): the same tests
-# as make test runs with a fixed few hundred cases, here 25x as many and new ones each run.
+# as make test runs with a fixed few hundred cases, here 15x as many and new ones each run.
 fuzz: $(STAMP)
 	DIESEL_FUZZ=fuzz $(ROS) $(PY) -m pytest -q test/fuzz --hypothesis-show-statistics $(T)
 

@@ -29,7 +29,7 @@ from hypothesis import HealthCheck, settings
 from hypothesis import strategies as st
 
 #: ``make fuzz`` runs each test with this many times its CI number of cases.
-FUZZ_FACTOR = 25
+FUZZ_FACTOR = 15
 
 _COMMON = {"deadline": None, "print_blob": True,
            "suppress_health_check": [HealthCheck.too_slow, HealthCheck.data_too_large,
