@@ -236,8 +236,11 @@ class ReferenceProfile:
                     f"profile {source} is not a text (UTF-8) YAML file ({exc.reason})") from None
         else:
             text = source
+        # libyaml's safe loader where PyYAML has it: the pure-Python scanner takes time
+        # quadratic in the nesting ("[" * 5000: seconds), libyaml refuses past 1000 levels
+        loader = getattr(yaml, "CSafeLoader", yaml.SafeLoader)
         try:
-            data = yaml.safe_load(text)
+            data = yaml.load(text, Loader=loader)  # a safe loader: no object tags
         except yaml.YAMLError as exc:
             raise ProfileError(f"profile is not valid YAML: {exc}") from None
         except RecursionError:  # PyYAML recurses once per level: "[[[[..." of a few hundred
