@@ -68,7 +68,7 @@ def test_generated_profile_documents_build_or_are_refused(tmp_path: Path, doc: o
 
 @examples(60)
 @given(data=st.one_of(st.binary(max_size=200), st.text(max_size=60).map(str.encode),
-                      st.sampled_from([b"\xff\xfe", b"[" * 5000, b"{a: " * 3000,
+                      st.sampled_from([b"\xff\xfe", b"[" * 5000, b"[" * 50000, b"{a: " * 3000,
                                        b"&a [*a]", b"segments: !!python/object:os.system x",
                                        b"\x00", b"initial_speed: 1000\nsegments: [{hold: 1e9}]",
                                        b"sample_time: 1e-300\ninitial_speed: 1\nsegments: "
