@@ -20,6 +20,7 @@ import copy
 import os
 import signal
 import time
+import traceback
 from collections.abc import Iterator
 from contextlib import contextmanager
 from types import FrameType
@@ -66,6 +67,13 @@ def case_time_limit(seconds: float = 10.0) -> Iterator[None]:
     start = time.monotonic()
     try:
         yield
+    except CaseTimeoutError as exc:
+        # Raised again from here: pytest cannot format the traceback of an exception raised
+        # by a signal handler inside some C-level frames (their line number is None, an
+        # INTERNALERROR), so the message names the innermost frame instead.
+        where = traceback.extract_tb(exc.__traceback__)[-2:][0]
+        raise CaseTimeoutError(
+            f"{exc} (in {where.name}, {where.filename}:{where.lineno})") from None
     finally:
         signal.setitimer(signal.ITIMER_REAL, 0)
         signal.signal(signal.SIGALRM, previous)
