@@ -18,6 +18,10 @@ from typing import Any
 
 from diesel_ros.cli._run import CommandError, guarded
 
+#: Default ``--budget`` (s): the whole default search of a few inputs and some thousand
+#: samples fits in it on 2 busy cores, with room for the restarts of the chosen structure.
+DEFAULT_BUDGET = 180.0
+
 
 def columns(text: str) -> list[str]:
     """``A,B`` as ``["A", "B"]`` (spaces around names dropped)."""
@@ -49,6 +53,10 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
                    help="training time limit of the deep model")
     p.add_argument("--device", choices=("auto", "cpu", "cuda"), default="auto",
                    help="torch device of the deep model")
+    p.add_argument("--budget", type=float, default=DEFAULT_BUDGET,
+                   help="wall time in seconds the search may use, loading the data and the "
+                        f"final fit included (default {DEFAULT_BUDGET:g}); what it had no time "
+                        "for is listed in the report")
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--quiet", action="store_true", help="no progress lines")
     p.set_defaults(func=guarded(run))
@@ -60,6 +68,8 @@ def _check_args(args: argparse.Namespace) -> None:
         value = getattr(args, name)
         if value is not None and value < low:
             raise CommandError(f"--{name.replace('_', '-')} must be >= {low}, got {value}")
+    if not args.budget > 0 or args.budget == float("inf"):
+        raise CommandError(f"--budget must be a positive number of seconds, got {args.budget}")
     if not 0 < args.holdout < 1:
         raise CommandError(f"--holdout must be between 0 and 1, got {args.holdout}")
     if args.output in args.inputs:
@@ -70,11 +80,13 @@ def _check_args(args: argparse.Namespace) -> None:
         raise CommandError(f"{args.out} exists and is not a model directory: not replaced")
 
 
-def _space(args: argparse.Namespace) -> Any:
+def _space(args: argparse.Namespace, used: float) -> Any:
+    """The search space of the arguments; ``used`` seconds of the budget are already spent."""
     from diesel_ros.nnsysid import SearchSpace
 
     space = replace(SearchSpace(), na=args.na, nb=args.nb, nk=args.nk, hidden=args.hidden,
-                    tail=args.holdout, seed=args.seed)
+                    tail=args.holdout, seed=args.seed,
+                    budget=max(args.budget - used, 1e-3))
     if args.max_iter is not None:
         space = replace(space, max_iter=args.max_iter, final_max_iter=args.max_iter)
     return space
@@ -108,10 +120,43 @@ def run(args: argparse.Namespace) -> int:
 
     say(f"fit: {len(experiments)} experiment(s), "
         f"{sum(e.n_samples for e in experiments)} samples, kind {args.kind}")
-    model = fit_model(experiments, args.inputs, args.output, args.kind, _space(args),
-                      _deep(args), say)
+    model = fit_model(experiments, args.inputs, args.output, args.kind,
+                      _space(args, time.monotonic() - started), _deep(args), say)
     model.report["fit_seconds"] = round(time.monotonic() - started, 2)
+    model.report["budget_seconds"] = args.budget
     save_model_dir(model, args.out)
+    summary = _summary(model.report)
+    for line in _summary_lines(summary):
+        say(line)
     print(json.dumps({"kind": model.kind, "heldout_rmse": model.heldout_rmse,
-                      "seconds": model.report["fit_seconds"], "out": str(args.out)}, indent=2))
+                      "seconds": model.report["fit_seconds"], "budget": args.budget,
+                      **summary, "out": str(args.out)}, indent=2))
     return 0
+
+
+def _summary(report: dict[str, Any]) -> dict[str, Any]:
+    """What the search tried and skipped, from the model's report (JSON-ready)."""
+    out: dict[str, Any] = {}
+    if "selected" in report:
+        sel = report["selected"]
+        out["structure"] = {k: sel[k] for k in ("na", "nb", "nk", "hidden", "weight_decay", "seed")}
+    if "candidates" in report:
+        out["tried"] = report.get("tried", len(report["candidates"]))
+        out["abandoned"] = report.get("abandoned", 0)
+        out["skipped"] = [f"{s['stage']}: na={s['na']} nb={s['nb']} hidden={s['hidden']} "
+                          f"decay={s['decay']:.3g} seed={s['seed']} ({s['reason']})"
+                          for s in report.get("skipped", [])]
+    out["skipped"] = out.get("skipped", []) + list(report.get("auto_skipped", []))
+    if "auto" in report:
+        out["auto"] = report["auto"]
+    return out
+
+
+def _summary_lines(summary: dict[str, Any]) -> list[str]:
+    lines = []
+    if "structure" in summary:
+        lines.append(f"fit: chose {summary['structure']}; {summary['tried']} candidate(s) "
+                     f"tried ({summary['abandoned']} abandoned early), "
+                     f"{len(summary['skipped'])} skipped")
+    lines += [f"fit: skipped {s}" for s in summary["skipped"]]
+    return lines

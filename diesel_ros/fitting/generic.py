@@ -29,9 +29,9 @@ import numpy as np
 from .. import __version__
 from ..fileformat import FileFormat, read_header, read_tensors, write_directory
 from ..nnsysid.errors import IdentificationError, ModelFileError
-from ..nnsysid.heldout import SearchSpace, free_run_errors, select_nnoe
+from ..nnsysid.heldout import SearchSpace, select_nnoe
 from ..nnsysid.metrics import fit_percent
-from ..nnsysid.nnoe import NNOE, clone
+from ..nnsysid.nnoe import NNOE
 from ..nnsysid.segments import Segment, make_folds
 from ..progress import Report
 from .dataset import Experiment
@@ -124,18 +124,39 @@ def fit_model(
         raise IdentificationError(f"kind must be one of {', '.join(KINDS)}, got {kind!r}")
     segments = check_experiments(experiments)
     space = space or SearchSpace()
+    space.check()
+    started = time.perf_counter()
     ts = experiments[0].sample_time
     candidates: list[_Fitted] = []
+    skipped: list[str] = []
     if kind in ("nnoe", "auto"):
-        candidates.append(_fit_nnoe(segments, space, progress, kind == "auto"))
+        nnoe_space = space
+        if kind == "auto" and space.budget is not None:
+            nnoe_space = replace(space, budget=space.budget * NNOE_SHARE)
+        candidates.append(_fit_nnoe(segments, nnoe_space, progress, kind == "auto"))
     if kind in ("deep", "auto"):
-        candidates.append(_fit_deep(segments, space, deep_settings, progress))
+        left = None if space.budget is None else space.budget - (time.perf_counter() - started)
+        if kind == "auto" and left is not None and left < MIN_DEEP_SECONDS:
+            skipped.append(f"deep: {max(left, 0.0):.0f} s of the budget left, it needs at "
+                           f"least {MIN_DEEP_SECONDS:g} s")
+            if progress:
+                progress(f"auto: {skipped[-1]}; keeping the NNOE")
+        else:
+            candidates.append(_fit_deep(segments, space, deep_settings, progress, left))
     best = min(candidates, key=lambda c: c.compared_rmse)
     report = dict(best.report)
     if kind == "auto":
         report["auto"] = {c.kind: {"heldout_rmse": c.compared_rmse,
                                    "seconds": c.report.get("seconds")} for c in candidates}
+        report["auto_skipped"] = skipped
     return FittedModel(best.kind, list(inputs), output, best.net, best.heldout_rmse, report, ts)
+
+
+#: With ``kind="auto"`` and a budget, the NNOE search may use this share of it; the deep
+#: model gets the rest and whatever the NNOE search left unused.
+NNOE_SHARE = 0.5
+#: Below this many seconds the deep model learns too little to be worth its import.
+MIN_DEEP_SECONDS = 30.0
 
 
 @dataclass
@@ -152,22 +173,17 @@ class _Fitted:
 def _fit_nnoe(
     segments: list[Segment], space: SearchSpace, progress: Report | None, compare: bool
 ) -> _Fitted:
-    """The NNOE chosen by held-out error; with ``compare``, also scored on the last fold."""
+    """The NNOE chosen by held-out error; with ``compare``, its score on the last fold.
+
+    The last fold is the split the deep model is trained and early-stopped on; the search
+    scored the chosen candidate on it already (``fold_rmse``), so no extra fit is needed.
+    """
     selection = select_nnoe(segments, space, progress)
     report = selection.to_dict()
     compared = selection.heldout_rmse
-    if compare and len(make_folds(segments, space.tail)) > 1:
-        compared = report["last_fold_rmse"] = _last_fold_rmse(selection.model, segments, space)
+    if compare and len(selection.fold_rmse) > 1:
+        compared = report["last_fold_rmse"] = selection.fold_rmse[-1]
     return _Fitted("nnoe", selection.model, selection.heldout_rmse, compared, report)
-
-
-def _last_fold_rmse(m: NNOE, segments: list[Segment], space: SearchSpace) -> float:
-    """The chosen structure's held-out RMSE on the last fold (the deep model's split)."""
-    fold = make_folds(segments, space.tail)[-1]
-    probe = clone(m).set_params(restarts=space.restarts)
-    probe.fit_segments(fold.train, space.max_iter)
-    e = free_run_errors(probe, fold.held, _skip(space, segments))
-    return float(np.sqrt(np.mean(e**2)))
 
 
 def _skip(space: SearchSpace, segments: list[Segment]) -> int:
@@ -177,12 +193,19 @@ def _skip(space: SearchSpace, segments: list[Segment]) -> int:
 
 
 def _fit_deep(
-    segments: list[Segment], space: SearchSpace, settings: Any, progress: Report | None
+    segments: list[Segment], space: SearchSpace, settings: Any, progress: Report | None,
+    left: float | None = None,
 ) -> _Fitted:
-    """The deep model, trained on the last fold and early-stopped on its held-out part."""
+    """The deep model, trained on the last fold and early-stopped on its held-out part.
+
+    ``left`` (seconds of the budget left, None: no budget) caps its training time; 5 %
+    of it is kept for the import, the last held-out run and writing the model.
+    """
     from .deep import DeepSettings, fit_deep
 
     settings = settings or DeepSettings(seed=space.seed)
+    if left is not None:
+        settings = replace(settings, max_seconds=max(min(settings.max_seconds, 0.95 * left), 1.0))
     fold = make_folds(segments, space.tail)[-1]
     skip = max(_skip(space, segments), settings.n_lag)
     model, report = fit_deep(fold.train, fold.held, settings, skip, progress)

@@ -50,11 +50,15 @@ from .segments import Fold, Segment, make_folds, scaling
 
 @dataclass(frozen=True)
 class SearchSpace:
-    """Candidates and training settings of :func:`select_nnoe`.
+    """Candidates, training settings and time budget of :func:`select_nnoe`.
 
     ``na``, ``nb``, ``nk``, ``hidden`` fix that part of the structure (a user who knows
     the system); None lets the search choose it. ``decays`` are the c of the module
-    docstring.
+    docstring. ``budget`` is the wall time in seconds the whole selection may use, the
+    final fit on all the data included (None: no limit). ``seed_restarts`` is how many
+    seeds the chosen structure is tried with (the best on held-out data is kept);
+    ``abandon`` stops scoring a candidate whose held-out RMSE over its first folds is
+    more than that factor above the best so far.
     """
 
     orders: tuple[tuple[int, int], ...] = ((1, 1), (2, 1), (2, 2), (3, 2), (3, 3))
@@ -74,29 +78,63 @@ class SearchSpace:
     nb: int | None = None
     nk: int | None = None
     hidden: int | None = None
+    budget: float | None = None
+    seed_restarts: int = 3
+    abandon: float = 1.5
+
+    def check(self) -> None:
+        """Refuse settings no search can run with, naming the bad one.
+
+        Raises:
+            IdentificationError: an empty candidate list, a non-positive budget, ...
+        """
+        if not self.orders or not self.hidden_candidates or not self.decays:
+            raise IdentificationError("orders, hidden_candidates and decays must not be empty")
+        if self.budget is not None and not self.budget > 0:
+            raise IdentificationError(f"the budget must be a positive number of seconds, "
+                                      f"got {self.budget!r}")
+        if self.seed_restarts < 1:
+            raise IdentificationError(f"seed_restarts must be >= 1, got {self.seed_restarts}")
+        if not self.abandon > 1:
+            raise IdentificationError(f"abandon must be a factor above 1, got {self.abandon}")
+        if not 0 < self.tail < 1:
+            raise IdentificationError(f"tail must be between 0 and 1, got {self.tail}")
 
 
 @dataclass
 class Selection:
-    """The trained model, the held-out score of its structure and every candidate's row."""
+    """The trained model, the held-out score of its structure and every candidate's row.
+
+    ``skipped`` lists what the budget left out (stage, candidate, why); ``fold_rmse``
+    is the chosen candidate's held-out RMSE on each fold (the last one is the split
+    ``kind="auto"`` compares the deep model on).
+    """
 
     model: NNOE
     heldout_rmse: float
     table: list[dict[str, Any]] = field(default_factory=list)
     delays: list[dict[str, Any]] = field(default_factory=list)
     seconds: float = 0.0
+    skipped: list[dict[str, Any]] = field(default_factory=list)
+    fold_rmse: list[float] = field(default_factory=list)
+    budget: float | None = None
 
     def to_dict(self) -> dict[str, Any]:
-        """The report: choice, held-out RMSE, FPE of the final fit, both tables."""
+        """The report: choice, held-out RMSE, FPE of the final fit, what was tried and skipped."""
         m = self.model
         return {
             "selected": m.structure(),
             "heldout_rmse": self.heldout_rmse,
+            "fold_rmse": self.fold_rmse,
             "train_mse": m.mse_,
             "fpe": m.fpe_,
             "n_params": m.n_params,
             "candidates": self.table,
             "delays": self.delays,
+            "skipped": self.skipped,
+            "tried": len(self.table),
+            "abandoned": sum(1 for r in self.table if r.get("abandoned")),
+            "budget": self.budget,
             "seconds": round(self.seconds, 2),
         }
 
@@ -108,12 +146,17 @@ class _Candidate:
     nk: tuple[int, ...]
     hidden: int
     decay: float
+    seed: int = 0
 
     def model(self, space: SearchSpace, n_residuals: int, final: bool = False) -> NNOE:
         return NNOE(
             self.na, self.nb, self.nk, self.hidden, weight_decay=self.decay * n_residuals,
-            seed=space.seed, restarts=space.final_restarts if final else space.restarts,
+            seed=self.seed, restarts=space.final_restarts if final else space.restarts,
         )
+
+    def label(self) -> str:
+        return (f"na={self.na} nb={list(self.nb)} nk={list(self.nk)} hidden={self.hidden} "
+                f"decay={self.decay:g} seed={self.seed}")
 
 
 def _residual_count(segments: Sequence[Segment], lag: int) -> int:
@@ -121,60 +164,154 @@ def _residual_count(segments: Sequence[Segment], lag: int) -> int:
 
 
 def _score(
-    cand: _Candidate, folds: Sequence[Fold], space: SearchSpace, skip: int
+    cand: _Candidate, folds: Sequence[Fold], space: SearchSpace, skip: int, best: float
 ) -> dict[str, Any]:
-    """Train ``cand`` on each fold's training part; free-run RMSE on its held-out part."""
+    """Train ``cand`` on each fold's training part; free-run RMSE on its held-out part.
+
+    After each fold but the last, a candidate whose RMSE so far exceeds ``abandon``
+    times ``best`` is abandoned: its remaining folds would not make it the choice.
+    """
     started = time.perf_counter()
-    sse, n, fpes, mse_n = 0.0, 0, [], []
-    for fold in folds:
-        probe = cand.model(space, 1)
+    sse, n, fpes, mse_n, fold_rmse = 0.0, 0, [], [], []
+    abandoned = False
+    probe = cand.model(space, 1)
+    for i, fold in enumerate(folds):
         model = cand.model(space, _residual_count(fold.train, probe.max_lag))
         model.fit_segments(fold.train, space.max_iter)
         e = free_run_errors(model, fold.held, skip)
+        if not np.all(np.isfinite(e)):
+            e = np.full(max(e.size, 1), np.inf)
         sse, n = sse + float(e @ e), n + e.size
+        fold_rmse.append(float(np.sqrt(e @ e / e.size)) if e.size else float("nan"))
         fpes.append(model.fpe_)
         mse_n.append(model.mse_ / float(model.scaling_["y_std"]) ** 2)
+        if i < len(folds) - 1 and n and np.sqrt(sse / n) > space.abandon * best:
+            abandoned = True
+            break
     if n == 0:
         raise IdentificationError("the held-out data is shorter than the model's lags")
     return {
         **asdict(cand), "n_params": probe.n_params,
         "heldout_rmse": float(np.sqrt(sse / n)), "fpe": float(np.mean(fpes)),
-        "train_mse_normalised": float(np.mean(mse_n)),
-        "seconds": round(time.perf_counter() - started, 2),
+        "train_mse_normalised": float(np.mean(mse_n)), "fold_rmse": fold_rmse,
+        "abandoned": abandoned, "seconds": round(time.perf_counter() - started, 3),
     }
 
 
 def _pick(rows: list[dict[str, Any]], tolerance: float) -> dict[str, Any]:
-    """The smallest model within ``tolerance`` of the lowest held-out RMSE."""
+    """The smallest model within ``tolerance`` of the lowest held-out RMSE (abandoned ones out)."""
+    rows = [r for r in rows if not r.get("abandoned")] or rows
     best = min(r["heldout_rmse"] for r in rows)
     close = [r for r in rows if r["heldout_rmse"] <= best * (1.0 + tolerance)]
     return min(close, key=lambda r: (r["n_params"], r["heldout_rmse"]))
 
 
+class _Clock:
+    """The budget: time used since the start, and estimates of what a fit will cost.
+
+    A fit's time grows about linearly with the samples and, on the records this search
+    sees, less than linearly with the parameter count p (the NARX start, the simulation
+    and fixed costs weigh as much as the N x p Jacobian): a candidate is estimated from
+    the measured candidate of the nearest p at or below its own, scaled by p and samples
+    and by a margin of 1.25, so a skipped candidate is one that would probably not have
+    fitted, and the budget is rarely overrun.
+    """
+
+    MARGIN = 1.25
+
+    def __init__(self, budget: float | None, started: float) -> None:
+        self.budget, self.started = budget, started
+        self.seen: dict[int, float] = {}  # p -> seconds per sample, the largest measured
+
+    def elapsed(self) -> float:
+        return time.perf_counter() - self.started
+
+    def learn(self, seconds: float, n_params: int, n_samples: int) -> None:
+        rate = seconds / max(n_samples, 1)
+        self.seen[n_params] = max(self.seen.get(n_params, 0.0), rate)
+
+    def cost(self, n_params: int, n_samples: int) -> float:
+        """Estimated seconds of fits over ``n_samples`` samples of a p-parameter model."""
+        if not self.seen:
+            return 0.0
+        below = [q for q in self.seen if q <= n_params]
+        q = max(below) if below else min(self.seen)
+        return self.MARGIN * self.seen[q] * max(n_params / q, 1.0) * n_samples
+
+    def allows(self, seconds: float) -> bool:
+        """Whether ``seconds`` more work still ends within the budget."""
+        return self.budget is None or self.elapsed() + seconds <= self.budget
+
+
 class _Stages:
-    """Scores candidates stage by stage, remembering every row for the report."""
+    """Scores candidates stage by stage within the budget, remembering every row."""
 
-    def __init__(self, folds: list[Fold], space: SearchSpace, skip: int, say: Report) -> None:
+    def __init__(self, folds: list[Fold], space: SearchSpace, skip: int, say: Report,
+                 clock: _Clock, n_all: int) -> None:
         self.folds, self.space, self.skip, self.say = folds, space, skip, say
+        self.clock, self.n_all = clock, n_all
+        self.n_train = sum(len(y) for f in folds for _, y in f.train)  # all folds' fits
         self.table: list[dict[str, Any]] = []
+        self.skipped: list[dict[str, Any]] = []
         self.done: dict[_Candidate, dict[str, Any]] = {}
+        self.best: _Candidate | None = None
 
-    def run(self, stage: str, cands: list[_Candidate]) -> _Candidate:
+    def best_rmse(self) -> float:
+        return self.done[self.best]["heldout_rmse"] if self.best is not None else float("inf")
+
+    def final_cost(self, cand: _Candidate) -> float:
+        """Estimated seconds of the final fit of ``cand`` on all the data."""
+        p = cand.model(self.space, 1).n_params
+        ratio = self.space.final_max_iter / max(self.space.max_iter, 1)
+        return self.clock.cost(p, self.n_all) * ratio * (
+            self.space.final_restarts / max(self.space.restarts, 1))
+
+    def run(self, stage: str, cands: list[_Candidate]) -> _Candidate | None:
+        """The stage's pick among ``cands`` scored in time; None when none was."""
         rows = []
-        for cand in dict.fromkeys(cands):
-            if cand not in self.done:
-                row = {"stage": stage, **_score(cand, self.folds, self.space, self.skip)}
-                self.done[cand] = row
-                self.table.append(row)
-                self.say(
-                    f"nnoe {stage}: na={cand.na} nb={list(cand.nb)} nk={list(cand.nk)} "
-                    f"hidden={cand.hidden} decay={cand.decay:g}: held-out RMSE "
-                    f"{row['heldout_rmse']:.4g} (FPE {row['fpe']:.4g}, {row['seconds']} s)"
-                )
+        for cand in sorted(dict.fromkeys(cands), key=lambda c: c.model(self.space, 1).n_params):
+            if cand not in self.done and not self._try(stage, cand):
+                continue
             rows.append(self.done[cand])
+        if not rows:
+            return None
         chosen = _pick(rows, self.space.tolerance)
-        return _Candidate(chosen["na"], tuple(chosen["nb"]), tuple(chosen["nk"]),
-                          chosen["hidden"], chosen["decay"])
+        pick = _Candidate(chosen["na"], tuple(chosen["nb"]), tuple(chosen["nk"]),
+                          chosen["hidden"], chosen["decay"], chosen["seed"])
+        self.best = pick
+        return pick
+
+    def _try(self, stage: str, cand: _Candidate) -> bool:
+        """Score ``cand`` if the budget leaves room for it and a final fit; else note it."""
+        p = cand.model(self.space, 1).n_params
+        if self.table:  # the first candidate always runs: without it there is no model
+            need = self.clock.cost(p, self.n_train) + max(
+                self.final_cost(cand), self.final_cost(self.best) if self.best else 0.0)
+            if not self.clock.allows(need):
+                self.skipped.append({"stage": stage, **asdict(cand), "n_params": p,
+                                     "reason": f"budget: needs about {need:.1f} s with its final "
+                                               f"fit, {self._left():.1f} s left"})
+                return False
+        row = {"stage": stage, **_score(cand, self.folds, self.space, self.skip,
+                                        self.best_rmse())}
+        self.clock.learn(row["seconds"], p, self.n_train)
+        self.done[cand] = row
+        self.table.append(row)
+        if self.best is None or (not row["abandoned"]
+                                 and row["heldout_rmse"] < self.best_rmse()):
+            self.best = cand
+        gone = " (abandoned: clearly worse)" if row["abandoned"] else ""
+        self.say(f"nnoe {stage}: {cand.label()}: held-out RMSE {row['heldout_rmse']:.4g}"
+                 f"{gone} (FPE {row['fpe']:.4g}, {row['seconds']:.1f} s); best so far "
+                 f"{self.best_rmse():.4g}; {self.clock.elapsed():.0f} s{self._of()}")
+        return True
+
+    def _left(self) -> float:
+        budget = self.clock.budget
+        return float("inf") if budget is None else budget - self.clock.elapsed()
+
+    def _of(self) -> str:
+        return "" if self.clock.budget is None else f" of {self.clock.budget:g} s"
 
 
 @on_one_blas_thread
@@ -185,47 +322,94 @@ def select_nnoe(
 
     Args:
         segments: the records ``(u (N x n_u), y (N,))``; several are separate experiments.
-        space: candidates and settings (default :class:`SearchSpace`).
-        progress: called with one line per candidate trained.
+        space: candidates, settings and budget (default :class:`SearchSpace`).
+        progress: called with one line per candidate trained, with the best so far.
 
     Raises:
         IdentificationError: records too short for the candidates, or bad data.
     """
-    return _select(segments, space or SearchSpace(), progress or (lambda _msg: None))
+    space = space or SearchSpace()
+    space.check()
+    return _select(segments, space, progress or (lambda _msg: None))
 
 
 def _select(segments: Sequence[Segment], space: SearchSpace, say: Report) -> Selection:
     """:func:`select_nnoe` with its defaults resolved."""
     started = time.perf_counter()
+    clock = _Clock(space.budget, started)
     folds = make_folds(segments, space.tail)
     n_u = segments[0][0].shape[1]
     skip = max_candidate_lag(space, n_u)
     delays, delay_rows = _delays(folds, space, n_u, skip)
-    stages = _Stages(folds, space, skip, say)
-    best = _structure(stages, space, delays, sum(len(y) for _, y in segments))
+    say(f"nnoe delays (linear ARX, held-out): nk={list(delays)}; {clock.elapsed():.0f} s")
+    n_all = sum(len(y) for _, y in segments)
+    stages = _Stages(folds, space, skip, say, clock, n_all)
+    best = _structure(stages, space, delays, n_all)
+    assert best is not None  # the first candidate always runs
+    best = _extend(stages, space, best)
     mse_n = stages.done[best]["train_mse_normalised"]
-    best = stages.run("decay", [replace(best, decay=c * mse_n) for c in space.decays])
-    heldout = stages.done[best]["heldout_rmse"]
-    say(f"nnoe: training na={best.na} nb={list(best.nb)} nk={list(best.nk)} "
-        f"hidden={best.hidden} decay={best.decay:g} on all the data")
+    best = stages.run("decay", [replace(best, decay=c * mse_n) for c in space.decays]) or best
+    seeds = [replace(best, seed=space.seed + r) for r in range(space.seed_restarts)]
+    best = stages.run("restart", [best, *seeds]) or best
+    chosen = stages.done[best]
+    say(f"nnoe: training {best.label()} on all the data (held-out RMSE "
+        f"{chosen['heldout_rmse']:.4g}; {len(stages.table)} tried, {len(stages.skipped)} "
+        f"skipped for the budget)")
     probe = best.model(space, 1, final=True)
     final = best.model(space, _residual_count(segments, probe.max_lag), final=True)
     final.fit_segments(segments, space.final_max_iter)
-    return Selection(final, heldout, stages.table, delay_rows, time.perf_counter() - started)
+    return Selection(final, chosen["heldout_rmse"], stages.table, delay_rows,
+                     time.perf_counter() - started, stages.skipped, chosen["fold_rmse"],
+                     space.budget)
 
 
-def _structure(stages: _Stages, space: SearchSpace, delays: tuple[int, ...], n: int) -> _Candidate:
+def _structure(stages: _Stages, space: SearchSpace, delays: tuple[int, ...],
+               n: int) -> _Candidate | None:
     """Orders and hidden units: one joint grid on short records, else two stages."""
     n_u = len(delays)
     hidden = [space.hidden] if space.hidden is not None else list(space.hidden_candidates)
     orders = _orders(space)
+    s = space.seed
     if n <= space.joint_below:
-        return stages.run("structure", [_Candidate(na, (nb,) * n_u, delays, h, 0.0)
+        return stages.run("structure", [_Candidate(na, (nb,) * n_u, delays, h, 0.0, s)
                                         for na, nb in orders for h in hidden])
     first = space.hidden if space.hidden is not None else space.hidden_for_order
-    best = stages.run("order", [_Candidate(na, (nb,) * n_u, delays, first, 0.0)
+    best = stages.run("order", [_Candidate(na, (nb,) * n_u, delays, first, 0.0, s)
                                 for na, nb in orders])
-    return stages.run("hidden", [replace(best, hidden=h) for h in hidden])
+    assert best is not None
+    return stages.run("hidden", [replace(best, hidden=h) for h in hidden]) or best
+
+
+def _extend(stages: _Stages, space: SearchSpace, best: _Candidate) -> _Candidate:
+    """Beyond the grid's edge while the pick sits on it and the budget allows.
+
+    A pick at the largest hidden-unit count or the largest orders says the grid stopped
+    too early for this system: one step further (1.5 times the units; one more past
+    output and input sample) is tried, up to ``EXTEND_STEPS`` times, and kept only on a
+    held-out gain (the smallest-within-tolerance rule, as everywhere).
+    """
+    n_u = len(best.nb)
+    top = max(_orders(space), key=lambda o: (o[0] + o[1], o))
+    for _ in range(EXTEND_STEPS):
+        cands = []
+        if space.hidden is None and best.hidden >= max(space.hidden_candidates):
+            cands.append(replace(best, hidden=int(np.ceil(best.hidden * 1.5))))
+        if (space.na is None and space.nb is None and best.na >= top[0]
+                and best.nb[0] >= top[1]):
+            cands.append(replace(best, na=best.na + 1, nb=(best.nb[0] + 1,) * n_u))
+        if not cands:
+            break
+        new = stages.run("extend", [best, *cands])
+        if new is None or new == best:
+            break
+        best = new
+        top = (max(top[0], best.na), max(top[1], best.nb[0]))
+    return best
+
+
+#: How many times :func:`_extend` may step beyond the grid; the held-out errors of every
+#: candidate are counted after the largest lag this allows, so all are judged alike.
+EXTEND_STEPS = 2
 
 
 def _orders(space: SearchSpace) -> list[tuple[int, int]]:
@@ -254,7 +438,8 @@ def free_run_errors(model: NNOE, held: Sequence[Segment], skip: int) -> np.ndarr
 def max_candidate_lag(space: SearchSpace, n_u: int) -> int:
     """The largest lag of any candidate: held-out errors count only after it."""
     nk = space.nk if space.nk is not None else space.max_delay
-    return max(max(na, nk + nb - 1) for na, nb in _orders(space))
+    grow = EXTEND_STEPS if space.na is None and space.nb is None else 0
+    return max(max(na, nk + nb - 1) for na, nb in _orders(space)) + grow
 
 
 # ----------------------------------------------------------------------- delays, linear
@@ -266,13 +451,19 @@ def _delays(
         return (int(space.nk),) * n_u, []
     nk = [1] * n_u
     rows = []
-    for i in range(n_u):
-        scores = {}
-        for d in range(space.max_delay + 1):
-            trial = [*nk[:i], d, *nk[i + 1 :]]
-            scores[d] = _linear_heldout(folds, trial, skip)
-            rows.append({"input": i, "nk": d, "heldout_rmse": scores[d]})
-        nk[i] = min(scores, key=lambda d: (scores[d], d))
+    # With several inputs, a second sweep revisits each delay with the others' choices:
+    # the first sweep judged input 1 with the other inputs still at delay 1.
+    for sweep in range(2 if n_u > 1 else 1):
+        before = list(nk)
+        for i in range(n_u):
+            scores = {}
+            for d in range(space.max_delay + 1):
+                trial = [*nk[:i], d, *nk[i + 1 :]]
+                scores[d] = _linear_heldout(folds, trial, skip)
+                rows.append({"sweep": sweep, "input": i, "nk": d, "heldout_rmse": scores[d]})
+            nk[i] = min(scores, key=lambda d: (scores[d], d))
+        if nk == before:
+            break
     return tuple(nk), rows
 
 
