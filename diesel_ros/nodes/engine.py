@@ -82,7 +82,8 @@ class EngineNode(Node):
             "takes over (0: never)")
         executor = declare_executor(self)
         config = declare_dataclass(self, EngineConfig)
-        self.plant = build_plant(plant_kind, model, config)
+        self.plant = build_plant(plant_kind, model, config,
+                                 compiled=self.mode == EngineMode.LOCKSTEP)
         self._out_pubs = {t: self.create_publisher(Float64, t, SAMPLE_QOS)
                           for t in topics.ENGINE_OUTPUTS}
         self._clock_pub = self.create_publisher(ClockMsg, topics.CLOCK, SAMPLE_QOS)
@@ -417,6 +418,7 @@ class RealtimePacing:
             if self._wait_for_driver:  # the driver's first answer starts the clock
                 self._sent_zero_at = now
                 engine.publish_sample(engine.output)
+                engine.get_logger().info("sample 0 sent: waiting for the driver's first command")
                 return
             self._start(resend=True)
         elif now - self._sent_zero_at >= self._RESEND_S:
