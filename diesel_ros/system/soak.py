@@ -15,7 +15,8 @@ k in 0..N-1), the commands that arrived late (the engine's count, and the bag's 
 late command is filed one sample late, so one sample has no command and the next two),
 watchdog episodes, overruns, the largest gap between samples (wall s between /clock
 messages as the monitor received them: an upper bound of the engine's, since the monitor
-is loaded too), and each node's RSS at 1 min and at the end. It passes when every sample
+is loaded too), and each node's RSS at 1 min and at the end (VmRSS, and RssAnon, its
+private part, which the growth criterion uses: see :func:`rss_mb`). It passes when every sample
 of the engine's topics is in the bag (the command and the references are counted, not
 required: a lagging driver's answer is filed a sample late, and it may answer two samples
 with one command), the recorder lost nothing, and every node's RSS grew under
@@ -84,16 +85,27 @@ class SoakConfig:
             raise SoakError(f"--out {self.out} exists; choose a new directory or pass --force")
 
 
-def rss_mb(pid: int) -> float | None:
-    """Resident set size of process ``pid`` in MiB (VmRSS of /proc), None once it is gone."""
+def rss_mb(pid: int, field: str = "VmRSS") -> float | None:
+    """A memory figure of process ``pid`` from /proc/PID/status in MiB; None once it is gone.
+
+    ``VmRSS`` is the resident set; ``RssAnon`` its private part (heap, stacks), the one a
+    leak grows: the file-backed rest (shared libraries) is what the kernel drops first
+    when the machine reclaims memory, so VmRSS can fall by half while nothing was freed.
+    """
     try:
         text = Path(f"/proc/{pid}/status").read_text()
     except OSError:
         return None
     for line in text.splitlines():
-        if line.startswith("VmRSS:"):
+        if line.startswith(field + ":"):
             return int(line.split()[1]) / 1024.0
     return None
+
+
+def _memory(pid: int) -> tuple[float, float] | None:
+    """(VmRSS, RssAnon) of ``pid`` in MiB, None once it is gone."""
+    rss, anon = rss_mb(pid), rss_mb(pid, "RssAnon")
+    return None if rss is None or anon is None else (rss, anon)
 
 
 def _load() -> list[float]:
@@ -209,7 +221,7 @@ def run_soak(cfg: SoakConfig) -> dict[str, Any]:
     }
     hogs = _start_hogs(cfg.hogs, cfg.duration * 2 + 600)
     nodes: dict[str, subprocess.Popen[bytes]] = {}
-    rss: dict[str, list[tuple[float, float]]] = {}  # node -> (engine s, MiB)
+    rss: dict[str, list[tuple[float, ...]]] = {}  # node -> (engine s, VmRSS, RssAnon MiB)
     try:
         with LocalSession() as session:
             monitor = session.add(_monitor_class())
@@ -229,9 +241,9 @@ def run_soak(cfg: SoakConfig) -> dict[str, Any]:
             session.drain()
             time.sleep(2.0)  # the recorder takes the last sample's messages
             for name, p in nodes.items():
-                value = rss_mb(p.pid)
+                value = _memory(p.pid)
                 if value is not None:
-                    rss[name].append((monitor.k * ts, value))
+                    rss[name].append((monitor.k * ts, *value))
             report["load_at_end"] = _load()
             report["exit_codes"] = _stop(nodes)
             arrivals = list(monitor.arrivals)
@@ -255,7 +267,7 @@ def summarise(cfg: SoakConfig) -> dict[str, Any]:
     n, ts = int(report["samples_expected"]), float(report["sample_time_s"])
     arrivals = [(int(k), float(t)) for k, t in series["arrivals"]]
     diagnostics = {t: [(int(k), int(c)) for k, c in v] for t, v in series["diagnostics"].items()}
-    rss = {name: [(float(t), float(mb)) for t, mb in v] for name, v in series["rss"].items()}
+    rss = {name: [tuple(float(x) for x in r) for r in v] for name, v in series["rss"].items()}
     report.update(_summarise(cfg, cfg.out / "bag", n, ts, arrivals, diagnostics, rss,
                              report.get("exit_codes", {})))
     (cfg.out / "soak.json").write_text(json.dumps(report, indent=2) + "\n")
@@ -264,7 +276,7 @@ def summarise(cfg: SoakConfig) -> dict[str, Any]:
 
 
 def _watch(cfg: SoakConfig, session: Any, monitor: Any,
-           nodes: dict[str, subprocess.Popen[bytes]], rss: dict[str, list[tuple[float, float]]],
+           nodes: dict[str, subprocess.Popen[bytes]], rss: dict[str, list[tuple[float, ...]]],
            n: int, ts: float, t_start: float) -> None:
     """Spin the monitor until sample n-1 arrives; read RSS; fail on a dead node or a stall."""
     from diesel_ros import topics
@@ -288,9 +300,9 @@ def _watch(cfg: SoakConfig, session: Any, monitor: Any,
         if now >= next_rss and monitor.k >= 0:
             next_rss = now + cfg.rss_period
             for name, p in nodes.items():
-                value = rss_mb(p.pid)
+                value = _memory(p.pid)
                 if value is not None:
-                    rss[name].append((monitor.k * ts, value))
+                    rss[name].append((monitor.k * ts, *value))
         if now >= next_log:
             next_log = now + 60.0
             print(f"soak: sample {max(monitor.k, 0)}/{n} after {now - t_start:.0f} s wall; "
@@ -333,7 +345,7 @@ def _bag_counts(bag: Path, wanted: tuple[str, ...], ts: float
 def _summarise(cfg: SoakConfig, bag: Path, n: int, ts: float,
                arrivals: list[tuple[int, float]],
                diagnostics: dict[str, list[tuple[int, int]]],
-               rss: dict[str, list[tuple[float, float]]],
+               rss: dict[str, list[tuple[float, ...]]],
                report_codes: dict[str, int | None]) -> dict[str, Any]:
     """The figures of the report and whether the soak passed."""
     import numpy as np
@@ -360,22 +372,30 @@ def _summarise(cfg: SoakConfig, bag: Path, n: int, ts: float,
     t_arr = np.array([t for _, t in arrivals])
     gaps = np.diff(t_arr) if len(t_arr) > 1 else np.zeros(1)
     skipped = np.diff(k_arr) if len(k_arr) > 1 else np.ones(1)
-    final = {t.rsplit("/", 1)[-1]: (s[-1][1] if s else 0) for t, s in bag_diag.items()}
     live = {t.rsplit("/", 1)[-1]: (s[-1][1] if s else 0) for t, s in diagnostics.items()}
+    # the bag's last count of each (what any run's bag holds), else what the monitor saw
+    final = {t.rsplit("/", 1)[-1]: s[-1][1] for t, s in bag_diag.items() if s}
+    final = {**live, **final}
     memory: dict[str, dict[str, float]] = {}
     for name, series in rss.items():
-        first = next((mb for s, mb in series if s >= cfg.first_rss_at), None)
-        if first is None or not series:
+        first = next((r for r in series if r[0] >= cfg.first_rss_at), None)
+        if first is None:
             continue
-        end = series[-1][1]
-        memory[name] = {"at_1min_mb": round(first, 1), "at_end_mb": round(end, 1),
-                        "max_mb": round(max(mb for _, mb in series), 1),
-                        "growth": round(end / first - 1.0, 4)}
+        end = series[-1]
+        # the criterion: private memory where it was read (RssAnon), else the whole VmRSS
+        col = 2 if len(first) > 2 else 1
+        memory[name] = {"at_1min_mb": round(first[1], 1), "at_end_mb": round(end[1], 1),
+                        "max_mb": round(max(r[1] for r in series), 1),
+                        "rss_growth": round(end[1] / first[1] - 1.0, 4),
+                        "growth": round(end[col] / first[col] - 1.0, 4)}
+        if col == 2:
+            memory[name].update(anon_at_1min_mb=round(first[2], 1),
+                                anon_at_end_mb=round(end[2], 1))
     failures = [f"{t}: {n - r} of {n} samples missing" for t, r in recorded.items() if r < n]
     failures += [f"the recorder lost {lost} message(s)"] if lost else []
     failures += [f"{name} exited {code} on SIGINT" for name, code in
                  report_codes.items() if code != 0]
-    failures += [f"{name}: RSS grew {m['growth']:.1%} from 1 min to the end"
+    failures += [f"{name}: private RSS grew {m['growth']:.1%} from 1 min to the end"
                  for name, m in memory.items() if m["growth"] >= cfg.max_rss_growth]
     failures += [f"{name} ended the soak without an RSS reading at "
                  f"{cfg.first_rss_at:g} s" for name in rss if name not in memory]
@@ -411,7 +431,7 @@ def _summarise(cfg: SoakConfig, bag: Path, n: int, ts: float,
 
 def _figure(path: Path, ts: float, arrivals: list[tuple[int, float]],
             diagnostics: dict[str, list[tuple[int, int]]],
-            rss: dict[str, list[tuple[float, float]]], report: dict[str, Any]) -> None:
+            rss: dict[str, list[tuple[float, ...]]], report: dict[str, Any]) -> None:
     """Three panels over engine time: lag behind the wall clock, the counters, RSS."""
     import matplotlib
 
@@ -442,10 +462,15 @@ def _figure(path: Path, ts: float, arrivals: list[tuple[int, float]],
                          where="post", label=topic.rsplit("/", 1)[-1])
     axes[1].set_ylabel("count (cumulative)")
     axes[1].legend(loc="upper left", fontsize=8)
-    for name, series in rss.items():
+    for i, (name, series) in enumerate(rss.items()):
         if series:
-            axes[2].plot([s[0] / 60.0 for s in series], [s[1] for s in series], label=name)
-    axes[2].set_ylabel("RSS, MiB")
+            color = f"C{i}"
+            axes[2].plot([s[0] / 60.0 for s in series], [s[1] for s in series], color=color,
+                         label=f"{name} VmRSS")
+            if len(series[0]) > 2:
+                axes[2].plot([s[0] / 60.0 for s in series], [s[2] for s in series],
+                             color=color, ls="--", label=f"{name} RssAnon")
+    axes[2].set_ylabel("MiB")
     axes[2].set_xlabel("engine time, min")
     axes[2].legend(loc="upper left", fontsize=8)
     fig.tight_layout()
