@@ -193,7 +193,7 @@ def _score(
     return {
         **asdict(cand), "n_params": probe.n_params,
         "heldout_rmse": float(np.sqrt(sse / n)), "fpe": float(np.mean(fpes)),
-        "train_mse_normalised": float(np.mean(mse_n)), "fold_rmse": fold_rmse,
+        "train_mse_normalised": float(np.mean(mse_n)), "fold_rmse": fold_rmse, "n_held": n,
         "abandoned": abandoned, "seconds": round(time.perf_counter() - started, 3),
     }
 
@@ -386,10 +386,20 @@ def _extend(stages: _Stages, space: SearchSpace, best: _Candidate) -> _Candidate
     A pick at the largest hidden-unit count or the largest orders says the grid stopped
     too early for this system: one step further (1.5 times the units; one more past
     output and input sample) is tried, up to ``EXTEND_STEPS`` times, and kept only on a
-    held-out gain (the smallest-within-tolerance rule, as everywhere).
+    held-out gain larger than the held-out estimate can resolve: beyond the grid the
+    search is no longer comparing candidates a user offered, so it wants evidence. The
+    relative standard error of an RMSE over n independent errors is about 1 / sqrt(2 n);
+    free-run errors are correlated, so the gain must exceed 2 / sqrt(n) (and twice the
+    tolerance), and on fewer than ``EXTEND_MIN_HELD`` held-out samples the grid is not
+    left at all (on 300 noisy Narendra samples, 75 held out, one more order won the
+    held-out tail by 24 % and simulated unstably on fresh data: measured).
     """
     n_u = len(best.nb)
     top = max(_orders(space), key=lambda o: (o[0] + o[1], o))
+    n_held = stages.done[best]["n_held"]
+    if n_held < EXTEND_MIN_HELD:
+        return best
+    margin = max(2.0 * space.tolerance, 2.0 / np.sqrt(n_held))
     for _ in range(EXTEND_STEPS):
         cands = []
         if space.hidden is None and best.hidden >= max(space.hidden_candidates):
@@ -400,7 +410,10 @@ def _extend(stages: _Stages, space: SearchSpace, best: _Candidate) -> _Candidate
         if not cands:
             break
         new = stages.run("extend", [best, *cands])
-        if new is None or new == best:
+        if new is None or new == best or not (
+                stages.done[new]["heldout_rmse"]
+                < (1.0 - margin) * stages.done[best]["heldout_rmse"]):
+            stages.best = best
             break
         best = new
         top = (max(top[0], best.na), max(top[1], best.nb[0]))
@@ -410,6 +423,8 @@ def _extend(stages: _Stages, space: SearchSpace, best: _Candidate) -> _Candidate
 #: How many times :func:`_extend` may step beyond the grid; the held-out errors of every
 #: candidate are counted after the largest lag this allows, so all are judged alike.
 EXTEND_STEPS = 2
+#: Fewest held-out samples (after the lags) for :func:`_extend` to leave the grid.
+EXTEND_MIN_HELD = 500
 
 
 def _orders(space: SearchSpace) -> list[tuple[int, int]]:
