@@ -10,6 +10,11 @@ In realtime a command watchdog guards the loop: once a command older than
 arrives. Whatever it applied over sample k goes out on /engine/applied_pump_position in
 both modes, before sample k+1's /clock, so a bag files it under sample k.
 
+In realtime the engine also counts the commands taken after the tick of the sample they
+were sent in, and the samples that went on without a command of their own
+(:class:`LateCommands`), and publishes both, the stale episodes and the overruns on
+/engine/diagnostics/* (std_msgs/Int64, cumulative) once a second and whenever one changes.
+
 The node itself holds what both modes share (the plant, the topics, the command guard,
 stepping and publishing a sample); each mode is one small class that decides *when* a
 sample advances: :class:`LockstepPacing` and :class:`RealtimePacing`. Every parameter is
@@ -24,6 +29,7 @@ from collections import deque
 
 from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
+from rclpy.subscription import MessageInfo
 from rosgraph_msgs.msg import Clock as ClockMsg
 from std_msgs.msg import Float64, Int64
 
@@ -74,15 +80,20 @@ class EngineNode(Node):
             self, "command_timeout", 0.5, 0.0, 3600.0,
             "realtime: wall s after the last command before the limp-home governor "
             "takes over (0: never)")
-        declare_executor(self)
+        executor = declare_executor(self)
         config = declare_dataclass(self, EngineConfig)
-        self.plant = build_plant(plant_kind, model, config)
+        self.plant = build_plant(plant_kind, model, config,
+                                 compiled=self.mode == EngineMode.LOCKSTEP)
         self._out_pubs = {t: self.create_publisher(Float64, t, SAMPLE_QOS)
                           for t in topics.ENGINE_OUTPUTS}
         self._clock_pub = self.create_publisher(ClockMsg, topics.CLOCK, SAMPLE_QOS)
         self._applied_pub = self.create_publisher(Float64, topics.APPLIED_PUMP_POSITION,
                                                   SAMPLE_QOS)
-        self.create_subscription(Float64, topics.PUMP_POSITION, self.on_command, SAMPLE_QOS)
+        # With its source timestamp (which sample it was sent in), where the executor gives
+        # one: the EventsExecutor hands callbacks no message info.
+        self.create_subscription(
+            Float64, topics.PUMP_POSITION,
+            self.on_command if executor == "events" else self.on_command_info, SAMPLE_QOS)
         self.guard = CommandGuard(self, "pump_position", 0.0, 1.0)
         self.k = 0
         self.command = config.initial_pump_position  # held until a valid command arrives
@@ -123,6 +134,16 @@ class EngineNode(Node):
         return self.pacing.overruns
 
     @property
+    def late_commands(self) -> int:
+        """Realtime: commands taken after their sample's tick (always 0 in lockstep)."""
+        return self.pacing.late.late
+
+    @property
+    def unanswered_samples(self) -> int:
+        """Realtime: samples that went on without a command of their own (0 in lockstep)."""
+        return self.pacing.late.unanswered
+
+    @property
     def tick_lateness(self) -> deque[float]:
         """Realtime: wall s each tick came after its deadline (empty in lockstep)."""
         return self.pacing.tick_lateness
@@ -140,14 +161,21 @@ class EngineNode(Node):
         self._ready_at = self._ready_at or now
         return now - self._ready_at >= self.start_delay
 
-    def on_command(self, msg: Float64) -> None:
-        """Take the pump position (a bad one is refused and the last one held)."""
+    def on_command(self, msg: Float64, source_ns: int | None = None) -> None:
+        """Take the pump position (a bad one is refused and the last one held).
+
+        ``source_ns`` is when it was published (wall ns), for the late-command count.
+        """
         if not self.started:
             self.get_logger().debug(f"first command {msg.data}")
         if self.guard.accept(msg.data):
             self.command = float(msg.data)
             self.last_command_at = time.monotonic()
-        self.pacing.on_command()
+        self.pacing.on_command(source_ns)
+
+    def on_command_info(self, msg: Float64, info: MessageInfo) -> None:
+        """:meth:`on_command` with the message's source timestamp."""
+        self.on_command(msg, info.get("source_timestamp"))
 
     def apply(self, command: float) -> None:
         """Fix the command of the current sample and publish it (before sample k+1)."""
@@ -188,6 +216,7 @@ class EngineNode(Node):
         stamp = ClockMsg()
         ns = self.sample_ns(self.k)
         stamp.clock.sec, stamp.clock.nanosec = divmod(ns, 1_000_000_000)
+        self.pacing.late.on_sample(self.k, time.time_ns())  # the clock DDS stamps with
         self._clock_pub.publish(stamp)
         for topic, value in zip(topics.ENGINE_OUTPUTS, _values(out), strict=True):
             self._out_pubs[topic].publish(Float64(data=value))
@@ -198,6 +227,70 @@ class EngineNode(Node):
                 f"{[p.get_subscription_count() for p in self._out_pubs.values()]}, "
                 f"/clock {self._clock_pub.get_subscription_count()}, "
                 f"pump publishers {self.count_publishers(topics.PUMP_POSITION)}")
+
+
+class LateCommands:
+    """Realtime: commands that missed their sample, and samples that went without one.
+
+    A driver answers sample k with one command, due before the tick that ends sample k.
+    Messages carry no sample number, so a command is given the sample that was current
+    when it was *published* (its DDS source timestamp against the wall times at which the
+    engine sent each /clock), the rule the recorder files it by. Two counts follow:
+
+    - ``late``: commands published during sample k but taken by the engine only after
+      k's tick (slow delivery, or an engine that woke with its tick and the command both
+      ready): the bag files the command under k, yet k went on with the held one;
+    - ``unanswered``: ticks that found no command published during their sample, however
+      it came to be missing: late as above, or published only after the next /clock by
+      a driver lagging behind it (its answer is then filed, and taken, one sample late),
+      or never sent. A driver that stays exactly one sample behind cannot be told from an
+      on-time one this way; no bag can tell it either.
+
+    Nothing counts before the first command (the engine holds its initial position) nor
+    while the watchdog holds the pump (a stale episode, counted as such). Without source
+    timestamps (the EventsExecutor gives none) a command is given the current sample.
+    ROS-free, so the accounting is tested without timers.
+    """
+
+    def __init__(self) -> None:
+        self.late = 0  #: commands taken after the tick of the sample they were sent in
+        self.unanswered = 0  #: ticks that found no command of their own sample
+        self._sent: deque[tuple[int, int]] = deque(maxlen=256)  # (k, wall ns of /clock k)
+        self._answered = False  # a command of the current sample has arrived
+        self._active = False  # a command has ever arrived
+
+    def on_sample(self, k: int, wall_ns: int) -> None:
+        """/clock of sample ``k`` goes out now (``wall_ns``: the publisher's clock)."""
+        self._sent.append((k, wall_ns))
+
+    def sample_of(self, source_ns: int, current: int) -> int:
+        """The sample that was current when a command was published at ``source_ns``."""
+        for k, sent_ns in reversed(self._sent):
+            if sent_ns <= source_ns:
+                return k
+        return self._sent[0][0] - 1 if self._sent else current
+
+    def on_command(self, current: int, source_ns: int | None) -> bool:
+        """A command (valid or refused) is taken during sample ``current``; whether late."""
+        self._active = True
+        sample = current if not source_ns else self.sample_of(source_ns, current)
+        if sample < current:
+            self.late += 1
+            return True
+        self._answered = True
+        return False
+
+    def on_tick(self) -> bool:
+        """The current sample's deadline: whether its command came; a new sample starts."""
+        answered = self._answered or not self._active
+        if not answered:
+            self.unanswered += 1
+        self._answered = False
+        return answered
+
+    def forgive(self) -> None:
+        """The watchdog holds the pump: this sample is the episode's, not unanswered."""
+        self._answered = True
 
 
 class LockstepPacing:
@@ -212,12 +305,14 @@ class LockstepPacing:
 
     stale_episodes = 0  # no command watchdog: lockstep waits for the command
     overruns = 0
+    late: LateCommands  # never counts: lockstep waits for the command
 
     def __init__(self, engine: EngineNode, republish: float, wait_for_recorder: bool) -> None:
         self._engine = engine
         self._republish = republish
         self._wait_for_recorder = wait_for_recorder
         self.tick_lateness: deque[float] = deque(maxlen=0)
+        self.late = LateCommands()
         self.acked_ns = -1  # newest sample the recorder acknowledged (sim ns)
         self._commanded = False  # a command for the current sample has arrived
         self._sent_zero_at: float | None = None
@@ -226,7 +321,7 @@ class LockstepPacing:
         self._resend = engine.create_timer(0.01, self.on_resend,
                                            clock=Clock(clock_type=ClockType.STEADY_TIME))
 
-    def on_command(self) -> None:
+    def on_command(self, _source_ns: int | None = None) -> None:
         """The first command of a sample is the one applied; then try to advance."""
         if not self._commanded:
             self._commanded = True
@@ -287,16 +382,27 @@ class RealtimePacing:
         self.limp = LimpHome(LimpHomeConfig(sample_time=engine.plant.sample_time))
         self.stale_episodes = 0
         self.overruns = 0
+        self.late = LateCommands()
+        self._diagnostics = Diagnostics(engine, round(1.0 / engine.plant.sample_time))
         self.tick_lateness: deque[float] = deque(maxlen=1_000_000)  # s per tick
         self._steady = Clock(clock_type=ClockType.STEADY_TIME)
         self._next_deadline = 0.0
         self._sent_zero_at: float | None = None
         self._waiting = engine.create_timer(0.01, self.on_waiting, clock=self._steady)
 
-    def on_command(self) -> None:
+    def on_command(self, source_ns: int | None = None) -> None:
         """The first command starts the timer; later ones wait for the next tick."""
-        if not self._engine.started and self._sent_zero_at is not None:
-            self._start(resend=False)
+        engine = self._engine
+        if not engine.started:
+            if self._sent_zero_at is not None:  # the driver's answer to sample 0
+                self.late.on_command(engine.k, source_ns)
+                self._start(resend=False)
+            return
+        if self.late.on_command(engine.k, source_ns):
+            engine.get_logger().warning(
+                f"pump command late: sent during sample "
+                f"{self.late.sample_of(source_ns or 0, engine.k)}, taken after its tick "
+                f"({self.late.late} so far)", throttle_duration_sec=2.0)
 
     def on_waiting(self) -> None:
         """Send sample 0 once matched; start the timer (at once without a driver).
@@ -312,6 +418,7 @@ class RealtimePacing:
             if self._wait_for_driver:  # the driver's first answer starts the clock
                 self._sent_zero_at = now
                 engine.publish_sample(engine.output)
+                engine.get_logger().info("sample 0 sent: waiting for the driver's first command")
                 return
             self._start(resend=True)
         elif now - self._sent_zero_at >= self._RESEND_S:
@@ -347,8 +454,12 @@ class RealtimePacing:
                                         throttle_duration_sec=2.0)
         self._next_deadline += ts
         if not engine.finished:
-            engine.apply(self._watchdog_command())
+            command = self._watchdog_command()
+            self.late.on_tick()
+            engine.apply(command)
         engine.advance()
+        self._diagnostics.publish(engine.k, (self.late.late, self.late.unanswered,
+                                             self.stale_episodes, self.overruns))
 
     def _watchdog_command(self) -> float:
         """The controller's command while fresh, else the limp-home governor's.
@@ -367,6 +478,7 @@ class RealtimePacing:
                 log.info(f"pump command back (episode {self.stale_episodes}): applying "
                          f"the controller's T = {engine.command:.3f} again")
             return engine.command
+        self.late.forgive()  # a sample of the episode: the watchdog's, not unanswered
         if not self.limp.engaged:
             self.stale_episodes += 1
             held = self.limp.engage(engine.output.speed, engine.applied)
@@ -375,6 +487,30 @@ class RealtimePacing:
                 f"s): limp-home governor holds {held:.0f} rpm "
                 f"(stale episode {self.stale_episodes})")
         return self.limp.step(engine.output.speed, engine.output.intake_pressure)
+
+
+class Diagnostics:
+    """The realtime engine's counters on /engine/diagnostics/* (std_msgs/Int64 each).
+
+    Cumulative counts, sent whenever one changes and every ``every`` samples (1 s of
+    engine time) besides, so a subscriber that joins late, ``ros2 topic echo`` or a bag
+    (the recorder records everything under /engine/) sees them within a second.
+    """
+
+    TOPICS = topics.ENGINE_DIAGNOSTICS
+
+    def __init__(self, engine: Node, every: int) -> None:
+        self._pubs = [engine.create_publisher(Int64, t, SAMPLE_QOS) for t in self.TOPICS]
+        self._every = max(1, every)
+        self._sent: tuple[int, ...] | None = None
+
+    def publish(self, k: int, counts: tuple[int, ...]) -> None:
+        """Send the counts at sample ``k`` if they changed or a period has passed."""
+        if counts == self._sent and k % self._every:
+            return
+        self._sent = counts
+        for pub, value in zip(self._pubs, counts, strict=True):
+            pub.publish(Int64(data=value))
 
 
 def _values(out: PlantOutput) -> tuple[float, ...]:

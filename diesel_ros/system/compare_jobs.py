@@ -236,9 +236,10 @@ def _core_controller(job: Job, profile: Any) -> Any:
                                                  initial_integral=t0, **params))
     from diesel_ros.control.nmpc import NmpcConfig, NmpcController
 
-    return NmpcController(_model(job), NmpcConfig(
-        opacity_weight=float(job.value), max_solve_time=float(params["max_solve_time"]),
-        init_command=t0))
+    # offline, nothing waits in real time: no wall-clock budget (max_iter alone), so the
+    # result never depends on the machine's load (the lockstep node does the same)
+    return NmpcController(_model(job), NmpcConfig(opacity_weight=float(job.value),
+                                                  init_command=t0))
 
 
 def _core_neural(job: Job) -> tuple[Any, list[float]]:
