@@ -1,0 +1,134 @@
+"""``diesel-ros fit``'s default search against the best hand-picked NNOE, on built systems.
+
+For each system: a noisy record to fit and a fresh noise-free record to test the free run
+on. The default search (``fit_model(kind="nnoe")`` with ``diesel-ros fit``'s default
+budget) is timed and scored on the test record; beside it, every structure of a grid an
+expert would try is trained on the same record with the library's default training
+(``NNOE(...).fit``: 3 restarts, 100 LM iterations) and the best *test* RMSE of the grid is
+kept: an oracle hand-pick, the most an expert choosing by hand could reach with these
+structures. The ratio of the two is the search's gap.
+
+Systems (all simulated here, so no published figures exist for these exact records):
+
+- ``narendra``: the second-order system of Narendra and Parthasarathy (1990), the one
+  the search was developed on;
+- ``wiener_hammerstein``: Chebyshev filter, tanh, Chebyshev filter (six states);
+- ``duffing``: a Silverbox-style forced Duffing oscillator
+  ``y'' + 2 zeta w y' + w^2 y + a y^3 = u`` (RK4), driven by low-pass noise.
+
+``python -m diesel_ros.benchmarks.fit_search [SYSTEM ...]`` prints one JSON object per system.
+"""
+
+from __future__ import annotations
+
+import json
+import sys
+import time
+from collections.abc import Callable
+from typing import Any
+
+import numpy as np
+
+from diesel_ros.benchmarks.nnoe import narendra_system, wiener_hammerstein_data
+
+Data = tuple[np.ndarray, np.ndarray, np.ndarray]
+SKIP = 12  # test samples every model starts from (the largest lag of any candidate)
+
+
+def narendra_data(n: int, seed: int, noise: float = 0.05) -> Data:
+    """``(u (N x 1), noisy y, clean y)`` of the Narendra system, u uniform in [-2, 2]."""
+    rng = np.random.default_rng(seed)
+    u = rng.uniform(-2.0, 2.0, n)
+    y = narendra_system(u)
+    return u[:, None], y + noise * rng.normal(size=n), y
+
+
+def duffing_data(n: int, seed: int, noise: float = 0.01) -> Data:
+    """``(u, noisy y, clean y)`` of a Duffing oscillator sampled every 0.3 time units.
+
+    w = 1, zeta = 0.1, a = 1; the input is white noise through a first-order low-pass
+    (pole 0.7), scaled so the displacement reaches about +-1.5, where the cubic
+    stiffness more than doubles the linear one.
+    """
+    from scipy.signal import lfilter
+
+    rng = np.random.default_rng(seed)
+    u = 0.9 * np.asarray(lfilter([1.0], [1.0, -0.7], rng.normal(size=n)))
+    w, zeta, a, dt, sub = 1.0, 0.1, 1.0, 0.3, 4
+    h = dt / sub
+
+    def f(x: np.ndarray, uk: float) -> np.ndarray:
+        return np.array([x[1], uk - 2 * zeta * w * x[1] - w**2 * x[0] - a * x[0] ** 3])
+
+    x, y = np.zeros(2), np.empty(n)
+    for k in range(n):
+        y[k] = x[0]
+        for _ in range(sub):  # input held over the sample (zero-order hold)
+            k1 = f(x, u[k])
+            k2 = f(x + h / 2 * k1, u[k])
+            k3 = f(x + h / 2 * k2, u[k])
+            k4 = f(x + h * k3, u[k])
+            x = x + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
+    return u[:, None], y + noise * rng.normal(size=n), y
+
+
+def _wh(n: int, seed: int) -> Data:
+    return wiener_hammerstein_data(n, seed)
+
+
+#: name -> (data builder, fit samples, test samples, hand-picked grid: (na, nb, nk), hidden).
+SYSTEMS: dict[str, tuple[Callable[[int, int], Data], int, int,
+                         list[tuple[int, int, int]], list[int]]] = {
+    "narendra": (narendra_data, 1000, 2000, [(1, 1, 1), (2, 2, 1), (3, 3, 1)], [4, 6, 10]),
+    "wiener_hammerstein": (_wh, 2000, 2000, [(2, 2, 1), (3, 3, 1), (4, 4, 1), (5, 5, 1)],
+                           [6, 10, 15]),
+    "duffing": (duffing_data, 2000, 2000, [(2, 2, 1), (3, 3, 1), (4, 4, 1)], [4, 6, 10]),
+}
+
+
+def _rmse(y: np.ndarray, yhat: np.ndarray) -> float:
+    e = (np.asarray(y) - np.asarray(yhat))[SKIP:]
+    return float(np.sqrt(np.mean(e**2))) if np.all(np.isfinite(e)) else float("inf")
+
+
+def bench_system(name: str, budget: float | None = None, hand: bool = True) -> dict[str, Any]:
+    """The default search and the oracle hand-pick on system ``name`` (module doc)."""
+    from diesel_ros.cli.fit import DEFAULT_BUDGET
+    from diesel_ros.fitting.dataset import Experiment
+    from diesel_ros.fitting.generic import fit_model
+    from diesel_ros.nnsysid import NNOE, SearchSpace
+
+    build, n_fit, n_test, orders, hidden = SYSTEMS[name]
+    u, y, _ = build(n_fit, 1)
+    u_t, _, y_t = build(n_test, 2)
+    budget = DEFAULT_BUDGET if budget is None else budget
+    t0 = time.perf_counter()
+    model = fit_model([Experiment(name, u, y)], ["u"], "y", "nnoe", SearchSpace(budget=budget))
+    seconds = time.perf_counter() - t0
+    rep = model.report
+    out: dict[str, Any] = {
+        "system": name, "n_fit": n_fit, "n_test": n_test, "budget": budget,
+        "search": {"seconds": round(seconds, 1),
+                   "structure": {k: rep["selected"][k] for k in ("na", "nb", "nk", "hidden")},
+                   "tried": rep["tried"], "skipped": len(rep["skipped"]),
+                   "abandoned": rep["abandoned"],
+                   "test_rmse": _rmse(y_t, model.simulate(u_t, y_t))},
+    }
+    if hand:
+        rows = []
+        for na, nb, nk in orders:
+            for h in hidden:
+                t1 = time.perf_counter()
+                net = NNOE(na, [nb], [nk], h).fit(u, y, max_iter=100)
+                rows.append({"na": na, "nb": nb, "nk": nk, "hidden": h,
+                             "test_rmse": _rmse(y_t, net.simulate(u_t, y_t[: net.max_lag])),
+                             "seconds": round(time.perf_counter() - t1, 1)})
+        best = min(rows, key=lambda r: r["test_rmse"])
+        out["hand"] = {"best": best, "grid": rows}
+        out["ratio"] = out["search"]["test_rmse"] / best["test_rmse"]
+    return out
+
+
+if __name__ == "__main__":
+    for system in sys.argv[1:] or list(SYSTEMS):
+        print(json.dumps(bench_system(system)), flush=True)

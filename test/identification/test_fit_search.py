@@ -1,0 +1,120 @@
+"""The budgeted held-out search: what it tries, skips, abandons and restarts."""
+
+from __future__ import annotations
+
+import json
+import time
+from pathlib import Path
+from dataclasses import replace
+
+import numpy as np
+import pytest
+
+from diesel_ros.benchmarks.fit_search import narendra_data
+from diesel_ros.fitting.dataset import Experiment
+from diesel_ros.fitting.generic import fit_model
+from diesel_ros.nnsysid import IdentificationError, SearchSpace, select_nnoe
+
+#: A small grid that still has a clear winner on the Narendra system.
+GRID = SearchSpace(orders=((1, 1), (2, 2)), hidden_candidates=(2, 6), decays=(0.0, 1e-2),
+                   max_iter=40, final_max_iter=40, max_delay=3, seed_restarts=2)
+
+
+def _record(n: int = 600, seed: int = 1) -> list[tuple[np.ndarray, np.ndarray]]:
+    u, y, _ = narendra_data(n, seed)
+    return [(u, y)]
+
+
+def test_a_tiny_budget_tries_one_candidate_and_lists_the_rest() -> None:
+    """The first candidate always runs (without it there is no model); with the budget
+    spent after it, every other candidate is skipped, each with its reason, and the
+    report's tried and skipped add up to the whole unbudgeted search."""
+    full = select_nnoe(_record(), GRID)
+    tiny = select_nnoe(_record(), replace(GRID, budget=1e-3))
+    report = tiny.to_dict()
+    assert report["tried"] == 1 and len(tiny.skipped) >= 3
+    assert all(s["reason"].startswith("budget") for s in tiny.skipped)
+    assert tiny.model.n_params == min(r["n_params"] for r in full.table)
+    assert report["budget"] == 1e-3
+    assert {s["stage"] for s in tiny.skipped} >= {"structure", "restart"}
+
+
+def test_the_budget_bounds_the_wall_time_loosely() -> None:
+    """A 3 s budget on a search that takes longer unbudgeted: it ends well within twice
+    the budget (a loose bound: the machine may be busy), having skipped something."""
+    space = replace(SearchSpace(seed_restarts=3), budget=3.0)
+    u, y, _ = narendra_data(1500, 3)
+    started = time.perf_counter()
+    sel = select_nnoe([(u, y)], space)
+    elapsed = time.perf_counter() - started
+    assert elapsed < 2 * 3.0 + 1.0, elapsed
+    assert sel.skipped, "the default search of 1500 samples took under 3 s: test is moot"
+    assert np.isfinite(sel.heldout_rmse)
+
+
+def test_clearly_worse_candidates_are_abandoned_after_their_first_fold() -> None:
+    """Three records, three folds: a static network (na = 0) of a dynamic system is
+    clearly worse than the first candidate after one fold and is not trained on the
+    other two; it is never the pick."""
+    segs = [_record(300, s)[0] for s in (1, 2, 3)]
+    space = replace(GRID, orders=((2, 2), (0, 1)), hidden_candidates=(2, 12),
+                    decays=(0.0,), seed_restarts=1, nk=1)
+    sel = select_nnoe(segs, space)
+    static = [r for r in sel.table if r["na"] == 0 and r["hidden"] == 12]
+    assert static and static[0]["abandoned"] and len(static[0]["fold_rmse"]) == 1
+    assert sel.model.na == 2
+    assert len(sel.fold_rmse) == 3
+
+
+def test_the_chosen_structure_keeps_its_best_seed_on_held_out_data() -> None:
+    """The chosen structure is tried with further seeds; the lowest held-out RMSE wins."""
+    sel = select_nnoe(_record(), replace(GRID, seed_restarts=3))
+    restarts = [r for r in sel.table if r["stage"] == "restart"]
+    assert {r["seed"] for r in restarts} == {1, 2}
+    assert all((r["na"], r["hidden"]) == (sel.model.na, sel.model.hidden) for r in restarts)
+    assert sel.heldout_rmse <= min(r["heldout_rmse"] for r in restarts)
+    if sel.model.seed != 0:
+        assert any(r["seed"] == sel.model.seed and r["heldout_rmse"] == sel.heldout_rmse
+                   for r in restarts)
+
+
+def test_auto_skips_the_deep_model_when_the_budget_is_spent() -> None:
+    """No torch needed: with 1 s of budget the deep model is never started."""
+    u, y, _ = narendra_data(400, 1)
+    model = fit_model([Experiment("n", u, y)], ["u"], "y", "auto", replace(GRID, budget=1.0))
+    assert model.kind == "nnoe"
+    assert model.report["auto_skipped"] and "deep" in model.report["auto_skipped"][0]
+    assert set(model.report["auto"]) == {"nnoe"}
+
+
+def test_bad_search_settings_are_refused() -> None:
+    for change, message in (({"budget": 0.0}, "budget must be a positive"),
+                            ({"budget": float("nan")}, "budget must be a positive"),
+                            ({"seed_restarts": 0}, "seed_restarts"),
+                            ({"abandon": 1.0}, "abandon"),
+                            ({"decays": ()}, "must not be empty")):
+        with pytest.raises(IdentificationError, match=message):
+            select_nnoe(_record(100), replace(GRID, **change))
+
+
+def test_cli_budget_summary_and_bad_budget(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """``--budget`` reaches the search; the JSON summary says what was tried and skipped."""
+    from diesel_ros.cli import main
+
+    u, y, _ = narendra_data(300, 1)
+    path = tmp_path / "d.csv"
+    np.savetxt(path, np.column_stack([u[:, 0], y]), delimiter=",", header="u,y", comments="")
+    args = ["fit", str(path), "--inputs", "u", "--output", "y", "--out", str(tmp_path / "m"),
+            "--max-iter", "10", "--quiet"]
+    assert main([*args, "--budget", "0.5"]) == 0
+    summary = json.loads(capsys.readouterr().out)
+    assert summary["budget"] == 0.5 and summary["tried"] >= 1 and summary["skipped"]
+    assert set(summary["structure"]) == {"na", "nb", "nk", "hidden", "weight_decay", "seed"}
+    report = json.loads((tmp_path / "m" / "model.json").read_text())["report"]
+    assert report["budget_seconds"] == 0.5 and len(report["skipped"]) == len(summary["skipped"])
+    for bad in ("0", "-3", "nan", "inf"):
+        assert main([*args, "--budget", bad]) == 2
+        err = capsys.readouterr().err.strip()
+        assert err.startswith("error: --budget must be a positive number"), err
