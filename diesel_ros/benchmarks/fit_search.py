@@ -16,7 +16,8 @@ Systems (all simulated here, so no published figures exist for these exact recor
 - ``duffing``: a Silverbox-style forced Duffing oscillator
   ``y'' + 2 zeta w y' + w^2 y + a y^3 = u`` (RK4), driven by low-pass noise.
 
-``python -m diesel_ros.benchmarks.fit_search [SYSTEM ...]`` prints one JSON object per system.
+``python -m diesel_ros.benchmarks.fit_search [SYSTEM ...] [--budget=S] [--search-only]``
+prints one JSON object per system (``--search-only``: without the hand-picked grid).
 """
 
 from __future__ import annotations
@@ -130,5 +131,9 @@ def bench_system(name: str, budget: float | None = None, hand: bool = True) -> d
 
 
 if __name__ == "__main__":
-    for system in sys.argv[1:] or list(SYSTEMS):
-        print(json.dumps(bench_system(system)), flush=True)
+    names = [a for a in sys.argv[1:] if not a.startswith("--")]
+    budget = next((float(a.split("=", 1)[1]) for a in sys.argv[1:] if a.startswith("--budget=")),
+                  None)
+    for system in names or list(SYSTEMS):
+        print(json.dumps(bench_system(system, budget, hand="--search-only" not in sys.argv)),
+              flush=True)

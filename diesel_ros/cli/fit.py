@@ -1,9 +1,10 @@
 """``diesel-ros fit``: a MISO model of any system from CSV files or bags.
 
 Each DATA is one experiment (a CSV file or a bag directory). The structure is chosen by
-the free-run error on held-out data (the last quarter of a single record, or
-cross-validation over experiments); ``--na/--nb/--nk/--hidden`` fix parts of it. The
-model directory is written complete or not at all.
+the free-run error on held-out data (cross-validation over experiments, or over blocks of
+a single record, or its last quarter when it is short), within ``--budget`` seconds;
+``--na/--nb/--nk/--hidden`` fix parts of it. The model directory is written complete or
+not at all.
 """
 
 from __future__ import annotations
@@ -46,7 +47,11 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
     p.add_argument("--nk", type=int, help="delay of each input in samples (NNOE)")
     p.add_argument("--hidden", type=int, help="hidden units (NNOE)")
     p.add_argument("--holdout", type=float, default=0.25,
-                   help="held-out fraction of a single record (default 0.25)")
+                   help="held-out fraction of a single record too short to cut into blocks "
+                        "(default 0.25)")
+    p.add_argument("--blocks", type=int, default=3,
+                   help="a single record of at least 400 samples a block is cut into this many "
+                        "blocks, each held out once (default 3; 1: the time-ordered tail)")
     p.add_argument("--max-iter", type=int, default=None, help="LM iterations per NNOE fit")
     p.add_argument("--deep-steps", type=int, default=None, help="Adam steps of the deep model")
     p.add_argument("--deep-seconds", type=float, default=None,
@@ -64,7 +69,7 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
 
 def _check_args(args: argparse.Namespace) -> None:
     for name, low in (("na", 0), ("nb", 1), ("nk", 0), ("hidden", 1), ("max_iter", 1),
-                      ("deep_steps", 1)):
+                      ("blocks", 1), ("deep_steps", 1)):
         value = getattr(args, name)
         if value is not None and value < low:
             raise CommandError(f"--{name.replace('_', '-')} must be >= {low}, got {value}")
@@ -85,7 +90,7 @@ def _space(args: argparse.Namespace, used: float) -> Any:
     from diesel_ros.nnsysid import SearchSpace
 
     space = replace(SearchSpace(), na=args.na, nb=args.nb, nk=args.nk, hidden=args.hidden,
-                    tail=args.holdout, seed=args.seed,
+                    tail=args.holdout, seed=args.seed, blocks=args.blocks,
                     budget=max(args.budget - used, 1e-3))
     if args.max_iter is not None:
         space = replace(space, max_iter=args.max_iter, final_max_iter=args.max_iter)

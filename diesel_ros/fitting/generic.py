@@ -28,10 +28,10 @@ import numpy as np
 from .. import __version__
 from ..fileformat import FileFormat, read_header, read_tensors, write_directory
 from ..nnsysid.errors import IdentificationError, ModelFileError
-from ..nnsysid.heldout import SearchSpace, select_nnoe
+from ..nnsysid.heldout import SearchSpace, search_folds, select_nnoe
 from ..nnsysid.metrics import fit_percent
 from ..nnsysid.nnoe import NNOE
-from ..nnsysid.segments import Segment, make_folds
+from ..nnsysid.segments import Segment
 from ..outputs import atomic_directory
 from ..progress import Report
 from .dataset import Experiment
@@ -206,7 +206,7 @@ def _fit_deep(
     settings = settings or DeepSettings(seed=space.seed)
     if left is not None:
         settings = replace(settings, max_seconds=max(min(settings.max_seconds, 0.95 * left), 1.0))
-    fold = make_folds(segments, space.tail)[-1]
+    fold = search_folds(segments, space)[-1]
     skip = max(_skip(space, segments), settings.n_lag)
     model, report = fit_deep(fold.train, fold.held, settings, skip, progress)
     return _Fitted("deep", model, report["heldout_rmse"], report["heldout_rmse"], report)

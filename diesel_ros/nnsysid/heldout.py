@@ -9,12 +9,18 @@ record, or cross-validation over records), the quantity the final model is used 
 The search runs in stages, each keeping the best of the previous one:
 
 1. the delay of each input, by the held-out free-run error of linear ARX models
-   (milliseconds each, so a wide range of delays is cheap);
+   (milliseconds each, so a wide range of delays is cheap; with several inputs a second
+   sweep revisits each delay with the others' choices);
 2. the orders (na, nb) of the NNOE at a generous hidden-unit count;
 3. the hidden-unit count;
-4. the weight decay, alpha = c * e'e of the chosen decay-free fit (normalised units), so
+4. beyond the grid, when the pick sits on its edge and the held-out data is long enough
+   to tell a real gain from chance (:func:`_extend`);
+5. the weight decay, alpha = c * e'e of the chosen decay-free fit (normalised units), so
    the same c means the same balance of fit and decay on records of any length and
-   noise level (c = 0.01: the decay term of unit weights is a hundredth of the error).
+   noise level (c = 0.01: the decay term of unit weights is a hundredth of the error);
+6. the seed: the chosen structure from further random starts, the lowest held-out RMSE
+   kept (a start is a draw: on the Narendra system three seeds of one structure gave
+   held-out RMSEs 0.081, 0.081 and 0.077).
 
 On short records (at most ``joint_below`` samples in all, where a fit takes a fraction
 of a second) stages 2 and 3 are one joint grid of orders and hidden-unit counts instead:
@@ -23,16 +29,24 @@ that overfit most.
 
 At each stage the smallest model (fewest parameters) within ``tolerance`` of the lowest
 held-out RMSE wins: a larger network must earn its parameters on unseen data. The FPE of
-each candidate on its training part is reported beside the held-out RMSE. The chosen
-structure is trained again on all the data, by the same procedure (iterations, restarts)
-the held-out data judged: training longer than that is not what was validated, and on
-the shipped opacity record 200 iterations and 2 restarts gave a model that fits its
-training data (FIT 91 %) and diverges on the validation record (FIT -294 %, measured),
-where 100 iterations and 1 restart give 90.7 %.
+each candidate on its training part is reported beside the held-out RMSE. With several
+folds, a candidate whose RMSE after its first folds is ``abandon`` (1.5) times the best
+so far is not trained on the others (it cannot become the pick).
+
+**Budget.** With ``SearchSpace.budget`` (seconds), candidates run cheapest first, and one
+is skipped (and listed in the report with the reason) when its estimated cost plus the
+final fit's would end past the budget; the first candidate always runs. The final fit
+trains the chosen structure on all the data by the procedure the held-out data judged
+(the same iterations; training longer is not what was validated: on the shipped opacity
+record 200 iterations and 2 restarts gave a model that fits its training data, FIT 91 %,
+and diverges on the validation record, FIT -294 %, where 100 iterations and one start
+gave 90.7 %, measured), from as many starts as the budget left allows
+(:func:`_final_restarts`, at the same 100 iterations), the held-out seed first.
 """
 
 from __future__ import annotations
 
+import itertools
 import time
 from collections.abc import Sequence
 from dataclasses import asdict, dataclass, field, replace
@@ -83,6 +97,7 @@ class SearchSpace:
     budget: float | None = None
     seed_restarts: int = 3
     final_restarts_max: int = 5
+    blocks: int = 3
     abandon: float = 1.5
 
     def check(self) -> None:
@@ -100,6 +115,8 @@ class SearchSpace:
             raise IdentificationError(f"seed_restarts must be >= 1, got {self.seed_restarts}")
         if not self.abandon > 1:
             raise IdentificationError(f"abandon must be a factor above 1, got {self.abandon}")
+        if self.blocks < 1:
+            raise IdentificationError(f"blocks must be >= 1, got {self.blocks}")
         if not 0 < self.tail < 1:
             raise IdentificationError(f"tail must be between 0 and 1, got {self.tail}")
 
@@ -343,7 +360,7 @@ def _select(segments: Sequence[Segment], space: SearchSpace, say: Report) -> Sel
     """:func:`select_nnoe` with its defaults resolved."""
     started = time.perf_counter()
     clock = _Clock(space.budget, started)
-    folds = make_folds(segments, space.tail)
+    folds = search_folds(segments, space)
     n_u = segments[0][0].shape[1]
     skip = max_candidate_lag(space, n_u)
     delays, delay_rows = _delays(folds, space, n_u, skip)
@@ -370,6 +387,29 @@ def _select(segments: Sequence[Segment], space: SearchSpace, say: Report) -> Sel
     return Selection(final, chosen["heldout_rmse"], stages.table, delay_rows,
                      time.perf_counter() - started, stages.skipped, chosen["fold_rmse"],
                      space.budget)
+
+
+def search_folds(segments: Sequence[Segment], space: SearchSpace) -> list[Fold]:
+    """The held-out splits the search judges on.
+
+    Several records: cross-validation over records. A single record of at least
+    ``blocks * MIN_BLOCK`` samples is cut into ``blocks`` contiguous blocks, each a
+    separate record (no regressor reaches across a cut), and each block is held out once:
+    one tail of a single record is one draw of the excitation, and on the Duffing record
+    of the benchmark the candidate that free-ran best on its last quarter (RMSE 0.013)
+    free-ran at 0.064 on a fresh record, where one with twice its held-out error ranked
+    4th reached 0.016. Otherwise the time-ordered tail (``tail``).
+    """
+    if len(segments) == 1 and space.blocks > 1 and len(segments[0][1]) >= space.blocks * MIN_BLOCK:
+        u, y = segments[0]
+        edges = np.linspace(0, len(y), space.blocks + 1).round().astype(int)
+        parts = [(u[a:b], y[a:b]) for a, b in itertools.pairwise(edges)]
+        return make_folds(parts, space.tail, max_folds=space.blocks)
+    return make_folds(segments, space.tail)
+
+
+#: Fewest samples of a block when :func:`search_folds` cuts a single record.
+MIN_BLOCK = 400
 
 
 def _final_restarts(stages: _Stages, space: SearchSpace, best: _Candidate) -> int:
@@ -413,7 +453,8 @@ def _extend(stages: _Stages, space: SearchSpace, best: _Candidate) -> _Candidate
 
     A pick at the largest hidden-unit count or the largest orders says the grid stopped
     too early for this system: one step further (1.5 times the units; one more past
-    output and input sample) is tried, up to ``EXTEND_STEPS`` times, and kept only on a
+    output and input sample, or two input samples one delay earlier) is tried, up to
+    ``EXTEND_STEPS`` times, and kept only on a
     held-out gain larger than the held-out estimate can resolve: beyond the grid the
     search is no longer comparing candidates a user offered, so it wants evidence. The
     relative standard error of an RMSE over n independent errors is about 1 / sqrt(2 n);
@@ -435,6 +476,9 @@ def _extend(stages: _Stages, space: SearchSpace, best: _Candidate) -> _Candidate
         if (space.na is None and space.nb is None and best.na >= top[0]
                 and best.nb[0] >= top[1]):
             cands.append(replace(best, na=best.na + 1, nb=(best.nb[0] + 1,) * n_u))
+            if min(best.nk) > 0:  # the linear delay may sit past the first sample that acts
+                cands.append(replace(best, na=best.na + 1, nb=(best.nb[0] + 2,) * n_u,
+                                     nk=tuple(k - 1 if k > 0 else k for k in best.nk)))
         if not cands:
             break
         new = stages.run("extend", [best, *cands])
@@ -450,7 +494,7 @@ def _extend(stages: _Stages, space: SearchSpace, best: _Candidate) -> _Candidate
 
 #: How many times :func:`_extend` may step beyond the grid; the held-out errors of every
 #: candidate are counted after the largest lag this allows, so all are judged alike.
-EXTEND_STEPS = 2
+EXTEND_STEPS = 3
 #: Fewest held-out samples (after the lags) for :func:`_extend` to leave the grid.
 EXTEND_MIN_HELD = 500
 
