@@ -548,10 +548,19 @@ def _delays(
                 trial = [*nk[:i], d, *nk[i + 1 :]]
                 scores[d] = _linear_heldout(folds, trial, skip)
                 rows.append({"sweep": sweep, "input": i, "nk": d, "heldout_rmse": scores[d]})
-            nk[i] = min(scores, key=lambda d: (scores[d], d))
+            best = min(scores.values())
+            nk[i] = min(d for d, v in scores.items() if v <= best * (1.0 + DELAY_TOLERANCE))
         if nk == before:
             break
     return tuple(nk), rows
+
+
+#: A delay within this fraction of the best linear held-out RMSE is preferred when smaller:
+#: a delay too small costs the network one useless input sample, one too large loses the
+#: input's first effect, and a linear model of a nonlinear system ranks them only roughly
+#: (on the benchmark's Duffing oscillator, which acts after one sample, the linear fits'
+#: best delay was 2, and the NNOE at delay 2 free-ran at 5 times the error of delay 1).
+DELAY_TOLERANCE = 0.05
 
 
 def _linear_heldout(folds: Sequence[Fold], nk: Sequence[int], skip: int, na: int = 2) -> float:
