@@ -393,14 +393,17 @@ def search_folds(segments: Sequence[Segment], space: SearchSpace) -> list[Fold]:
     """The held-out splits the search judges on.
 
     Several records: cross-validation over records. A single record of at least
-    ``blocks * MIN_BLOCK`` samples is cut into ``blocks`` contiguous blocks, each a
+    ``blocks * MIN_BLOCK`` samples whose tail would be shorter than ``LONG_TAIL`` is
+    cut into ``blocks`` contiguous blocks, each a
     separate record (no regressor reaches across a cut), and each block is held out once:
     one tail of a single record is one draw of the excitation, and on the Duffing record
     of the benchmark the candidate that free-ran best on its last quarter (RMSE 0.013)
     free-ran at 0.064 on a fresh record, where one with twice its held-out error ranked
     4th reached 0.016. Otherwise the time-ordered tail (``tail``).
     """
-    if len(segments) == 1 and space.blocks > 1 and len(segments[0][1]) >= space.blocks * MIN_BLOCK:
+    n = len(segments[0][1])
+    if (len(segments) == 1 and space.blocks > 1 and n >= space.blocks * MIN_BLOCK
+            and n * space.tail < LONG_TAIL):
         u, y = segments[0]
         edges = np.linspace(0, len(y), space.blocks + 1).round().astype(int)
         parts = [(u[a:b], y[a:b]) for a, b in itertools.pairwise(edges)]
@@ -410,6 +413,11 @@ def search_folds(segments: Sequence[Segment], space: SearchSpace) -> list[Fold]:
 
 #: Fewest samples of a block when :func:`search_folds` cuts a single record.
 MIN_BLOCK = 400
+#: A tail of this many samples is kept as the one held-out part: it is a long draw of the
+#: excitation, and blocks would triple every candidate's cost. On the shipped opacity
+#: record (15 001 samples, 180 s budget, load 13) three blocks left time for 8 candidates
+#: and a validation FIT of 85.7 %, where the tail's search reached 90.7 % (measured).
+LONG_TAIL = 2000
 
 
 def _final_restarts(stages: _Stages, space: SearchSpace, best: _Candidate) -> int:
@@ -560,7 +568,7 @@ def _delays(
 #: input's first effect, and a linear model of a nonlinear system ranks them only roughly
 #: (on the benchmark's Duffing oscillator, which acts after one sample, the linear fits'
 #: best delay was 2, and the NNOE at delay 2 free-ran at 5 times the error of delay 1).
-DELAY_TOLERANCE = 0.05
+DELAY_TOLERANCE = 0.01
 
 
 def _linear_heldout(folds: Sequence[Fold], nk: Sequence[int], skip: int, na: int = 2) -> float:
