@@ -57,7 +57,7 @@ def test_clearly_worse_candidates_are_abandoned_after_their_first_fold() -> None
     clearly worse than the first candidate after one fold and is not trained on the
     other two; it is never the pick."""
     segs = [_record(300, s)[0] for s in (1, 2, 3)]
-    space = replace(GRID, orders=((2, 2), (0, 1)), hidden_candidates=(2, 12),
+    space = replace(GRID, orders=((2, 2), (0, 1)), hidden_candidates=(4, 12),
                     decays=(0.0,), seed_restarts=1, nk=1)
     sel = select_nnoe(segs, space)
     static = [r for r in sel.table if r["na"] == 0 and r["hidden"] == 12]

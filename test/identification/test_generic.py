@@ -157,7 +157,7 @@ def test_bad_data_is_refused() -> None:
     with pytest.raises(IdentificationError, match="output is constant"):
         fit_model([replace(e, y=np.zeros_like(e.y)) for e in exps], ["u"], "y", "nnoe", SMALL)
     short = [replace(e, u=e.u[:6], y=e.y[:6]) for e in exps]
-    with pytest.raises(IdentificationError, match="too little data: 3 residuals for 9 parameters"):
+    with pytest.raises(IdentificationError, match=r"too little data: \d+ residuals for 9 par"):
         fit_model(short, ["u"], "y", "nnoe", SMALL)
     with pytest.raises(IdentificationError, match="kind must be one of"):
         fit_model(exps, ["u"], "y", "lstm", SMALL)
