@@ -12,7 +12,11 @@ Op(k), airflow(k) (and P(k) when the model reads it); it knows the commands it s
     is the newest term of criterion (22). Errors are normalised by the network's speed
     and opacity scales, so eta_Op weighs one opacity scale against one speed scale.
 (b) Command: T(k) = NN_U(R_ref(k+1), R(k), R(k-1), Op_ref(k+d), Op_hat(k+d-1)), eq. (23),
-    saturated to [pump_min, pump_max]; T(k) is held over [k, k+1].
+    saturated to [pump_min, pump_max]; T(k) is held over [k, k+1]. With
+    ``network.inputs == "extended"`` NN_U also reads airflow(k), P(k) and T(k-1).
+
+P, the inverse Hessian of eq. (21), is held as its square-root factor S (P = S S^T, see
+:mod:`.learning`); ``P`` and ``factor`` give copies.
 
 Saturation, handled like the baseline's conditional integration. The plant saw the
 clipped T(k-1), whose true derivative beyond the limits is zero; taking dU/dW = 0 there
