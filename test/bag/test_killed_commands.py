@@ -150,9 +150,11 @@ def test_compare(tmp_path: Path, ros_env: dict[str, str],
         m = finished.match(line)
         return int(m["n"]) if m and int(m["n"]) >= 2 else None
 
+    # --route nodes: every run through the nodes, recorded (the default core route
+    # records only the cross-check's runs, at the end)
     _kill_when(["compare", "--model", str(default_model()), "--quick", "--plants", "neural",
-                "--profile-dir", str(profiles), "--workers", "2", "--out", str(out)],
-               ros_env, after_two_runs)
+                "--profile-dir", str(profiles), "--workers", "2", "--route", "nodes",
+                "--no-cross-check", "--out", str(out)], ros_env, after_two_runs)
     closed = _closed_bags(out)
     assert len(closed) >= 2, closed
     recovered = _recover(out, capsys)
