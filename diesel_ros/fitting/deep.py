@@ -136,6 +136,20 @@ class DeepModel:
         """Name and shape of every weight this structure has."""
         return {k: tuple(v.shape) for k, v in self.net.state_dict().items()}
 
+    @staticmethod
+    def structure_shapes(n_u: int, settings: DeepSettings) -> dict[str, tuple[int, ...]]:
+        """:meth:`tensor_shapes` of a structure, without allocating its weights.
+
+        The network is built on torch's meta device, so that a model file's structure
+        (``hidden: 1000000000`` in a damaged model.json) is checked against the weights
+        file before gigabytes are asked for.
+        """
+        from ._subnet import Subnet
+
+        with _torch().device("meta"):
+            net = Subnet(n_u, settings.n_lag, settings.nx, settings.hidden)
+        return {k: tuple(v.shape) for k, v in net.state_dict().items()}
+
     def load_tensors(self, tensors: dict[str, np.ndarray]) -> None:
         """Install weights read from a file (shapes already checked)."""
         torch = _torch()

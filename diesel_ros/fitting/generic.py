@@ -309,6 +309,8 @@ def _deep_net(st: dict[str, Any], scaling: dict[str, np.ndarray], n_u: int,
         raise ValueError("n_u, n_lag, nx, hidden must be positive and match the inputs")
     settings = replace(DeepSettings(), n_lag=int(st["n_lag"]), nx=int(st["nx"]),
                        hidden=int(st["hidden"]))
+    # shapes first, the network after: a damaged structure must not allocate gigabytes
+    tensors = read_tensors(GENERIC_FORMAT, directory, DeepModel.structure_shapes(n_u, settings))
     model = DeepModel(n_u, settings, scaling, "cpu")
-    model.load_tensors(read_tensors(GENERIC_FORMAT, directory, model.tensor_shapes()))
+    model.load_tensors(tensors)
     return model
