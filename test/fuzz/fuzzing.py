@@ -1,4 +1,4 @@
-"""Fuzzing every parser of user input with hypothesis: profiles, time limit, the oracle.
+"""Fuzzing every parser of user input with hypothesis: profiles, per-case limits, mutations.
 
 Two hypothesis profiles, chosen by ``DIESEL_FUZZ`` (``ci`` unless set):
 
@@ -9,15 +9,16 @@ Two hypothesis profiles, chosen by ``DIESEL_FUZZ`` (``ci`` unless set):
 
 Each test's ``max_examples`` in the ``ci`` profile is scaled by its own weight
 (:func:`examples`), because a case of the CSV reader costs microseconds and one of a node
-start costs tens of milliseconds. Every case runs under :func:`case_time_limit`, so a
-parser that hangs fails its case instead of the whole suite; hypothesis' own deadline is
-off, since this shared 2-core machine makes wall-clock deadlines flaky.
+start costs tens of milliseconds. Every case runs under :func:`case_limits`, so a parser
+that hangs or asks for gigabytes fails its case instead of the whole run; hypothesis' own
+deadline is off, since this shared 2-core machine makes wall-clock deadlines flaky.
 """
 
 from __future__ import annotations
 
 import copy
 import os
+import resource
 import signal
 import time
 import traceback
@@ -52,16 +53,34 @@ class CaseTimeoutError(Exception):
     """A generated case ran past its time limit: the parser hangs (or nearly) on it."""
 
 
-@contextmanager
-def case_time_limit(seconds: float = 10.0) -> Iterator[None]:
-    """Raise :class:`CaseTimeoutError` in the main thread if the block runs past ``seconds``.
+def _data_bytes() -> int:
+    """The process's data segment now (VmData: what RLIMIT_DATA counts), in bytes."""
+    with open("/proc/self/status") as status:
+        for line in status:
+            if line.startswith("VmData:"):
+                return int(line.split()[1]) * 1024
+    return 0
 
-    SIGALRM, as pytest-timeout's signal method also uses: its handler and the time left
-    on its timer are put back afterwards, so the per-test timeout keeps running.
+
+@contextmanager
+def case_limits(seconds: float = 10.0, memory: int = 4 << 30) -> Iterator[None]:
+    """Run one case under a time and a memory limit.
+
+    Time: :class:`CaseTimeoutError` in the main thread past ``seconds`` (SIGALRM, as
+    pytest-timeout's signal method also uses: its handler and the time left on its timer
+    are put back afterwards, so the per-test timeout keeps running). Memory: RLIMIT_DATA
+    at what the process holds plus ``memory`` bytes, so a parser that asks for gigabytes
+    fails its case with a MemoryError instead of the machine's OOM killer ending the run
+    (it did, once: a model file's ``hidden: 1e9``, docs/FAULTS.md).
     """
     def _expired(_signum: int, _frame: FrameType | None) -> None:
         raise CaseTimeoutError(f"case ran past its {seconds} s limit")
 
+    soft, hard = resource.getrlimit(resource.RLIMIT_DATA)
+    cap = _data_bytes() + memory
+    if hard != resource.RLIM_INFINITY:
+        cap = min(cap, hard)
+    resource.setrlimit(resource.RLIMIT_DATA, (cap, hard))
     previous = signal.signal(signal.SIGALRM, _expired)
     left, interval = signal.setitimer(signal.ITIMER_REAL, seconds)
     start = time.monotonic()
@@ -77,6 +96,7 @@ def case_time_limit(seconds: float = 10.0) -> Iterator[None]:
     finally:
         signal.setitimer(signal.ITIMER_REAL, 0)
         signal.signal(signal.SIGALRM, previous)
+        resource.setrlimit(resource.RLIMIT_DATA, (soft, hard))
         if left > 0:
             signal.setitimer(signal.ITIMER_REAL,
                              max(left - (time.monotonic() - start), 1e-3), interval)

@@ -15,7 +15,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from fuzzing import case_time_limit, examples, mutated_bytes
+from fuzzing import case_limits, examples, mutated_bytes
 from hypothesis import given
 from hypothesis import strategies as st
 
@@ -63,7 +63,7 @@ def _mcap(case: Path) -> Path:
 def _read_all(case: Path) -> dict[str, np.ndarray] | None:
     """Both readers on ``case`` (read_signals reads through iter_raw): the signals, or None
     when a BagError refused the bag."""
-    with case_time_limit():
+    with case_limits():
         with suppress(BagError):
             bag_info(case)
         try:
@@ -105,7 +105,7 @@ def test_mutated_metadata_reads_or_is_refused(tmp_path: Path, seed: Path,
 
 def _recover(case: Path) -> bool:
     """Recover ``case``: True if it did, False on a BagError; never a staging leftover."""
-    with case_time_limit():
+    with case_limits():
         try:
             recover(case)
             done = True
@@ -153,7 +153,7 @@ def test_bag_commands_print_one_error_line(tmp_path: Path, seed: Path, capsys,
     case = _case(tmp_path, seed)
     _mcap(case).write_bytes(data.draw(mutated_bytes(_mcap(case).read_bytes(), head=64)))
     capsys.readouterr()
-    with case_time_limit(30):
+    with case_limits(30):
         code = main(["bag", command, str(case)])
     err = capsys.readouterr().err
     assert "Traceback" not in err, err

@@ -10,7 +10,7 @@ import math
 from pathlib import Path
 
 import numpy as np
-from fuzzing import case_time_limit, examples
+from fuzzing import case_limits, examples
 from hypothesis import assume, given
 from hypothesis import strategies as st
 
@@ -53,7 +53,7 @@ def csv_texts(draw: st.DrawFn) -> str:
 
 def _check(path: Path, names: list[str]) -> None:
     """One case: the columns asked for, all finite and of one length, or a DataError."""
-    with case_time_limit():
+    with case_limits():
         try:
             columns = read_csv_columns(path, names)
         except DataError as exc:
@@ -95,7 +95,7 @@ def test_a_table_of_numbers_reads_back_exactly(tmp_path: Path, table: list[list[
         delimiter.join(repr(v) for v in row) for row in table]
     path.write_text("\n".join(lines) + "\n")
     names = ["u", "y"] if header else ["1", "2"]
-    with case_time_limit():
+    with case_limits():
         columns = read_csv_columns(path, names)
     expected = np.array(table)
     for j, name in enumerate(names, start=1):
@@ -119,7 +119,7 @@ def test_fit_on_a_refused_csv_prints_one_error_line(tmp_path: Path, capsys, text
         assume(False)  # a file the reader takes would start a fit: not this test's business
     out = tmp_path / "model"
     capsys.readouterr()
-    with case_time_limit(60):
+    with case_limits(60):
         code = main(["fit", str(path), "--inputs", "u", "--output", "y", "--out", str(out)])
     err = capsys.readouterr().err
     lines = [line for line in err.splitlines() if line.startswith("error: ")]

@@ -12,7 +12,7 @@ import math
 from collections.abc import Callable
 from pathlib import Path
 
-from fuzzing import case_time_limit, examples
+from fuzzing import case_limits, examples
 from hypothesis import given
 from hypothesis import strategies as st
 
@@ -63,7 +63,7 @@ def test_generated_launch_arguments_give_parameters_or_one_error(launch: str,
     values = {name: default for name, (default, _) in arguments.items()}
     for name in data.draw(st.lists(st.sampled_from(sorted(arguments)), max_size=4)):
         values[name] = data.draw(TEXT, label=name)
-    with case_time_limit():
+    with case_limits():
         try:
             nodes = parameters(values)
         except (LaunchArgumentError, FileFormatError) as exc:

@@ -19,7 +19,7 @@ from typing import Any
 
 import numpy as np
 import pytest
-from fuzzing import case_time_limit, examples, mutated_bytes, mutated_json
+from fuzzing import case_limits, examples, mutated_bytes, mutated_json
 from hypothesis import given
 from hypothesis import strategies as st
 
@@ -90,7 +90,7 @@ def _case(tmp_path: Path, seed: Path) -> Path:
 def _load(loader: Callable[[Path], Any], case: Path) -> Any:
     """Load ``case``; a FileFormatError naming the directory is an answer too (None)."""
     before = {p.name: p.read_bytes() for p in case.iterdir()}
-    with case_time_limit():
+    with case_limits():
         try:
             loaded = loader(case)
         except FileFormatError as exc:
@@ -180,3 +180,16 @@ def test_intact_seed_loads(tmp_path: Path, seeds, kind: str, data: st.DataObject
     """The oracle's other half: an unedited copy loads (so refusals above mean something)."""
     seed, loader = seeds[kind]
     assert _load(loader, _case(tmp_path, seed)) is not None
+
+
+@pytest.mark.parametrize("key", ["hidden", "n_lag", "nx"])
+def test_a_huge_deep_structure_is_refused_before_allocating(tmp_path: Path, seeds,
+                                                           key: str) -> None:
+    """What make fuzz found: ``hidden: 1e9`` built the network (16 GB) before any check,
+    and the OOM killer ended the run; now the shapes are checked first."""
+    seed, loader = seeds["deep"]
+    case = _case(tmp_path, seed)
+    doc = json.loads((case / "model.json").read_text())
+    doc["structure"][key] = 10**9
+    (case / "model.json").write_text(json.dumps(doc))
+    assert _load(loader, case) is None

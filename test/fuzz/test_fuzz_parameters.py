@@ -14,7 +14,7 @@ from typing import Any
 
 import pytest
 import yaml
-from fuzzing import JSON_VALUES, case_time_limit, examples
+from fuzzing import JSON_VALUES, case_limits, examples
 from hypothesis import given
 from hypothesis import strategies as st
 
@@ -57,7 +57,7 @@ def _run(name: str, ros_args: list[str], capfd: pytest.CaptureFixture[str]) -> N
     handlers = {s: signal.getsignal(s) for s in (signal.SIGINT, signal.SIGTERM)}
     capfd.readouterr()
     try:
-        with case_time_limit(30):
+        with case_limits(30):
             code = run_node(_stopping(_node_class(name)), argv)
     finally:
         for sig, handler in handlers.items():  # run_node leaves them ignored after a stop

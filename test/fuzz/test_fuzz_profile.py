@@ -10,7 +10,7 @@ from pathlib import Path
 
 import numpy as np
 import yaml
-from fuzzing import case_time_limit, examples
+from fuzzing import case_limits, examples
 from hypothesis import example, given, settings
 from hypothesis import strategies as st
 
@@ -41,7 +41,7 @@ def profile_documents(draw: st.DrawFn) -> object:
 
 
 def _check(path: Path) -> None:
-    with case_time_limit():
+    with case_limits():
         try:
             profile = ReferenceProfile.from_yaml(path)
         except ProfileError as exc:
@@ -89,7 +89,7 @@ def test_loop_with_a_binary_profile_prints_one_error_line(tmp_path: Path, data: 
     path = tmp_path / "profile.yaml"
     path.write_bytes(data)
     capsys.readouterr()
-    with case_time_limit(60):
+    with case_limits(60):
         code = main(["loop", "--profile", str(path), "--controller", "baseline"])
     err = capsys.readouterr().err
     assert code == 2 and "Traceback" not in err, err
