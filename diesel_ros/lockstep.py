@@ -11,7 +11,7 @@ from __future__ import annotations
 
 from collections.abc import Callable, Iterable
 
-__all__ = ["SampleAck"]
+__all__ = ["ArrivalSamples", "SampleAck"]
 
 
 class SampleAck:
@@ -52,3 +52,91 @@ class SampleAck:
         if all(s >= self._clock_source for s in self._latest.values()):
             self.acked = self._clock_sim
             self._publish(self._clock_sim)
+
+
+class ArrivalSamples:
+    """Stamps and acknowledges by order of arrival, for executors without source times.
+
+    rclpy's EventsExecutor hands a callback the message alone, so :class:`SampleAck`'s
+    source-time rule cannot run there. In lockstep with the acknowledgment it need not:
+    the engine sends nothing of sample k+1 before the ack of k, so every message that
+    arrives after /clock k is of sample k and is stamped ``sim_ns`` of that /clock. The
+    one reordering left is a message of k+1 overtaking /clock k+1 on its way in; every
+    diesel_ros topic carries one message per sample, so a second message of a topic
+    within one sample is such an early one, and it is held until the next /clock stamps
+    it (``hold_repeats``; off for runs that are not paced by the ack, where nothing
+    promises a next /clock).
+
+    ``write(topic, sim_ns, data)`` receives every placed message once; ``publish(sim_ns)``
+    (when given) is called once per sample whose ``topics`` have all arrived. Messages
+    that arrive before the first /clock go to ``write`` with ``fallback()`` as their
+    time, the node's clock, as an unstamped recording would have it.
+    """
+
+    def __init__(
+        self,
+        write: Callable[[str, int, bytes], None],
+        fallback: Callable[[], int],
+        publish: Callable[[int], None] | None = None,
+        topics: Iterable[str] = (),
+        *,
+        hold_repeats: bool = True,
+    ) -> None:
+        self._write = write
+        self._fallback = fallback
+        self._publish = publish
+        self._ack_topics = frozenset(topics)
+        self._missing = set(self._ack_topics)
+        self._seen: set[str] = set()
+        self._held: list[tuple[str, bytes]] = []
+        self._hold = hold_repeats
+        self.sim_ns = -1  #: sim ns of the newest /clock (-1: none yet)
+        self.acked = -1  #: sim ns of the newest acknowledged sample (-1: none yet)
+
+    @property
+    def held(self) -> int:
+        """Messages waiting for the next /clock (early messages of the next sample)."""
+        return len(self._held)
+
+    def clock(self, sim_ns: int) -> None:
+        """A /clock arrived: what follows is of ``sim_ns`` (an older /clock is ignored).
+
+        The same /clock again (the engine re-sending sample 0 until its driver answers)
+        starts the sample over, so its repeated outputs are stamped, not held.
+        """
+        if sim_ns < self.sim_ns:
+            return
+        self.sim_ns = sim_ns
+        self._seen.clear()
+        self._missing = set(self._ack_topics)
+        held, self._held = self._held, []
+        for topic, data in held:
+            self.message(topic, data)
+        self._check()
+
+    def message(self, topic: str, data: bytes) -> None:
+        """A message of ``topic`` arrived: write it at its sample's time, or hold it."""
+        if self.sim_ns < 0:
+            self._write(topic, self._fallback(), data)
+            return
+        if topic in self._seen:
+            if self._hold:
+                self._held.append((topic, data))
+                return
+        else:
+            self._seen.add(topic)
+        self._write(topic, self.sim_ns, data)
+        if topic in self._missing:
+            self._missing.discard(topic)
+            self._check()
+
+    def flush(self) -> None:
+        """At the end: write what is held at the newest /clock (no later one will come)."""
+        held, self._held = self._held, []
+        for topic, data in held:
+            self._write(topic, self.sim_ns, data)
+
+    def _check(self) -> None:
+        if not self._missing and self.sim_ns > self.acked and self._publish is not None:
+            self.acked = self.sim_ns
+            self._publish(self.sim_ns)

@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from diesel_ros.lockstep import SampleAck
+from diesel_ros.lockstep import ArrivalSamples, SampleAck
 
 TOPICS = ("/engine/speed", "/engine/opacity", "/engine/pump_position")
 
@@ -46,3 +46,70 @@ def test_a_late_repeat_of_an_older_clock_is_ignored() -> None:
     for t in TOPICS:
         ack.message(t, 2001)
     assert sent == [100_000_000]
+
+
+def _arrival(hold: bool = True) -> tuple[ArrivalSamples, list[tuple[str, int]], list[int]]:
+    written: list[tuple[str, int]] = []
+    sent: list[int] = []
+    samples = ArrivalSamples(lambda topic, ns, _data: written.append((topic, ns)),
+                             lambda: -7, sent.append, TOPICS[:2], hold_repeats=hold)
+    return samples, written, sent
+
+
+def test_arrival_stamps_with_the_newest_clock_and_acks_a_complete_sample() -> None:
+    samples, written, sent = _arrival()
+    samples.message("/engine/speed", b"")  # before any /clock: the node's clock
+    samples.clock(0)
+    samples.message("/engine/opacity", b"")
+    assert sent == []
+    samples.message("/engine/pump_position", b"")  # recorded, not needed for the ack
+    samples.message("/engine/speed", b"")
+    assert sent == [0] and samples.acked == 0
+    samples.clock(100)
+    samples.message("/engine/speed", b"")
+    samples.message("/engine/opacity", b"")
+    assert written == [("/engine/speed", -7), ("/engine/opacity", 0),
+                       ("/engine/pump_position", 0), ("/engine/speed", 0),
+                       ("/engine/speed", 100), ("/engine/opacity", 100)]
+    assert sent == [0, 100]
+
+
+def test_a_message_that_overtakes_its_clock_waits_for_it() -> None:
+    samples, written, sent = _arrival()
+    samples.clock(0)
+    samples.message("/engine/speed", b"")
+    samples.message("/engine/opacity", b"")
+    samples.message("/engine/speed", b"k1")  # sample 1's, ahead of /clock 100
+    assert samples.held == 1 and written[-1] == ("/engine/opacity", 0)
+    samples.clock(100)
+    assert samples.held == 0 and written[-1] == ("/engine/speed", 100)
+    samples.message("/engine/opacity", b"")
+    assert sent == [0, 100]
+
+
+def test_a_repeated_clock_restarts_its_sample_and_an_old_one_is_ignored() -> None:
+    samples, written, sent = _arrival()
+    samples.clock(0)
+    samples.message("/engine/speed", b"")
+    samples.clock(0)  # sample 0 re-sent before the driver answered
+    samples.message("/engine/speed", b"")
+    assert written == [("/engine/speed", 0), ("/engine/speed", 0)] and samples.held == 0
+    samples.message("/engine/opacity", b"")
+    samples.clock(100)
+    samples.clock(0)  # late: ignored
+    samples.message("/engine/speed", b"")
+    assert written[-1] == ("/engine/speed", 100) and sent == [0]
+
+
+def test_without_holding_a_repeat_is_written_and_flush_writes_what_is_held() -> None:
+    samples, written, _ = _arrival(hold=False)
+    samples.clock(0)
+    samples.message("/engine/speed", b"")
+    samples.message("/engine/speed", b"")
+    assert written == [("/engine/speed", 0)] * 2
+    held, written2, _ = _arrival()
+    held.clock(0)
+    held.message("/engine/speed", b"")
+    held.message("/engine/speed", b"")
+    held.flush()
+    assert written2 == [("/engine/speed", 0)] * 2 and held.held == 0

@@ -1,4 +1,7 @@
-"""Recorder throughput against a bare mcap writer fed the same bytes, in one run.
+"""Recording at the loop's pace, and recorder throughput against a bare mcap writer.
+
+:func:`bench_lockstep_recording` is the figure users feel: a lossless lockstep recording
+(the recorder acknowledges every sample) against the same loop unrecorded, side by side.
 
 The recorder's figure is messages per second through the whole path in one process: a
 source node publishes bursts of samples (/clock, then six Float64 topics, as the engine
@@ -35,6 +38,69 @@ from diesel_ros.topics import ENGINE_OUTPUTS, PUMP_POSITION
 
 TOPICS = (*ENGINE_OUTPUTS, PUMP_POSITION)
 TS_NS = 100_000_000
+
+
+def bench_lockstep_recording(
+    n_samples: int = 3000, rounds: int = 2, executors: tuple[str, ...] = ("events", "single")
+) -> dict[str, float]:
+    """Lockstep samples per second recorded losslessly next to the same loop unrecorded.
+
+    What ``diesel-ros record`` runs (engine, APRBS excitation, and the recorder
+    acknowledging each sample, so the engine never outruns the bag), against the same
+    engine and excitation with no recorder, in one process on one executor. The two
+    alternate ``rounds`` times and each keeps its best round, so a busy spell of the
+    shared machine hits both alike; the first 20 samples (start-up) are left out. A
+    recorded run whose bag does not hold every sample on its k*Ts raises: a lossy rate
+    is no figure. Keys: ``{ex}_recorded_samples_per_s``, ``{ex}_unrecorded_samples_per_s``,
+    ``{ex}_recorded_over_unrecorded`` per executor, and ``samples``.
+    """
+    out: dict[str, float] = {"samples": float(n_samples)}
+    with tempfile.TemporaryDirectory(prefix="diesel_bench_") as tmp:
+        for name in executors:
+            best = {"recorded": 0.0, "unrecorded": 0.0}
+            for r in range(rounds):
+                best["unrecorded"] = max(best["unrecorded"], _lockstep_rate(
+                    None, name, n_samples))
+                bag = Path(tmp) / f"loop_{name}_{r}"
+                best["recorded"] = max(best["recorded"], _lockstep_rate(bag, name, n_samples))
+                got = read_signals(bag).n_samples
+                if got != n_samples:
+                    raise RuntimeError(f"the recorded loop kept {got} of {n_samples} samples")
+            out[f"{name}_recorded_samples_per_s"] = best["recorded"]
+            out[f"{name}_unrecorded_samples_per_s"] = best["unrecorded"]
+            out[f"{name}_recorded_over_unrecorded"] = best["recorded"] / best["unrecorded"]
+    return out
+
+
+def _lockstep_rate(bag: Path | None, executor: str, n_samples: int) -> float:
+    """Samples per second of one lockstep engine-excitation loop, recorded into ``bag``."""
+    from diesel_ros.nodes.engine import EngineNode
+    from diesel_ros.nodes.excitation import ExcitationNode
+    from diesel_ros.nodes.parameters import overrides
+    from diesel_ros.nodes.recorder import Recorder
+    from diesel_ros.system.session import LocalSession
+
+    with LocalSession(executor) as session:
+        recorder = None
+        if bag is not None:
+            recorder = session.add(Recorder, parameter_overrides=overrides(
+                output=str(bag), sample_time=TS_NS / 1e9, discovery_period=0.0,
+                acknowledge=True,
+                stamp="reception" if executor == "events" else "publication"))
+        exc = session.add(ExcitationNode, parameter_overrides=overrides(
+            signal="aprbs", seed=0, sample_time=TS_NS / 1e9))
+        session.add(EngineNode, parameter_overrides=overrides(
+            mode="lockstep", max_samples=n_samples, sample_time=TS_NS / 1e9,
+            wait_for_subscribers=1 + (bag is not None), start_delay=0.05,
+            wait_for_recorder=bag is not None))
+        session.spin_until(lambda: exc.k >= 20, 60.0, "loop start")
+        k0, t0 = exc.k, time.perf_counter()
+        session.spin_until(lambda: exc.k >= n_samples, 60.0 + n_samples * 0.05, "loop")
+        rate = (exc.k - k0) / (time.perf_counter() - t0)
+        session.drain()
+        if recorder is not None:
+            recorder.close()
+    return rate
 
 
 def bench_recorder(
@@ -187,7 +253,7 @@ def _spin_until(executor: Any, done: Any, timeout: float = 60.0) -> None:
 
 def main() -> None:
     """``python -m diesel_ros.benchmarks.recorder``: print the figures as JSON."""
-    json.dump(bench_recorder(), sys.stdout, indent=2)
+    json.dump({**bench_lockstep_recording(), **bench_recorder()}, sys.stdout, indent=2)
     print()
 
 

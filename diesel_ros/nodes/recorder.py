@@ -6,7 +6,11 @@ topic discovered under the configured prefixes, and hands the CDR bytes to
 (``stamp:=publication``, the default: the /clock value when each message was sent, exact
 however far the recorder lags) or from the node's clock when the callback runs
 (``stamp:=reception``, for the EventsExecutor, which cannot hand a callback the message
-info the stamper needs). Received and lost counts go to ``~/received`` and ``~/lost``.
+info the stamper needs: each message takes the sim time of the newest /clock received,
+:class:`diesel_ros.lockstep.ArrivalSamples`). Both stamps can acknowledge each complete
+sample on /recorder/ack for a lockstep engine; on the EventsExecutor that lossless
+recording runs at close to the unrecorded loop's rate (docs/BENCHMARKS.md, "recorder").
+Received and lost counts go to ``~/received`` and ``~/lost``.
 """
 
 from __future__ import annotations
@@ -14,6 +18,7 @@ from __future__ import annotations
 import importlib
 import sys
 import time
+from collections.abc import Callable
 from functools import partial
 from typing import Any
 
@@ -29,7 +34,7 @@ from diesel_ros.bag import BagError, BagWriter, Qos, qos_yaml
 from diesel_ros.bag.cdr import decode_clock
 from diesel_ros.bag.metadata import LOST_KEY, UNPLACED_KEY
 from diesel_ros.bag.stamp import PublicationStamper
-from diesel_ros.lockstep import SampleAck
+from diesel_ros.lockstep import ArrivalSamples, SampleAck
 from diesel_ros.nodes.options import Compression, LogStamp
 from diesel_ros.nodes.parameters import (
     ParameterError,
@@ -74,8 +79,6 @@ class Recorder(Node):
                                    "publish /recorder/ack per complete sample (lockstep)")
         ack_topics = declare_str_list(self, "ack_topics", list(ENGINE_OUTPUTS),
                                       "topics a sample needs before it is acknowledged")
-        if acknowledge and self._stamp is not LogStamp.PUBLICATION:
-            raise ParameterError("acknowledge needs stamp:=publication (message source times)")
         try:
             self._writer = BagWriter(
                 output or time.strftime("rosbag2_%Y_%m_%d-%H_%M_%S"),
@@ -94,14 +97,29 @@ class Recorder(Node):
         self.lost = 0
         self._closed = False
         self._stamper: PublicationStamper[str] = PublicationStamper(self._write, self._now_ns)
-        if self._stamp is LogStamp.PUBLICATION:
-            self.create_subscription(ClockMsg, CLOCK, self._on_clock, self._qos(RELIABLE), raw=True)
         if acknowledge and (missing := sorted(set(ack_topics) - set(self._topics))):
             raise ParameterError(f"ack_topics {missing} are not in 'topics'")
         self._ack: SampleAck | None = None
+        publish_ack: Callable[[int], None] | None = None
         if acknowledge:
             ack_pub = self.create_publisher(Int64, RECORDER_ACK, SAMPLE_QOS)
-            self._ack = SampleAck(lambda ns: ack_pub.publish(Int64(data=ns)), ack_topics)
+            ack_msg = Int64()  # one message object reused: the ack is on every sample's path
+
+            def send_ack(ns: int) -> None:
+                ack_msg.data = ns
+                ack_pub.publish(ack_msg)
+            publish_ack = send_ack
+        # Reception stamps: held repeats only under the ack, which promises a next /clock.
+        self._arrival = ArrivalSamples(self._write, self._now_ns, publish_ack,
+                                       ack_topics if acknowledge else (),
+                                       hold_repeats=acknowledge)
+        if self._stamp is LogStamp.PUBLICATION:
+            self.create_subscription(ClockMsg, CLOCK, self._on_clock, self._qos(RELIABLE), raw=True)
+            if publish_ack is not None:
+                self._ack = SampleAck(publish_ack, ack_topics)
+        else:
+            self.create_subscription(ClockMsg, CLOCK, self._on_clock_received,
+                                     self._qos(RELIABLE), raw=True)
         self._received_pub = self.create_publisher(Int64, "~/received", 10)
         self._lost_pub = self.create_publisher(Int64, "~/lost", 10)
         steady = Clock(clock_type=ClockType.STEADY_TIME)  # sim time may stand still
@@ -148,8 +166,11 @@ class Recorder(Node):
             def callback(raw: bytes, info: dict[str, Any]) -> None:
                 self._on_message(topic, raw, info)
         else:
+            arrival = self._arrival
+
             def callback(raw: bytes) -> None:
-                self._on_message_received(topic, raw)
+                self.received += 1
+                arrival.message(topic, raw)
         # Only the message-lost event: each event handler is one more entity in every
         # wait of a SingleThreadedExecutor, and the defaults add five per subscription.
         events = SubscriptionEventCallbacks(
@@ -179,9 +200,8 @@ class Recorder(Node):
         if self._ack is not None:
             self._ack.message(topic, info["source_timestamp"])
 
-    def _on_message_received(self, topic: str, raw: bytes) -> None:
-        self.received += 1
-        self._write(topic, self._now_ns(), raw)
+    def _on_clock_received(self, raw: bytes) -> None:
+        self._arrival.clock(decode_clock(raw))
 
     def _on_lost(self, topic: str, info: QoSMessageLostInfo) -> None:
         self._count_lost(topic, info.total_count_change, "reported lost by DDS")
@@ -228,6 +248,7 @@ class Recorder(Node):
             return
         self._closed = True
         self._stamper.flush()
+        self._arrival.flush()
         if self._stamper.unplaced:
             self.get_logger().warning(
                 f"{self._stamper.unplaced} message(s) sent before the first /clock not recorded"

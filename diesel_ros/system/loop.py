@@ -115,10 +115,9 @@ def loop_parameters(spec: LoopSpec) -> dict[str, dict[str, object]]:
     """
     subscribers = 1 + (spec.bag is not None) + spec.observers
     # In lockstep the engine waits for the recorder's per-sample ack, so the bag holds
-    # every sample however slow the disk (an EventsExecutor session cannot ack: it gives
-    # callbacks no source times).
-    ack = (spec.bag is not None and spec.mode == EngineMode.LOCKSTEP
-           and spec.executor != ExecutorKind.EVENTS)
+    # every sample however slow the disk (an EventsExecutor session gives callbacks no
+    # source times: its recorder stamps and acks by arrival, diesel_ros.lockstep).
+    ack = spec.bag is not None and spec.mode == EngineMode.LOCKSTEP
     params: dict[str, dict[str, object]] = {
         "reference": {"profile_file": spec.profile_file, "sample_time": spec.sample_time,
                       "opacity_lead": spec.delay, "repeat": spec.repeat},
@@ -135,6 +134,8 @@ def loop_parameters(spec: LoopSpec) -> dict[str, dict[str, object]]:
     if spec.bag is not None:
         params["recorder"] = {"output": str(spec.bag), "sample_time": spec.sample_time,
                               "topics": list(RECORDED), "acknowledge": ack,
+                              "stamp": "reception" if spec.executor == ExecutorKind.EVENTS
+                              else "publication",
                               "ack_topics": list(RECORDED)}
     return params
 

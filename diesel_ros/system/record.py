@@ -32,14 +32,15 @@ def record(out: Path, n_samples: int, *, seed: int = 0, signal: str = "aprbs",
                                         "sample_time": sample_time,
                                         "wait_for_subscribers": 2,  # recorder, excitation
                                         "start_delay": 0.05,
-                                        "wait_for_recorder": executor != "events"}
+                                        "wait_for_recorder": True}
     if noise:
         engine_params.update(REALISTIC_NOISE, noise_seed=seed + 1000)
     started = time.monotonic()
     with LocalSession(executor) as session:
         recorder = session.add(Recorder, parameter_overrides=overrides(
             output=str(out), sample_time=sample_time, discovery_period=0.0,
-            acknowledge=executor != "events"))
+            acknowledge=True,  # lossless, on either executor
+            stamp="reception" if executor == "events" else "publication"))
         exc = session.add(ExcitationNode, parameter_overrides=overrides(
             signal=signal, seed=seed, sample_time=sample_time, **(excitation or {})))
         session.add(EngineNode, parameter_overrides=overrides(**engine_params))

@@ -37,6 +37,23 @@ def test_record_bag_is_complete(tmp_path: Path) -> None:
     _complete(tmp_path / "bag", 300, SIGNALS[:6])
 
 
+def test_record_on_the_events_executor_is_complete_and_equal(tmp_path: Path) -> None:
+    # arrival stamps and their ack: the same bag as the source-time stamps give
+    record(tmp_path / "single", 200, seed=3)
+    record(tmp_path / "events", 200, seed=3, executor="events")
+    _complete(tmp_path / "events", 200, SIGNALS[:6])
+    single, events = read_signals(tmp_path / "single"), read_signals(tmp_path / "events")
+    for name in SIGNALS[:6]:
+        assert list(events.signals[name]) == list(single.signals[name]), name
+
+
+def test_one_process_events_loop_bag_is_complete(tmp_path: Path) -> None:
+    spec = _spec(tmp_path / "bag", 150)
+    spec.executor = "events"
+    run_loop(spec)
+    _complete(tmp_path / "bag", 150)
+
+
 def test_one_process_loop_bag_is_complete(tmp_path: Path) -> None:
     run_loop(_spec(tmp_path / "bag", 120))
     _complete(tmp_path / "bag", 120)

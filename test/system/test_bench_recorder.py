@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from diesel_ros.benchmarks.recorder import bench_recorder
+from diesel_ros.benchmarks.recorder import bench_lockstep_recording, bench_recorder
 
 
 def test_bench_recorder_reports_rates_and_ratios() -> None:
@@ -15,3 +15,12 @@ def test_bench_recorder_reports_rates_and_ratios() -> None:
         )
     assert result["single_stamps_exact"] == 1.0  # publication stamps are exact under bursts
     assert result["messages"] == 300 * 6
+
+
+def test_bench_lockstep_recording_puts_both_loops_side_by_side() -> None:
+    result = bench_lockstep_recording(n_samples=120, rounds=1, executors=("events",))
+    assert result["samples"] == 120
+    recorded, unrecorded = (result["events_recorded_samples_per_s"],
+                            result["events_unrecorded_samples_per_s"])
+    assert recorded > 0 and unrecorded > 0
+    assert result["events_recorded_over_unrecorded"] == recorded / unrecorded
