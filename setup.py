@@ -45,6 +45,8 @@ INSTALL_REQUIRES = [
     "numpy>=1.26,<3",
     "scipy>=1.11,<2",
     "threadpoolctl>=3.1,<4",
+    # live progress bars on a terminal (diesel_ros.progress)
+    "tqdm>=4.60,<5",
     "numba>=0.59",
     "matplotlib>=3.7,<4",
     "PyYAML>=6.0,<7",

@@ -36,6 +36,7 @@ ROSDEP_KEYS: dict[str, str | None] = {
     "zstandard": None,
     "lz4": None,
     "threadpoolctl": None,
+    "tqdm": "python3-tqdm",
 }
 #: Keys of package.xml that are ROS packages (resolved from the distribution file, not a
 #: pip requirement of setup.py: the ``[ros]`` extra or the ROS install provides them).

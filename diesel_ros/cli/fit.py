@@ -10,13 +10,13 @@ from __future__ import annotations
 
 import argparse
 import json
-import sys
 import time
 from dataclasses import replace
 from pathlib import Path
 from typing import Any
 
 from diesel_ros.cli._run import CommandError, guarded
+from diesel_ros.progress import Progress, Report
 
 #: Default ``--budget`` (s): the whole default search of a few inputs and some thousand
 #: samples fits in it on 2 busy cores, with room for the restarts of the chosen structure.
@@ -114,9 +114,8 @@ def run(args: argparse.Namespace) -> int:
     started = time.monotonic()
     experiments = load_experiments(args.data, args.inputs, args.output)
 
-    def say(msg: str) -> None:
-        if not args.quiet:
-            print(msg, file=sys.stderr, flush=True)
+    # The Progress itself goes down to the selection, so that it can show a bar there.
+    say: Report = (lambda _msg: None) if args.quiet else Progress()
 
     say(f"fit: {len(experiments)} experiment(s), "
         f"{sum(e.n_samples for e in experiments)} samples, kind {args.kind}")

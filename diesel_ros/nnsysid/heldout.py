@@ -40,7 +40,7 @@ from typing import Any
 
 import numpy as np
 
-from ..progress import Report
+from ..progress import Report, expect
 from .blas import on_one_blas_thread
 from .errors import IdentificationError
 from .nnoe import NNOE
@@ -269,7 +269,9 @@ class _Stages:
     def run(self, stage: str, cands: list[_Candidate]) -> _Candidate | None:
         """The stage's pick among ``cands`` scored in time; None when none was."""
         rows = []
-        for cand in sorted(dict.fromkeys(cands), key=lambda c: c.model(self.space, 1).n_params):
+        order = sorted(dict.fromkeys(cands), key=lambda c: c.model(self.space, 1).n_params)
+        expect(self.say, sum(c not in self.done for c in order), f"nnoe {stage}")
+        for cand in order:
             if cand not in self.done and not self._try(stage, cand):
                 continue
             rows.append(self.done[cand])

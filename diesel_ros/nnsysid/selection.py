@@ -19,7 +19,7 @@ from typing import Any
 
 import numpy as np
 
-from ..progress import Report
+from ..progress import Report, expect
 from .blas import on_one_blas_thread
 from .errors import IdentificationError
 from .nnoe import NNOE, check_structure
@@ -178,6 +178,7 @@ class _Fitter:
     def run(self, pool: FitPool, jobs: list[FitJob]) -> Iterator[FitOutcome]:
         """The outcomes of ``jobs``, in job order, with one progress line per fit."""
         done = [0]
+        expect(self.say, len(jobs), "fits")
 
         def on_done(outcome: FitOutcome) -> None:
             done[0] += 1

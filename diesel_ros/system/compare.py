@@ -33,7 +33,6 @@ from __future__ import annotations
 import concurrent.futures as cf
 import json
 import multiprocessing
-import sys
 from collections.abc import Callable, Iterator, Sequence
 from contextlib import contextmanager
 from dataclasses import dataclass, field, replace
@@ -42,6 +41,7 @@ from typing import Any
 
 import numpy as np
 
+from diesel_ros.progress import Progress, expect
 from diesel_ros.system.compare_jobs import Job, cross_check, run_job, with_out
 from diesel_ros.system.compare_report import fronts, nmpc_stats
 
@@ -76,8 +76,7 @@ class CompareConfig:
     route: str = "core"  #: the bulk's route: "core" (ROS-free) or "nodes"
     law: str = ""  #: NN_U's learning law ("paper" or "robust"); "" = the controller's default
     cross_check: bool = True  #: one job per (plant, controller) through the nodes too
-    report: Callable[[str], None] = field(
-        default=lambda line: print(line, file=sys.stderr, flush=True))
+    report: Callable[[str], None] = field(default_factory=Progress)  #: lines or a bar
 
     @classmethod
     def quick(cls, model: Path, out: Path, **kw: Any) -> CompareConfig:
@@ -141,6 +140,7 @@ def fan_out(pool: cf.Executor, jobs: Sequence[Job], report: Callable[[str], None
     """
     futures = {pool.submit(run_job, job): i for i, job in enumerate(jobs)}
     total = sum(len(job.evaluate) for job in jobs)
+    expect(report, total, what)  # a bar of the runs on a terminal
     done = 0
     results: list[list[dict[str, Any]]] = [[] for _ in jobs]
     try:
