@@ -50,11 +50,29 @@ def _physics_compiled_vs_interpreted() -> dict[str, float]:
             "compiled": compiled["compiled"] and not interpreted["compiled"]}
 
 
+def source_version(root: Path | None = None) -> str:
+    """The commit of the code benchmarked: ``git describe --always --dirty`` of the tree.
+
+    ``-dirty`` marks a run of uncommitted changes, whose figures belong to no commit
+    (test/test_benchmarks_file.py refuses a committed file that says so); outside a git
+    checkout (an installed package) the version is ``unknown``.
+    """
+    for where in ([root] if root else [Path(__file__).resolve().parents[2], Path.cwd()]):
+        try:
+            done = subprocess.run(["git", "-C", str(where), "describe", "--always", "--dirty",
+                                   "--abbrev=40"], capture_output=True, text=True, timeout=30)
+        except (OSError, subprocess.TimeoutExpired):
+            continue
+        if done.returncode == 0 and done.stdout.strip():
+            return done.stdout.strip()
+    return "unknown"
+
+
 def _run(name: str, fn: Callable[[], dict[str, Any]], results: dict[str, Any]) -> None:
-    print(f"== {name}", flush=True)
+    print(f"== {name} (load average {os.getloadavg()[0]:.1f})", flush=True)
     t0 = time.perf_counter()
     try:
-        results[name] = fn()
+        results[name] = {**fn(), "load_average_1min_after": os.getloadavg()[0]}
     except Exception as exc:  # a broken benchmark is reported, the others still run
         results[name] = {"error": f"{type(exc).__name__}: {exc}"}
     print(json.dumps(results[name], indent=2, default=str), f"({time.perf_counter() - t0:.0f} s)",
@@ -75,7 +93,8 @@ def main() -> None:
     from diesel_ros.ros_env import localhost_environment
 
     localhost_environment(claim=True)
-    from diesel_ros.benchmarks import dds, realtime
+    from diesel_ros.benchmarks import SECTIONS, dds, realtime
+    from diesel_ros.benchmarks.compare import bench_compare
     from diesel_ros.benchmarks.control_step import bench_control_step
     from diesel_ros.benchmarks.nmpc import bench_nmpc
     from diesel_ros.benchmarks.nnoe import (
@@ -84,13 +103,17 @@ def main() -> None:
         bench_nnoe,
         bench_nnoe_plain_api,
     )
-    from diesel_ros.benchmarks.recorder import bench_recorder
+    from diesel_ros.benchmarks.recorder import bench_lockstep_recording, bench_recorder
     from diesel_ros.benchmarks.startup import run as bench_startup
     from diesel_ros.system.share import default_model
 
+    version = source_version()  # before the run: the code that ran, not what came after
+    load_start = os.getloadavg()[0]
     results: dict[str, Any] = {}
     _run("physics core", _physics_compiled_vs_interpreted, results)
     _run("lockstep vs ping-pong (two processes)", dds.run, results)
+    _run("lockstep recorded (lossless) vs unrecorded, one process", bench_lockstep_recording,
+         results)
     _run("recorder vs bare mcap writer", bench_recorder, results)
     _run("NNOE fit vs scipy MINPACK", bench_nnoe, results)
     _run("NNOE plain API vs OPENBLAS_NUM_THREADS=1, NNSYSID case", bench_nnoe_plain_api,
@@ -103,9 +126,14 @@ def main() -> None:
     _run("realtime mode 100 Hz", lambda: realtime.run(100.0, args.realtime_seconds), results)
     _run("start-up: nodes vs a bare rclpy node; ros2 launch to the first sample",
          bench_startup, results)
+    _run("compare --quick wall time vs its runs' own time", lambda: bench_compare(default_model()),
+         results)
+    missing = [name for name in SECTIONS if name not in results]
+    assert not missing, f"benchmarks/__init__.py SECTIONS names no run: {missing}"
     args.out.parent.mkdir(parents=True, exist_ok=True)
     header = (f"<!-- written by `make bench` on {time.strftime('%Y-%m-%d %H:%M')} "
-              f"({platform.machine()}, {platform.python_version()}) -->\n")
+              f"({platform.machine()}, {platform.python_version()}) "
+              f"from commit {version} at load average {load_start:.1f} -->\n")
     body = "\n".join(f"### {name}\n\n```json\n{json.dumps(r, indent=2, default=str)}\n```\n"
                      for name, r in results.items())
     marker = "<!-- measured -->"
