@@ -70,6 +70,8 @@ class Recorder(Node):
         interval = declare_float(self, "chunk_interval", 10.0, 0.0, 1e6, "sim s per chunk")
         ts = declare_float(self, "sample_time", 0.0, 0.0, 3600.0, "Ts in s (0: infer)")
         fsync = declare_bool(self, "fsync", False, "fsync each chunk (survives power loss)")
+        open_fraction = declare_float(self, "max_open_fraction", 0.005, 0.0, 1.0,
+                                      "most of the messages written a kill may lose (1: off)")
         acknowledge = declare_bool(self, "acknowledge", False,
                                    "publish /recorder/ack per complete sample (lockstep)")
         ack_topics = declare_str_list(self, "ack_topics", list(ENGINE_OUTPUTS),
@@ -84,6 +86,7 @@ class Recorder(Node):
                 chunk_interval_ns=round(interval * 1e9),
                 sample_time_ns=round(ts * 1e9) or None,
                 fsync=fsync,
+                max_open_fraction=open_fraction if open_fraction < 1.0 else None,
             )
         except BagError as exc:
             raise ParameterError(f"parameter 'output': {exc}") from exc

@@ -68,7 +68,8 @@ def test_every_sample_reads_back_with_rosbags_mcap_and_rclpy(
     executor, spin, ros_context, tmp_path
 ) -> None:
     n = 120
-    recorder, engine = _start(executor, spin, ros_context, tmp_path / "bag", chunk_interval=3.0)
+    recorder, engine = _start(executor, spin, ros_context, tmp_path / "bag", chunk_interval=3.0,
+                              max_open_fraction=1.0)  # chunks by the interval alone
     _run(executor, spin, recorder, engine, n, burst=40)  # the recorder lags a whole burst
     live_hash = str(engine.node.get_publishers_info_by_topic(topics.SPEED)[0].topic_type_hash)
     recorder.close()
