@@ -19,7 +19,7 @@ from typing import Any
 
 import numpy as np
 
-from ..progress import Report
+from ..progress import Report, expect
 from .blas import on_one_blas_thread
 from .errors import IdentificationError
 from .nnoe import NNOE, check_structure
@@ -51,6 +51,12 @@ class FitSettings:
     narx_iter: int = 50
     rel_tol: float = 1e-7
     seed: int = 0
+
+    def model(self, structure: Structure, hidden: int) -> NNOE:
+        """An unfitted NNOE of ``structure`` and ``hidden`` units, trained these ways."""
+        na, nb, nk = structure
+        return NNOE(na, list(nb), list(nk), int(hidden), self.weight_decay, self.seed,
+                    restarts=self.restarts, narx_iter=self.narx_iter, rel_tol=self.rel_tol)
 
 
 @dataclass
@@ -166,25 +172,13 @@ class _Fitter:
     def job(self, name: str, structure: Structure, hidden: int, stage: str) -> FitJob:
         """One fit of output ``name``; the tag carries what the report needs."""
         prob, st = self.problems[name], self.settings
-        return FitJob(
-            prob.u,
-            prob.y,
-            structure[0],
-            structure[1],
-            structure[2],
-            int(hidden),
-            weight_decay=st.weight_decay,
-            seed=st.seed,
-            restarts=st.restarts,
-            max_iter=st.max_iter,
-            narx_iter=st.narx_iter,
-            rel_tol=st.rel_tol,
-            tag=(stage, name, structure, int(hidden)),
-        )
+        return FitJob(prob.u, prob.y, st.model(structure, hidden), st.max_iter,
+                      tag=(stage, name, structure, int(hidden)))
 
     def run(self, pool: FitPool, jobs: list[FitJob]) -> Iterator[FitOutcome]:
         """The outcomes of ``jobs``, in job order, with one progress line per fit."""
         done = [0]
+        expect(self.say, len(jobs), "fits")
 
         def on_done(outcome: FitOutcome) -> None:
             done[0] += 1
