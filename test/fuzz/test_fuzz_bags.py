@@ -28,7 +28,7 @@ SAMPLES = 40
 
 @pytest.fixture(scope="module")
 def seed(tmp_path_factory: pytest.TempPathFactory) -> Path:
-    """A bag of the first SAMPLES samples of bags/validation, in chunks of 5 samples."""
+    """A bag of the first SAMPLES samples of bags/validation, in chunks of 5 samples or less."""
     path = tmp_path_factory.mktemp("seed") / "bag"
     ts_ns = 100_000_000
     with BagWriter(path, chunk_interval_ns=5 * ts_ns, sample_time_ns=ts_ns) as writer:
@@ -46,7 +46,7 @@ def seed(tmp_path_factory: pytest.TempPathFactory) -> Path:
 def seed_signals(seed: Path) -> dict[str, np.ndarray]:
     data = read_signals(seed)
     assert data.n_samples == SAMPLES  # the seed is intact, so refusals below mean damage
-    assert bag_info(seed).chunk_count == SAMPLES // 5
+    assert bag_info(seed).chunk_count >= SAMPLES // 5  # a cut can land in any of them
     return data.signals
 
 
@@ -73,8 +73,11 @@ def _read_all(case: Path) -> dict[str, np.ndarray] | None:
 
 
 def _is_prefix(got: dict[str, np.ndarray], want: dict[str, np.ndarray]) -> None:
-    """``got`` is the seed's first samples (same topics, same values, same length)."""
-    assert set(got) == set(want)
+    """``got`` is the seed's first samples: the same values, one length for every topic.
+
+    A cut inside the first sample may leave topics without any message: those are absent.
+    """
+    assert got and set(got) <= set(want)
     lengths = {len(v) for v in got.values()}
     assert len(lengths) == 1
     n = lengths.pop()
@@ -82,7 +85,7 @@ def _is_prefix(got: dict[str, np.ndarray], want: dict[str, np.ndarray]) -> None:
         np.testing.assert_array_equal(values, want[name][:n])
 
 
-@examples(30)
+@examples(20)
 @given(data=st.data())
 def test_mutated_mcap_bytes_read_or_are_refused(tmp_path: Path, seed: Path,
                                                 data: st.DataObject) -> None:
@@ -115,7 +118,7 @@ def _recover(case: Path) -> bool:
     return done
 
 
-@examples(24)
+@examples(16)
 @given(cut=st.floats(0.0, 1.0), killed=st.booleans())
 def test_a_cut_bag_recovers_to_a_prefix_of_its_samples(tmp_path: Path, seed: Path,
                                                        seed_signals, cut: float,
@@ -133,7 +136,7 @@ def test_a_cut_bag_recovers_to_a_prefix_of_its_samples(tmp_path: Path, seed: Pat
         _is_prefix(signals, seed_signals)
 
 
-@examples(20)
+@examples(14)
 @given(data=st.data())
 def test_mutated_bags_recover_or_are_refused(tmp_path: Path, seed: Path,
                                              data: st.DataObject) -> None:

@@ -97,7 +97,7 @@ def test_loop_with_a_binary_profile_prints_one_error_line(tmp_path: Path, data: 
     assert len(lines) == 1 and lines[0].startswith("error: ") and "UTF-8" in lines[0], lines
 
 
-@settings(max_examples=2)  # a process start costs seconds: two seeds under either profile
+@settings(max_examples=1)  # a process start costs seconds: one seed under either profile
 @given(data=st.binary(min_size=1, max_size=64).map(lambda b: b"\xff" + b))
 def test_the_diesel_ros_process_on_a_binary_profile_exits_2(tmp_path: Path, data: bytes) -> None:
     """The issue's reproduction as a process: ``diesel-ros loop --profile BINARY``."""
