@@ -1,11 +1,12 @@
 """Wall time of ``diesel-ros compare --quick`` against the work inside it, in one run.
 
 The figure users wait for is the command's wall time. Beside it: the summed wall time of
-its runs (what one worker would take, each run timed where it ran) and the engine time
-they simulate. ``parallel_speedup`` = summed run time / wall time says what the worker
-pool buys on this machine (at most ``workers``); ``x_real_time`` = engine seconds / wall
-seconds what the whole command delivers. A full compare (10 seeds, 4 profiles) does the
-same work 40-odd times over; docs/COMPARE.md quotes its wall time from its own run.
+its evaluated runs' loops (each timed where it ran) and the engine time they simulate.
+``runs_share_of_wall`` = summed loop time / wall time says how much of the wait is the
+closed loops themselves (the rest: NN_U's training passes, spawning the workers, the
+figures); ``x_real_time`` = engine seconds / wall seconds what the whole command
+delivers. A full compare (more seeds and profiles) does the same kind of work many times
+over; docs/COMPARE.md quotes its wall time from its own run.
 """
 
 from __future__ import annotations
@@ -38,7 +39,8 @@ def bench_compare(model: Path, workers: int = 2,
         "wall_s": wall,
         "runs": len(runs),
         "summed_run_wall_s": run_s,
-        "parallel_speedup": run_s / wall,
+        # the evaluated runs' own loops; the rest is NN_U's training passes, worker start-up
+        "runs_share_of_wall": run_s / wall,
         "nmpc_solve_cpu_ms_p99": result["nmpc"].get("solve_cpu_ms_p99"),
         "nmpc_solve_cpu_ms_median": result["nmpc"].get("solve_cpu_ms_median"),
         "load_average_1min": os.getloadavg()[0],

@@ -92,7 +92,7 @@ def _lockstep_rate(bag: Path | None, executor: str, n_samples: int) -> float:
         session.add(EngineNode, parameter_overrides=overrides(
             mode="lockstep", max_samples=n_samples, sample_time=TS_NS / 1e9,
             wait_for_subscribers=1 + (bag is not None), start_delay=0.05,
-            wait_for_recorder=bag is not None))
+            wait_for_recorder=bag is not None, executor=executor))
         session.spin_until(lambda: exc.k >= 20, 60.0, "loop start")
         k0, t0 = exc.k, time.perf_counter()
         session.spin_until(lambda: exc.k >= n_samples, 60.0 + n_samples * 0.05, "loop")

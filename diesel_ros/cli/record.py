@@ -33,7 +33,8 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
     p.add_argument("--high", type=float, default=0.8, help="highest pump position")
     p.add_argument("--min-hold", type=float, default=0.5, help="shortest hold, s (aprbs/prbs)")
     p.add_argument("--max-hold", type=float, default=6.0, help="longest hold, s (aprbs/prbs)")
-    p.add_argument("--executor", default="single", choices=("single", "events"))
+    # events: lossless too (the recorder stamps and acks by arrival), about twice as fast
+    p.add_argument("--executor", default="events", choices=("single", "events"))
     add_force(p)
     p.set_defaults(func=guarded(run))
 

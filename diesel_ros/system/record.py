@@ -32,7 +32,9 @@ def record(out: Path, n_samples: int, *, seed: int = 0, signal: str = "aprbs",
                                         "sample_time": sample_time,
                                         "wait_for_subscribers": 2,  # recorder, excitation
                                         "start_delay": 0.05,
-                                        "wait_for_recorder": True}
+                                        "wait_for_recorder": True,
+                                        # its command callback: with or without message info
+                                        "executor": executor}
     if noise:
         engine_params.update(REALISTIC_NOISE, noise_seed=seed + 1000)
     started = time.monotonic()
