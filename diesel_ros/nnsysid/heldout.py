@@ -9,12 +9,18 @@ record, or cross-validation over records), the quantity the final model is used 
 The search runs in stages, each keeping the best of the previous one:
 
 1. the delay of each input, by the held-out free-run error of linear ARX models
-   (milliseconds each, so a wide range of delays is cheap);
+   (milliseconds each, so a wide range of delays is cheap; with several inputs a second
+   sweep revisits each delay with the others' choices);
 2. the orders (na, nb) of the NNOE at a generous hidden-unit count;
 3. the hidden-unit count;
-4. the weight decay, alpha = c * e'e of the chosen decay-free fit (normalised units), so
+4. beyond the grid, when the pick sits on its edge and the held-out data is long enough
+   to tell a real gain from chance (:func:`_extend`);
+5. the weight decay, alpha = c * e'e of the chosen decay-free fit (normalised units), so
    the same c means the same balance of fit and decay on records of any length and
-   noise level (c = 0.01: the decay term of unit weights is a hundredth of the error).
+   noise level (c = 0.01: the decay term of unit weights is a hundredth of the error);
+6. the seed: the chosen structure from further random starts, the lowest held-out RMSE
+   kept (a start is a draw: on the Narendra system three seeds of one structure gave
+   held-out RMSEs 0.081, 0.081 and 0.077).
 
 On short records (at most ``joint_below`` samples in all, where a fit takes a fraction
 of a second) stages 2 and 3 are one joint grid of orders and hidden-unit counts instead:
@@ -23,16 +29,24 @@ that overfit most.
 
 At each stage the smallest model (fewest parameters) within ``tolerance`` of the lowest
 held-out RMSE wins: a larger network must earn its parameters on unseen data. The FPE of
-each candidate on its training part is reported beside the held-out RMSE. The chosen
-structure is trained again on all the data, by the same procedure (iterations, restarts)
-the held-out data judged: training longer than that is not what was validated, and on
-the shipped opacity record 200 iterations and 2 restarts gave a model that fits its
-training data (FIT 91 %) and diverges on the validation record (FIT -294 %, measured),
-where 100 iterations and 1 restart give 90.7 %.
+each candidate on its training part is reported beside the held-out RMSE. With several
+folds, a candidate whose RMSE after its first folds is ``abandon`` (1.5) times the best
+so far is not trained on the others (it cannot become the pick).
+
+**Budget.** With ``SearchSpace.budget`` (seconds), candidates run cheapest first, and one
+is skipped (and listed in the report with the reason) when its estimated cost plus the
+final fit's would end past the budget; the first candidate always runs. The final fit
+trains the chosen structure on all the data by the procedure the held-out data judged
+(the same iterations; training longer is not what was validated: on the shipped opacity
+record 200 iterations and 2 restarts gave a model that fits its training data, FIT 91 %,
+and diverges on the validation record, FIT -294 %, where 100 iterations and one start
+gave 90.7 %, measured), from as many starts as the budget left allows
+(:func:`_final_restarts`, at the same 100 iterations), the held-out seed first.
 """
 
 from __future__ import annotations
 
+import itertools
 import time
 from collections.abc import Sequence
 from dataclasses import asdict, dataclass, field, replace
@@ -56,7 +70,9 @@ class SearchSpace:
     the system); None lets the search choose it. ``decays`` are the c of the module
     docstring. ``budget`` is the wall time in seconds the whole selection may use, the
     final fit on all the data included (None: no limit). ``seed_restarts`` is how many
-    seeds the chosen structure is tried with (the best on held-out data is kept);
+    seeds the chosen structure is tried with (the best on held-out data is kept), and
+    ``final_restarts_max`` the most starts the final fit makes when the budget leaves time
+    for them (:func:`_final_restarts`);
     ``abandon`` stops scoring a candidate whose held-out RMSE over its first folds is
     more than that factor above the best so far.
     """
@@ -80,6 +96,8 @@ class SearchSpace:
     hidden: int | None = None
     budget: float | None = None
     seed_restarts: int = 3
+    final_restarts_max: int = 5
+    blocks: int = 3
     abandon: float = 1.5
 
     def check(self) -> None:
@@ -97,6 +115,8 @@ class SearchSpace:
             raise IdentificationError(f"seed_restarts must be >= 1, got {self.seed_restarts}")
         if not self.abandon > 1:
             raise IdentificationError(f"abandon must be a factor above 1, got {self.abandon}")
+        if self.blocks < 1:
+            raise IdentificationError(f"blocks must be >= 1, got {self.blocks}")
         if not 0 < self.tail < 1:
             raise IdentificationError(f"tail must be between 0 and 1, got {self.tail}")
 
@@ -193,7 +213,7 @@ def _score(
     return {
         **asdict(cand), "n_params": probe.n_params,
         "heldout_rmse": float(np.sqrt(sse / n)), "fpe": float(np.mean(fpes)),
-        "train_mse_normalised": float(np.mean(mse_n)), "fold_rmse": fold_rmse,
+        "train_mse_normalised": float(np.mean(mse_n)), "fold_rmse": fold_rmse, "n_held": n,
         "abandoned": abandoned, "seconds": round(time.perf_counter() - started, 3),
     }
 
@@ -259,12 +279,15 @@ class _Stages:
     def best_rmse(self) -> float:
         return self.done[self.best]["heldout_rmse"] if self.best is not None else float("inf")
 
-    def final_cost(self, cand: _Candidate) -> float:
-        """Estimated seconds of the final fit of ``cand`` on all the data."""
+    def final_cost(self, cand: _Candidate, restarts: int | None = None) -> float:
+        """Estimated seconds of the final fit of ``cand`` on all the data.
+
+        ``restarts`` starts (default: the fewest the final fit makes, ``final_restarts``).
+        """
         p = cand.model(self.space, 1).n_params
         ratio = self.space.final_max_iter / max(self.space.max_iter, 1)
-        return self.clock.cost(p, self.n_all) * ratio * (
-            self.space.final_restarts / max(self.space.restarts, 1))
+        starts = self.space.final_restarts if restarts is None else restarts
+        return self.clock.cost(p, self.n_all) * ratio * starts / max(self.space.restarts, 1)
 
     def run(self, stage: str, cands: list[_Candidate]) -> _Candidate | None:
         """The stage's pick among ``cands`` scored in time; None when none was."""
@@ -339,7 +362,7 @@ def _select(segments: Sequence[Segment], space: SearchSpace, say: Report) -> Sel
     """:func:`select_nnoe` with its defaults resolved."""
     started = time.perf_counter()
     clock = _Clock(space.budget, started)
-    folds = make_folds(segments, space.tail)
+    folds = search_folds(segments, space)
     n_u = segments[0][0].shape[1]
     skip = max_candidate_lag(space, n_u)
     delays, delay_rows = _delays(folds, space, n_u, skip)
@@ -359,10 +382,55 @@ def _select(segments: Sequence[Segment], space: SearchSpace, say: Report) -> Sel
         f"skipped for the budget)")
     probe = best.model(space, 1, final=True)
     final = best.model(space, _residual_count(segments, probe.max_lag), final=True)
+    final.set_params(restarts=_final_restarts(stages, space, best))
+    say(f"nnoe: {final.restarts} start(s) of the final fit (the held-out seed first; the "
+        f"lowest training criterion is kept)")
     final.fit_segments(segments, space.final_max_iter)
     return Selection(final, chosen["heldout_rmse"], stages.table, delay_rows,
                      time.perf_counter() - started, stages.skipped, chosen["fold_rmse"],
                      space.budget)
+
+
+def search_folds(segments: Sequence[Segment], space: SearchSpace) -> list[Fold]:
+    """The held-out splits the search judges on.
+
+    Several records: cross-validation over records. A single record of at least
+    ``blocks * MIN_BLOCK`` samples is cut into ``blocks`` contiguous blocks, each a
+    separate record (no regressor reaches across a cut), and each block is held out once:
+    one tail of a single record is one draw of the excitation, and on the Duffing record
+    of the benchmark the candidate that free-ran best on its last quarter (RMSE 0.013)
+    free-ran at 0.064 on a fresh record, where one with twice its held-out error ranked
+    4th reached 0.016. Otherwise the time-ordered tail (``tail``).
+    """
+    if len(segments) == 1 and space.blocks > 1 and len(segments[0][1]) >= space.blocks * MIN_BLOCK:
+        u, y = segments[0]
+        edges = np.linspace(0, len(y), space.blocks + 1).round().astype(int)
+        parts = [(u[a:b], y[a:b]) for a, b in itertools.pairwise(edges)]
+        return make_folds(parts, space.tail, max_folds=space.blocks)
+    return make_folds(segments, space.tail)
+
+
+#: Fewest samples of a block when :func:`search_folds` cuts a single record.
+MIN_BLOCK = 400
+
+
+def _final_restarts(stages: _Stages, space: SearchSpace, best: _Candidate) -> int:
+    """Starts of the final fit: ``final_restarts``, more as the budget left allows.
+
+    The final fit on all the data has no held-out data to judge its starts by, so it
+    keeps the one of lowest training criterion (what ``NNOE.fit`` does); its first start
+    is the seed the held-out data chose. On the Narendra system (1000 samples, the chosen
+    na = nb = 2 and 10 units) the free-run test RMSE was 0.076 with one start, 0.066 with
+    3 and 0.057 with 5 (measured), so the time left is spent there, up to
+    ``final_restarts_max``.
+    """
+    low, high = space.final_restarts, max(space.final_restarts, space.final_restarts_max)
+    if space.budget is None:
+        return low
+    left = space.budget - stages.clock.elapsed()
+    per_start = stages.final_cost(best, 1)
+    fits = int(left // per_start) if per_start > 0 else high
+    return int(min(max(fits, low), high))
 
 
 def _structure(stages: _Stages, space: SearchSpace, delays: tuple[int, ...],
@@ -387,11 +455,22 @@ def _extend(stages: _Stages, space: SearchSpace, best: _Candidate) -> _Candidate
 
     A pick at the largest hidden-unit count or the largest orders says the grid stopped
     too early for this system: one step further (1.5 times the units; one more past
-    output and input sample) is tried, up to ``EXTEND_STEPS`` times, and kept only on a
-    held-out gain (the smallest-within-tolerance rule, as everywhere).
+    output and input sample, or two input samples one delay earlier) is tried, up to
+    ``EXTEND_STEPS`` times, and kept only on a
+    held-out gain larger than the held-out estimate can resolve: beyond the grid the
+    search is no longer comparing candidates a user offered, so it wants evidence. The
+    relative standard error of an RMSE over n independent errors is about 1 / sqrt(2 n);
+    free-run errors are correlated, so the gain must exceed 2 / sqrt(n) (and twice the
+    tolerance), and on fewer than ``EXTEND_MIN_HELD`` held-out samples the grid is not
+    left at all (on 300 noisy Narendra samples, 75 held out, one more order won the
+    held-out tail by 24 % and simulated unstably on fresh data: measured).
     """
     n_u = len(best.nb)
     top = max(_orders(space), key=lambda o: (o[0] + o[1], o))
+    n_held = stages.done[best]["n_held"]
+    if n_held < EXTEND_MIN_HELD:
+        return best
+    margin = max(2.0 * space.tolerance, 2.0 / np.sqrt(n_held))
     for _ in range(EXTEND_STEPS):
         cands = []
         if space.hidden is None and best.hidden >= max(space.hidden_candidates):
@@ -399,10 +478,16 @@ def _extend(stages: _Stages, space: SearchSpace, best: _Candidate) -> _Candidate
         if (space.na is None and space.nb is None and best.na >= top[0]
                 and best.nb[0] >= top[1]):
             cands.append(replace(best, na=best.na + 1, nb=(best.nb[0] + 1,) * n_u))
+            if min(best.nk) > 0:  # the linear delay may sit past the first sample that acts
+                cands.append(replace(best, na=best.na + 1, nb=(best.nb[0] + 2,) * n_u,
+                                     nk=tuple(k - 1 if k > 0 else k for k in best.nk)))
         if not cands:
             break
         new = stages.run("extend", [best, *cands])
-        if new is None or new == best:
+        if new is None or new == best or not (
+                stages.done[new]["heldout_rmse"]
+                < (1.0 - margin) * stages.done[best]["heldout_rmse"]):
+            stages.best = best
             break
         best = new
         top = (max(top[0], best.na), max(top[1], best.nb[0]))
@@ -411,7 +496,9 @@ def _extend(stages: _Stages, space: SearchSpace, best: _Candidate) -> _Candidate
 
 #: How many times :func:`_extend` may step beyond the grid; the held-out errors of every
 #: candidate are counted after the largest lag this allows, so all are judged alike.
-EXTEND_STEPS = 2
+EXTEND_STEPS = 3
+#: Fewest held-out samples (after the lags) for :func:`_extend` to leave the grid.
+EXTEND_MIN_HELD = 500
 
 
 def _orders(space: SearchSpace) -> list[tuple[int, int]]:
@@ -463,10 +550,19 @@ def _delays(
                 trial = [*nk[:i], d, *nk[i + 1 :]]
                 scores[d] = _linear_heldout(folds, trial, skip)
                 rows.append({"sweep": sweep, "input": i, "nk": d, "heldout_rmse": scores[d]})
-            nk[i] = min(scores, key=lambda d: (scores[d], d))
+            best = min(scores.values())
+            nk[i] = min(d for d, v in scores.items() if v <= best * (1.0 + DELAY_TOLERANCE))
         if nk == before:
             break
     return tuple(nk), rows
+
+
+#: A delay within this fraction of the best linear held-out RMSE is preferred when smaller:
+#: a delay too small costs the network one useless input sample, one too large loses the
+#: input's first effect, and a linear model of a nonlinear system ranks them only roughly
+#: (on the benchmark's Duffing oscillator, which acts after one sample, the linear fits'
+#: best delay was 2, and the NNOE at delay 2 free-ran at 5 times the error of delay 1).
+DELAY_TOLERANCE = 0.05
 
 
 def _linear_heldout(folds: Sequence[Fold], nk: Sequence[int], skip: int, na: int = 2) -> float:
