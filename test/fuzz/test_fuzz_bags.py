@@ -31,7 +31,9 @@ def seed(tmp_path_factory: pytest.TempPathFactory) -> Path:
     """A bag of the first SAMPLES samples of bags/validation, in chunks of 5 samples."""
     path = tmp_path_factory.mktemp("seed") / "bag"
     ts_ns = 100_000_000
-    with BagWriter(path, chunk_interval_ns=5 * ts_ns, sample_time_ns=ts_ns) as writer:
+    # chunks by the interval alone (the writer's default also closes tiny early chunks)
+    with BagWriter(path, chunk_interval_ns=5 * ts_ns, sample_time_ns=ts_ns,
+                   max_open_fraction=None) as writer:
         ids: dict[str, int] = {}
         for message in iter_raw(ROOT / "bags" / "validation"):
             if message.log_time_ns >= SAMPLES * ts_ns:
