@@ -91,8 +91,8 @@ def test_every_sample_reads_back_with_rosbags_mcap_and_rclpy(
             assert channel.metadata["topic_type_hash"] == live_hash
         summary = mcap.get_summary()
     assert got == expected
-    chunks = summary.chunk_indexes  # closed by the 3 s interval and the 0.5 % open-chunk rule
-    assert len(chunks) > 4 and all(c.compression == "zstd" for c in chunks)
+    chunks = summary.chunk_indexes  # the 3 s interval alone (max_open_fraction:=1.0)
+    assert len(chunks) == 4 and all(c.compression == "zstd" for c in chunks)
     assert all(c.message_end_time - c.message_start_time < 3 * 10**9 for c in chunks)
 
     got = {t: [] for t in ORDER}  # rclpy's own deserializer
