@@ -7,11 +7,12 @@ malformed ``--ros-args`` is one error line with exit code 2, never a traceback.
 
 from __future__ import annotations
 
+import os
 import signal
 import sys
 from collections.abc import Callable
 from types import FrameType
-from typing import Any, TypeVar
+from typing import Any, TextIO, TypeVar
 
 import rclpy
 from rclpy._rclpy_pybind11 import RCLError, UnknownROSArgsError
@@ -48,12 +49,45 @@ def declare_executor(node: Node, default: str = "single") -> str:
     return kind.value
 
 
+def _events_executor(context: rclpy.Context | None) -> Executor:
+    """The EventsExecutor of rclpy, also where ``sys.stderr`` is not a real file.
+
+    Its constructor calls ``faulthandler.enable()``, which needs ``sys.stderr.fileno()``:
+    under pytest's capture, or any caller that swapped stderr for a Python stream, that
+    raised ``io.UnsupportedOperation`` (``error: fileno``). The crash dump then goes to the
+    process's own stderr (``sys.__stderr__``), or nowhere when the process has none.
+    """
+    from rclpy.experimental import EventsExecutor
+
+    try:
+        sys.stderr.fileno()
+    except (AttributeError, OSError, ValueError):  # UnsupportedOperation is both
+        pass
+    else:
+        return EventsExecutor(context=context)
+    saved = sys.stderr
+    sys.stderr = sys.__stderr__ if sys.__stderr__ is not None else _devnull()
+    try:
+        return EventsExecutor(context=context)
+    finally:
+        sys.stderr = saved
+
+
+def _devnull() -> TextIO:
+    """A stream with a file descriptor for faulthandler when the process has no stderr."""
+    global _DEVNULL
+    if _DEVNULL is None:
+        _DEVNULL = open(os.devnull, "w")  # noqa: SIM115 - kept open for faulthandler
+    return _DEVNULL
+
+
+_DEVNULL: TextIO | None = None
+
+
 def make_executor(kind: str, context: rclpy.Context | None = None) -> Executor:
     """A SingleThreadedExecutor (``single``) or an EventsExecutor (``events``)."""
     if kind == ExecutorKind.EVENTS:
-        from rclpy.experimental import EventsExecutor
-
-        return EventsExecutor(context=context)
+        return _events_executor(context)
     if kind == ExecutorKind.SINGLE:
         return SingleThreadedExecutor(context=context)
     raise ValueError(f"executor must be one of {list(EXECUTORS)}, got {kind!r}")
