@@ -10,7 +10,7 @@ from pathlib import Path
 
 import numpy as np
 import yaml
-from fuzzing import case_time_limit, examples
+from fuzzing import case_limits, examples
 from hypothesis import example, given, settings
 from hypothesis import strategies as st
 
@@ -41,7 +41,7 @@ def profile_documents(draw: st.DrawFn) -> object:
 
 
 def _check(path: Path) -> None:
-    with case_time_limit():
+    with case_limits():
         try:
             profile = ReferenceProfile.from_yaml(path)
         except ProfileError as exc:
@@ -89,7 +89,7 @@ def test_loop_with_a_binary_profile_prints_one_error_line(tmp_path: Path, data: 
     path = tmp_path / "profile.yaml"
     path.write_bytes(data)
     capsys.readouterr()
-    with case_time_limit(60):
+    with case_limits(60):
         code = main(["loop", "--profile", str(path), "--controller", "baseline"])
     err = capsys.readouterr().err
     assert code == 2 and "Traceback" not in err, err
@@ -97,7 +97,7 @@ def test_loop_with_a_binary_profile_prints_one_error_line(tmp_path: Path, data: 
     assert len(lines) == 1 and lines[0].startswith("error: ") and "UTF-8" in lines[0], lines
 
 
-@settings(max_examples=2)  # a process start costs seconds: two seeds under either profile
+@settings(max_examples=1)  # a process start costs seconds: one seed under either profile
 @given(data=st.binary(min_size=1, max_size=64).map(lambda b: b"\xff" + b))
 def test_the_diesel_ros_process_on_a_binary_profile_exits_2(tmp_path: Path, data: bytes) -> None:
     """The issue's reproduction as a process: ``diesel-ros loop --profile BINARY``."""

@@ -68,7 +68,8 @@ def test_every_sample_reads_back_with_rosbags_mcap_and_rclpy(
     executor, spin, ros_context, tmp_path
 ) -> None:
     n = 120
-    recorder, engine = _start(executor, spin, ros_context, tmp_path / "bag", chunk_interval=3.0)
+    recorder, engine = _start(executor, spin, ros_context, tmp_path / "bag", chunk_interval=3.0,
+                              max_open_fraction=1.0)  # chunks by the interval alone
     _run(executor, spin, recorder, engine, n, burst=40)  # the recorder lags a whole burst
     live_hash = str(engine.node.get_publishers_info_by_topic(topics.SPEED)[0].topic_type_hash)
     recorder.close()
@@ -90,7 +91,9 @@ def test_every_sample_reads_back_with_rosbags_mcap_and_rclpy(
             assert channel.metadata["topic_type_hash"] == live_hash
         summary = mcap.get_summary()
     assert got == expected
-    assert len(summary.chunk_indexes) == 4 and summary.chunk_indexes[0].compression == "zstd"
+    chunks = summary.chunk_indexes  # the 3 s interval alone (max_open_fraction:=1.0)
+    assert len(chunks) == 4 and all(c.compression == "zstd" for c in chunks)
+    assert all(c.message_end_time - c.message_start_time < 3 * 10**9 for c in chunks)
 
     got = {t: [] for t in ORDER}  # rclpy's own deserializer
     for m in iter_raw(bag):
