@@ -226,11 +226,11 @@ def run_soak(cfg: SoakConfig) -> dict[str, Any]:
         with LocalSession() as session:
             monitor = session.add(_monitor_class())
             monitor.set_sample_time(ts)
-            for name, p in [*params.items(), ("engine", engine_params)]:
+            for name, node_params in [*params.items(), ("engine", engine_params)]:
                 if name == "engine":
                     time.sleep(1.0)  # let the subscribers come up before the engine counts
                 log = (logs / f"{name}.log").open("wb")
-                nodes[name] = subprocess.Popen([executable(name), *ros_args(p)],
+                nodes[name] = subprocess.Popen([executable(name), *ros_args(node_params)],
                                                stdout=log, stderr=subprocess.STDOUT,
                                                stdin=subprocess.DEVNULL)
                 log.close()
@@ -263,7 +263,7 @@ def summarise(cfg: SoakConfig) -> dict[str, Any]:
         series = json.loads((cfg.out / "series.json").read_text())
     except (OSError, ValueError) as exc:
         raise SoakError(f"{cfg.out} holds no readable series.json of a soak: {exc}") from None
-    report = series["report"]
+    report: dict[str, Any] = series["report"]
     n, ts = int(report["samples_expected"]), float(report["sample_time_s"])
     arrivals = [(int(k), float(t)) for k, t in series["arrivals"]]
     diagnostics = {t: [(int(k), int(c)) for k, c in v] for t, v in series["diagnostics"].items()}
@@ -456,9 +456,9 @@ def _figure(path: Path, ts: float, arrivals: list[tuple[int, float]],
                       f"CPU hog(s); engine samples in the bag: "
                       f"{min(report['samples_recorded'].values())}")
     axes[0].legend(loc="upper left", fontsize=8)
-    for topic, series in diagnostics.items():
-        if series:
-            axes[1].step([s[0] * ts / 60.0 for s in series], [s[1] for s in series],
+    for topic, counts in diagnostics.items():
+        if counts:
+            axes[1].step([c[0] * ts / 60.0 for c in counts], [c[1] for c in counts],
                          where="post", label=topic.rsplit("/", 1)[-1])
     axes[1].set_ylabel("count (cumulative)")
     axes[1].legend(loc="upper left", fontsize=8)
