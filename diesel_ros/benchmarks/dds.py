@@ -11,8 +11,6 @@ fastest configuration that works).
 
 from __future__ import annotations
 
-import os
-import signal
 import subprocess
 import sys
 import time
@@ -23,6 +21,7 @@ from rclpy.node import Node
 from std_msgs.msg import Float64
 
 from diesel_ros import topics
+from diesel_ros.benchmarks.child import child
 from diesel_ros.nodes.gate import SampleGate
 from diesel_ros.nodes.qos import SAMPLE_QOS
 from diesel_ros.nodes.runtime import EXECUTORS
@@ -33,17 +32,9 @@ from diesel_ros.system.share import executable
 @contextmanager
 def _partner(cmd: list[str], executor: str = "single") -> Iterator[LocalSession]:
     """Start ``cmd`` as the other process; yield a session for this side; stop both."""
-    proc = subprocess.Popen(cmd, env=dict(os.environ, PYTHONUNBUFFERED="1"),
-                            stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
-    try:
-        with LocalSession(executor) as session:
-            yield session
-    finally:
-        proc.send_signal(signal.SIGINT)
-        try:
-            proc.wait(timeout=10)
-        except subprocess.TimeoutExpired:
-            proc.kill()
+    with child(cmd, wait_s=10.0, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL), \
+            LocalSession(executor) as session:
+        yield session
 
 
 def ping_pong(n: int = 3000, executor: str = "single", echo_executor: str = "single") -> float:
