@@ -60,8 +60,18 @@ model: install
 demo: install
 	$(ROS) $(PY) -m diesel_ros demo --out runs/demo --force
 
+# The launch start-up figure needs a ros2 command: on PATH (a ROS 2 install), or
+# ROS2CLI_VENV=<a venv with ros2cli, launch and launch_ros, built from their sources (they
+# are not on PyPI)>: this tree is reinstalled there first, its dependencies already in it
+# (one `python -m pip install .` there beforehand).
+ROS2CLI_VENV ?=
 bench: install
-	$(ROS) $(PY) -m diesel_ros.benchmarks --out docs/BENCHMARKS.md
+ifneq ($(ROS2CLI_VENV),)
+	rm -rf build
+	$(ROS2CLI_VENV)/bin/python -m pip install --quiet --disable-pip-version-check --no-deps --no-build-isolation --force-reinstall .
+	rm -rf build
+endif
+	$(if $(ROS2CLI_VENV),DIESEL_ROS_ROS2=$(abspath $(ROS2CLI_VENV))/bin/ros2) $(ROS) $(PY) -m diesel_ros.benchmarks --out docs/BENCHMARKS.md
 
 # Style (ruff.toml) over the tree and types (mypy.ini) over the ROS-free core; both run
 # before the target fails, so one pass shows every finding.

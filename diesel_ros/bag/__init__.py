@@ -18,6 +18,8 @@ same as before.
 from __future__ import annotations
 
 import importlib
+import sys
+import types
 from typing import TYPE_CHECKING, Any
 
 if TYPE_CHECKING:
@@ -98,6 +100,21 @@ __all__ = [
 ]
 
 
+class _Package(types.ModuleType):
+    """This package, whose exported names win over its submodules of the same name.
+
+    Importing ``diesel_ros.bag.recover`` (the module) binds it as this package's
+    ``recover`` attribute, which would hide the function ``recover`` that ``from
+    diesel_ros.bag import recover`` promises; the eager imports this replaces bound the
+    function last. Here the binding of such a submodule binds its namesake instead.
+    """
+
+    def __setattr__(self, name: str, value: object) -> None:
+        if isinstance(value, types.ModuleType) and _SOURCES.get(name) == name:
+            value = getattr(value, name)
+        super().__setattr__(name, value)
+
+
 def __getattr__(name: str) -> Any:
     """Import the submodule that defines ``name`` (once: the name is then cached here)."""
     try:
@@ -112,3 +129,6 @@ def __getattr__(name: str) -> Any:
 def __dir__() -> list[str]:
     """The public names, imported or not (for completion and ``dir()``)."""
     return sorted(set(globals()) | set(_SOURCES))
+
+
+sys.modules[__name__].__class__ = _Package
