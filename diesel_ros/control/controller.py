@@ -43,6 +43,8 @@ import numpy as np
 from .direct_model import DirectModel
 from .errors import ControlConfigError, ControlInputError
 from .history import SignalHistory
+from .kernels import COMPILED, INSTALLED, NOT_FINITE, law_vector, learn_and_command
+from .kernels_model import RingHistory, pack_direct_model, predict
 from .learning import (
     LearningConfig,
     factor_from_p,
@@ -186,7 +188,7 @@ class NeuralController:
         self._eta_op = self.config.eta_op
         self.learning = self.config.learning_enabled
         self._required = frozenset(getattr(direct_model, "required_signals", ()))
-        self._history = SignalHistory(int(direct_model.history_depth) + 2)
+        self._history: SignalHistory = RingHistory(int(direct_model.history_depth) + 2)
         self._inv_speed = 1.0 / self.config.network.speed_scale
         self._inv_opacity = 1.0 / self.config.network.opacity_scale
         self._excess_only = self.config.opacity_penalty == "excess"
@@ -196,6 +198,7 @@ class NeuralController:
         self.skipped_updates = 0
         self.model_faults = 0
         self.last_diagnostics: StepDiagnostics | None = None
+        self._setup_kernels()
         self.reset()
 
     # -- live settings -------------------------------------------------------------------
@@ -268,6 +271,8 @@ class NeuralController:
                 the model needs intake_pressure and none was given; nothing changed.
         """
         self._check_inputs(speed, airflow, opacity, refs, intake_pressure)
+        if self.compiled:
+            return self._step_compiled(speed, airflow, opacity, refs, intake_pressure)
         k = self._k
         self._record(k, speed, airflow, opacity, intake_pressure)
         op_hat, d_op = float(opacity), 0.0
@@ -283,6 +288,94 @@ class NeuralController:
             learned.opacity_error_sq_weighted, learned.speed_sensitivity, op_hat, d_op,
             learned.update_norm, self._trace_p, self.skipped_updates, self.model_faults,
         )
+        self.last_diagnostics = diag
+        return command, diag
+
+    def _setup_kernels(self) -> None:
+        """What the compiled step needs, allocated once (:mod:`.kernels`, :mod:`.kernels_model`).
+
+        ``compiled`` (True where numba is at hand and ``DIESEL_ROS_JIT`` is not 0) picks
+        the compiled step; False runs the numpy reference (:func:`.update_eq21_along`,
+        :meth:`.ControllerNetwork.output_and_gradient`, the direct model's own methods).
+        Both give the same commands to round-off (test_control_kernels.py); it may be
+        switched between samples.
+        """
+        n = self.net.n_weights
+        self.compiled: bool = COMPILED
+        self._S = np.ascontiguousarray(self._S)
+        self._S_spare = np.empty_like(self._S)  # S_t goes here; swapped in when installed
+        self._work = np.empty((3, n))
+        self._out = np.zeros(2)
+        self._law = law_vector(self.config.learning)
+        self._raw = np.empty(self.net.n_inputs)
+        self._x = np.empty(self.net.n_inputs)
+        self._centre, self._inv_scale = self.net.scaling
+        self._hidden = self.config.network.hidden
+        ring = self._history
+        assert isinstance(ring, RingHistory)
+        self._ring = ring
+        self._pack = pack_direct_model(self.model)
+
+    def _step_compiled(self, speed: float, airflow: float, opacity: float,
+                       refs: ReferenceWindow,
+                       intake_pressure: float | None) -> tuple[float, StepDiagnostics]:
+        """:meth:`step` through the kernels: the same sample, few Python operations."""
+        k = self._k
+        self._record(k, speed, airflow, opacity, intake_pressure)
+        hist = self._history
+        op_hat, d_op, d_speed = float(opacity), 0.0, 0.0
+        learn = False
+        e_y = e_z = c_y = c_z = 0.0
+        if k > 0:
+            pack = self._pack
+            if pack is not None:
+                op_hat, d_op, d_speed = predict(pack, self._ring)
+                if not (math.isfinite(op_hat) and math.isfinite(d_op)):
+                    self.model_faults += 1
+                    op_hat, d_op = float(opacity), 0.0
+            else:
+                op_hat, d_op = self._predicted_opacity(opacity)
+            if self.learning:
+                if pack is None:
+                    d_speed = float(self.model.speed_sensitivity(hist))
+                if not math.isfinite(d_speed):
+                    self.model_faults += 1
+                    d_speed = 0.0
+                e_y = (refs.speed - speed) * self._inv_speed
+                e_z = (refs.opacity - op_hat) * self._inv_opacity
+                if self._excess_only and e_z > 0.0:
+                    e_z = 0.0
+                c_y, c_z = -d_speed * self._inv_speed, -d_op * self._inv_opacity
+                learn = True
+            else:
+                d_speed = 0.0
+        raw = self._raw
+        raw[0], raw[1], raw[2] = refs.speed_next, speed, hist.value("speed", k - 1)
+        raw[3], raw[4] = refs.opacity_next, op_hat
+        if self._extended:
+            raw[5], raw[6] = hist.value("airflow", k), self._pressure(k)
+            raw[7] = hist.value("pump_position", k - 1) if k > 0 else self._init_command
+        status, u_raw = learn_and_command(
+            learn, self.net.w, self._S, self._S_spare, self._grad_prev, self._work, e_y, c_y,
+            e_z, c_z, self._eta_op, self._law, self._sat_prev, self._out, self._hidden, raw,
+            self._centre, self._inv_scale, self._x)
+        update_norm, updated = 0.0, False
+        if status == INSTALLED:
+            self._S, self._S_spare = self._S_spare, self._S
+            self._trace_p = float(self._out[0])
+            update_norm, updated = float(self._out[1]), True
+        elif status == NOT_FINITE:
+            self.skipped_updates += 1
+        cfg = self.config
+        command = min(max(u_raw, cfg.pump_min), cfg.pump_max)
+        saturated = command != u_raw
+        self._sat_prev = 0 if not saturated else (1 if u_raw > command else -1)
+        hist.push("pump_position", k, command)
+        self._k = k + 1
+        diag = StepDiagnostics(
+            k, command, u_raw, saturated, updated, e_y * e_y, self._eta_op * e_z * e_z,
+            d_speed, op_hat, d_op, update_norm, self._trace_p, self.skipped_updates,
+            self.model_faults)
         self.last_diagnostics = diag
         return command, diag
 

@@ -170,6 +170,14 @@ class ControllerNetwork:
         w2[:] = sol[:-1]
         b2[:] = sol[-1]
 
+    @property
+    def scaling(self) -> tuple[np.ndarray, np.ndarray]:
+        """(centre, 1 / scale) of the inputs: x = (inputs - centre) * (1 / scale).
+
+        The arrays themselves, for the compiled step (:mod:`.kernels`): do not modify.
+        """
+        return self._centre, self._inv_scale
+
     # -- evaluation ------------------------------------------------------------------
     def normalise(self, inputs: Sequence[float] | np.ndarray) -> np.ndarray:
         """Engineering-unit inputs (order of :data:`INPUT_NAMES`) -> network inputs."""

@@ -1,0 +1,262 @@
+"""Compiled per-sample maths of the neural controller: NN_U's pass and eq. (21) (numba).
+
+One controller sample through numpy is some forty small array operations of a
+microsecond or two each, most of it call overhead for vectors of 71 elements; the
+NMPC beside it solves a sample in under a millisecond, and issue 17 asks NN_U to cost at
+most a twentieth of that. The kernels here do the same arithmetic in plain loops,
+compiled once per installation (``cache=True``: the machine code is kept on disk beside
+the module and loaded at the next start, not compiled again):
+
+* :func:`command_kernel`: eq. (23)'s forward pass and dU/dW, written into a caller's
+  buffer (:meth:`ControllerNetwork.output_and_gradient
+  <diesel_ros.control.network.ControllerNetwork.output_and_gradient>` is the reference);
+* :func:`eq21_kernel`: one update of :func:`~diesel_ros.control.learning.update_eq21_along`
+  (Potter's square-root form, both laws, every guard) followed by the controller's
+  saturation rule, the new factor written into a second buffer so that a refused update
+  leaves S as it was;
+* :func:`learn_and_command`: both, in one call (the controller's hot path).
+
+The numpy functions stay the reference: the kernels agree with them to round-off
+(test/control/test_control_kernels.py checks 1e-12 on random data and identical commands
+along closed loops). The sums run in a different order than numpy's, so the last bits
+can differ; like the numpy forms, no kernel calls BLAS, so the result does not depend on
+the OpenBLAS kernel the CPU selects.
+
+With ``DIESEL_ROS_JIT=0`` (or without numba) nothing is compiled: :data:`COMPILED` is
+False and the controller runs its numpy reference instead of these functions, which
+interpreted would be far slower.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+from collections.abc import Callable
+from typing import Any, TypeVar, cast
+
+import numpy as np
+
+_F = TypeVar("_F", bound=Callable[..., Any])
+
+#: eq21_kernel's answers: the update was installed, refused by the saturation rule, or
+#: not finite (refused and counted by the controller).
+INSTALLED, REFUSED, NOT_FINITE = 1, 0, -1
+
+
+def _compiler() -> tuple[Callable[[_F], _F], bool]:
+    if os.environ.get("DIESEL_ROS_JIT", "1") == "0":
+        return (lambda fn: fn), False
+    try:
+        import numba
+    except ImportError:  # pragma: no cover - numba is a requirement; keep working without
+        return (lambda fn: fn), False
+    # a dispatcher calls like the function it compiles; its stubs say Dispatcher[_F]
+    return cast("Callable[[_F], _F]", numba.njit(cache=True, nogil=True)), True
+
+
+_compile, COMPILED = _compiler()
+
+
+@_compile
+def command_kernel(w: np.ndarray, hidden: int, raw: np.ndarray, centre: np.ndarray,
+                   inv_scale: np.ndarray, x: np.ndarray, grad: np.ndarray) -> float:
+    """NN_U(raw): the unsaturated output; dU/dW into ``grad``, the normalised input into ``x``.
+
+    ``w`` holds W1 (hidden x n_inputs, row-major), b1, w2, b2 as
+    :class:`~diesel_ros.control.network.ControllerNetwork` lays it out; n_inputs is
+    ``raw.shape[0]``. dU/dW1 = (w2 (1 - h^2)) x^T, dU/db1 = w2 (1 - h^2), dU/dw2 = h,
+    dU/db2 = 1.
+    """
+    n_in = raw.shape[0]
+    for j in range(n_in):
+        x[j] = (raw[j] - centre[j]) * inv_scale[j]
+    i1 = hidden * n_in
+    i2 = i1 + hidden
+    i3 = i2 + hidden
+    u = 0.0
+    for i in range(hidden):
+        a = 0.0
+        row = i * n_in
+        for j in range(n_in):
+            a += w[row + j] * x[j]
+        hid = math.tanh(a + w[i1 + i])
+        d = w[i2 + i] * (1.0 - hid * hid)
+        for j in range(n_in):
+            grad[row + j] = d * x[j]
+        grad[i1 + i] = d
+        grad[i2 + i] = hid
+        u += w[i2 + i] * hid
+    grad[i3] = 1.0
+    return u + w[i3]
+
+
+@_compile
+def eq21_kernel(w: np.ndarray, S: np.ndarray, S_new: np.ndarray, g: np.ndarray,
+                work: np.ndarray, e_y: float, c_y: float, e_z: float, c_z: float,
+                eta_y: float, eta_z: float, law: np.ndarray, sat_prev: int,
+                out: np.ndarray) -> int:
+    """One eq. (21) update along g (Psi_y = c_y g, Psi_z = c_z g), in place on ``w``.
+
+    The arithmetic of :func:`~diesel_ros.control.learning.update_eq21_along`: forgetting
+    on S, one Potter downdate, the step P_{t-1} g gamma / den (shrunk into the robust
+    law's trust regions), the step bound, the trace bound, the finiteness check. Then the
+    controller's saturation rule: after a T(k-1) clipped at the upper (``sat_prev`` = 1)
+    or lower (-1) limit, an update is kept only if it moves U(k-1) back into the range.
+
+    ``law``: [robust (0/1), weighted Hessian (0/1), forgetting, step_max, trace_max,
+    output_step_max, trust_radius]. ``work``: (3, n) scratch. ``S`` is read only; S_t is
+    written to ``S_new`` (the caller swaps the two when the update is installed).
+
+    Returns:
+        INSTALLED (``w`` updated; out[0] = trace(P_t), out[1] = ||W^t - W^{t-1}||),
+        REFUSED (saturation rule) or NOT_FINITE; ``w`` is unchanged unless INSTALLED.
+    """
+    n = w.shape[0]
+    robust = law[0] != 0.0
+    weighted = law[1] != 0.0 or robust
+    forgetting, step_max, trace_max = law[2], law[3], law[4]
+    q2 = (eta_y * c_y * c_y + eta_z * c_z * c_z) if weighted else c_y * c_y + c_z * c_z
+    gamma = eta_y * e_y * c_y + eta_z * e_z * c_z
+    h = work[0]
+    Ph = work[1]
+    step = work[2]
+    f = 1.0 / math.sqrt(forgetting) if forgetting != 1.0 else 1.0
+    # h = S^T g (S scaled by the forgetting factor first, as the reference scales S)
+    for j in range(n):
+        h[j] = 0.0
+    for i in range(n):
+        gi = g[i]
+        for j in range(n):
+            sij = S[i, j] * f if forgetting != 1.0 else S[i, j]
+            h[j] += sij * gi
+    hh = 0.0
+    for j in range(n):
+        hh += h[j] * h[j]
+    for i in range(n):
+        acc = 0.0
+        for j in range(n):
+            sij = S[i, j] * f if forgetting != 1.0 else S[i, j]
+            acc += sij * h[j]
+        Ph[i] = acc
+    den = 1.0 + q2 * hh
+    a = 0.0
+    if q2 * hh > 0.0 and math.isfinite(den):
+        a = q2 / (den + math.sqrt(den))
+    trace = 0.0
+    for i in range(n):
+        aph = a * Ph[i]
+        for j in range(n):
+            sij = S[i, j] * f if forgetting != 1.0 else S[i, j]
+            if a != 0.0:
+                sij = sij - aph * h[j]
+            S_new[i, j] = sij
+            trace += sij * sij
+    scale = gamma / den
+    if robust:
+        scale *= _trust_region(scale, hh, Ph, w, law[5], law[6])
+    norm2 = 0.0
+    for i in range(n):
+        step[i] = Ph[i] * scale
+        norm2 += step[i] * step[i]
+    if step_max != math.inf:
+        norm = math.sqrt(norm2)
+        if norm > step_max:
+            shrink = step_max / norm
+            for i in range(n):
+                step[i] *= shrink
+    if trace > trace_max:
+        shrink = math.sqrt(trace_max / trace)
+        for i in range(n):
+            for j in range(n):
+                S_new[i, j] *= shrink
+        trace = trace_max
+    finite = math.isfinite(den) and math.isfinite(trace)
+    for i in range(n):
+        finite = finite and math.isfinite(step[i])
+    if not finite:
+        return NOT_FINITE
+    # W^t - W^{t-1} as the reference forms it: (w - step) - w, not -step
+    moved = 0.0
+    dw2 = 0.0
+    for i in range(n):
+        dw = (w[i] - step[i]) - w[i]
+        moved += g[i] * dw
+        dw2 += dw * dw
+    if sat_prev != 0 and sat_prev * moved >= 0.0:
+        return REFUSED
+    for i in range(n):
+        w[i] = w[i] - step[i]
+    out[0] = trace
+    out[1] = math.sqrt(dw2)
+    return INSTALLED
+
+
+@_compile
+def _trust_region(scale: float, hh: float, Ph: np.ndarray, w: np.ndarray,
+                  output_step_max: float, trust_radius: float) -> float:
+    """The robust law's step factor (<= 1): :func:`.learning._trust_region`, compiled."""
+    factor = 1.0
+    du = abs(scale) * hh
+    if du > output_step_max:
+        factor = output_step_max / du
+    pp = 0.0
+    ww = 0.0
+    for i in range(Ph.shape[0]):
+        pp += Ph[i] * Ph[i]
+        ww += w[i] * w[i]
+    norm = abs(scale) * factor * math.sqrt(pp)
+    radius = trust_radius * max(math.sqrt(ww), 1.0)
+    if norm > radius:
+        factor *= radius / norm
+    return factor
+
+
+@_compile
+def learn_and_command(learn: bool, w: np.ndarray, S: np.ndarray, S_new: np.ndarray,
+                      g: np.ndarray, work: np.ndarray, e_y: float, c_y: float, e_z: float,
+                      c_z: float, eta_z: float, law: np.ndarray, sat_prev: int,
+                      out: np.ndarray, hidden: int, raw: np.ndarray, centre: np.ndarray,
+                      inv_scale: np.ndarray, x: np.ndarray) -> tuple[int, float]:
+    """One controller sample's maths: eq. (21) for T(k-1) (when ``learn``), then NN_U.
+
+    The update (eta_y = 1, :func:`eq21_kernel`) comes first, so the command T(k) is the
+    output of the updated network, and dU(k)/dW, written over ``g``, is taken at the new
+    weights, as eq. (21) needs at the next sample.
+
+    Returns:
+        (eq21_kernel's answer, or REFUSED when not ``learn``; the unsaturated output).
+    """
+    status = REFUSED
+    if learn:
+        status = eq21_kernel(w, S, S_new, g, work, e_y, c_y, e_z, c_z, 1.0, eta_z, law,
+                             sat_prev, out)
+    u = command_kernel(w, hidden, raw, centre, inv_scale, x, g)
+    return status, u
+
+
+def law_vector(config: Any) -> np.ndarray:
+    """The ``law`` array of :func:`eq21_kernel` from a :class:`.learning.LearningConfig`."""
+    return np.array([1.0 if config.law == "robust" else 0.0,
+                     1.0 if config.weighted_hessian else 0.0, config.forgetting,
+                     config.step_max, config.trace_max, config.output_step_max,
+                     config.trust_radius])
+
+
+def eq21_along(w: np.ndarray, S: np.ndarray, g: np.ndarray, e_y: float, c_y: float,
+               e_z: float, c_z: float, eta_y: float, eta_z: float,
+               config: Any) -> tuple[np.ndarray, np.ndarray, float] | None:
+    """:func:`eq21_kernel` with the interface of ``update_eq21_along`` (for tests).
+
+    Allocates fresh arrays (the controller does not use this); ``w`` and ``S`` are not
+    modified.
+    """
+    w_new = np.array(w, dtype=float)
+    S_new = np.empty_like(np.asarray(S, dtype=float))
+    out = np.zeros(2)
+    status = eq21_kernel(w_new, np.ascontiguousarray(S, dtype=float), S_new,
+                         np.ascontiguousarray(g, dtype=float), np.empty((3, w_new.shape[0])),
+                         float(e_y), float(c_y), float(e_z), float(c_z), float(eta_y),
+                         float(eta_z), law_vector(config), 0, out)
+    if status != INSTALLED:
+        return None
+    return w_new, S_new, float(out[0])
