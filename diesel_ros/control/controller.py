@@ -44,7 +44,20 @@ from .direct_model import DirectModel
 from .errors import ControlConfigError, ControlInputError
 from .history import SignalHistory
 from .kernels import COMPILED, INSTALLED, NOT_FINITE, law_vector, learn_and_command
-from .kernels_model import RingHistory, pack_direct_model, predict
+from .kernels_model import (
+    C_EXCESS,
+    C_EXTENDED,
+    C_INIT_COMMAND,
+    C_INV_OPACITY,
+    C_INV_SPEED,
+    C_PRESSURE_CENTRE,
+    C_PUMP_MAX,
+    C_PUMP_MIN,
+    OUT_OF_ORDER,
+    RingHistory,
+    pack_direct_model,
+    sample_kernel,
+)
 from .learning import (
     LearningConfig,
     factor_from_p,
@@ -307,8 +320,15 @@ class NeuralController:
         self._work = np.empty((3, n))
         self._out = np.zeros(2)
         self._law = law_vector(self.config.learning)
-        self._raw = np.empty(self.net.n_inputs)
-        self._x = np.empty(self.net.n_inputs)
+        self._rawx = np.empty((2, self.net.n_inputs))  # NN_U's inputs: raw, normalised
+        self._raw, self._x = self._rawx[0], self._rawx[1]
+        c = self.config.network
+        self._consts = np.zeros(8)
+        self._consts[[C_INV_SPEED, C_INV_OPACITY, C_EXCESS, C_EXTENDED, C_INIT_COMMAND,
+                      C_PRESSURE_CENTRE, C_PUMP_MIN, C_PUMP_MAX]] = (
+            self._inv_speed, self._inv_opacity, float(self._excess_only),
+            float(self._extended), c.init_command, c.pressure_centre,
+            self.config.pump_min, self.config.pump_max)
         self._centre, self._inv_scale = self.net.scaling
         self._hidden = self.config.network.hidden
         ring = self._history
@@ -320,35 +340,18 @@ class NeuralController:
                        refs: ReferenceWindow,
                        intake_pressure: float | None) -> tuple[float, StepDiagnostics]:
         """:meth:`step` through the kernels: the same sample, few Python operations."""
+        if self._pack is not None:
+            return self._step_fused(speed, airflow, opacity, refs, intake_pressure)
         k = self._k
         self._record(k, speed, airflow, opacity, intake_pressure)
         hist = self._history
-        op_hat, d_op, d_speed = float(opacity), 0.0, 0.0
-        learn = False
-        e_y = e_z = c_y = c_z = 0.0
+        op_hat, d_op = float(opacity), 0.0
         if k > 0:
-            pack = self._pack
-            if pack is not None:
-                op_hat, d_op, d_speed = predict(pack, self._ring)
-                if not (math.isfinite(op_hat) and math.isfinite(d_op)):
-                    self.model_faults += 1
-                    op_hat, d_op = float(opacity), 0.0
-            else:
-                op_hat, d_op = self._predicted_opacity(opacity)
-            if self.learning:
-                if pack is None:
-                    d_speed = float(self.model.speed_sensitivity(hist))
-                if not math.isfinite(d_speed):
-                    self.model_faults += 1
-                    d_speed = 0.0
-                e_y = (refs.speed - speed) * self._inv_speed
-                e_z = (refs.opacity - op_hat) * self._inv_opacity
-                if self._excess_only and e_z > 0.0:
-                    e_z = 0.0
-                c_y, c_z = -d_speed * self._inv_speed, -d_op * self._inv_opacity
-                learn = True
-            else:
-                d_speed = 0.0
+            op_hat, d_op = self._predicted_opacity(opacity)
+        learn = self.learning and k > 0
+        d_speed = e_y = e_z = c_y = c_z = 0.0
+        if learn:
+            d_speed, e_y, c_y, e_z, c_z = self._learning_signals(speed, op_hat, d_op, refs)
         raw = self._raw
         raw[0], raw[1], raw[2] = refs.speed_next, speed, hist.value("speed", k - 1)
         raw[3], raw[4] = refs.opacity_next, op_hat
@@ -371,6 +374,56 @@ class NeuralController:
         saturated = command != u_raw
         self._sat_prev = 0 if not saturated else (1 if u_raw > command else -1)
         hist.push("pump_position", k, command)
+        self._k = k + 1
+        diag = StepDiagnostics(
+            k, command, u_raw, saturated, updated, e_y * e_y, self._eta_op * e_z * e_z,
+            d_speed, op_hat, d_op, update_norm, self._trace_p, self.skipped_updates,
+            self.model_faults)
+        self.last_diagnostics = diag
+        return command, diag
+
+    def _learning_signals(self, speed: float, op_hat: float, d_op: float,
+                          refs: ReferenceWindow) -> tuple[float, float, float, float, float]:
+        """(dR/dT(k-1), e_y, c_y, e_z, c_z) of :meth:`_learn`, for the compiled step."""
+        d_speed = float(self.model.speed_sensitivity(self._history))
+        if not math.isfinite(d_speed):
+            self.model_faults += 1
+            d_speed = 0.0
+        e_y = (refs.speed - speed) * self._inv_speed
+        e_z = (refs.opacity - op_hat) * self._inv_opacity
+        if self._excess_only and e_z > 0.0:
+            e_z = 0.0
+        return d_speed, e_y, -d_speed * self._inv_speed, e_z, -d_op * self._inv_opacity
+
+    def _step_fused(self, speed: float, airflow: float, opacity: float,
+                    refs: ReferenceWindow,
+                    intake_pressure: float | None) -> tuple[float, StepDiagnostics]:
+        """The whole sample in :func:`.kernels_model.sample_kernel` (a packed direct model)."""
+        k = self._k
+        ring, pack = self._ring, self._pack
+        assert pack is not None
+        status, u_raw, command, op_hat, d_op, d_speed, e_y, e_z, faults = sample_kernel(
+            ring.values, ring.last, ring.count, k, speed, airflow, opacity,
+            0.0 if intake_pressure is None else intake_pressure, intake_pressure is not None,
+            pack.A, pack.b, pack.v, pack.alin, pack.c, pack.sizes, pack.plans, pack.horizon,
+            pack.delay, pack.scratch, pack.pred, pack.now, self.learning and k > 0,
+            refs.speed, refs.speed_next, refs.opacity, refs.opacity_next, self._eta_op,
+            self._consts, self._law, self._sat_prev, self.net.w, self._S, self._S_spare,
+            self._grad_prev, self._work, self._out, self._hidden, self._rawx, self._centre,
+            self._inv_scale)
+        if status == OUT_OF_ORDER:
+            raise ValueError(f"sample {k}: the history's newest samples are not {k - 1}")
+        if faults:
+            self.model_faults += faults
+        update_norm, updated = 0.0, False
+        if status == INSTALLED:
+            self._S, self._S_spare = self._S_spare, self._S
+            self._trace_p = float(self._out[0])
+            update_norm, updated = float(self._out[1]), True
+        elif status == NOT_FINITE:
+            self.skipped_updates += 1
+        saturated = command != u_raw
+        self._sat_prev = 0 if not saturated else (1 if u_raw > command else -1)
         self._k = k + 1
         diag = StepDiagnostics(
             k, command, u_raw, saturated, updated, e_y * e_y, self._eta_op * e_z * e_z,

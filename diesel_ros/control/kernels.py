@@ -114,67 +114,124 @@ def eq21_kernel(w: np.ndarray, S: np.ndarray, S_new: np.ndarray, g: np.ndarray,
     n = w.shape[0]
     robust = law[0] != 0.0
     weighted = law[1] != 0.0 or robust
-    forgetting, step_max, trace_max = law[2], law[3], law[4]
     q2 = (eta_y * c_y * c_y + eta_z * c_z * c_z) if weighted else c_y * c_y + c_z * c_z
     gamma = eta_y * e_y * c_y + eta_z * e_z * c_z
-    h = work[0]
-    Ph = work[1]
-    step = work[2]
-    f = 1.0 / math.sqrt(forgetting) if forgetting != 1.0 else 1.0
-    # h = S^T g (S scaled by the forgetting factor first, as the reference scales S)
+    h, Ph, step = work[0], work[1], work[2]
+    src = _forget(S, S_new, law[2])
+    _st_times(src, g, h)  # h = S^T g
+    hh = _dot(h, h, n)
+    den = 1.0 + q2 * hh
+    a = 0.0
+    if q2 * hh > 0.0 and math.isfinite(den):
+        a = q2 / (den + math.sqrt(den))
+    trace = _potter(src, S_new, h, Ph, a)
+    scale = gamma / den
+    if robust:
+        scale *= _trust_region(scale, hh, Ph, w, law[5], law[6])
+    for i in range(n):
+        step[i] = Ph[i] * scale
+    _bound_step(step, law[3])
+    trace = _bound_trace(S_new, trace, law[4])
+    if not (math.isfinite(den) and math.isfinite(trace) and _all_finite(step)):
+        return NOT_FINITE
+    return _install(w, step, g, sat_prev, trace, out)
+
+
+@_compile
+def _forget(S: np.ndarray, S_new: np.ndarray, forgetting: float) -> np.ndarray:
+    """S / sqrt(lambda) into S_new (returned), or S itself without forgetting."""
+    if forgetting == 1.0:
+        return S
+    f = 1.0 / math.sqrt(forgetting)  # scaled element by element, as the reference does
+    n = S.shape[0]
+    for i in range(n):
+        for j in range(n):
+            S_new[i, j] = S[i, j] * f
+    return S_new
+
+
+@_compile
+def _st_times(S: np.ndarray, g: np.ndarray, h: np.ndarray) -> None:
+    """Set h = S^T g: rows of S scaled and added in order (no reduction: vectorisable)."""
+    n = S.shape[0]
     for j in range(n):
         h[j] = 0.0
     for i in range(n):
         gi = g[i]
         for j in range(n):
-            sij = S[i, j] * f if forgetting != 1.0 else S[i, j]
-            h[j] += sij * gi
-    hh = 0.0
-    for j in range(n):
-        hh += h[j] * h[j]
+            h[j] += S[i, j] * gi
+
+
+@_compile
+def _potter(src: np.ndarray, S_new: np.ndarray, h: np.ndarray, Ph: np.ndarray,
+            a: float) -> float:
+    """S_new = src (I - a h h^T) and Ph = src h, row by row; returns ||S_new||_F^2.
+
+    Row i needs (S h)_i only, so the product, Potter's downdate S - a (S h) h^T and the
+    trace(P_t) = ||S_t||_F^2 take one pass over S (``src`` may be ``S_new`` itself).
+    With a = 0 (no downdate) the subtraction of 0 * h leaves S as it is.
+    """
+    n = src.shape[0]
+    t0 = t1 = t2 = t3 = 0.0
+    m4 = n - n % 4
     for i in range(n):
-        acc = 0.0
-        for j in range(n):
-            sij = S[i, j] * f if forgetting != 1.0 else S[i, j]
-            acc += sij * h[j]
-        Ph[i] = acc
-    den = 1.0 + q2 * hh
-    a = 0.0
-    if q2 * hh > 0.0 and math.isfinite(den):
-        a = q2 / (den + math.sqrt(den))
-    trace = 0.0
-    for i in range(n):
+        Ph[i] = _dot(src[i], h, n)
         aph = a * Ph[i]
+        for j in range(0, m4, 4):
+            s0 = src[i, j] - aph * h[j]
+            s1 = src[i, j + 1] - aph * h[j + 1]
+            s2 = src[i, j + 2] - aph * h[j + 2]
+            s3 = src[i, j + 3] - aph * h[j + 3]
+            S_new[i, j], S_new[i, j + 1], S_new[i, j + 2], S_new[i, j + 3] = s0, s1, s2, s3
+            t0 += s0 * s0
+            t1 += s1 * s1
+            t2 += s2 * s2
+            t3 += s3 * s3
+        for j in range(m4, n):
+            s0 = src[i, j] - aph * h[j]
+            S_new[i, j] = s0
+            t0 += s0 * s0
+    return (t0 + t1) + (t2 + t3)
+
+
+@_compile
+def _bound_step(step: np.ndarray, step_max: float) -> None:
+    """Scale ``step`` down to norm ``step_max`` when it is longer (the step bound)."""
+    if step_max == math.inf:
+        return
+    norm = math.sqrt(_dot(step, step, step.shape[0]))
+    if norm > step_max:
+        shrink = step_max / norm
+        for i in range(step.shape[0]):
+            step[i] *= shrink
+
+
+@_compile
+def _bound_trace(S: np.ndarray, trace: float, trace_max: float) -> float:
+    """Scale S so that trace(S S^T) <= trace_max; the trace after it."""
+    if not trace > trace_max:
+        return trace
+    shrink = math.sqrt(trace_max / trace)
+    n = S.shape[0]
+    for i in range(n):
         for j in range(n):
-            sij = S[i, j] * f if forgetting != 1.0 else S[i, j]
-            if a != 0.0:
-                sij = sij - aph * h[j]
-            S_new[i, j] = sij
-            trace += sij * sij
-    scale = gamma / den
-    if robust:
-        scale *= _trust_region(scale, hh, Ph, w, law[5], law[6])
-    norm2 = 0.0
-    for i in range(n):
-        step[i] = Ph[i] * scale
-        norm2 += step[i] * step[i]
-    if step_max != math.inf:
-        norm = math.sqrt(norm2)
-        if norm > step_max:
-            shrink = step_max / norm
-            for i in range(n):
-                step[i] *= shrink
-    if trace > trace_max:
-        shrink = math.sqrt(trace_max / trace)
-        for i in range(n):
-            for j in range(n):
-                S_new[i, j] *= shrink
-        trace = trace_max
-    finite = math.isfinite(den) and math.isfinite(trace)
-    for i in range(n):
-        finite = finite and math.isfinite(step[i])
-    if not finite:
-        return NOT_FINITE
+            S[i, j] *= shrink
+    return trace_max
+
+
+@_compile
+def _all_finite(v: np.ndarray) -> bool:
+    ok = True
+    for i in range(v.shape[0]):
+        ok = ok and math.isfinite(v[i])
+    return ok
+
+
+@_compile
+def _install(w: np.ndarray, step: np.ndarray, g: np.ndarray, sat_prev: int, trace: float,
+             out: np.ndarray) -> int:
+    """W^t = W^{t-1} - step unless the saturation rule refuses it (eq21_kernel)."""
+    n = w.shape[0]
     # W^t - W^{t-1} as the reference forms it: (w - step) - w, not -step
     moved = 0.0
     dw2 = 0.0
@@ -192,6 +249,26 @@ def eq21_kernel(w: np.ndarray, S: np.ndarray, S_new: np.ndarray, g: np.ndarray,
 
 
 @_compile
+def _dot(u: np.ndarray, v: np.ndarray, n: int) -> float:
+    """The dot product u . v of n elements in four interleaved sums (same order on every CPU).
+
+    One running sum is bound by the latency of an addition; four independent ones let
+    the CPU overlap them. The order is written out, not left to the compiler (no
+    fast-math), so every machine adds in the same order and gets the same bits.
+    """
+    a0 = a1 = a2 = a3 = 0.0
+    m4 = n - n % 4
+    for j in range(0, m4, 4):
+        a0 += u[j] * v[j]
+        a1 += u[j + 1] * v[j + 1]
+        a2 += u[j + 2] * v[j + 2]
+        a3 += u[j + 3] * v[j + 3]
+    for j in range(m4, n):
+        a0 += u[j] * v[j]
+    return (a0 + a1) + (a2 + a3)
+
+
+@_compile
 def _trust_region(scale: float, hh: float, Ph: np.ndarray, w: np.ndarray,
                   output_step_max: float, trust_radius: float) -> float:
     """The robust law's step factor (<= 1): :func:`.learning._trust_region`, compiled."""
@@ -199,11 +276,8 @@ def _trust_region(scale: float, hh: float, Ph: np.ndarray, w: np.ndarray,
     du = abs(scale) * hh
     if du > output_step_max:
         factor = output_step_max / du
-    pp = 0.0
-    ww = 0.0
-    for i in range(Ph.shape[0]):
-        pp += Ph[i] * Ph[i]
-        ww += w[i] * w[i]
+    pp = _dot(Ph, Ph, Ph.shape[0])
+    ww = _dot(w, w, w.shape[0])
     norm = abs(scale) * factor * math.sqrt(pp)
     radius = trust_radius * max(math.sqrt(ww), 1.0)
     if norm > radius:

@@ -19,41 +19,86 @@ that also keeps its values in one array, which the kernel reads.
 from __future__ import annotations
 
 import math
+from collections import deque
 from typing import Any
 
 import numpy as np
 
 from .direct_model import _FIXED, _MEASURED_NOW, _PRED, _PUMP_NOW, PUMP, NeuralDirectModel
 from .history import SIGNALS, SignalHistory
-from .kernels import _compile
+from .kernels import _compile, learn_and_command
+
+#: sample_kernel's answer when a signal's newest sample is not the one before k
+OUT_OF_ORDER = -2
 
 _INDEX = {name: i for i, name in enumerate(SIGNALS)}
 
 
 class RingHistory(SignalHistory):
-    """SignalHistory whose values are mirrored in arrays a compiled kernel can read.
+    """:class:`SignalHistory` kept in arrays that a compiled kernel reads and writes.
 
     ``values[s, t % depth]`` holds signal ``s`` (order of :data:`.history.SIGNALS`) at
     sample t; ``last[s]`` and ``count[s]`` are its newest sample and how many values are
-    kept (0: none pushed). Every push goes through :meth:`push`, so the arrays never
-    lag the deques, whoever pushes (the controller's step, its shadow step, a test).
+    kept (0: none pushed). The same semantics as the deques of the base class (which
+    stay empty): a value older than the window reads as the oldest kept, a value from
+    the future raises. The controller's compiled step pushes a sample inside its kernel,
+    checking the order as :meth:`push` does; everything else goes through the methods.
     """
 
     def __init__(self, depth: int, signals: tuple[str, ...] = SIGNALS):
         super().__init__(depth, signals)
+        unknown = [name for name in signals if name not in _INDEX]
+        if unknown:
+            raise ValueError(f"RingHistory keeps only {SIGNALS}, not {unknown}")
+        self._names = frozenset(signals)
         self.values = np.zeros((len(SIGNALS), depth))
         self.last = np.zeros(len(SIGNALS), dtype=np.int64)
         self.count = np.zeros(len(SIGNALS), dtype=np.int64)
 
+    def _index(self, name: str) -> int:
+        if name not in self._names:
+            raise KeyError(name)
+        return _INDEX[name]
+
     def push(self, name: str, t: int, value: float) -> None:
-        """Record ``value`` of ``name`` at sample ``t`` (samples in order), in both forms."""
-        super().push(name, t, value)
-        s = _INDEX[name]
+        """Record ``value`` of ``name`` at sample ``t`` (samples must come in order)."""
+        s = self._index(name)
+        count = int(self.count[s])
+        if count and t != int(self.last[s]) + 1:
+            raise ValueError(f"{name}: sample {t} pushed after {int(self.last[s])}")
         self.values[s, t % self.depth] = value
         self.last[s] = t
-        c = self.count[s]
-        if c < self.depth:
-            self.count[s] = c + 1
+        if count < self.depth:
+            self.count[s] = count + 1
+
+    def has(self, name: str) -> bool:
+        """Whether any value of ``name`` was pushed."""
+        return bool(self.count[self._index(name)])
+
+    def latest(self, name: str) -> int:
+        """Sample number of the newest value of ``name``."""
+        s = self._index(name)
+        if not self.count[s]:
+            raise KeyError(name)
+        return int(self.last[s])
+
+    def value(self, name: str, t: int) -> float:
+        """Value of ``name`` at sample ``t`` <= latest; older than kept -> oldest kept."""
+        s = self._index(name)
+        count, last = int(self.count[s]), int(self.last[s])
+        if not count:
+            raise KeyError(name)
+        back = last - t
+        if back < 0:
+            raise IndexError(f"{name}: sample {t} is in the future (latest {last})")
+        return float(self.values[s, (t if back < count else last - count + 1) % self.depth])
+
+    def buffer(self, name: str) -> deque[float]:
+        """A copy of the values kept of ``name``, newest last (the base class's deque)."""
+        s = self._index(name)
+        count, last = int(self.count[s]), int(self.last[s])
+        return deque((float(self.values[s, t % self.depth])
+                      for t in range(last - count + 1, last + 1)), maxlen=self.depth)
 
     def clear(self) -> None:
         """Forget everything (a new run)."""
@@ -71,9 +116,8 @@ class ModelPack:
         self.horizon = horizon
         self.delay = delay
         n_reg = plans.shape[1]
-        self.phi = np.zeros(n_reg)
-        self.grad = np.zeros(n_reg)
-        self.sens = np.zeros(n_reg)
+        self.scratch = np.zeros((3, n_reg))  # regressor, its gradient, its sensitivities
+        self.phi, self.grad, self.sens = self.scratch
         self.pred = np.zeros((2, delay))
         self.now = np.zeros(len(SIGNALS))
 
@@ -104,7 +148,7 @@ def pack_direct_model(model: Any) -> ModelPack | None:
     raws = {name: _raw_net(plan.net) for name, plan in plans.items()}
     if any(r is None for r in raws.values()) or any(name not in _INDEX for name in plans):
         return None
-    for name, plan in plans.items():
+    for plan in plans.values():
         if plan.pump_lag1 and any(s == PUMP and lag < 1 for s, lag in plan.entries):
             return None
     n_sig = len(SIGNALS)
@@ -139,9 +183,17 @@ def pack_direct_model(model: Any) -> ModelPack | None:
     return ModelPack((A, b, v, alin, c, sizes), packed, horizon, int(model.delay))
 
 
+_PUMP, _SPEED, _PRESSURE, _AIRFLOW, _OPACITY = (
+    _INDEX[name] for name in ("pump_position", "speed", "intake_pressure", "airflow", "opacity"))
+
+# Inside the kernels the history travels as ring = (values, last, count) and the packed
+# nets as nets = (A, b, v, alin, c, sizes): tuples cost nothing in compiled code.
+
+
 @_compile
-def _value(values: np.ndarray, last: np.ndarray, count: np.ndarray, s: int, back: int) -> float:
+def _value(ring: Any, s: int, back: int) -> float:
     """Signal s, ``back`` samples before its newest; the oldest kept beyond the window."""
+    values, last, count = ring
     depth = values.shape[1]
     if back < 0 or count[s] == 0:
         return math.nan  # a value from the future, or a signal never pushed
@@ -151,10 +203,9 @@ def _value(values: np.ndarray, last: np.ndarray, count: np.ndarray, s: int, back
 
 
 @_compile
-def _net(A: np.ndarray, b: np.ndarray, v: np.ndarray, alin: np.ndarray, c: np.ndarray,
-         sizes: np.ndarray, s: int, phi: np.ndarray, want_grad: bool,
-         grad: np.ndarray) -> float:
+def _net(nets: Any, s: int, phi: np.ndarray, want_grad: bool, grad: np.ndarray) -> float:
     """Sub-model s at the raw regressor phi; d y / d phi into ``grad`` when ``want_grad``."""
+    A, b, v, alin, c, sizes = nets
     n_hid, m = sizes[s, 1], sizes[s, 2]
     if want_grad:
         for j in range(m):
@@ -179,24 +230,22 @@ def _net(A: np.ndarray, b: np.ndarray, v: np.ndarray, alin: np.ndarray, c: np.nd
 
 
 @_compile
-def _one_step(values: np.ndarray, last: np.ndarray, count: np.ndarray, A: np.ndarray,
-              b: np.ndarray, v: np.ndarray, alin: np.ndarray, c: np.ndarray,
-              sizes: np.ndarray, plans: np.ndarray, s: int, phi: np.ndarray,
+def _one_step(ring: Any, nets: Any, plans: np.ndarray, s: int, phi: np.ndarray,
               grad: np.ndarray) -> float:
-    """d s(k) / d T(k-1) through s's sub-model at its measured regressor (0 if none)."""
-    if sizes[s, 0] == 0:
-        return 0.0
+    """The sensitivity d s(k) / d T(k-1) through s's sub-model at its measured regressor.
+
+    0 where s has no sub-model or its regressor has no T(t-1).
+    """
+    sizes = nets[5]
+    last = ring[1]
     m = sizes[s, 2]
-    any_lag1 = False
-    for i in range(m):
-        any_lag1 = any_lag1 or plans[s, i, 2] != 0
-    if not any_lag1:
+    if sizes[s, 0] == 0 or plans[s, :m, 2].sum() == 0:
         return 0.0
     k = last[s]
     for i in range(m):
         sig = plans[s, i, 0]
-        phi[i] = _value(values, last, count, sig, last[sig] - (k - plans[s, i, 1]))
-    _net(A, b, v, alin, c, sizes, s, phi, True, grad)
+        phi[i] = _value(ring, sig, last[sig] - (k - plans[s, i, 1]))
+    _net(nets, s, phi, True, grad)
     total = 0.0
     for i in range(m):
         if plans[s, i, 2] != 0:
@@ -218,59 +267,192 @@ def model_kernel(values: np.ndarray, last: np.ndarray, count: np.ndarray, A: np.
     speed sub-model's one-step sensitivity. ``phi``/``grad``/``sens`` (regressor length),
     ``pred`` (2 x d) and ``now`` (one per signal) are scratch.
     """
-    speed, opacity = 1, 4  # indices in SIGNALS
-    d_speed = _one_step(values, last, count, A, b, v, alin, c, sizes, plans, speed, phi, grad)
-    k_op = last[opacity]
+    ring = (values, last, count)
+    nets = (A, b, v, alin, c, sizes)
+    d_speed = _one_step(ring, nets, plans, _SPEED, phi, grad)
     if delay == 1:
-        d_op = _one_step(values, last, count, A, b, v, alin, c, sizes, plans, opacity, phi,
-                         grad)
-        return _value(values, last, count, opacity, 0), d_op, d_speed
-    pred[0, 0] = _value(values, last, count, opacity, 0)  # Op(k), measured
+        d_op = _one_step(ring, nets, plans, _OPACITY, phi, grad)
+        return _value(ring, _OPACITY, 0), d_op, d_speed
+    pred[0, 0] = _value(ring, _OPACITY, 0)  # Op(k), measured
     pred[1, 0] = 0.0  # its sensitivity to T(k-1)
-    for s in range(now.shape[0]):
-        now[s] = math.nan  # one-step sensitivities of measurements at k, when first asked
-    m = sizes[opacity, 2]
+    now[:] = math.nan  # one-step sensitivities of measurements at k, when first asked
     for j in range(delay - 1):
-        for i in range(m):
-            sig, rel, kind, back = (horizon[j, i + 1, 0], horizon[j, i + 1, 1],
-                                    horizon[j, i + 1, 2], horizon[j, i + 1, 3])
-            if kind == _PRED:
-                phi[i] = pred[0, rel]
-            else:
-                phi[i] = _value(values, last, count, sig, back)
-        pred[0, j + 1] = _net(A, b, v, alin, c, sizes, opacity, phi, False, grad)
-        if horizon[j, 0, 0] == 0:
-            pred[1, j + 1] = 0.0
-            continue
-        for i in range(m):  # one-step sensitivities first: they use sens as scratch
-            sig = horizon[j, i + 1, 0]
-            if horizon[j, i + 1, 2] == _MEASURED_NOW and math.isnan(now[sig]):
-                now[sig] = _one_step(values, last, count, A, b, v, alin, c, sizes, plans,
-                                     sig, sens, grad)
-        nonzero = False
-        for i in range(m):
-            sig, rel, kind = horizon[j, i + 1, 0], horizon[j, i + 1, 1], horizon[j, i + 1, 2]
-            si = 0.0
-            if kind == _PUMP_NOW:
-                si = 1.0
-            elif kind == _PRED:
-                si = pred[1, rel]
-            elif kind == _MEASURED_NOW:
-                si = now[sig]
-            sens[i] = si
-            nonzero = nonzero or si != 0.0
-        if nonzero:
-            _net(A, b, v, alin, c, sizes, opacity, phi, True, grad)
-            total = 0.0
-            for i in range(m):
-                total += grad[i] * sens[i]
-            pred[1, j + 1] = total
-        else:
-            pred[1, j + 1] = 0.0
+        _horizon_step(ring, nets, plans, horizon[j], j, phi, grad, sens, pred, now)
     return pred[0, delay - 1], pred[1, delay - 1], d_speed
 
 
+@_compile
+def _chain(plan: np.ndarray, pred: np.ndarray, now: np.ndarray, sens: np.ndarray) -> bool:
+    """Fill ``sens`` with d regressor / d T(k-1) (chain rule); whether any is non-zero."""
+    nonzero = False
+    for i in range(plan.shape[0] - 1):
+        kind = plan[i + 1, 2]
+        si = 0.0
+        if kind == _PUMP_NOW:
+            si = 1.0
+        elif kind == _PRED:
+            si = pred[1, plan[i + 1, 1]]
+        elif kind == _MEASURED_NOW:
+            si = now[plan[i + 1, 0]]
+        sens[i] = si
+        nonzero = nonzero or si != 0.0
+    return nonzero
+
+
+@_compile
+def _horizon_step(ring: Any, nets: Any, plans: np.ndarray, plan: np.ndarray, j: int,
+                  phi: np.ndarray, grad: np.ndarray, sens: np.ndarray, pred: np.ndarray,
+                  now: np.ndarray) -> None:
+    """Op_hat(k+j+1) and its sensitivity into pred[:, j + 1] (``plan``: horizon[j])."""
+    m = plan.shape[0] - 1
+    for i in range(m):
+        sig, rel, kind, back = plan[i + 1, 0], plan[i + 1, 1], plan[i + 1, 2], plan[i + 1, 3]
+        phi[i] = pred[0, rel] if kind == _PRED else _value(ring, sig, back)
+    pred[0, j + 1] = _net(nets, _OPACITY, phi, False, grad)
+    pred[1, j + 1] = 0.0
+    if plan[0, 0] == 0:  # nothing in this regressor depends on T(k-1)
+        return
+    for i in range(m):  # one-step sensitivities first: they use sens as scratch
+        sig = plan[i + 1, 0]
+        if plan[i + 1, 2] == _MEASURED_NOW and math.isnan(now[sig]):
+            now[sig] = _one_step(ring, nets, plans, sig, sens, grad)
+    nonzero = _chain(plan, pred, now, sens)
+    if nonzero:
+        _net(nets, _OPACITY, phi, True, grad)
+        total = 0.0
+        for i in range(m):
+            total += grad[i] * sens[i]
+        pred[1, j + 1] = total
+
+
 _ = _FIXED  # the kind left to the default branch above (a value read from the history)
+
+# consts of sample_kernel, in this order
+(C_INV_SPEED, C_INV_OPACITY, C_EXCESS, C_EXTENDED, C_INIT_COMMAND, C_PRESSURE_CENTRE,
+ C_PUMP_MIN, C_PUMP_MAX) = range(8)
+
+
+@_compile
+def _push(values: np.ndarray, last: np.ndarray, count: np.ndarray, s: int, t: int,
+          value: float) -> None:
+    """RingHistory.push without its order check (the caller checked)."""
+    values[s, t % values.shape[1]] = value
+    last[s] = t
+    if count[s] < values.shape[1]:
+        count[s] += 1
+
+
+@_compile
+def _in_order(last: np.ndarray, count: np.ndarray, s: int, t: int) -> bool:
+    return count[s] == 0 or last[s] + 1 == t
+
+
+@_compile
+def sample_kernel(values: np.ndarray, last: np.ndarray, count: np.ndarray, k: int,
+                  speed: float, airflow: float, opacity: float, pressure: float,
+                  has_pressure: bool, A: np.ndarray, b: np.ndarray, v: np.ndarray,
+                  alin: np.ndarray, c: np.ndarray, sizes: np.ndarray, plans: np.ndarray,
+                  horizon: np.ndarray, delay: int, mscr: np.ndarray, pred: np.ndarray,
+                  now: np.ndarray, learning: bool, r_speed: float, r_speed_next: float,
+                  r_opacity: float, r_opacity_next: float, eta_z: float, consts: np.ndarray,
+                  law: np.ndarray, sat_prev: int, w: np.ndarray, S: np.ndarray,
+                  S_new: np.ndarray, g: np.ndarray, work: np.ndarray, out: np.ndarray,
+                  hidden: int, rawx: np.ndarray, centre: np.ndarray, inv_scale: np.ndarray,
+                  ) -> tuple[int, float, float, float, float, float, float, float, int]:
+    """One whole controller sample k (NeuralController.step after its input checks).
+
+    Records the measurements in the ring history, asks the direct model
+    (:func:`model_kernel`), forms the errors and Jacobians of eq. (19) (normalised by the
+    network's scales, the excess-only opacity penalty), runs eq. (21) with the
+    saturation rule and NN_U (:func:`.kernels.learn_and_command`), all as the
+    controller's numpy reference does, and records T(k), the output clipped to the pump
+    range.
+
+    Returns:
+        (status, U(k) unsaturated, T(k), Op_hat(k+d-1), dOp_hat/dT(k-1), dR(k)/dT(k-1),
+        e_y, e_z, model faults at this sample); status is eq21_kernel's answer, REFUSED when
+        nothing was learned, or OUT_OF_ORDER (nothing changed) when a signal's newest
+        sample is not k-1.
+    """
+    ring = (values, last, count)
+    if not _record(ring, k, speed, airflow, opacity, pressure, has_pressure):
+        return OUT_OF_ORDER, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0
+    op_hat, d_op, d_speed = opacity, 0.0, 0.0
+    faults = 0
+    if k > 0:
+        op_hat, d_op, d_speed = model_kernel(values, last, count, A, b, v, alin, c, sizes,
+                                             plans, horizon, delay, mscr[0], mscr[1],
+                                             mscr[2], pred, now)
+        if not (math.isfinite(op_hat) and math.isfinite(d_op)):
+            faults += 1
+            op_hat, d_op = opacity, 0.0
+    learn = learning and k > 0
+    e_y = e_z = c_y = c_z = 0.0
+    if learn:
+        if not math.isfinite(d_speed):
+            faults += 1
+        e_y, c_y, e_z, c_z = _errors(speed, op_hat, d_speed, d_op, r_speed, r_opacity, consts)
+    if not learn or not math.isfinite(d_speed):
+        d_speed = 0.0
+    raw = rawx[0]
+    _inputs(ring, k, raw, speed, airflow, op_hat, r_speed_next, r_opacity_next, consts)
+    status, u = learn_and_command(learn, w, S, S_new, g, work, e_y, c_y, e_z, c_z, eta_z,
+                                  law, sat_prev, out, hidden, raw, centre, inv_scale, rawx[1])
+    command = min(max(u, consts[C_PUMP_MIN]), consts[C_PUMP_MAX])
+    _push(values, last, count, _PUMP, k, command)  # T(k), held over [k, k+1]
+    return status, u, command, op_hat, d_op, d_speed, e_y, e_z, faults
+
+
+@_compile
+def _record(ring: Any, k: int, speed: float, airflow: float, opacity: float,
+            pressure: float, has_pressure: bool) -> bool:
+    """Push the measurements of sample k; False (nothing pushed) when k is out of order."""
+    values, last, count = ring
+    if not (_in_order(last, count, _SPEED, k) and _in_order(last, count, _AIRFLOW, k)
+            and _in_order(last, count, _OPACITY, k)
+            and (not has_pressure or _in_order(last, count, _PRESSURE, k))
+            and _in_order(last, count, _PUMP, k)):  # T(k-1) is the newest pump position
+        return False
+    _push(values, last, count, _SPEED, k, speed)
+    _push(values, last, count, _AIRFLOW, k, airflow)
+    _push(values, last, count, _OPACITY, k, opacity)
+    if has_pressure:
+        _push(values, last, count, _PRESSURE, k, pressure)
+    return True
+
+
+@_compile
+def _errors(speed: float, op_hat: float, d_speed: float, d_op: float, r_speed: float,
+            r_opacity: float, consts: np.ndarray) -> tuple[float, float, float, float]:
+    """(e_y, c_y, e_z, c_z): normalised errors and Jacobian factors (Psi = c g), eq. (19).
+
+    A non-finite dR/dT(k-1) (a model fault, counted by the caller) counts as 0.
+    """
+    inv_speed, inv_opacity = consts[C_INV_SPEED], consts[C_INV_OPACITY]
+    e_y = (r_speed - speed) * inv_speed
+    e_z = (r_opacity - op_hat) * inv_opacity
+    if consts[C_EXCESS] != 0.0 and e_z > 0.0:
+        e_z = 0.0
+    c_y = -(d_speed if math.isfinite(d_speed) else 0.0) * inv_speed
+    return e_y, c_y, e_z, -d_op * inv_opacity
+
+
+@_compile
+def _inputs(ring: Any, k: int, raw: np.ndarray, speed: float, airflow: float,
+            op_hat: float, r_speed_next: float, r_opacity_next: float,
+            consts: np.ndarray) -> None:
+    """NN_U's inputs x(k) of eq. (23) in engineering units (and the extended three)."""
+    last, count = ring[1], ring[2]
+    raw[0] = r_speed_next
+    raw[1] = speed
+    raw[2] = _value(ring, _SPEED, 1)  # R(k-1); R(0) itself at k = 0
+    raw[3] = r_opacity_next
+    raw[4] = op_hat
+    if consts[C_EXTENDED] != 0.0:
+        raw[5] = airflow
+        has_p = count[_PRESSURE] > 0 and last[_PRESSURE] == k
+        raw[6] = _value(ring, _PRESSURE, 0) if has_p else consts[C_PRESSURE_CENTRE]
+        raw[7] = _value(ring, _PUMP, 0) if k > 0 else consts[C_INIT_COMMAND]
 
 
 def predict(pack: ModelPack, history: RingHistory) -> tuple[float, float, float]:
