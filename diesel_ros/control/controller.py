@@ -43,7 +43,14 @@ import numpy as np
 from .direct_model import DirectModel
 from .errors import ControlConfigError, ControlInputError
 from .history import SignalHistory
-from .kernels import COMPILED, INSTALLED, NOT_FINITE, law_vector, learn_and_command
+from .kernels import (
+    COMPILED,
+    INSTALLED,
+    NOT_FINITE,
+    frobenius2,
+    law_vector,
+    learn_and_command,
+)
 from .kernels_model import (
     C_EXCESS,
     C_EXTENDED,
@@ -335,6 +342,8 @@ class NeuralController:
         assert isinstance(ring, RingHistory)
         self._ring = ring
         self._pack = pack_direct_model(self.model)
+        if self.compiled:  # the trace as the kernel sums it: a reloaded S gives the same bits
+            self._trace_p = float(frobenius2(self._S))
 
     def _step_compiled(self, speed: float, airflow: float, opacity: float,
                        refs: ReferenceWindow,

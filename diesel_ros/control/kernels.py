@@ -195,6 +195,23 @@ def _potter(src: np.ndarray, S_new: np.ndarray, h: np.ndarray, Ph: np.ndarray,
 
 
 @_compile
+def frobenius2(S: np.ndarray) -> float:
+    """||S||_F^2 = trace(S S^T), summed in the order :func:`_potter` sums it (same bits)."""
+    n = S.shape[0]
+    t0 = t1 = t2 = t3 = 0.0
+    m4 = n - n % 4
+    for i in range(n):
+        for j in range(0, m4, 4):
+            t0 += S[i, j] * S[i, j]
+            t1 += S[i, j + 1] * S[i, j + 1]
+            t2 += S[i, j + 2] * S[i, j + 2]
+            t3 += S[i, j + 3] * S[i, j + 3]
+        for j in range(m4, n):
+            t0 += S[i, j] * S[i, j]
+    return (t0 + t1) + (t2 + t3)
+
+
+@_compile
 def _bound_step(step: np.ndarray, step_max: float) -> None:
     """Scale ``step`` down to norm ``step_max`` when it is longer (the step bound)."""
     if step_max == math.inf:
