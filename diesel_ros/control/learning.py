@@ -162,18 +162,32 @@ def update_eq21(
         den_z = _potter(S, psi_z)  # P_t = S S^T
         step = _s_times(S, _st_times(S, g))  # P_t (eta_y e_y Psi_y + eta_z e_z Psi_z)
         trace = float(np.einsum("ij,ij->", S, S))  # trace(P_t) = ||S||_F^2
+    if _guard(step, S, trace, cfg, den_y, den_z) is None:
+        return None
+    return w - step, S
+
+
+def _guard(step: np.ndarray, S: np.ndarray, trace: float, cfg: LearningConfig,
+           *denominators: float) -> float | None:
+    """The guards both forms of eq. (21) end with; the trace after them, or None.
+
+    In place: ``step`` is scaled down to ``cfg.step_max`` when longer, ``S`` so that
+    trace(S S^T) stays at most ``cfg.trace_max``. None when the update is not finite:
+    an overflow anywhere in S shows in ||S||_F^2 (``trace``), and finite denominators
+    1 + psi^T P psi mean finite S^T psi, so these scalar checks and one over ``step``
+    cover S without scanning its n^2 entries again.
+    """
     if cfg.step_max != math.inf:
         norm = math.sqrt(float(np.einsum("i,i->", step, step)))
         if norm > cfg.step_max:
             step *= cfg.step_max / norm
     if trace > cfg.trace_max:
         S *= math.sqrt(cfg.trace_max / trace)
-    # An overflow anywhere in S shows in ||S||_F (the trace); finite denominators mean
-    # finite S^T psi: these scalar checks cover S without scanning its n^2 entries again.
-    if not (math.isfinite(den_y) and math.isfinite(den_z) and math.isfinite(trace)
+        trace = cfg.trace_max
+    if not (all(math.isfinite(d) for d in denominators) and math.isfinite(trace)
             and np.isfinite(step).all()):
         return None
-    return w - step, S
+    return trace
 
 
 def update_eq21_along(
@@ -227,16 +241,10 @@ def update_eq21_along(
             scale *= _trust_region(scale, hh, Ph, w, cfg)
         step = Ph * scale
         trace = float(np.einsum("ij,ij->", S, S))  # trace(P_t) = ||S||_F^2
-    if cfg.step_max != math.inf:
-        norm = math.sqrt(float(np.einsum("i,i->", step, step)))
-        if norm > cfg.step_max:
-            step *= cfg.step_max / norm
-    if trace > cfg.trace_max:
-        S *= math.sqrt(cfg.trace_max / trace)
-        trace = cfg.trace_max
-    if not (math.isfinite(den) and math.isfinite(trace) and np.isfinite(step).all()):
+    bounded = _guard(step, S, trace, cfg, den)
+    if bounded is None:
         return None
-    return w - step, S, trace
+    return w - step, S, bounded
 
 
 def _trust_region(scale: float, hh: float, Ph: np.ndarray, w: np.ndarray,

@@ -1,0 +1,272 @@
+"""The compiled per-sample maths (control/kernels*.py) against the numpy reference."""
+
+import math
+
+import numpy as np
+import pytest
+from control_fakes import paper_like_model
+
+from diesel_ros.control import kernels
+from diesel_ros.control.controller import ControllerConfig, NeuralController, ReferenceWindow
+from diesel_ros.control.direct_model import NeuralDirectModel
+from diesel_ros.control.history import SignalHistory
+from diesel_ros.control.kernels_model import RingHistory, pack_direct_model, predict
+from diesel_ros.control.learning import LearningConfig, update_eq21_along
+from diesel_ros.control.network import ControllerNetwork, NetworkConfig
+from diesel_ros.control.surrogate import paper_structure_model
+
+pytestmark = pytest.mark.skipif(not kernels.COMPILED, reason="kernels run compiled only")
+
+REFS = ReferenceWindow(1550.0, 1560.0, 1.0, 1.0)
+
+
+def _close(a, b, tol=1e-12):
+    """Equal to ``tol`` relative to the larger magnitude (absolute below 1)."""
+    a, b = np.asarray(a, dtype=float), np.asarray(b, dtype=float)
+    scale = max(1.0, float(np.abs(b).max(initial=0.0)))
+    return float(np.abs(a - b).max(initial=0.0)) <= tol * scale
+
+
+def _well_conditioned_factor(rng, n):
+    """A Cholesky factor of an SPD matrix with eigenvalues in [1, 10]."""
+    q, _ = np.linalg.qr(rng.normal(size=(n, n)))
+    P = (q * rng.uniform(1.0, 10.0, n)) @ q.T
+    return np.ascontiguousarray(np.linalg.cholesky((P + P.T) / 2))
+
+
+LAWS = [
+    LearningConfig(law="robust"),
+    LearningConfig(law="robust", trust_radius=1e-3, output_step_max=1e-3),
+    LearningConfig(law="paper"),
+    LearningConfig(law="paper", weighted_hessian=True),
+    LearningConfig(law="paper", forgetting=0.98, trace_max=50.0, step_max=0.05),
+    LearningConfig(law="robust", forgetting=0.99, trace_max=300.0),
+]
+
+
+@pytest.mark.parametrize("cfg", LAWS, ids=range(len(LAWS)))
+@pytest.mark.parametrize("n", [71, 101, 6])
+def test_eq21_kernel_equals_update_eq21_along(cfg, n):
+    rng = np.random.default_rng(n)
+    for _ in range(20):
+        w, g = rng.normal(size=n), rng.normal(size=n)
+        S = _well_conditioned_factor(rng, n)
+        e_y, c_y, e_z, c_z = rng.normal(size=4)
+        eta_z = float(rng.uniform(0, 3))
+        ref = update_eq21_along(w, S, g, e_y, c_y, e_z, c_z, 1.0, eta_z, cfg)
+        got = kernels.eq21_along(w, S, g, e_y, c_y, e_z, c_z, 1.0, eta_z, cfg)
+        assert ref is not None and got is not None
+        assert _close(got[0], ref[0]) and _close(got[1], ref[1])
+        assert math.isclose(got[2], ref[2], rel_tol=1e-12)
+
+
+@pytest.mark.parametrize("bad", ["nan_error", "inf_weights", "huge_factor"])
+def test_eq21_kernel_refuses_what_the_reference_refuses(bad):
+    rng = np.random.default_rng(1)
+    n = 12
+    w, g, S = rng.normal(size=n), rng.normal(size=n), _well_conditioned_factor(rng, n)
+    e_y = math.nan if bad == "nan_error" else 0.3
+    if bad == "inf_weights":
+        g[3] = math.inf
+    if bad == "huge_factor":
+        S = S * 1e200
+    for cfg in (LearningConfig(law="paper"), LearningConfig(law="robust")):
+        assert update_eq21_along(w, S, g, e_y, 0.5, 0.1, 0.2, 1.0, 0.5, cfg) is None
+        assert kernels.eq21_along(w, S, g, e_y, 0.5, 0.1, 0.2, 1.0, 0.5, cfg) is None
+
+
+@pytest.mark.parametrize("sat_prev", [1, -1])
+def test_eq21_kernel_saturation_rule_keeps_only_updates_back_into_range(sat_prev):
+    rng = np.random.default_rng(2)
+    n = 20
+    law = kernels.law_vector(LearningConfig(law="paper"))
+    outcomes = set()
+    for _ in range(40):
+        w, g, S = rng.normal(size=n), rng.normal(size=n), _well_conditioned_factor(rng, n)
+        e_y, c_y = rng.normal(size=2)
+        w_k, S_new, out = w.copy(), np.empty_like(S), np.zeros(2)
+        status = kernels.eq21_kernel(w_k, S, S_new, g, np.empty((3, n)), e_y, c_y, 0.0, 0.0,
+                                     1.0, 0.0, law, sat_prev, out)
+        ref = update_eq21_along(w, S, g, e_y, c_y, 0.0, 0.0, 1.0, 0.0,
+                                LearningConfig(law="paper"))
+        back_into_range = sat_prev * float(g @ (ref[0] - w)) < 0.0
+        outcomes.add(back_into_range)
+        if back_into_range:
+            assert status == kernels.INSTALLED and _close(w_k, ref[0])
+        else:
+            assert status == kernels.REFUSED and np.array_equal(w_k, w)
+    assert outcomes == {True, False}  # both branches were exercised
+
+
+@pytest.mark.parametrize("inputs", ["paper", "extended"])
+def test_command_kernel_equals_network_output_and_gradient(inputs):
+    rng = np.random.default_rng(3)
+    net = ControllerNetwork(NetworkConfig(inputs=inputs, hidden=7, seed=4))
+    centre, inv_scale = net.scaling
+    for _ in range(50):
+        net.set_weights(rng.normal(size=net.n_weights))
+        raw = centre + rng.normal(size=net.n_inputs) / inv_scale
+        u_ref, g_ref = net.output_and_gradient(raw)
+        x, grad = np.empty(net.n_inputs), np.empty(net.n_weights)
+        u = kernels.command_kernel(net.w, 7, raw, centre, inv_scale, x, grad)
+        assert math.isclose(u, u_ref, rel_tol=1e-12, abs_tol=1e-12)
+        assert _close(grad, g_ref)
+
+
+def _random_history(rng, hist, n, pressure=True):
+    for t in range(n):
+        hist.push("speed", t, 1500 + 100 * rng.normal())
+        hist.push("airflow", t, 0.2 + 0.02 * rng.normal())
+        hist.push("opacity", t, 3 + rng.normal())
+        if pressure:
+            hist.push("intake_pressure", t, 180 + 10 * rng.normal())
+        if t < n - 1:  # T(k) is not known yet at sample k
+            hist.push("pump_position", t, rng.uniform(0.1, 0.9))
+
+
+def _identified_model():
+    ident = pytest.importorskip("diesel_ros.identification")
+    from diesel_ros.system.share import default_model
+
+    return ident.load_model(default_model())
+
+
+@pytest.mark.parametrize("which", ["surrogate-d1", "surrogate-d2", "surrogate-d4",
+                                   "surrogate-d6", "identified"])
+def test_model_kernel_equals_neural_direct_model(which):
+    if which == "identified":
+        model = NeuralDirectModel(_identified_model())
+    else:
+        delay = int(which.rsplit("d", 1)[1])
+        model = NeuralDirectModel(paper_structure_model(delay=delay, seed=delay))
+    pack = pack_direct_model(model)
+    assert pack is not None
+    rng = np.random.default_rng(5)
+    for n in (2, 3, 4, model.history_depth + 5):  # k >= 1: T(k-1) is known
+        hist = RingHistory(model.history_depth + 2)
+        _random_history(rng, hist, n)
+        op, d_op = model.predict_opacity(hist)
+        d_speed = model.speed_sensitivity(hist)
+        got = predict(pack, hist)
+        assert math.isclose(got[0], op, rel_tol=1e-12, abs_tol=1e-12)
+        assert math.isclose(got[1], d_op, rel_tol=1e-12, abs_tol=1e-12)
+        assert math.isclose(got[2], d_speed, rel_tol=1e-12, abs_tol=1e-12)
+
+
+def test_models_without_raw_weight_arrays_keep_the_python_route():
+    assert pack_direct_model(NeuralDirectModel(paper_like_model())) is None
+
+
+def test_ring_history_reads_as_signal_history():
+    rng = np.random.default_rng(6)
+    ring, plain = RingHistory(4), SignalHistory(4)
+    for h in (ring, plain):
+        assert not h.has("speed")
+    for t in range(9):
+        for name in ("speed", "pump_position"):
+            v = float(rng.normal())
+            ring.push(name, t, v)
+            plain.push(name, t, v)
+        for name in ("speed", "pump_position"):
+            assert ring.latest(name) == plain.latest(name) == t
+            assert list(ring.buffer(name)) == list(plain.buffer(name))
+            for q in range(-3, t + 1):
+                assert ring.value(name, q) == plain.value(name, q)
+            np.testing.assert_array_equal(ring.window(name, t, 6), plain.window(name, t, 6))
+    for h in (ring, plain):
+        with pytest.raises(IndexError):
+            h.value("speed", 9)
+        with pytest.raises(ValueError):
+            h.push("speed", 11, 0.0)
+        with pytest.raises(KeyError):
+            h.latest("airflow")
+        h.clear()
+        assert not h.has("speed")
+        h.push("speed", 100, 1.0)  # a new run may start anywhere
+        assert h.value("speed", 50) == 1.0
+
+
+def _twins(model, cfg):
+    """The same controller twice: compiled and the numpy reference."""
+    fast, ref = NeuralController(model, cfg), NeuralController(model, cfg)
+    ref.compiled = False
+    assert fast.compiled
+    return fast, ref
+
+
+def _same_sample(fast, ref, *args):
+    ca, da = fast.step(*args)
+    cb, db = ref.step(*args)
+    assert (da.updated, da.saturated, da.k) == (db.updated, db.saturated, db.k)
+    for name in da.__slots__:
+        assert math.isclose(getattr(da, name), getattr(db, name), rel_tol=1e-11,
+                            abs_tol=1e-12), name
+    return ca, cb
+
+
+@pytest.mark.parametrize("law", ["robust", "paper"])
+@pytest.mark.parametrize("inputs", ["paper", "extended"])
+@pytest.mark.parametrize("model", ["surrogate", "fake"])
+def test_compiled_step_equals_reference_on_random_samples(law, inputs, model):
+    direct = NeuralDirectModel(paper_structure_model(seed=1) if model == "surrogate"
+                               else paper_like_model(delay=3, q=0.05))
+    cfg = ControllerConfig(network=NetworkConfig(inputs=inputs),
+                           learning=LearningConfig(law=law), eta_op=0.7,
+                           opacity_penalty="excess" if inputs == "paper" else "two_sided")
+    fast, ref = _twins(direct, cfg)
+    assert (fast._pack is None) == (model == "fake")
+    rng = np.random.default_rng(7)
+    for i in range(300):
+        pressure = 180 + rng.normal() if inputs == "extended" else None
+        args = (1500 + 60 * rng.normal(), 0.2 + 0.01 * rng.normal(), 2 + rng.random(),
+                REFS, pressure)
+        ca, cb = _same_sample(fast, ref, *args)
+        assert abs(ca - cb) <= 1e-12, i
+        if i == 150:  # live changes between samples reach both
+            for c in (fast, ref):
+                c.eta_op, c.learning = 2.0, False
+        if i == 170:
+            for c in (fast, ref):
+                c.learning = True
+    assert _close(fast.weights, ref.weights) and _close(fast.factor, ref.factor)
+    assert fast.skipped_updates == ref.skipped_updates
+
+
+# (law, eta_Op, tolerance on T). The paper's law at eta_Op 0.8 drives the pump bang-bang
+# between its limits with weight steps of norm ~1 per sample; there any difference in the
+# last bit grows tenfold per sample (compiled and reference part after ~50 samples, as two
+# numpy runs on different BLAS kernels do): not a case two summation orders can agree on.
+# At eta_Op 3 the robust law amplifies the last bits too, far less (4e-11 after 300).
+CLOSED_LOOPS = [("robust", 0.8, 1e-12), ("robust", 3.0, 1e-10), ("paper", 0.0, 1e-12),
+                ("paper", 0.2, 1e-10)]
+
+
+@pytest.mark.parametrize(("law", "eta_op", "tol"), CLOSED_LOOPS)
+@pytest.mark.parametrize("inputs", ["paper", "extended"])
+def test_compiled_closed_loop_gives_the_reference_commands(law, eta_op, tol, inputs):
+    from diesel_ros.control.runner import run_closed_loop
+    from diesel_ros.identification.plant import NeuralEnginePlant
+    from diesel_ros.signals.reference import acceleration_profile
+
+    model = _identified_model()
+    profile = acceleration_profile(model.sample_time)
+    cfg = ControllerConfig(network=NetworkConfig(inputs=inputs),
+                           learning=LearningConfig(law=law), eta_op=eta_op)
+    runs = []
+    for compiled in (True, False):
+        ctrl = NeuralController(NeuralDirectModel(model), cfg)
+        ctrl.compiled = compiled
+        runs.append(run_closed_loop(NeuralEnginePlant(model, model.sample_time, 0.3), ctrl,
+                                    profile, 300))
+    fast, ref = runs
+    assert np.abs(fast["pump_position"] - ref["pump_position"]).max() <= tol
+    assert np.ptp(ref["pump_position"]) > 0.05  # the loop did move the pump
+    assert np.abs(fast["update_norm"] - ref["update_norm"]).max() <= 1e3 * tol
+
+
+def test_compiled_step_refuses_a_history_pushed_out_of_order():
+    fast, _ = _twins(NeuralDirectModel(paper_structure_model()), ControllerConfig())
+    fast.step(1500.0, 0.2, 2.0, REFS)
+    fast.history.push("speed", 1, 1500.0)  # the next sample's speed, pushed behind its back
+    with pytest.raises(ValueError, match="not 0"):
+        fast.step(1500.0, 0.2, 2.0, REFS)
