@@ -109,7 +109,7 @@ def main() -> None:
     localhost_environment(claim=True)
     from diesel_ros.benchmarks import SECTIONS, dds, realtime
     from diesel_ros.benchmarks.compare import bench_compare
-    from diesel_ros.benchmarks.control_step import bench_control_step
+    from diesel_ros.benchmarks.control_step import bench_control_step_and_nmpc
     from diesel_ros.benchmarks.nmpc import bench_nmpc
     from diesel_ros.benchmarks.nnoe import (
         bench_fit_kinds,
@@ -134,7 +134,7 @@ def main() -> None:
          results)
     _run("fit nnoe vs deep, shipped bags", bench_fit_kinds, results)
     _run("fit nnoe vs deep, Wiener-Hammerstein", bench_high_order, results)
-    _run("controller step vs bare eq. (21)", bench_control_step, results)
+    _run("controller step vs bare eq. (21)", bench_control_step_and_nmpc, results)
     _run("NMPC solve per sample (shipped model, H = 10)", lambda: bench_nmpc(default_model()),
          results)
     _run("realtime mode 100 Hz", lambda: realtime.run(100.0, args.realtime_seconds), results)
