@@ -27,9 +27,13 @@ venv: $(STAMP)
 # A real (non-editable) install, so data files and the ros2-run shims land in the prefix.
 # setuptools builds into build/lib and never removes a file from there, so a module that
 # moved or was deleted would still ship: the build tree goes first.
+# The controller's numba kernels are compiled into their on-disk cache here, from / so
+# that the installed copy is the one warmed: a node's first sample then loads them
+# instead of compiling (about 20 s of CPU; diesel_ros/control/kernels_warm.py).
 install: $(STAMP)
 	rm -rf build
 	$(PY) -m pip install --quiet --disable-pip-version-check --no-deps --no-build-isolation --force-reinstall .
+	cd / && $(abspath $(PY)) -m diesel_ros.control.kernels_warm
 
 test: install
 	$(ROS) $(PY) -m pytest -q test

@@ -368,9 +368,10 @@ class NeuralController:
             raw[5], raw[6] = hist.value("airflow", k), self._pressure(k)
             raw[7] = hist.value("pump_position", k - 1) if k > 0 else self._init_command
         status, u_raw = learn_and_command(
-            learn, self.net.w, self._S, self._S_spare, self._grad_prev, self._work, e_y, c_y,
-            e_z, c_z, self._eta_op, self._law, self._sat_prev, self._out, self._hidden, raw,
-            self._centre, self._inv_scale, self._x)
+            bool(learn), self.net.w, self._S, self._S_spare, self._grad_prev, self._work,
+            float(e_y), float(c_y), float(e_z), float(c_z), self._eta_op, self._law,
+            self._sat_prev, self._out, self._hidden, raw, self._centre, self._inv_scale,
+            self._x)
         update_norm, updated = 0.0, False
         if status == INSTALLED:
             self._S, self._S_spare = self._S_spare, self._S
@@ -411,15 +412,18 @@ class NeuralController:
         k = self._k
         ring, pack = self._ring, self._pack
         assert pack is not None
+        # every scalar as the type the kernel was compiled for: an int where a float is
+        # expected would compile a second signature, seconds, in the middle of a run
         status, u_raw, command, op_hat, d_op, d_speed, e_y, e_z, faults = sample_kernel(
-            ring.values, ring.last, ring.count, k, speed, airflow, opacity,
-            0.0 if intake_pressure is None else intake_pressure, intake_pressure is not None,
-            pack.A, pack.b, pack.v, pack.alin, pack.c, pack.sizes, pack.plans, pack.horizon,
-            pack.delay, pack.scratch, pack.pred, pack.now, self.learning and k > 0,
-            refs.speed, refs.speed_next, refs.opacity, refs.opacity_next, self._eta_op,
-            self._consts, self._law, self._sat_prev, self.net.w, self._S, self._S_spare,
-            self._grad_prev, self._work, self._out, self._hidden, self._rawx, self._centre,
-            self._inv_scale)
+            ring.values, ring.last, ring.count, k, float(speed), float(airflow),
+            float(opacity), 0.0 if intake_pressure is None else float(intake_pressure),
+            intake_pressure is not None, pack.A, pack.b, pack.v, pack.alin, pack.c,
+            pack.sizes, pack.plans, pack.horizon, pack.delay, pack.scratch, pack.pred,
+            pack.now, bool(self.learning) and k > 0, float(refs.speed),
+            float(refs.speed_next), float(refs.opacity), float(refs.opacity_next),
+            self._eta_op, self._consts, self._law, self._sat_prev, self.net.w, self._S,
+            self._S_spare, self._grad_prev, self._work, self._out, self._hidden, self._rawx,
+            self._centre, self._inv_scale)
         if status == OUT_OF_ORDER:
             raise ValueError(f"sample {k}: the history's newest samples are not {k - 1}")
         if faults:

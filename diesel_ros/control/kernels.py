@@ -87,7 +87,7 @@ def command_kernel(w: np.ndarray, hidden: int, raw: np.ndarray, centre: np.ndarr
         grad[i2 + i] = hid
         u += w[i2 + i] * hid
     grad[i3] = 1.0
-    return u + w[i3]
+    return float(u + w[i3])
 
 
 @_compile

@@ -226,7 +226,7 @@ def _net(nets: Any, s: int, phi: np.ndarray, want_grad: bool, grad: np.ndarray) 
         lin += alin[s, j] * phi[j]
         if want_grad:
             grad[j] += alin[s, j]
-    return y + lin + c[s]
+    return float(y + lin + c[s])
 
 
 @_compile
@@ -344,7 +344,7 @@ def _push(values: np.ndarray, last: np.ndarray, count: np.ndarray, s: int, t: in
 
 @_compile
 def _in_order(last: np.ndarray, count: np.ndarray, s: int, t: int) -> bool:
-    return count[s] == 0 or last[s] + 1 == t
+    return bool(count[s] == 0 or last[s] + 1 == t)
 
 
 @_compile
