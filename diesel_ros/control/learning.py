@@ -19,7 +19,10 @@ for a 71 x 71 factor they cost the same, and the result then does not depend on 
 OpenBLAS kernel the CPU selects (OPENBLAS_CORETYPE), so a closed-loop run reproduces
 bit for bit across kernels.
 
-``update_eq21`` is the hot path (square-root form). ``update_eq21_covariance`` is the
+``update_eq21`` (any Psi_y, Psi_z) and ``update_eq21_along`` (the controller's case) are
+the square-root form in numpy. The controller runs ``update_eq21_along``'s arithmetic
+compiled (:mod:`.kernels`) and keeps this function as the reference it is tested against
+(and the route of ``NeuralController.compiled = False``). ``update_eq21_covariance`` is the
 form the paper writes (P itself), and ``update_eq16`` the direct form with an explicit
 Hessian R_t and a linear solve; both exist so tests can check that the three agree on
 well-conditioned data, not for use at run time.
