@@ -40,6 +40,11 @@ class SampleAck:
             self._clock_source, self._clock_sim = source_ns, sim_ns
             self._check()
 
+    @property
+    def pending(self) -> bool:
+        """Whether the newest /clock's sample still waits for an acknowledged message."""
+        return self._clock_sim > self.acked
+
     def message(self, topic: str, source_ns: int) -> None:
         """A message of ``topic`` arrived (topics not acknowledged are ignored)."""
         if topic in self._latest and source_ns > self._latest[topic]:

@@ -14,6 +14,7 @@ _HEADER_LE = b"\x00\x01\x00\x00"
 _FLOAT64_LE = struct.Struct("<4xd")
 _FLOAT64_BE = struct.Struct(">4xd")
 _CLOCK_LE = struct.Struct("<4xiI")
+_INT64_LE = struct.Struct("<q")
 _CLOCK_BE = struct.Struct(">4xiI")
 
 #: Length of a serialized Float64 (header + one double at offset 0 of the body).
@@ -23,6 +24,11 @@ FLOAT64_SIZE = 12
 def encode_float64(value: float) -> bytes:
     """Serialize a std_msgs/msg/Float64 exactly as rclpy does (little-endian CDR)."""
     return _HEADER_LE + struct.pack("<d", value)
+
+
+def encode_int64(value: int) -> bytes:
+    """Serialize a std_msgs/msg/Int64 (the recorder's ack, published without a message)."""
+    return _HEADER_LE + _INT64_LE.pack(value)
 
 
 def decode_float64(raw: bytes) -> float:

@@ -86,7 +86,7 @@ def _lockstep_rate(bag: Path | None, executor: str, n_samples: int) -> float:
             recorder = session.add(Recorder, parameter_overrides=overrides(
                 output=str(bag), sample_time=TS_NS / 1e9, discovery_period=0.0,
                 acknowledge=True,
-                stamp="reception" if executor == "events" else "publication"))
+                stamp="publication"))
         exc = session.add(ExcitationNode, parameter_overrides=overrides(
             signal="aprbs", seed=0, sample_time=TS_NS / 1e9))
         session.add(EngineNode, parameter_overrides=overrides(

@@ -26,12 +26,13 @@ from rclpy._rclpy_pybind11 import RCLError
 from rclpy.clock import Clock, ClockType
 from rclpy.event_handler import QoSMessageLostInfo, SubscriptionEventCallbacks
 from rclpy.node import Node
+from rclpy.parameter import Parameter
 from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rosgraph_msgs.msg import Clock as ClockMsg
 from std_msgs.msg import Int64
 
 from diesel_ros.bag import BagError, BagWriter, Qos, qos_yaml
-from diesel_ros.bag.cdr import decode_clock
+from diesel_ros.bag.cdr import decode_clock, encode_int64
 from diesel_ros.bag.metadata import LOST_KEY, UNPLACED_KEY
 from diesel_ros.bag.stamp import PublicationStamper
 from diesel_ros.lockstep import ArrivalSamples, SampleAck
@@ -44,9 +45,9 @@ from diesel_ros.nodes.parameters import (
     declare_int,
     declare_str,
     declare_str_list,
-    use_sim_time_overrides,
 )
 from diesel_ros.nodes.qos import SAMPLE_QOS
+from diesel_ros.nodes.recorder_take import SampleReaders
 from diesel_ros.nodes.runtime import run_node
 from diesel_ros.topics import CLOCK, ENGINE_OUTPUTS, RECORDER_ACK, SIGNAL_OF_TOPIC
 
@@ -59,7 +60,10 @@ class Recorder(Node):
     """Record topics to a bag; :meth:`close` (also called on shutdown) finishes the bag."""
 
     def __init__(self, **kwargs: Any) -> None:
-        overrides = [*use_sim_time_overrides(), *kwargs.pop("parameter_overrides", [])]
+        # The recorder keeps sim time itself, from the /clock it records: rclpy's time
+        # source would deserialize every /clock once more in a callback of its own.
+        overrides = [Parameter("use_sim_time", Parameter.Type.BOOL, False),
+                     *kwargs.pop("parameter_overrides", [])]
         super().__init__("recorder", parameter_overrides=overrides, **kwargs)
         output = declare_str(self, "output", "", "bag directory to create ('': rosbag2_<date>)")
         self._topics = declare_str_list(self, "topics", list(SIGNAL_OF_TOPIC), "always recorded")
@@ -79,6 +83,11 @@ class Recorder(Node):
                                       "most of the messages written a kill may lose (1: off)")
         acknowledge = declare_bool(self, "acknowledge", False,
                                    "publish /recorder/ack per complete sample (lockstep)")
+        batch = declare_bool(self, "batch_take", True,
+                             "stamp publication: take each sample's messages at its /clock "
+                             "from readers no executor waits on (False: one callback each)")
+        retry = declare_float(self, "take_retry", 0.0002, 1e-5, 1.0,
+                              "wall s between polls while a sample lacks a message")
         ack_topics = declare_str_list(self, "ack_topics", list(ENGINE_OUTPUTS),
                                       "topics a sample needs before it is acknowledged")
         try:
@@ -99,33 +108,26 @@ class Recorder(Node):
         self.received = 0
         self.lost = 0
         self._closed = False
+        self._sim_ns = 0  # the newest /clock: what a sim-time clock would read (0 before)
         self._stamper: PublicationStamper[str] = PublicationStamper(self._write, self._now_ns)
         if acknowledge and (missing := sorted(set(ack_topics) - set(self._topics))):
             raise ParameterError(f"ack_topics {missing} are not in 'topics'")
         self._ack: SampleAck | None = None
-        publish_ack: Callable[[int], None] | None = None
-        if acknowledge:
-            ack_pub = self.create_publisher(Int64, RECORDER_ACK, SAMPLE_QOS)
-            ack_msg = Int64()  # one message object reused: the ack is on every sample's path
-
-            def send_ack(ns: int) -> None:
-                ack_msg.data = ns
-                ack_pub.publish(ack_msg)
-            publish_ack = send_ack
+        publish_ack = self._ack_publisher() if acknowledge else None
         # Reception stamps: held repeats only under the ack, which promises a next /clock.
         self._arrival = ArrivalSamples(self._write, self._now_ns, publish_ack,
                                        ack_topics if acknowledge else (),
                                        hold_repeats=acknowledge)
-        if self._stamp is LogStamp.PUBLICATION:
-            self.create_subscription(ClockMsg, CLOCK, self._on_clock, self._qos(RELIABLE), raw=True)
-            if publish_ack is not None:
-                self._ack = SampleAck(publish_ack, ack_topics)
-        else:
-            self.create_subscription(ClockMsg, CLOCK, self._on_clock_received,
-                                     self._qos(RELIABLE), raw=True)
+        steady = Clock(clock_type=ClockType.STEADY_TIME)  # sim time may stand still
+        # Topics answering a sample from other nodes wake the recorder; the engine's
+        # outputs, published with /clock, are in the readers by then (recorder_take.py).
+        self._wake = {CLOCK, *ack_topics} - set(ENGINE_OUTPUTS) if acknowledge else {CLOCK}
+        self._ack_topics = set(ack_topics) if acknowledge else set()
+        if self._stamp is LogStamp.PUBLICATION and publish_ack is not None:
+            self._ack = SampleAck(publish_ack, ack_topics)
+        self._readers = self._clock_input(batch, retry, steady)
         self._received_pub = self.create_publisher(Int64, "~/received", 10)
         self._lost_pub = self.create_publisher(Int64, "~/lost", 10)
-        steady = Clock(clock_type=ClockType.STEADY_TIME)  # sim time may stand still
         self.create_timer(stats, self._publish_counts, clock=steady)
         for topic in self._topics:
             if topic in SIGNAL_OF_TOPIC:
@@ -134,6 +136,30 @@ class Recorder(Node):
             self.create_timer(scan, self._discover, clock=steady)
         self._discover()
         self.get_logger().info(f"started: recording to {self._writer.path} (stamp {self._stamp})")
+
+    def _ack_publisher(self) -> Callable[[int], None]:
+        ack_pub = self.create_publisher(Int64, RECORDER_ACK, SAMPLE_QOS)
+
+        def send_ack(ns: int) -> None:  # serialized here: no message object per sample
+            ack_pub.publish(encode_int64(ns))
+        return send_ack
+
+    def _clock_input(self, batch: bool, retry: float, steady: Clock) -> SampleReaders | None:
+        """Subscribe to /clock; with ``batch``, the executor-free readers /clock drains."""
+        if self._stamp is LogStamp.RECEPTION:
+            self.create_subscription(ClockMsg, CLOCK, self._on_clock_received,
+                                     self._qos(RELIABLE), raw=True)
+            return None
+        if not batch:
+            self.create_subscription(ClockMsg, CLOCK, self._on_clock, self._qos(RELIABLE), raw=True)
+            return None
+        ack = self._ack
+        readers = SampleReaders(self, self._on_taken, lambda: ack is not None and ack.pending,
+                                lambda callback: self.create_timer(retry, callback, clock=steady))
+        readers.add(CLOCK, ClockMsg, self._qos(RELIABLE), wake=True)
+        # Off the ack's path: what no /clock wakes (a recording without a clock).
+        self.create_timer(0.02, readers.drain, clock=steady)
+        return readers
 
     def _qos(self, reliability: ReliabilityPolicy) -> QoSProfile:
         return QoSProfile(
@@ -163,6 +189,15 @@ class Recorder(Node):
         except (ValueError, ImportError, AttributeError):
             self.get_logger().warning(f"not recording {topic}: type {msgtype} is not installed")
             return
+        # Only the message-lost event: each event handler is one more entity in every
+        # wait of a SingleThreadedExecutor, and the defaults add five per subscription.
+        events = SubscriptionEventCallbacks(
+            message_lost=partial(self._on_lost, topic), use_default_callbacks=False
+        )
+        if self._readers is not None:
+            self._readers.add(topic, msg_class, self._qos(reliability), events,
+                              wake=topic in self._wake, wake_if_remote=topic in self._ack_topics)
+            return
         # Closures, not functools.partial: rclpy inspects the callback on every message,
         # and a partial costs several microseconds more there.
         if self._stamp is LogStamp.PUBLICATION:
@@ -174,20 +209,21 @@ class Recorder(Node):
             def callback(raw: bytes) -> None:
                 self.received += 1
                 arrival.message(topic, raw)
-        # Only the message-lost event: each event handler is one more entity in every
-        # wait of a SingleThreadedExecutor, and the defaults add five per subscription.
-        events = SubscriptionEventCallbacks(
-            message_lost=partial(self._on_lost, topic), use_default_callbacks=False
-        )
         self.create_subscription(
             msg_class, topic, callback, self._qos(reliability), raw=True, event_callbacks=events
         )
 
     def _on_clock(self, raw: bytes, info: dict[str, Any]) -> None:
-        sim_ns = decode_clock(raw)
+        sim_ns = self._sim_ns = decode_clock(raw)
         self._stamper.clock(info["source_timestamp"], sim_ns)
         if self._ack is not None:
             self._ack.clock(info["source_timestamp"], sim_ns)
+
+    def _on_taken(self, topic: str, raw: bytes, info: dict[str, Any]) -> None:
+        if topic == CLOCK:
+            self._on_clock(raw, info)
+        else:
+            self._on_message(topic, raw, info)
 
     def _on_message(self, topic: str, raw: bytes, info: dict[str, Any]) -> None:
         self.received += 1
@@ -204,7 +240,8 @@ class Recorder(Node):
             self._ack.message(topic, info["source_timestamp"])
 
     def _on_clock_received(self, raw: bytes) -> None:
-        self._arrival.clock(decode_clock(raw))
+        sim_ns = self._sim_ns = decode_clock(raw)
+        self._arrival.clock(sim_ns)
 
     def _on_lost(self, topic: str, info: QoSMessageLostInfo) -> None:
         self._count_lost(topic, info.total_count_change, "reported lost by DDS")
@@ -214,7 +251,8 @@ class Recorder(Node):
         self.get_logger().warning(f"{topic}: {count} message(s) lost ({why}); {self.lost} in all")
 
     def _now_ns(self) -> int:
-        return self.get_clock().now().nanoseconds
+        """Sim time as a sim-time node clock would give it: the newest /clock, else 0."""
+        return self._sim_ns
 
     def _write(self, topic: str, log_time_ns: int, raw: bytes) -> None:
         if topic not in self._ids:
@@ -250,6 +288,11 @@ class Recorder(Node):
         if self._closed:
             return
         self._closed = True
+        if self._readers is not None:
+            try:
+                self._readers.take_all()  # what arrived after the last wake
+            except RCLError:
+                self.get_logger().warning("could not take the last messages: context gone")
         self._stamper.flush()
         self._arrival.flush()
         if self._stamper.unplaced:
@@ -267,6 +310,8 @@ class Recorder(Node):
     def destroy_node(self) -> None:
         """Close the bag before the node goes: destroying never loses what was received."""
         self.close()
+        if self._readers is not None:
+            self._readers.destroy()
         super().destroy_node()
 
 

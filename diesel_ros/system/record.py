@@ -42,7 +42,7 @@ def record(out: Path, n_samples: int, *, seed: int = 0, signal: str = "aprbs",
         recorder = session.add(Recorder, parameter_overrides=overrides(
             output=str(out), sample_time=sample_time, discovery_period=0.0,
             acknowledge=True,  # lossless, on either executor
-            stamp="reception" if executor == "events" else "publication"))
+            stamp="publication"))
         exc = session.add(ExcitationNode, parameter_overrides=overrides(
             signal=signal, seed=seed, sample_time=sample_time, **(excitation or {})))
         session.add(EngineNode, parameter_overrides=overrides(**engine_params))

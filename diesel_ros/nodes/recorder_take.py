@@ -1,0 +1,173 @@
+"""The recorder's DDS readers that no executor waits on: a sample's messages in one go.
+
+Why: each message an executor serves is one executor turn (tens of microseconds in
+rclpy, on either executor), and a lockstep sample is /clock, five engine outputs, the
+command and the applied command. Recording them one callback each halved the loop's
+rate. Here every recorded topic has a reader the executor does not know about; the
+recorder takes all that is queued in them (with the message info, so publication
+stamps are exact on the EventsExecutor too) when a *wake* subscription fires. The wake
+topics are /clock and the acknowledged topics that other nodes send in answer to a
+sample (the command, the references): the engine publishes its outputs right after
+/clock from the same callback, and within one process FastDDS hands them to the
+readers before ``publish`` returns, so they are there when /clock's callback runs.
+
+Where they are not (the engine in another process), :meth:`SampleReaders.drain` reports
+the sample incomplete; the recorder then polls on a short timer, and the first time
+that happens it makes every acknowledged topic a wake topic, the per-message pace of
+before, which never waits on a timer.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Iterable
+from typing import Any
+
+from rclpy.event_handler import SubscriptionEventCallbacks
+from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
+from rclpy.node import Node
+from rclpy.qos import QoSProfile
+from rclpy.subscription import Subscription
+from rclpy.type_support import check_is_valid_msg_type
+
+__all__ = ["SampleReaders"]
+
+#: (topic, serialized message, message info) for every message taken.
+Sink = Callable[[str, bytes, dict[str, Any]], None]
+
+
+def _source(item: tuple[int, str, bytes, dict[str, Any]]) -> int:
+    return item[0]
+
+
+def _never(_msg: object) -> None:  # pragma: no cover - an unwaited reader has no callback
+    raise AssertionError("an executor served a reader it should not know about")
+
+
+class SampleReaders:
+    """Executor-free raw readers, drained by wake subscriptions and a retry timer.
+
+    ``sink(topic, raw, info)`` receives every message once, /clock's before the others
+    of the same drain, so a stamper by source time sees each sample's clock first.
+    ``incomplete()`` says, after a drain, whether the newest sample still lacks an
+    acknowledged message (then a timer drains again every ``retry`` s, steady time).
+    """
+
+    def __init__(
+        self,
+        node: Node,
+        sink: Sink,
+        incomplete: Callable[[], bool],
+        retry_timer: Callable[[Callable[[], None]], Any],
+    ) -> None:
+        self._node = node
+        self._sink = sink
+        self._incomplete = incomplete
+        self._clocks: list[tuple[str, Any, type]] = []  # (topic, rcl handle, msg class)
+        self._readers: list[tuple[str, Any, type]] = []  # the same, of every other topic
+        self._wrappers: list[Subscription[Any]] = []
+        self._wakes: dict[str, Any] = {}
+        self._late_wakes: list[tuple[str, type, QoSProfile]] = []
+        self.retries = 0  #: drains that found a sample incomplete (0 within one process)
+        self.taken = 0  #: messages taken
+        self._retry = retry_timer(self._on_retry)
+        self._retry.cancel()
+
+    def add(
+        self,
+        topic: str,
+        msg_class: type,
+        qos: QoSProfile,
+        events: SubscriptionEventCallbacks | None = None,
+        *,
+        wake: bool = False,
+        wake_if_remote: bool = False,
+    ) -> None:
+        """Read ``topic``; ``wake``: a message on it drains every reader now.
+
+        ``wake_if_remote``: becomes a wake topic once a drain found a sample incomplete.
+        """
+        node = self._node
+        check_is_valid_msg_type(msg_class)  # loads its type support, as create_subscription
+        with node.handle:
+            handle = _rclpy.Subscription(node.handle, msg_class, topic,
+                                         qos.get_c_qos_profile(), None)
+        # The rclpy wrapper builds the event handlers (message lost) the executor serves.
+        wrapper = Subscription(handle, msg_class, topic, _never, node.default_callback_group,
+                               qos, True, events or SubscriptionEventCallbacks(
+                                   use_default_callbacks=False))
+        for handler in wrapper.event_handlers:
+            node.add_waitable(handler)
+        self._wrappers.append(wrapper)
+        entry = (topic, handle, msg_class)
+        (self._clocks if msg_class.__name__ == "Clock" else self._readers).append(entry)
+        if wake:
+            self._add_wake(topic, msg_class, qos)
+        elif wake_if_remote:
+            self._late_wakes.append((topic, msg_class, qos))
+
+    @property
+    def wake_topics(self) -> tuple[str, ...]:
+        """The topics whose messages start a drain."""
+        return tuple(self._wakes)
+
+    def _add_wake(self, topic: str, msg_class: type, qos: QoSProfile) -> None:
+        if topic not in self._wakes:
+            self._wakes[topic] = self._node.create_subscription(
+                msg_class, topic, self._on_wake, qos, raw=True)
+
+    def _on_wake(self, _raw: bytes) -> None:
+        self.drain()
+
+    def _on_retry(self) -> None:
+        self.drain()
+
+    def take_all(self) -> None:
+        """Hand every queued message to the sink: /clock's first, then in publication order.
+
+        The order matters when several samples queued up (a recorder that lags, or no
+        ack): taken reader by reader, a bag's chunks would each span the whole backlog.
+        """
+        sink = self._sink
+        for topic, handle, msg_class in self._clocks:
+            while (taken := handle.take_message(msg_class, True)) is not None:
+                self.taken += 1
+                sink(topic, taken[0], taken[1])
+        batch: list[tuple[int, str, bytes, dict[str, Any]]] = []
+        for topic, handle, msg_class in self._readers:
+            while (taken := handle.take_message(msg_class, True)) is not None:
+                batch.append((taken[1]["source_timestamp"], topic, taken[0], taken[1]))
+        self.taken += len(batch)
+        if len(batch) > 1:
+            batch.sort(key=_source)
+        for _, topic, raw, info in batch:
+            sink(topic, raw, info)
+
+    def drain(self) -> None:
+        """:meth:`take_all`, then poll on the retry timer while the sample is not whole."""
+        self.take_all()
+        if not self._incomplete():
+            if not self._retry.is_canceled():
+                self._retry.cancel()
+            return
+        self.retries += 1
+        if self._late_wakes:  # the engine is elsewhere: wake on every acknowledged topic
+            late, self._late_wakes = self._late_wakes, []
+            for topic, msg_class, qos in late:
+                self._add_wake(topic, msg_class, qos)
+        if self._retry.is_canceled():
+            self._retry.reset()
+
+    def destroy(self) -> None:
+        """Destroy the readers and their event handlers (before the node goes)."""
+        self._retry.cancel()
+        for wrapper in self._wrappers:
+            for handler in wrapper.event_handlers:
+                self._node.remove_waitable(handler)
+            wrapper.destroy()
+        self._wrappers.clear()
+        self._clocks.clear()
+        self._readers.clear()
+
+    def topics(self) -> Iterable[str]:
+        """Every topic read."""
+        return (topic for topic, _, _ in (*self._clocks, *self._readers))
