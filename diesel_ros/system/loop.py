@@ -134,8 +134,7 @@ def loop_parameters(spec: LoopSpec) -> dict[str, dict[str, object]]:
     if spec.bag is not None:
         params["recorder"] = {"output": str(spec.bag), "sample_time": spec.sample_time,
                               "topics": list(RECORDED), "acknowledge": ack,
-                              "stamp": "reception" if spec.executor == ExecutorKind.EVENTS
-                              else "publication",
+                              "stamp": "publication",  # exact on either executor
                               "ack_topics": list(RECORDED)}
     return params
 
