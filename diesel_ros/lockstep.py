@@ -30,6 +30,9 @@ class SampleAck:
     def __init__(self, publish: Callable[[int], None], topics: Iterable[str]) -> None:
         self._publish = publish
         self._latest: dict[str, int] = dict.fromkeys(topics, -1)
+        # Topics with nothing at or after the newest /clock yet: kept as a set, so that a
+        # message costs a set lookup, not a scan of every topic (it is on each message's path).
+        self._missing = set(self._latest)
         self._clock_source = -1
         self._clock_sim = -1
         self.acked = -1  #: sim ns of the newest acknowledged sample (-1: none yet)
@@ -38,6 +41,7 @@ class SampleAck:
         """A /clock arrived: the messages that follow belong to ``sim_ns``."""
         if source_ns >= self._clock_source:
             self._clock_source, self._clock_sim = source_ns, sim_ns
+            self._missing = {t for t, s in self._latest.items() if s < source_ns}
             self._check()
 
     @property
@@ -47,14 +51,15 @@ class SampleAck:
 
     def message(self, topic: str, source_ns: int) -> None:
         """A message of ``topic`` arrived (topics not acknowledged are ignored)."""
-        if topic in self._latest and source_ns > self._latest[topic]:
+        latest = self._latest.get(topic)
+        if latest is not None and source_ns > latest:
             self._latest[topic] = source_ns
-            self._check()
+            if source_ns >= self._clock_source and topic in self._missing:
+                self._missing.discard(topic)
+                self._check()
 
     def _check(self) -> None:
-        if self._clock_sim <= self.acked:
-            return
-        if all(s >= self._clock_source for s in self._latest.values()):
+        if not self._missing and self._clock_sim > self.acked:
             self.acked = self._clock_sim
             self._publish(self._clock_sim)
 

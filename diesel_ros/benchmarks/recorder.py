@@ -10,15 +10,16 @@ recorder has counted every message; a run that lost one raises instead of report
 figure, and whether every message landed on its k*Ts is read back and reported. The
 reference is ``mcap.Writer`` alone writing the same serialized messages to a file; their
 ratio is the figure. A third number, a do-nothing raw subscription in the recorder's
-place, is what rclpy's executor allows before the recorder does any work. Measured with
-the SingleThreadedExecutor and the EventsExecutor; the latter cannot pass message info
-to a callback, so it runs ``stamp:=reception``, and since it serves each subscription's
-queued messages in one go, a burst of samples is stamped with the burst's last /clock.
+place, is what rclpy's executor allows before the recorder does any work (one callback
+per message, where the recorder takes a whole burst at its first /clock). Measured with
+the SingleThreadedExecutor and the EventsExecutor, publication stamps on both: the
+recorder's own readers hand it the message info the EventsExecutor withholds.
 """
 
 from __future__ import annotations
 
 import json
+import os
 import sys
 import tempfile
 import time
@@ -40,6 +41,15 @@ TOPICS = (*ENGINE_OUTPUTS, PUMP_POSITION)
 TS_NS = 100_000_000
 
 
+#: The recorded variants of the lockstep loop, by key prefix: recorder parameters, or
+#: None for the floor (an acknowledging node that records nothing).
+_VARIANTS: dict[str, dict[str, object] | None] = {
+    "recorded": {},  # what ``diesel-ros record`` runs: a sample taken at its /clock
+    "per_message": {"batch_take": False},  # one executor callback per message, as before
+    "ack_only": None,
+}
+
+
 def bench_lockstep_recording(
     n_samples: int = 3000, rounds: int = 2, executors: tuple[str, ...] = ("events", "single")
 ) -> dict[str, float]:
@@ -47,33 +57,57 @@ def bench_lockstep_recording(
 
     What ``diesel-ros record`` runs (engine, APRBS excitation, and the recorder
     acknowledging each sample, so the engine never outruns the bag), against the same
-    engine and excitation with no recorder, in one process on one executor. The two
+    engine and excitation with no recorder, in one process on one executor. The loops
     alternate ``rounds`` times and each keeps its best round, so a busy spell of the
-    shared machine hits both alike; the first 20 samples (start-up) are left out. A
+    shared machine hits all alike; the first 20 samples (start-up) are left out. A
     recorded run whose bag does not hold every sample on its k*Ts raises: a lossy rate
-    is no figure. Keys: ``{ex}_recorded_samples_per_s``, ``{ex}_unrecorded_samples_per_s``,
-    ``{ex}_recorded_over_unrecorded`` per executor, and ``samples``.
+    is no figure. Beside the recorder as shipped (``recorded``): the recorder with one
+    executor callback per message (``per_message``, the previous design; reception
+    stamps on the EventsExecutor, which cannot hand a callback message info), and the
+    floor (``ack_only``): a node that acknowledges each /clock and records nothing,
+    what the lockstep acknowledgment alone costs. Keys: ``{ex}_{variant}_samples_per_s``
+    and ``{ex}_{variant}_over_unrecorded`` per executor and variant,
+    ``{ex}_unrecorded_samples_per_s``, ``{ex}_recorded_over_unrecorded`` (the figure),
+    CPU microseconds per sample (``{ex}_{variant}_cpu_us``, all threads, less sensitive
+    to other processes than the rates), ``samples`` and the load average.
     """
     out: dict[str, float] = {"samples": float(n_samples)}
     with tempfile.TemporaryDirectory(prefix="diesel_bench_") as tmp:
         for name in executors:
-            best = {"recorded": 0.0, "unrecorded": 0.0}
+            best: dict[str, tuple[float, float]] = {}
             for r in range(rounds):
-                best["unrecorded"] = max(best["unrecorded"], _lockstep_rate(
-                    None, name, n_samples))
-                bag = Path(tmp) / f"loop_{name}_{r}"
-                best["recorded"] = max(best["recorded"], _lockstep_rate(bag, name, n_samples))
-                got = read_signals(bag).n_samples
-                if got != n_samples:
-                    raise RuntimeError(f"the recorded loop kept {got} of {n_samples} samples")
-            out[f"{name}_recorded_samples_per_s"] = best["recorded"]
-            out[f"{name}_unrecorded_samples_per_s"] = best["unrecorded"]
-            out[f"{name}_recorded_over_unrecorded"] = best["recorded"] / best["unrecorded"]
+                for variant in ("unrecorded", *_VARIANTS):
+                    bag = None if variant == "unrecorded" else Path(tmp) / f"{name}_{variant}_{r}"
+                    params = _VARIANTS.get(variant, {})
+                    if variant == "per_message" and name == "events":
+                        params = {**(params or {}), "stamp": "reception"}
+                    rate, cpu = _lockstep_rate(bag, name, n_samples, params)
+                    if bag is not None and params is not None:
+                        got = read_signals(bag).n_samples
+                        if got != n_samples:
+                            raise RuntimeError(
+                                f"the {variant} loop kept {got} of {n_samples} samples")
+                    old = best.get(variant, (0.0, float("inf")))
+                    best[variant] = (max(old[0], rate), min(old[1], cpu))
+            unrecorded = best["unrecorded"][0]
+            for variant, (rate, cpu) in best.items():
+                out[f"{name}_{variant}_samples_per_s"] = rate
+                out[f"{name}_{variant}_cpu_us"] = cpu
+                if variant != "unrecorded":
+                    out[f"{name}_{variant}_over_unrecorded"] = rate / unrecorded
+    out["load_average_1min"] = os.getloadavg()[0]
     return out
 
 
-def _lockstep_rate(bag: Path | None, executor: str, n_samples: int) -> float:
-    """Samples per second of one lockstep engine-excitation loop, recorded into ``bag``."""
+def _lockstep_rate(
+    bag: Path | None, executor: str, n_samples: int, params: dict[str, object] | None = None
+) -> tuple[float, float]:
+    """(samples/s, CPU us/sample) of one lockstep engine-excitation loop.
+
+    ``bag`` None: unrecorded. Else recorded into ``bag`` by a recorder with ``params``
+    over the defaults of ``diesel-ros record``, or, ``params`` None, paced by
+    :class:`_AckOnly` (nothing is written to ``bag``).
+    """
     from diesel_ros.nodes.engine import EngineNode
     from diesel_ros.nodes.excitation import ExcitationNode
     from diesel_ros.nodes.parameters import overrides
@@ -82,11 +116,12 @@ def _lockstep_rate(bag: Path | None, executor: str, n_samples: int) -> float:
 
     with LocalSession(executor) as session:
         recorder = None
-        if bag is not None:
-            recorder = session.add(Recorder, parameter_overrides=overrides(
-                output=str(bag), sample_time=TS_NS / 1e9, discovery_period=0.0,
-                acknowledge=True,
-                stamp="publication"))
+        if bag is not None and params is not None:
+            recorder = session.add(Recorder, parameter_overrides=overrides(**{
+                "output": str(bag), "sample_time": TS_NS / 1e9, "discovery_period": 0.0,
+                "acknowledge": True, "stamp": "publication", **params}))
+        elif bag is not None:
+            session.add_node(_ack_only(session.context))
         exc = session.add(ExcitationNode, parameter_overrides=overrides(
             signal="aprbs", seed=0, sample_time=TS_NS / 1e9))
         session.add(EngineNode, parameter_overrides=overrides(
@@ -94,13 +129,32 @@ def _lockstep_rate(bag: Path | None, executor: str, n_samples: int) -> float:
             wait_for_subscribers=1 + (bag is not None), start_delay=0.05,
             wait_for_recorder=bag is not None, executor=executor))
         session.spin_until(lambda: exc.k >= 20, 60.0, "loop start")
-        k0, t0 = exc.k, time.perf_counter()
+        k0, t0, c0 = exc.k, time.perf_counter(), time.process_time()
         session.spin_until(lambda: exc.k >= n_samples, 60.0 + n_samples * 0.05, "loop")
-        rate = (exc.k - k0) / (time.perf_counter() - t0)
+        done = exc.k - k0
+        rate = done / (time.perf_counter() - t0)
+        cpu = (time.process_time() - c0) / done * 1e6
         session.drain()
         if recorder is not None:
             recorder.close()
-    return rate
+    return rate, cpu
+
+
+def _ack_only(context: Any) -> Any:
+    """The floor: acknowledge each /clock at once, record nothing (one callback a sample)."""
+    from rclpy.node import Node
+    from rosgraph_msgs.msg import Clock
+    from std_msgs.msg import Int64
+
+    from diesel_ros.bag.cdr import decode_clock, encode_int64
+    from diesel_ros.nodes.qos import SAMPLE_QOS
+    from diesel_ros.topics import RECORDER_ACK
+
+    node = Node("bench_ack_only", context=context)
+    ack = node.create_publisher(Int64, RECORDER_ACK, SAMPLE_QOS)
+    node.create_subscription(Clock, "/clock", lambda raw: ack.publish(encode_int64(
+        decode_clock(raw))), SAMPLE_QOS, raw=True)
+    return node
 
 
 def bench_recorder(
@@ -177,9 +231,8 @@ def _through_ros(
         pubs = [source.create_publisher(Float64, t, SAMPLE_QOS) for t in TOPICS]
         sink: Any
         if record:
-            stamp = "reception" if executor_name == "events" else "publication"
             sink = Recorder(context=context, parameter_overrides=[
-                Parameter("output", value=str(out)), Parameter("stamp", value=stamp),
+                Parameter("output", value=str(out)), Parameter("stamp", value="publication"),
                 Parameter("discovery_period", value=0.0),
             ])
         else:

@@ -13,7 +13,8 @@ def test_bench_recorder_reports_rates_and_ratios() -> None:
         assert 0 < result[f"{name}_ratio"] == (
             result[f"{name}_recorder_msgs_per_s"] / result["bare_mcap_msgs_per_s"]
         )
-    assert result["single_stamps_exact"] == 1.0  # publication stamps are exact under bursts
+    for name in ("single", "events"):  # publication stamps, exact under bursts, on both
+        assert result[f"{name}_stamps_exact"] == 1.0
     assert result["messages"] == 300 * 6
 
 
@@ -24,3 +25,7 @@ def test_bench_lockstep_recording_puts_both_loops_side_by_side() -> None:
                             result["events_unrecorded_samples_per_s"])
     assert recorded > 0 and unrecorded > 0
     assert result["events_recorded_over_unrecorded"] == recorded / unrecorded
+    for variant in ("per_message", "ack_only"):  # the previous design and the floor beside
+        assert result[f"events_{variant}_over_unrecorded"] == (
+            result[f"events_{variant}_samples_per_s"] / unrecorded)
+        assert result[f"events_{variant}_cpu_us"] > 0
