@@ -29,6 +29,7 @@ SECTIONS: tuple[str, ...] = (
     "recorder vs bare mcap writer",
     "NNOE fit vs scipy MINPACK",
     "NNOE plain API vs OPENBLAS_NUM_THREADS=1, NNSYSID case",
+    "NNOE plain API vs NNSYSID nnoe in Octave (NNSYSID_DIR), NNSYSID case",
     "fit nnoe vs deep, shipped bags",
     "fit nnoe vs deep, Wiener-Hammerstein",
     "controller step vs bare eq. (21)",

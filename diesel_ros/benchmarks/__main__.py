@@ -116,6 +116,7 @@ def main() -> None:
         bench_high_order,
         bench_nnoe,
         bench_nnoe_plain_api,
+        bench_nnoe_vs_nnsysid,
     )
     from diesel_ros.benchmarks.recorder import bench_lockstep_recording, bench_recorder
     from diesel_ros.benchmarks.startup import run as bench_startup
@@ -132,6 +133,8 @@ def main() -> None:
     _run("NNOE fit vs scipy MINPACK", bench_nnoe, results)
     _run("NNOE plain API vs OPENBLAS_NUM_THREADS=1, NNSYSID case", bench_nnoe_plain_api,
          results)
+    _run("NNOE plain API vs NNSYSID nnoe in Octave (NNSYSID_DIR), NNSYSID case",
+         bench_nnoe_vs_nnsysid, results)
     _run("fit nnoe vs deep, shipped bags", bench_fit_kinds, results)
     _run("fit nnoe vs deep, Wiener-Hammerstein", bench_high_order, results)
     _run("controller step vs bare eq. (21)", bench_control_step, results)

@@ -1,7 +1,7 @@
 """Benchmark of the output-error Levenberg-Marquardt fit, for ``make bench``.
 
-The problem is the one docs/BENCHMARKS.md times NNSYSID's ``nnoe`` on (GNU Octave: 10.8 s): the
-second-order system of Narendra and Parthasarathy (1990),
+The problem is NNSYSID's own test case for ``nnoe``: the second-order system of Narendra
+and Parthasarathy (1990),
 
     y(t) = y(t-1) y(t-2) (y(t-1) + 2.5) / (1 + y(t-1)^2 + y(t-2)^2) + u(t-1),
 
@@ -10,6 +10,9 @@ N = 1000 samples, u uniform in [-2, 2] (our choice: their training input), a net
 ``marquardt`` it runs MINPACK's LM (``scipy.optimize.least_squares(method="lm")``) on the
 same residual and the same Jacobian (our sensitivities) from the same NARX start, with
 the same budget of 100 criterion evaluations, so the two are compared in one run.
+:func:`bench_nnoe_vs_nnsysid` runs NNSYSID 2.0's ``nnoe`` itself in GNU Octave on the same
+data beside the plain ``NNOE.fit``, where Octave and the toolbox are installed
+(``NNSYSID_DIR``), and says why it skipped otherwise.
 """
 
 from __future__ import annotations
@@ -86,7 +89,6 @@ def bench_nnoe(
         f"{max_iter} LM iterations, 1 start",
         "ours": {"seconds": t_fit, "mse": model.mse_, "narx_start_seconds": t_narx},
         **results,
-        "nnsysid_octave_seconds_measured": 10.8,
     }
 
 
@@ -194,6 +196,122 @@ def bench_nnoe_plain_api(repeats: int = 3) -> dict[str, Any]:
     }
 
 
+#: the environment variable naming the directory of NNSYSID 2.0's m-files (nnoe.m, marq.m..)
+NNSYSID_ENV = "NNSYSID_DIR"
+
+#: Octave's side: NNSYSID's nnoe on the data in u.txt / y.txt of its working directory,
+#: NARX start included (nnoe's own, W1 = W2 = []), the stopping tests off so that it runs
+#: its ``maxiter`` accepted iterations as our LM runs its budget; one line to parse.
+_OCTAVE_SCRIPT = """\
+addpath('{root}');
+U = load('u.txt')'; Y = load('y.txt')';
+rand('state', {seed});
+NetDef = ['{hidden_row}'; 'L{dashes}'];
+tr = settrain; tr.maxiter = {max_iter}; tr.critterm = 0; tr.gradterm = 0; tr.paramterm = 0;
+t0 = tic;
+[W1, W2, crit, it] = nnoe(NetDef, [2 2 1], [], [], tr, Y, U);
+s = toc(t0);
+printf('\\nNNOE_RESULT %.6f %d %.12g\\n', s, it, crit(end));
+"""
+
+
+def octave_nnoe(u: np.ndarray, y: np.ndarray, hidden: int = 5, max_iter: int = 100,
+                seed: int = 0, timeout: float = 1800.0) -> dict[str, Any]:
+    """NNSYSID 2.0's ``nnoe`` in GNU Octave on ``(u, y)``: seconds inside Octave, MSE.
+
+    Runs where ``octave`` is on PATH and ``NNSYSID_DIR`` names a directory holding the
+    toolbox's ``nnoe.m``; otherwise returns ``{"skipped": why}``, so that CI and a
+    ``make bench`` without Octave still run. The toolbox is not part of this project
+    (nothing here fetches or builds it): point the variable at a copy of it.
+
+    The time is ``tic``/``toc`` around the ``nnoe`` call (Octave's start and the data's
+    load excluded). NNSYSID's criterion is SSE / (2 N), so the simulation MSE is twice its
+    last value; its ``iteration`` counts accepted steps only.
+    """
+    import shutil
+    import tempfile
+    from pathlib import Path
+
+    octave = shutil.which("octave")
+    root = os.environ.get(NNSYSID_ENV, "")
+    if octave is None:
+        return {"skipped": "octave is not on PATH"}
+    if not root:
+        return {"skipped": f"{NNSYSID_ENV} is not set (the directory of NNSYSID 2.0's nnoe.m)"}
+    if not (Path(root) / "nnoe.m").is_file():
+        return {"skipped": f"no nnoe.m in {NNSYSID_ENV}={root}"}
+    if "'" in root:
+        return {"skipped": f"{NNSYSID_ENV} holds a quote, which the Octave script cannot take"}
+    with tempfile.TemporaryDirectory() as tmp:
+        np.savetxt(Path(tmp) / "u.txt", np.asarray(u, dtype=float).reshape(len(y), -1))
+        np.savetxt(Path(tmp) / "y.txt", np.asarray(y, dtype=float).reshape(-1, 1))
+        script = Path(tmp) / "run_nnoe.m"
+        script.write_text(_OCTAVE_SCRIPT.format(
+            root=str(Path(root).resolve()), seed=int(seed), hidden_row="H" * int(hidden),
+            dashes="-" * (int(hidden) - 1), max_iter=int(max_iter)))
+        try:
+            done = subprocess.run([octave, "--no-gui", "--no-window-system", "--norc", "-q",
+                                   str(script)], cwd=tmp, capture_output=True, text=True,
+                                  timeout=timeout)
+        except subprocess.TimeoutExpired:
+            return {"skipped": f"octave's nnoe ran past {timeout:g} s"}
+    line = next((ln for ln in done.stdout.splitlines() if ln.startswith("NNOE_RESULT ")), None)
+    if line is None:
+        tail = (done.stderr or done.stdout).strip().splitlines()[-3:]
+        return {"skipped": f"octave exited {done.returncode} without a result: {tail}"}
+    seconds, iterations, crit = line.split()[1:]
+    return {"seconds": float(seconds), "accepted_iterations": int(iterations),
+            "mse": 2.0 * float(crit), "octave": octave, "toolbox": str(Path(root).resolve())}
+
+
+def bench_nnoe_vs_nnsysid(max_iter: int = 100) -> dict[str, Any]:
+    """The plain ``NNOE.fit`` against NNSYSID's ``nnoe`` in Octave, in one run (issue 19).
+
+    NNSYSID's Narendra case (N = 1000, 5 tanh units, NN = [2 2 1]), the same data both
+    sides. Ours twice around Octave's run, so the two meet the same load (the slower of
+    the two is the figure): the plain API as a user writes it (``NNOE(na=2, nb=[2],
+    nk=[1], hidden=5, seed=0).fit(u, y, max_iter=100)``: 3 restarts, each with a 50-step
+    NARX start, more work than nnoe's one start) and the like-for-like fit (one start, a
+    100-step NARX start as nnoe's, no early stop). Without Octave or the toolbox the
+    Octave side says why it was skipped and no ratio is given.
+    """
+    from diesel_ros.nnsysid import NNOE
+
+    u, y = narendra_data(1000, 0)
+
+    def ours() -> dict[str, float]:
+        t0 = time.perf_counter()
+        plain = NNOE(na=2, nb=[2], nk=[1], hidden=5, seed=0).fit(u, y, max_iter=max_iter)
+        t1 = time.perf_counter()
+        like = NNOE(na=2, nb=[2], nk=[1], hidden=5, seed=0, restarts=1, narx_iter=100,
+                    rel_tol=0.0).fit(u, y, max_iter=max_iter)
+        t2 = time.perf_counter()
+        return {"plain": t1 - t0, "one_start": t2 - t1, "plain_mse": float(plain.mse_),
+                "one_start_mse": float(like.mse_)}
+
+    load = [os.getloadavg()[0]]
+    before = ours()
+    load.append(os.getloadavg()[0])
+    octave = octave_nnoe(u, y, hidden=5, max_iter=max_iter)
+    load.append(os.getloadavg()[0])
+    after = ours() if "seconds" in octave else before
+    load.append(os.getloadavg()[0])
+    out: dict[str, Any] = {
+        "problem": f"Narendra 2nd order, N=1000, 5 tanh units, NN=[2 2 1], {max_iter} LM "
+                   "iterations",
+        "plain_api_seconds": max(before["plain"], after["plain"]),
+        "plain_api_mse": before["plain_mse"],
+        "one_start_seconds": max(before["one_start"], after["one_start"]),
+        "one_start_mse": before["one_start_mse"],
+        "nnsysid_octave": octave,
+        "load_average_1min": load,
+    }
+    if "seconds" in octave:
+        out["octave_over_plain_api"] = octave["seconds"] / out["plain_api_seconds"]
+        out["octave_over_one_start"] = octave["seconds"] / out["one_start_seconds"]
+    return out
+
+
 def bench_fit_kinds(bag_dir: str | None = None, deep_steps: int | None = None) -> dict[str, Any]:
     """``fit --kind nnoe`` and ``--kind deep`` on the shipped bags: seconds and FIT.
 
@@ -279,6 +397,7 @@ if __name__ == "__main__":
                 "nnsysid_case": bench_nnoe(),
                 "engine_size_case": bench_nnoe(n_samples=15000, hidden=10),
                 "nnsysid_case_plain_api": bench_nnoe_plain_api(),
+                "nnsysid_case_vs_octave": bench_nnoe_vs_nnsysid(),
                 "fit_kinds_shipped_bags": bench_fit_kinds(),
                 "fit_kinds_wiener_hammerstein": bench_high_order(),
             },

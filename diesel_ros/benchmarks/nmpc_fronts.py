@@ -1,0 +1,133 @@
+"""The NMPC's compare front on one solver route against another, NMPC jobs alone.
+
+``diesel-ros compare`` runs every controller; checking that a faster NMPC route keeps the
+front (issue 19: every point within 2 % of the IPOPT route's) needs only the NMPC's own
+jobs: the same (plant, opacity weight, seed) jobs, profiles and measurement noise as the
+compare builds, run here through the ROS-free core, one after the other in this process
+(the NMPC's figures do not depend on the order or the load: its budget is in
+iterations). Per route it writes every run's record, the front points (medians over
+seeds and profiles) and the solve CPU time per sample; beside a reference route it adds
+each point's relative change and the runs whose metrics differ.
+
+    python -m diesel_ros.benchmarks.nmpc_fronts --out runs/nmpc_fronts          # sqp vs ipopt
+    python -m diesel_ros.benchmarks.nmpc_fronts --out D --seeds 3 --routes sqp  # no reference
+
+A route already written under ``--out`` (``<route>.json`` with the same seeds) is read
+back instead of run again, so the slow IPOPT reference is run once.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import time
+from pathlib import Path
+from typing import Any
+
+#: the metrics of a front point, and the ones whose change is reported
+METRICS = ("speed_rmse_transient", "opacity_excess")
+
+
+def nmpc_jobs(model: Path, out: Path, seeds: int) -> list[Any]:
+    """The compare's NMPC jobs: both plants, every opacity weight, the seeds it runs."""
+    from diesel_ros.system.compare import CompareConfig, _base_job, _jobs
+
+    cfg = CompareConfig(model=model, out=out, seeds=seeds)
+    return [j for j in _jobs(cfg, _base_job(cfg), (0.0, 0.0)) if j.controller == "nmpc"]
+
+
+def _controller(job: Any, path: str, solver: str) -> Any:
+    """The controller the compare's core route builds for ``job``, on ``solver``."""
+    from diesel_ros.control.nmpc import NmpcConfig, NmpcController
+    from diesel_ros.system.compare_jobs import _model
+    from diesel_ros.system.loop import load_profile, pump_for_speed
+
+    profile = load_profile(path)
+    t0 = pump_for_speed(profile.speed(0), profile.sample_time)
+    return NmpcController(_model(job), NmpcConfig(opacity_weight=float(job.value),
+                                                  init_command=t0, solver=solver))
+
+
+def run_route(model: Path, out: Path, seeds: int, solver: str) -> dict[str, Any]:
+    """Every NMPC job on ``solver`` ("sqp" or "ipopt"): records, fronts, solve times."""
+    from diesel_ros.system.compare_jobs import evaluate_core
+    from diesel_ros.system.compare_report import fronts, nmpc_stats
+
+    started = time.perf_counter()
+    runs: list[dict[str, Any]] = []
+    for job in nmpc_jobs(model, out / solver, seeds):
+        for name, path in job.evaluate:
+            runs.append(evaluate_core(job, name, path, _controller(job, path, solver)))
+    solve_ms = [x for r in runs for x in r.pop("solve_ms")]
+    cpu_ms = [x for r in runs for x in r.pop("solve_cpu_ms")]
+    points = {}
+    for plant, front in fronts(runs).items():
+        for p in front["controllers"]["nmpc"]["points"]:
+            points[f"{plant} w{p['value']:g}"] = {m: p[m]["median"] for m in METRICS}
+    return {"solver": solver, "seeds": seeds, "runs": runs, "points": points,
+            "solve": nmpc_stats(solve_ms, cpu_ms), "wall_s": time.perf_counter() - started}
+
+
+def against(result: dict[str, Any], ref: dict[str, Any]) -> dict[str, Any]:
+    """Each front point's relative change against ``ref``, and the runs that differ."""
+    change = {name: {m: (p[m] - ref["points"][name][m]) / max(abs(ref["points"][name][m]),
+                                                                  1e-3)
+                     for m in METRICS}
+              for name, p in result["points"].items()}
+
+    def key(r: dict[str, Any]) -> tuple[Any, ...]:
+        return (r["plant"], r["value"], r["seed"], r["profile"])
+
+    theirs = {key(r): r for r in ref["runs"]}
+    differ = [list(key(r)) + [round(r[m] - theirs[key(r)][m], 4) for m in METRICS]
+              for r in result["runs"]
+              if any(abs(r[m] - theirs[key(r)][m]) > 1e-6 for m in METRICS)]
+    worst = max(abs(v) for c in change.values() for v in c.values())
+    return {"reference": ref["solver"], "change": change, "max_abs_change": worst,
+            "runs_differing": len(differ), "runs": len(result["runs"]),
+            "differing": differ}
+
+
+def main() -> None:
+    """Run the routes (the first is the reference) and print the comparison."""
+    parser = argparse.ArgumentParser(description=__doc__,
+                                     formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--model", type=Path, default=None,
+                        help="identified model (default: the shipped one)")
+    parser.add_argument("--out", type=Path, required=True)
+    parser.add_argument("--seeds", type=int, default=10)
+    parser.add_argument("--routes", default="ipopt,sqp",
+                        help="solvers, comma-separated; the first is the reference")
+    parser.add_argument("--rerun", action="store_true",
+                        help="run every route again, even one already written")
+    args = parser.parse_args()
+    from diesel_ros.system.share import default_model
+
+    model = args.model or default_model()
+    args.out.mkdir(parents=True, exist_ok=True)
+    results = []
+    for i, solver in enumerate(args.routes.split(",")):
+        path = args.out / f"{solver}.json"
+        old = json.loads(path.read_text()) if path.is_file() else None
+        # the reference is reused when it matches; the routes under test always run
+        if old and old.get("seeds") == args.seeds and i == 0 and not args.rerun:
+            results.append(old)
+            continue
+        res = run_route(model, args.out, args.seeds, solver)
+        path.write_text(json.dumps(res, indent=1))
+        results.append(res)
+    summary: dict[str, Any] = {}
+    for res in results:
+        summary[res["solver"]] = {"points": res["points"], "solve": res["solve"],
+                                  "wall_s": res["wall_s"]}
+        if res is not results[0]:
+            cmp = against(res, results[0])
+            summary[res["solver"]]["vs_reference"] = {k: v for k, v in cmp.items()
+                                                      if k != "differing"}
+            (args.out / f"{res['solver']}_vs_{results[0]['solver']}.json").write_text(
+                json.dumps(cmp, indent=1))
+    print(json.dumps(summary, indent=2, default=float))
+
+
+if __name__ == "__main__":
+    main()
