@@ -68,8 +68,12 @@ def run_route(model: Path, out: Path, seeds: int, solver: str) -> dict[str, Any]
             "solve": nmpc_stats(solve_ms, cpu_ms), "wall_s": time.perf_counter() - started}
 
 
-def against(result: dict[str, Any], ref: dict[str, Any]) -> dict[str, Any]:
-    """Each front point's relative change against ``ref``, and the runs that differ."""
+def against(result: dict[str, Any], ref: dict[str, Any], rel: float = 1e-3) -> dict[str, Any]:
+    """Each front point's relative change against ``ref``, and the runs that differ.
+
+    A run differs where a metric moves by more than ``rel`` (relative): the two solvers'
+    tolerances alone move the metrics by less, a different plan in one sample by more.
+    """
     change = {name: {m: (p[m] - ref["points"][name][m]) / max(abs(ref["points"][name][m]),
                                                                   1e-3)
                      for m in METRICS}
@@ -81,7 +85,8 @@ def against(result: dict[str, Any], ref: dict[str, Any]) -> dict[str, Any]:
     theirs = {key(r): r for r in ref["runs"]}
     differ = [list(key(r)) + [round(r[m] - theirs[key(r)][m], 4) for m in METRICS]
               for r in result["runs"]
-              if any(abs(r[m] - theirs[key(r)][m]) > 1e-6 for m in METRICS)]
+              if any(abs(r[m] - theirs[key(r)][m]) > rel * max(abs(theirs[key(r)][m]), 1e-2)
+                     for m in METRICS)]
     worst = max(abs(v) for c in change.values() for v in c.values())
     return {"reference": ref["solver"], "change": change, "max_abs_change": worst,
             "runs_differing": len(differ), "runs": len(result["runs"]),
