@@ -24,12 +24,16 @@ import numpy as np
 
 from ..nnsysid.errors import IdentificationError
 from ..nnsysid.segments import Segment, scaling
+from ..nnsysid.settings import Seeded
 from ..progress import Report
 
 
 @dataclass(frozen=True)
-class DeepSettings:
-    """Structure and training of the deep model (defaults fit 15 000 samples in minutes)."""
+class DeepSettings(Seeded):
+    """Structure and training of the deep model (defaults fit 15 000 samples in minutes).
+
+    ``seed`` is the shared field of :class:`~diesel_ros.nnsysid.settings.Seeded`.
+    """
 
     n_lag: int = 10
     nx: int = 8
@@ -41,7 +45,6 @@ class DeepSettings:
     max_seconds: float = 180.0
     eval_every: int = 100
     patience: int = 8
-    seed: int = 0
     device: str = "auto"
 
     def structure(self) -> dict[str, int]:

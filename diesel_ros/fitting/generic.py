@@ -203,7 +203,7 @@ def _fit_deep(
     """
     from .deep import DeepSettings, fit_deep
 
-    settings = settings or DeepSettings(seed=space.seed)
+    settings = settings or space.shared(DeepSettings)
     if left is not None:
         settings = replace(settings, max_seconds=max(min(settings.max_seconds, 0.95 * left), 1.0))
     fold = search_folds(segments, space)[-1]

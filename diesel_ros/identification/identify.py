@@ -31,6 +31,7 @@ from ..nnsysid.metrics import fit_percent
 from ..nnsysid.nnoe import NNOE, clone
 from ..nnsysid.parallel import FitJob, FitPool
 from ..nnsysid.selection import FitSettings, SelectionProblem, StructureSelection, select_structures
+from ..nnsysid.settings import TrainingSettings
 from ..progress import Report
 from .engine_model import N_CYL, PUMP, DieselEngineModel, SubModel, engine_default_u_f_max_mg
 from .storage import save_model
@@ -61,7 +62,7 @@ def _grid(
 
 
 @dataclass(frozen=True)
-class IdentificationOptions:
+class IdentificationOptions(TrainingSettings):
     """Search space and training settings of :func:`identify_engine`.
 
     The defaults were tuned on 25-minute APRBS records of the virtual engine (the demo's
@@ -82,35 +83,25 @@ class IdentificationOptions:
     opacity_delays: tuple[int, ...] = (1, 2, 3, 4, 5, 6, 7)
     hidden_for_order: int = 10
     hidden_candidates: tuple[int, ...] = (2, 4, 6, 8, 10)
-    weight_decay: float = 0.0
-    restarts: int = 1
     final_restarts: int = 3
-    max_iter: int = 200
-    narx_iter: int = 50
-    rel_tol: float = 1e-7
+    max_iter: int = 200  # the shared TrainingSettings field, a longer default here
     n_workers: int = 2
-    seed: int = 0
     u_f_max_mg: float | None = None
     figures: bool = True
 
     def __post_init__(self) -> None:
-        positive = ("hidden_for_order", "restarts", "final_restarts", "n_workers")
+        self.check_training("options")
+        positive = ("hidden_for_order", "final_restarts", "n_workers")
         for name in positive:
             value = getattr(self, name)
             if isinstance(value, bool) or not isinstance(value, int) or value < 1:
                 raise IdentificationError(f"options.{name} must be an integer >= 1, got {value!r}")
-        for name in ("max_iter", "narx_iter"):
-            value = getattr(self, name)
-            if isinstance(value, bool) or not isinstance(value, int) or value < 0:
-                raise IdentificationError(f"options.{name} must be an integer >= 0, got {value!r}")
         if not self.opacity_orders or not self.opacity_delays or not self.hidden_candidates:
             raise IdentificationError(
                 "options: opacity_orders, opacity_delays and hidden_candidates must not be empty"
             )
         if any(d < 1 for d in self.opacity_delays):
             raise IdentificationError(f"options.opacity_delays must be >= 1: {self.opacity_delays}")
-        if not self.weight_decay >= 0:
-            raise IdentificationError(f"options.weight_decay must be >= 0, got {self.weight_decay}")
 
     def candidates(self) -> dict[str, list[StructureSpec]]:
         """Structure candidates per sub-model (opacity: every order x delay)."""
@@ -333,14 +324,7 @@ def _selection_problems(
 
 
 def _fit_settings(opts: IdentificationOptions) -> FitSettings:
-    return FitSettings(
-        weight_decay=opts.weight_decay,
-        restarts=opts.restarts,
-        max_iter=opts.max_iter,
-        narx_iter=opts.narx_iter,
-        rel_tol=opts.rel_tol,
-        seed=opts.seed,
-    )
+    return opts.shared(FitSettings)
 
 
 def _select(

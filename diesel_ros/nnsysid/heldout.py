@@ -60,17 +60,19 @@ from .errors import IdentificationError
 from .nnoe import NNOE
 from .problems import input_regressors, output_lags
 from .segments import Fold, Segment, make_folds, scaling
+from .settings import Seeded
 
 
 @dataclass(frozen=True)
-class SearchSpace:
+class SearchSpace(Seeded):
     """Candidates, training settings and time budget of :func:`select_nnoe`.
 
     ``na``, ``nb``, ``nk``, ``hidden`` fix that part of the structure (a user who knows
     the system); None lets the search choose it. ``decays`` are the c of the module
     docstring. ``budget`` is the wall time in seconds the whole selection may use, the
     final fit on all the data included (None: no limit). ``seed_restarts`` is how many
-    seeds the chosen structure is tried with (the best on held-out data is kept), and
+    seeds the chosen structure is tried with (the best on held-out data is kept; ``seed``,
+    the shared :class:`~.settings.Seeded` field, is the first), and
     ``final_restarts_max`` the most starts the final fit makes when the budget leaves time
     for them (:func:`_final_restarts`);
     ``abandon`` stops scoring a candidate whose held-out RMSE over its first folds is
@@ -89,7 +91,6 @@ class SearchSpace:
     tolerance: float = 0.01
     joint_below: int = 5000
     tail: float = 0.25
-    seed: int = 0
     na: int | None = None
     nb: int | None = None
     nk: int | None = None

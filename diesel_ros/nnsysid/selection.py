@@ -24,6 +24,7 @@ from .blas import on_one_blas_thread
 from .errors import IdentificationError
 from .nnoe import NNOE, check_structure
 from .parallel import FitJob, FitOutcome, FitPool
+from .settings import TrainingSettings
 
 Structure = tuple[int, tuple[int, ...], tuple[int, ...]]
 
@@ -41,16 +42,9 @@ def as_structure(candidate: Any) -> Structure:
     return structure
 
 
-@dataclass
-class FitSettings:
-    """Training settings shared by every fit of a selection."""
-
-    weight_decay: float = 0.0
-    restarts: int = 1
-    max_iter: int = 100
-    narx_iter: int = 50
-    rel_tol: float = 1e-7
-    seed: int = 0
+@dataclass(frozen=True)
+class FitSettings(TrainingSettings):
+    """Training settings shared by every fit of a selection (fields: :mod:`.settings`)."""
 
     def model(self, structure: Structure, hidden: int) -> NNOE:
         """An unfitted NNOE of ``structure`` and ``hidden`` units, trained these ways."""

@@ -15,9 +15,11 @@ from diesel_ros.fitting.dataset import Experiment
 from diesel_ros.fitting.generic import fit_model
 from diesel_ros.nnsysid import IdentificationError, SearchSpace, select_nnoe
 
-#: A small grid that still has a clear winner on the Narendra system.
+#: A small grid that still has a clear winner on the Narendra system. budget=None pinned:
+#: the tests that judge the choice must not depend on the wall clock (a budgeted search
+#: does, by design); the budget tests set one explicitly.
 GRID = SearchSpace(orders=((1, 1), (2, 2)), hidden_candidates=(2, 6), decays=(0.0, 1e-2),
-                   max_iter=40, final_max_iter=40, max_delay=3, seed_restarts=2)
+                   max_iter=40, final_max_iter=40, max_delay=3, seed_restarts=2, budget=None)
 
 
 def _record(n: int = 600, seed: int = 1) -> list[tuple[np.ndarray, np.ndarray]]:
@@ -64,6 +66,25 @@ def test_clearly_worse_candidates_are_abandoned_after_their_first_fold() -> None
     assert static and static[0]["abandoned"] and len(static[0]["fold_rmse"]) == 1
     assert sel.model.na == 2
     assert len(sel.fold_rmse) == 3
+
+
+def test_an_unbudgeted_search_does_not_depend_on_the_clock(
+        monkeypatch: pytest.MonkeyPatch) -> None:
+    """With budget=None the same data give the same choice and the same held-out table
+    however slow the machine: here every clock reading is 100 s after the last."""
+    fast = select_nnoe(_record(), GRID)
+    now = [0.0]
+
+    def slow_clock() -> float:
+        now[0] += 100.0
+        return now[0]
+
+    monkeypatch.setattr(time, "perf_counter", slow_clock)
+    slow = select_nnoe(_record(), GRID)
+    assert slow.model.structure() == fast.model.structure()
+    assert np.array_equal(slow.model.theta_, fast.model.theta_)
+    assert [r["heldout_rmse"] for r in slow.table] == [r["heldout_rmse"] for r in fast.table]
+    assert not slow.skipped
 
 
 def test_the_chosen_structure_keeps_its_best_seed_on_held_out_data() -> None:

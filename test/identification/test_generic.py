@@ -19,8 +19,11 @@ from diesel_ros.nnsysid.segments import make_folds, training_problems
 
 UNIT = {"u_mean": np.zeros(1), "u_std": np.ones(1), "y_mean": np.array(0.0),
         "y_std": np.array(1.0)}
+# budget=None pinned: a budgeted search depends on the wall clock by design, and these
+# tests judge what the search chooses, which must not depend on the machine's load.
 SMALL = SearchSpace(orders=((1, 1), (2, 1)), hidden_candidates=(2, 3), hidden_for_order=3,
-                    decays=(0.0, 1e-2), max_iter=30, final_max_iter=30, max_delay=3)
+                    decays=(0.0, 1e-2), max_iter=30, final_max_iter=30, max_delay=3,
+                    budget=None)
 
 
 def test_no_regressor_reaches_across_experiments() -> None:
@@ -83,7 +86,8 @@ def test_heldout_selection_beats_fpe_on_a_short_noisy_record() -> None:
     error among the same orders and hidden counts ends at least 10 % below FPE's pick on
     5 of the 6 seeds (measured: 0.62 0.50 0.99 0.73 0.59 0.42 of it), 35 % on average."""
     space = SearchSpace(orders=((2, 2), (3, 3)), hidden_candidates=(4, 10),
-                        decays=(0.0, 1e-2), max_iter=100, final_max_iter=100, nk=1)
+                        decays=(0.0, 1e-2), max_iter=100, final_max_iter=100, nk=1,
+                        budget=None)  # the choice is judged: no wall-clock dependence
     ratios = [_compare_on_seed(space, seed) for seed in range(6)]
     assert sum(r < 0.9 for r in ratios) >= 5, ratios
     assert float(np.mean(ratios)) < 0.75, ratios
