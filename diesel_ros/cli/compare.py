@@ -49,6 +49,12 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
     p.add_argument("--law", default="", choices=("", "paper", "robust"),
                    help="NN_U's learning law: paper (eq. (21) as written) or robust "
                         "(the default)")
+    p.add_argument("--no-pretrain", action="store_true",
+                   help="the paper's NN_U: eq. (23)'s five inputs, learning online from "
+                        "scratch (default: pre-trained by DAgger on the NMPC, then online)")
+    p.add_argument("--pretrain-cache", type=Path, default=None,
+                   help="directory caching the DAgger data sets (default: "
+                        "$XDG_CACHE_HOME/diesel_ros/pretraining, else ~/.cache/...)")
     p.add_argument("--no-cross-check", action="store_true",
                    help="skip re-running one job per plant and controller through the nodes")
     add_force(p)
@@ -68,7 +74,9 @@ def run(args: argparse.Namespace) -> int:
         raise CommandError(f"--model {args.model} is not a model directory (no model.json)")
     kw = {"plants": tuple(args.plants), "workers": args.workers, "scheduler": args.scheduler,
           "noise": not args.no_noise, "profile_dir": args.profile_dir,
-          "route": args.route, "cross_check": not args.no_cross_check, "law": args.law}
+          "route": args.route, "cross_check": not args.no_cross_check, "law": args.law,
+          "pretrain": not args.no_pretrain,
+          "pretrain_cache": None if args.pretrain_cache is None else args.pretrain_cache.absolute()}
     if args.seeds is not None:
         kw["seeds"] = args.seeds
     if args.profile_dir is not None:

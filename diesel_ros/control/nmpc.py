@@ -336,6 +336,26 @@ class NmpcController:
         self.last = step
         return step
 
+    def applied(self, command: float) -> None:
+        """Record that the plant got ``command`` at this sample instead of the NMPC's own.
+
+        For a shadow NMPC that labels another controller's states (imitation learning,
+        :mod:`.pretraining`): after :meth:`step` at sample k, the T(k) in the history
+        (and so the model's predictions from k+1 on) is the command actually applied.
+        The previous plan is kept as the next warm start.
+
+        Raises:
+            ControlInputError: no sample was stepped yet, or ``command`` is not a finite
+                number in [0, 1].
+        """
+        c = float(command)
+        if not (math.isfinite(c) and 0.0 <= c <= 1.0):
+            raise ControlInputError(f"applied command must lie in [0, 1], got {command!r}")
+        if self.last is None:
+            raise ControlInputError("applied() before the first step()")
+        self._hist[PUMP][-1] = c
+        self.command = c
+
     def _record(self, outputs: dict[str, float], r_next: float, op_ahead: float) -> None:
         for name in self.layout.outputs:
             v = outputs.get(name)

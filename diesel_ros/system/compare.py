@@ -42,7 +42,13 @@ from typing import Any
 import numpy as np
 
 from diesel_ros.progress import Progress, expect
-from diesel_ros.system.compare_jobs import Job, cross_check, run_job, with_out
+from diesel_ros.system.compare_jobs import (
+    Job,
+    cross_check,
+    pretraining_data,
+    run_job,
+    with_out,
+)
 from diesel_ros.system.compare_report import fronts, nmpc_stats
 
 __all__ = ["CompareConfig", "profile_directory", "run_compare", "tune_baseline"]
@@ -76,6 +82,11 @@ class CompareConfig:
     route: str = "core"  #: the bulk's route: "core" (ROS-free) or "nodes"
     law: str = ""  #: NN_U's learning law ("paper" or "robust"); "" = the controller's default
     cross_check: bool = True  #: one job per (plant, controller) through the nodes too
+    #: NN_U pre-trained by DAgger on the NMPC (extended inputs) before its online passes;
+    #: False: the paper's NN_U (eq. (23)'s five inputs, online learning from scratch)
+    pretrain: bool = True
+    #: the DAgger data sets' cache; None: $XDG_CACHE_HOME (else ~/.cache)/diesel_ros/pretraining
+    pretrain_cache: Path | None = None
     report: Callable[[str], None] = field(default_factory=Progress)  #: lines or a bar
 
     @classmethod
@@ -188,13 +199,53 @@ def _jobs(cfg: CompareConfig, base: Job, gains: tuple[float, float]) -> list[Job
     for plant in cfg.plants:
         for controller, values in grids.items():
             for value in values:
-                extra = {"learning.law": cfg.law} if cfg.law and controller == "neural" else {}
+                extra = _neural_extra(cfg) if controller == "neural" else {}
                 for seed in seeds_for(cfg, plant, controller):
                     job = replace(base, plant=plant, controller=controller, value=float(value),
-                                  seed=seed, gains=gains, extra=extra)
+                                  seed=seed, gains=gains, extra=extra,
+                                  pretrain=cfg.pretrain and controller == "neural")
                     jobs.append(with_out(job, cfg.out / "runs"))
     # the longest first (NN_U trains), so the pool is not left waiting on a straggler
     return sorted(jobs, key=lambda j: j.controller != "neural")
+
+
+def _neural_extra(cfg: CompareConfig) -> dict[str, object]:
+    """NN_U's parameters beyond the defaults: the law asked for, the pre-trained inputs."""
+    extra: dict[str, object] = {"learning.law": cfg.law} if cfg.law else {}
+    if cfg.pretrain:
+        extra["network.inputs"] = "extended"
+    return extra
+
+
+def pretraining_cache(cfg: CompareConfig) -> Path:
+    """Where the DAgger data sets are cached: ``--pretrain-cache``, else the user's cache.
+
+    Not under ``out``: a compare writes ``out`` afresh, and the sets (a minute of NMPC
+    solves per eta_Op) are the same for every compare of the same model and settings.
+    """
+    if cfg.pretrain_cache is not None:
+        return cfg.pretrain_cache
+    import os
+
+    root = os.environ.get("XDG_CACHE_HOME") or str(Path.home() / ".cache")
+    return Path(root) / "diesel_ros" / "pretraining"
+
+
+def run_pretraining(cfg: CompareConfig, pool: cf.Executor, jobs: Sequence[Job]
+                    ) -> list[dict[str, Any]]:
+    """One job per eta_Op fills the cache of DAgger data sets before the neural jobs."""
+    firsts: dict[float, Job] = {}
+    for job in jobs:
+        if job.controller == "neural" and job.pretrain:
+            firsts.setdefault(job.value, job)
+    futures = [pool.submit(pretraining_data, job) for job in firsts.values()]
+    out = []
+    for i, fut in enumerate(cf.as_completed(futures)):
+        r = fut.result()
+        cfg.report(f"[pretraining {i + 1}/{len(futures)}] eta_op={r['eta_op']:g}: "
+                   f"{r['samples']} labelled samples ({r['wall_s']:.1f} s)")
+        out.append(r)
+    return sorted(out, key=lambda r: r["eta_op"])
 
 
 def _base_job(cfg: CompareConfig) -> Job:
@@ -209,7 +260,8 @@ def _base_job(cfg: CompareConfig) -> Job:
     return Job(plant="", controller="neural", value=0.0, seed=0, model=str(cfg.model),
                out="", evaluate=tuple((n, paths[n]) for n in cfg.profiles),
                train=(TRAINING_PROFILE, paths[TRAINING_PROFILE]), delay=delay,
-               noise=cfg.noise, passes=cfg.passes, route=cfg.route)
+               noise=cfg.noise, passes=cfg.passes, route=cfg.route,
+               pretrain_cache=str(pretraining_cache(cfg)))
 
 
 def cross_check_jobs(jobs: Sequence[Job], root: Path) -> list[Job]:
@@ -247,6 +299,7 @@ def run_compare(cfg: CompareConfig) -> dict[str, Any]:
     with executor(cfg.workers, cfg.scheduler) as pool:
         tuning = tune_baseline(cfg, pool, base)
         jobs = _jobs(cfg, base, (tuning["kp"], tuning["ti"]))
+        pretraining = run_pretraining(cfg, pool, jobs)
         runs = fan_out(pool, jobs, cfg.report, "run")
         checks = (run_cross_check(cfg, pool, jobs, runs)
                   if cfg.cross_check and cfg.route == "core" else [])
@@ -260,6 +313,7 @@ def run_compare(cfg: CompareConfig) -> dict[str, Any]:
               "profiles": {"evaluation": list(cfg.profiles), "training": TRAINING_PROFILE},
               "seeds": cfg.seeds, "noise": cfg.noise, "route": cfg.route,
               "law": cfg.law or _default_law(),
+              "pretrained": cfg.pretrain, "pretraining": pretraining,
               "cross_check": checks}
     from diesel_ros.system.compare_report import draw_fronts
 

@@ -33,7 +33,7 @@ import numpy as np
 
 from diesel_ros.system.loop import LoopSpec, at_rest, load_profile, run_loop
 
-__all__ = ["KNOBS", "ROUTES", "Job", "cross_check", "run_job"]
+__all__ = ["KNOBS", "ROUTES", "Job", "cross_check", "pretraining_data", "run_job"]
 
 #: how a job runs: the ROS-free core, or the nodes with a bag (module docstring)
 ROUTES = ("core", "nodes")
@@ -65,9 +65,11 @@ class Job:
     noise: bool = True  #: measurement noise on the physics plant
     gains: tuple[float, float] = (1.5e-3, 0.4)  #: the baseline's (kp, ti)
     passes: tuple[int, int, float] = (3, 6, 0.02)  #: NN_U training: min, max, tolerance
-    nmpc_solve_limit: float = 1.0  #: s; lockstep waits, so the budget only guards hangs
     extra: dict[str, object] = field(default_factory=dict)  #: more controller parameters
     route: str = "core"  #: "core" or "nodes" (module docstring)
+    #: NN_U pre-trained by DAgger on the NMPC before its online passes (control.pretraining)
+    pretrain: bool = False
+    pretrain_cache: str = ""  #: directory of the cached DAgger data sets ("" = none)
 
     @property
     def knob(self) -> str:
@@ -121,7 +123,8 @@ def _controller_params(job: Job) -> dict[str, object]:
     if job.controller == "baseline":
         lam = NO_LIMITER if job.value == 0 else float(job.value)
         return {"kp": job.gains[0], "ti": job.gains[1], "lambda_min": lam}
-    return {"max_solve_time": job.nmpc_solve_limit}
+    # the NMPC: lockstep and the core both run it without a wall-clock budget
+    return {}
 
 
 def _quiet_run(spec: LoopSpec) -> Any:
@@ -135,8 +138,12 @@ def train_neural(job: Job) -> tuple[Path, list[float]]:
 
     Returns the trained weights' directory and the criterion of each pass.
     """
+    from diesel_ros.control import save_controller
+
     lo, hi, tol = job.passes
     weights: Path | None = None
+    if job.pretrain:
+        weights = save_controller(neural_start(job), Path(job.out) / "controller_pretrained")
     history: list[float] = []
     for i in range(hi):
         save = Path(job.out) / f"controller_pass{i}"
@@ -148,11 +155,10 @@ def train_neural(job: Job) -> tuple[Path, list[float]]:
             abs(history[-1] - history[-2]) / max(abs(history[-2]), 1e-12) < tol)
         if i + 1 >= lo and settled:
             break
-    assert weights is not None
     return weights, history
 
 
-def evaluate(job: Job, name: str, path: str, weights: Path | None) -> dict[str, Any]:
+def evaluate(job: Job, name: str, path: str, weights: Any) -> dict[str, Any]:
     """One frozen run of ``job`` on a profile, recorded to a bag; metrics from the bag."""
     from diesel_ros.bag import read_signals
     from diesel_ros.control import closed_loop_metrics
@@ -242,15 +248,19 @@ def _core_controller(job: Job, profile: Any) -> Any:
                                                   init_command=t0))
 
 
-def _core_neural(job: Job) -> tuple[Any, list[float]]:
-    """NN_U trained online on the training profile, pass after pass (as train_neural)."""
+def neural_start(job: Job) -> Any:
+    """NN_U as a neural job's training starts: fresh, or pre-trained on the NMPC.
+
+    The network starts at the training profile's rest command (as the node's
+    ``at_rest`` parameters do); with ``job.pretrain`` it is fitted to the cached DAgger
+    data set of eta_Op = ``job.value`` (:mod:`diesel_ros.control.pretraining`).
+    """
     from dataclasses import fields as dc_fields
 
-    from diesel_ros.control import ControllerConfig, NeuralController, save_controller
+    from diesel_ros.control import ControllerConfig, NeuralController
     from diesel_ros.control.direct_model import NeuralDirectModel
     from diesel_ros.control.learning import LearningConfig
     from diesel_ros.control.network import NetworkConfig
-    from diesel_ros.control.runner import run_closed_loop
     from diesel_ros.system.loop import pump_for_speed
 
     profile = load_profile(job.train[1])
@@ -273,6 +283,44 @@ def _core_neural(job: Job) -> tuple[Any, list[float]]:
                               learning=LearningConfig(**groups["learning"]),
                               eta_op=float(job.value), **top)
     ctrl = NeuralController(NeuralDirectModel(_model(job)), config)
+    if job.pretrain:
+        from diesel_ros.control.pretraining import demonstrations, pretrain
+
+        demos = demonstrations(Path(job.model), float(job.value), config, profile,
+                               start_pump=pump_for_speed,
+                               cache=Path(job.pretrain_cache) if job.pretrain_cache else None)
+        pretrain(ctrl, demos)
+    return ctrl
+
+
+def pretraining_data(job: Job) -> dict[str, Any]:
+    """Compute (or find) the cached DAgger data set a neural job of ``job.value`` needs.
+
+    ``diesel-ros compare`` runs one of these per eta_Op before the neural jobs, so that
+    ten seeds' jobs do not all compute the same set at once.
+    """
+    from diesel_ros.control.controller import ControllerConfig
+    from diesel_ros.control.network import NetworkConfig
+    from diesel_ros.control.pretraining import demonstrations
+    from diesel_ros.system.loop import pump_for_speed
+
+    started = time.perf_counter()
+    net = {k.partition(".")[2]: v for k, v in job.extra.items() if k.startswith("network.")}
+    config = ControllerConfig(network=NetworkConfig(**net), eta_op=float(job.value))
+    demos = demonstrations(Path(job.model), float(job.value), config,
+                           load_profile(job.train[1]), start_pump=pump_for_speed,
+                           cache=Path(job.pretrain_cache) if job.pretrain_cache else None)
+    return {"eta_op": float(job.value), "samples": len(demos.commands),
+            "wall_s": time.perf_counter() - started}
+
+
+def _core_neural(job: Job) -> tuple[Any, list[float]]:
+    """NN_U trained online on the training profile, pass after pass (as train_neural)."""
+    from diesel_ros.control import save_controller
+    from diesel_ros.control.runner import run_closed_loop
+
+    profile = load_profile(job.train[1])
+    ctrl = neural_start(job)
     plant = _core_plant(job, profile)
     lo, hi, tol = job.passes
     history: list[float] = []
@@ -312,20 +360,6 @@ def evaluate_core(job: Job, name: str, path: str, controller: Any) -> dict[str, 
             "solve_ms": solve_ms, "solve_cpu_ms": solve_cpu_ms}
 
 
-def _run_core(job: Job) -> list[dict[str, Any]]:
-    Path(job.out).mkdir(parents=True, exist_ok=True)
-    records = []
-    ctrl, history = _core_neural(job) if job.controller == "neural" else (None, [])
-    for name, path in job.evaluate:
-        rec = evaluate_core(job, name, path, ctrl)
-        if history:
-            rec.update(training_passes=len(history), training_criterion=history)
-        if job.controller == "baseline":
-            rec.update(kp=job.gains[0], ti=job.gains[1])
-        records.append(rec)
-    return records
-
-
 #: metrics the cross-check compares between the two routes
 CHECKED = ("speed_rmse", "speed_rmse_transient", "opacity_peak", "opacity_excess",
            "overshoot")
@@ -345,20 +379,27 @@ def cross_check(core: list[dict[str, Any]], nodes: list[dict[str, Any]],
 
 
 def run_job(job: Job) -> list[dict[str, Any]]:
-    """Train (NN_U) and evaluate on every evaluation profile; one record per profile."""
+    """Train (NN_U) and evaluate on every evaluation profile; one record per profile.
+
+    The route decides how NN_U is trained and how a profile is run (the core's objects in
+    this process, or the nodes with a bag); the records are built the same way.
+    """
     if job.route not in ROUTES:
         raise ValueError(f"route must be one of {ROUTES}, got {job.route!r}")
-    if job.route == "core":
-        return _run_core(job)
     out = Path(job.out)
-    _prepare_worker(out.parents[1] / "logs" / f"worker_{os.getpid()}.log")
+    if job.route == "nodes":
+        _prepare_worker(out.parents[1] / "logs" / f"worker_{os.getpid()}.log")
     out.mkdir(parents=True, exist_ok=True)
-    weights, history = (train_neural(job) if job.controller == "neural" else (None, []))
+    train, run = (_core_neural, evaluate_core) if job.route == "core" else (train_neural,
+                                                                             evaluate)
+    trained, history = train(job) if job.controller == "neural" else (None, [])
     records = []
     for name, path in job.evaluate:
-        rec = evaluate(job, name, path, weights)
+        rec = run(job, name, path, trained)
         if history:
             rec.update(training_passes=len(history), training_criterion=history)
+        if job.controller == "neural":
+            rec.update(pretrained=job.pretrain)
         if job.controller == "baseline":
             rec.update(kp=job.gains[0], ti=job.gains[1])
         records.append(rec)
