@@ -274,3 +274,31 @@ def test_the_loop_gives_the_nmpc_the_engines_mode():
         params = loop_parameters(LoopSpec(controller="nmpc", model=MODEL, mode=mode,
                                           n_samples=10))
         assert params["nmpc"]["mode"] == mode == params["engine"]["mode"]
+
+
+def test_applied_puts_the_plants_command_in_the_history(model):
+    """A shadow NMPC labelling another controller's states predicts from what was applied."""
+    a, b = (NmpcController(model, NmpcConfig(opacity_weight=1.0)) for _ in range(2))
+    with pytest.raises(ControlInputError, match="before the first step"):
+        a.applied(0.3)
+    y0 = {"speed": 1000.0, "intake_pressure": 120.0, "airflow": 0.1, "opacity": 1.0}
+    y1 = {**y0, "speed": 1010.0}
+    own = a.step(y0, 1400.0, 1.0).command
+    assert b.step(y0, 1400.0, 1.0).command == own
+    other = 0.05 if own > 0.5 else 0.95
+    a.applied(other)
+    assert a.command == other
+    for bad in (1.5, -0.1, math.nan):
+        with pytest.raises(ControlInputError):
+            a.applied(bad)
+    a.step(y1, 1400.0, 1.0)
+    b.step(y1, 1400.0, 1.0)
+    plan = np.full(a.horizon, 0.5)
+    # T(k) in the history is the applied command: the predictions from k+1 on differ...
+    assert not np.allclose(a.predict(plan)["speed"], b.predict(plan)["speed"])
+    # ...and equal those of an NMPC that applied the same command itself
+    c = NmpcController(model, NmpcConfig(opacity_weight=1.0))
+    c.step(y0, 1400.0, 1.0)
+    c.applied(other)
+    c.step(y1, 1400.0, 1.0)
+    np.testing.assert_allclose(a.predict(plan)["speed"], c.predict(plan)["speed"])
