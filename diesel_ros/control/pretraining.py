@@ -17,9 +17,9 @@ once, offline, at no cost per sample:
    drifts to states it was never shown.
 
 The labelled data set depends only on the model, eta_Op, the network's input layout and
-this configuration, so :func:`demonstrations` caches it in a directory, keyed by a hash
-of all of these; a seed's network is then fitted to it in about a second
-(:func:`pretrain`), and eq. (21) refines it online on the plant the controller meets.
+this configuration, so :func:`pretrained` caches it, with the student's final weights, in
+a directory keyed by a hash of all of these; a controller starts from those weights
+(:func:`apply`) and eq. (21) refines them online on the plant the controller meets.
 """
 
 from __future__ import annotations
@@ -38,7 +38,7 @@ from .controller import ControllerConfig, NeuralController, ReferenceWindow
 from .errors import ControlConfigError
 from .imitation import Demonstrations, demonstrate, fit_network, random_profiles
 
-__all__ = ["PretrainConfig", "dagger_round", "demonstrations", "pretrain"]
+__all__ = ["PretrainConfig", "Pretrained", "apply", "dagger_round", "pretrained"]
 
 #: bump when what a cached data set means changes (invalidates every cache entry)
 CACHE_VERSION = 1
@@ -54,15 +54,17 @@ class PretrainConfig:
     profile_seed: int = 0  #: seed of the random profiles
     student_seed: int = 0  #: network seed of the student that visits states in DAgger
     ridge: float = 1e-4  #: weight ridge of the fit
-    max_nfev: int = 200  #: Levenberg-Marquardt evaluations per fit
+    max_nfev: int = 100  #: Levenberg-Marquardt evaluations of the first fit
+    refit_nfev: int = 50  #: of each later fit (warm: it starts from the last weights)
 
     def __post_init__(self) -> None:
-        for name in ("profiles", "rounds", "profile_seed", "student_seed", "max_nfev"):
+        for name in ("profiles", "rounds", "profile_seed", "student_seed", "max_nfev",
+                     "refit_nfev"):
             v = getattr(self, name)
             if isinstance(v, bool) or not isinstance(v, int) or v < 0:
                 raise ControlConfigError(f"pretraining {name} must be an int >= 0, got {v!r}")
-        if self.max_nfev < 1:
-            raise ControlConfigError("pretraining max_nfev must be >= 1")
+        if self.max_nfev < 1 or self.refit_nfev < 1:
+            raise ControlConfigError("pretraining max_nfev and refit_nfev must be >= 1")
         for name in ("weight_per_eta", "ridge"):
             v = getattr(self, name)
             if not (isinstance(v, int | float) and np.isfinite(v) and v >= 0):
@@ -102,8 +104,8 @@ def dagger_round(plant: Any, expert: Any, student: NeuralController,
 
 def _collect(model: Any, direct_model: Any, eta_op: float, config: ControllerConfig,
              train_profile: Any, cfg: PretrainConfig,
-             start_pump: Callable[[float], float]) -> Demonstrations:
-    """Steps 1-3 of the module docstring (no cache)."""
+             start_pump: Callable[[float], float]) -> Pretrained:
+    """Steps 1-3 of the module docstring (no cache), then a last fit on all the labels."""
     from diesel_ros.identification import NeuralEnginePlant
 
     from .nmpc import NmpcConfig, NmpcController
@@ -129,13 +131,16 @@ def _collect(model: Any, direct_model: Any, eta_op: float, config: ControllerCon
         demos = d if demos is None else demos + d
     assert demos is not None
     student = controller(cfg.student_seed, train_profile)
+    nfev = cfg.max_nfev
     for _ in range(cfg.rounds):
-        fit_network(student, demos, ridge=cfg.ridge, max_nfev=cfg.max_nfev)
+        fit_network(student, demos, ridge=cfg.ridge, max_nfev=nfev)
+        nfev = cfg.refit_nfev
         for profile in profiles:
             plant, nmpc = setup(profile)
             demos = demos + dagger_round(plant, nmpc, student,
                                          controller(cfg.student_seed, profile), profile)
-    return demos
+    rms = fit_network(student, demos, ridge=cfg.ridge, max_nfev=nfev)
+    return Pretrained(demos, student.weights, rms)
 
 
 def cache_key(model_dir: Path, eta_op: float, config: ControllerConfig, train_profile: Any,
@@ -156,17 +161,25 @@ def cache_key(model_dir: Path, eta_op: float, config: ControllerConfig, train_pr
     return h.hexdigest()[:16]
 
 
-def demonstrations(model_dir: Path, eta_op: float, config: ControllerConfig,
-                   train_profile: Any, *, start_pump: Callable[[float], float],
-                   cfg: PretrainConfig | None = None,
-                   cache: Path | None = None) -> Demonstrations:
-    """The DAgger data set for ``eta_op``, from ``cache`` when it holds it, else computed.
+@dataclass
+class Pretrained:
+    """A DAgger data set and the weights of the student fitted to all of it."""
+
+    demos: Demonstrations
+    weights: np.ndarray
+    fit_rms: float  #: RMS of U(x_i) - T_i over the whole set, pump units
+
+
+def pretrained(model_dir: Path, eta_op: float, config: ControllerConfig,
+               train_profile: Any, *, start_pump: Callable[[float], float],
+               cfg: PretrainConfig | None = None, cache: Path | None = None) -> Pretrained:
+    """The DAgger result for ``eta_op``, from ``cache`` when it holds it, else computed.
 
     ``start_pump(speed)`` is the pump position a run starting at ``speed`` rpm holds
     (the plant's and the controllers' starting command, as the closed loops use).
 
-    A computed set is written to ``cache`` (``imitation_<key>.npz``, atomically: several
-    workers may share the directory).
+    A computed result is written to ``cache`` (``imitation_<key>.npz``, atomically:
+    several workers may share the directory).
     """
     cfg = cfg or PretrainConfig()
     if config.network.inputs != "extended":
@@ -177,27 +190,34 @@ def demonstrations(model_dir: Path, eta_op: float, config: ControllerConfig,
         path = Path(cache) / f"imitation_{key}.npz"
         if path.is_file():
             with np.load(path) as data:
-                return Demonstrations(data["inputs"], data["commands"])
+                return Pretrained(Demonstrations(data["inputs"], data["commands"]),
+                                  data["weights"], float(data["fit_rms"]))
     from diesel_ros.control.direct_model import NeuralDirectModel
     from diesel_ros.identification import load_model
 
     model = load_model(Path(model_dir))
-    demos = _collect(model, NeuralDirectModel(model), eta_op, config, train_profile, cfg,
-                     start_pump)
+    result = _collect(model, NeuralDirectModel(model), eta_op, config, train_profile, cfg,
+                      start_pump)
     if path is not None:
         path.parent.mkdir(parents=True, exist_ok=True)
         tmp = path.with_suffix(f".{os.getpid()}.tmp.npz")
-        np.savez(tmp, inputs=demos.inputs, commands=demos.commands)
+        np.savez(tmp, inputs=result.demos.inputs, commands=result.demos.commands,
+                 weights=result.weights, fit_rms=result.fit_rms)
         os.replace(tmp, path)
-    return demos
+    return result
 
 
-def pretrain(controller: NeuralController, demos: Demonstrations,
-             cfg: PretrainConfig | None = None) -> float:
-    """Fit ``controller``'s network to ``demos`` from its own initial weights; RMS error.
+def apply(controller: NeuralController, result: Pretrained) -> None:
+    """Start ``controller`` from the pre-trained weights (P stays as it is: P0 when fresh).
 
-    P is left as it is (P0 for a fresh controller): eq. (21) then starts its online
-    refinement from the pre-trained weights.
+    Every seed of an eta_Op starts from the same student: fitting each seed's network
+    anew would cost a minute per job for the same data.
+
+    Raises:
+        ControlConfigError: the weights do not fit the controller's network.
     """
-    cfg = cfg or PretrainConfig()
-    return fit_network(controller, demos, ridge=cfg.ridge, max_nfev=cfg.max_nfev)
+    if result.weights.shape != (controller.net.n_weights,):
+        raise ControlConfigError(
+            f"pre-trained weights have shape {result.weights.shape}, the network "
+            f"{controller.net.n_weights} weights")
+    controller.net.set_weights(result.weights)

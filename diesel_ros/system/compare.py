@@ -58,6 +58,9 @@ OVERSHOOT_RPM = 20.0
 
 EVALUATION_PROFILES = ("fig11", "tip_in_out", "ramps")
 TRAINING_PROFILE = "training"
+#: hidden units of the pre-trained NN_U: 10 cannot hold the NMPC's law (a fit RMS of
+#: 0.033 pump units on the DAgger set against 0.017 with 20)
+PRETRAIN_HIDDEN = 20
 
 
 @dataclass
@@ -87,18 +90,20 @@ class CompareConfig:
     pretrain: bool = True
     #: the DAgger data sets' cache; None: $XDG_CACHE_HOME (else ~/.cache)/diesel_ros/pretraining
     pretrain_cache: Path | None = None
+    pretrain_size: tuple[int, int] = (8, 2)  #: DAgger's random profiles and rounds
     report: Callable[[str], None] = field(default_factory=Progress)  #: lines or a bar
 
     @classmethod
     def quick(cls, model: Path, out: Path, **kw: Any) -> CompareConfig:
         """The small compare of the tests: two knob values each, one seed, one profile.
 
-        The PI gains are not searched (the shipped ones), NN_U trains one pass.
+        The PI gains are not searched (the shipped ones), NN_U trains one pass; its
+        pre-training runs DAgger on the training profile alone, one round.
         """
         base: dict[str, Any] = {
             "seeds": 1, "eta_op": (0.0, 1.0), "lambda_min": (0.0, 1.3),
             "opacity_weight": (0.0, 3.0), "kp_grid": (1.5e-3,), "ti_grid": (0.4,),
-            "profiles": ("fig11",), "passes": (1, 1, 0.02)}
+            "profiles": ("fig11",), "passes": (1, 1, 0.02), "pretrain_size": (0, 1)}
         return cls(model=model, out=out, **{**base, **kw})
 
 
@@ -213,7 +218,7 @@ def _neural_extra(cfg: CompareConfig) -> dict[str, object]:
     """NN_U's parameters beyond the defaults: the law asked for, the pre-trained inputs."""
     extra: dict[str, object] = {"learning.law": cfg.law} if cfg.law else {}
     if cfg.pretrain:
-        extra["network.inputs"] = "extended"
+        extra.update({"network.inputs": "extended", "network.hidden": PRETRAIN_HIDDEN})
     return extra
 
 
@@ -261,7 +266,7 @@ def _base_job(cfg: CompareConfig) -> Job:
                out="", evaluate=tuple((n, paths[n]) for n in cfg.profiles),
                train=(TRAINING_PROFILE, paths[TRAINING_PROFILE]), delay=delay,
                noise=cfg.noise, passes=cfg.passes, route=cfg.route,
-               pretrain_cache=str(pretraining_cache(cfg)))
+               pretrain_cache=str(pretraining_cache(cfg)), pretrain_size=cfg.pretrain_size)
 
 
 def cross_check_jobs(jobs: Sequence[Job], root: Path) -> list[Job]:

@@ -70,6 +70,7 @@ class Job:
     #: NN_U pre-trained by DAgger on the NMPC before its online passes (control.pretraining)
     pretrain: bool = False
     pretrain_cache: str = ""  #: directory of the cached DAgger data sets ("" = none)
+    pretrain_size: tuple[int, int] = (8, 2)  #: DAgger's random profiles and rounds
 
     @property
     def knob(self) -> str:
@@ -284,13 +285,19 @@ def neural_start(job: Job) -> Any:
                               eta_op=float(job.value), **top)
     ctrl = NeuralController(NeuralDirectModel(_model(job)), config)
     if job.pretrain:
-        from diesel_ros.control.pretraining import demonstrations, pretrain
+        from diesel_ros.control.pretraining import apply, pretrained
 
-        demos = demonstrations(Path(job.model), float(job.value), config, profile,
-                               start_pump=pump_for_speed,
-                               cache=Path(job.pretrain_cache) if job.pretrain_cache else None)
-        pretrain(ctrl, demos)
+        apply(ctrl, pretrained(Path(job.model), float(job.value), config, profile,
+                               start_pump=pump_for_speed, cfg=_pretrain_config(job),
+                               cache=Path(job.pretrain_cache) if job.pretrain_cache else None))
     return ctrl
+
+
+def _pretrain_config(job: Job) -> Any:
+    from diesel_ros.control.pretraining import PretrainConfig
+
+    profiles, rounds = job.pretrain_size
+    return PretrainConfig(profiles=int(profiles), rounds=int(rounds))
 
 
 def pretraining_data(job: Job) -> dict[str, Any]:
@@ -301,17 +308,18 @@ def pretraining_data(job: Job) -> dict[str, Any]:
     """
     from diesel_ros.control.controller import ControllerConfig
     from diesel_ros.control.network import NetworkConfig
-    from diesel_ros.control.pretraining import demonstrations
+    from diesel_ros.control.pretraining import pretrained
     from diesel_ros.system.loop import pump_for_speed
 
     started = time.perf_counter()
     net = {k.partition(".")[2]: v for k, v in job.extra.items() if k.startswith("network.")}
     config = ControllerConfig(network=NetworkConfig(**net), eta_op=float(job.value))
-    demos = demonstrations(Path(job.model), float(job.value), config,
-                           load_profile(job.train[1]), start_pump=pump_for_speed,
-                           cache=Path(job.pretrain_cache) if job.pretrain_cache else None)
-    return {"eta_op": float(job.value), "samples": len(demos.commands),
-            "wall_s": time.perf_counter() - started}
+    result = pretrained(Path(job.model), float(job.value), config,
+                        load_profile(job.train[1]), start_pump=pump_for_speed,
+                        cfg=_pretrain_config(job),
+                        cache=Path(job.pretrain_cache) if job.pretrain_cache else None)
+    return {"eta_op": float(job.value), "samples": len(result.demos.commands),
+            "fit_rms": result.fit_rms, "wall_s": time.perf_counter() - started}
 
 
 def _core_neural(job: Job) -> tuple[Any, list[float]]:

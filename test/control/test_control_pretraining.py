@@ -10,7 +10,7 @@ from diesel_ros.control import pretraining
 from diesel_ros.control.controller import ControllerConfig, NeuralController
 from diesel_ros.control.errors import ControlConfigError
 from diesel_ros.control.network import NetworkConfig
-from diesel_ros.control.pretraining import PretrainConfig, dagger_round, demonstrations
+from diesel_ros.control.pretraining import PretrainConfig, apply, dagger_round, pretrained
 from diesel_ros.signals.reference import ReferenceProfile
 
 MODEL = Path(__file__).resolve().parents[2] / "models" / "default"
@@ -63,29 +63,43 @@ def test_config_is_checked():
 
 def test_paper_inputs_are_refused(tmp_path):
     with pytest.raises(ControlConfigError, match="extended"):
-        demonstrations(MODEL, 1.0, ControllerConfig(), SHORT, start_pump=lambda s: 0.3,
-                       cache=tmp_path)
+        pretrained(MODEL, 1.0, ControllerConfig(), SHORT, start_pump=lambda s: 0.3,
+                   cache=tmp_path)
 
 
-def test_demonstrations_are_cached_by_what_they_depend_on(tmp_path, monkeypatch):
+def test_pretrained_weights_are_cached_by_what_they_depend_on(tmp_path, monkeypatch):
     config = ControllerConfig(network=NetworkConfig(inputs="extended"))
-    cfg = PretrainConfig(profiles=0, rounds=1, max_nfev=20)
-    first = demonstrations(MODEL, 1.0, config, SHORT, start_pump=lambda s: 0.3, cfg=cfg,
-                           cache=tmp_path)
+    cfg = PretrainConfig(profiles=0, rounds=1, max_nfev=20, refit_nfev=10)
+
+    def run(eta=1.0):
+        return pretrained(MODEL, eta, config, SHORT, start_pump=lambda s: 0.3, cfg=cfg,
+                          cache=tmp_path)
+
+    first = run()
     # the training profile, then the student's states on it: two passes of labels
-    assert first.inputs.shape == (2 * SHORT.n_samples, 8)
-    assert np.all((first.commands >= 0) & (first.commands <= 1))
+    assert first.demos.inputs.shape == (2 * SHORT.n_samples, 8)
+    assert np.all((first.demos.commands >= 0) & (first.demos.commands <= 1))
     assert len(list(tmp_path.glob("imitation_*.npz"))) == 1
+    # the student imitates the labels better than a fresh network
+    fresh = NeuralController(LinearDirectModel(), config)
+    u0 = np.array([fresh.net.output(x) for x in first.demos.inputs])
+    assert first.fit_rms < np.sqrt(np.mean((u0 - first.demos.commands) ** 2))
+    apply(fresh, first)
+    np.testing.assert_array_equal(fresh.weights, first.weights)
 
     def no_nmpc(*args, **kw):
         raise AssertionError("the cache was not used")
 
     monkeypatch.setattr(pretraining, "_collect", no_nmpc)
-    again = demonstrations(MODEL, 1.0, config, SHORT, start_pump=lambda s: 0.3, cfg=cfg,
-                           cache=tmp_path)
-    np.testing.assert_array_equal(again.inputs, first.inputs)
-    np.testing.assert_array_equal(again.commands, first.commands)
-    # another eta_Op is another key
-    with pytest.raises(AssertionError, match="cache"):
-        demonstrations(MODEL, 3.0, config, SHORT, start_pump=lambda s: 0.3, cfg=cfg,
-                       cache=tmp_path)
+    again = run()
+    np.testing.assert_array_equal(again.demos.inputs, first.demos.inputs)
+    np.testing.assert_array_equal(again.weights, first.weights)
+    with pytest.raises(AssertionError, match="cache"):  # another eta_Op is another key
+        run(3.0)
+    with pytest.raises(ControlConfigError, match="weights"):
+        apply(_extended_small(), first)
+
+
+def _extended_small():
+    return NeuralController(LinearDirectModel(), ControllerConfig(
+        network=NetworkConfig(inputs="extended", hidden=3)))
