@@ -13,8 +13,8 @@ import sys
 
 __all__ = ["main"]
 
-_COMMANDS = ("record", "identify", "sweep", "compare", "demo", "loop", "bag", "fit",
-             "simulate")
+_COMMANDS = ("record", "identify", "sweep", "compare", "pretrain", "demo", "loop", "bag",
+             "fit", "simulate")
 
 
 def build_parser() -> argparse.ArgumentParser:

@@ -90,7 +90,8 @@ def _compare(tmp_path: Path, out: str, *extra: str) -> dict:
     if not profiles.exists():
         _short_profiles(profiles)
     argv = ["compare", "--model", str(MODEL), "--out", str(tmp_path / out), "--quick",
-            "--plants", "neural", "--profile-dir", str(profiles), *extra]
+            "--plants", "neural", "--profile-dir", str(profiles),
+            "--pretrain-cache", str(tmp_path / "pretraining"), *extra]
     assert main(argv) == 0
     return json.loads((tmp_path / out / "compare.json").read_text())
 
@@ -116,6 +117,10 @@ def test_a_dask_cluster_gives_the_local_results(tmp_path, monkeypatch, capsys) -
     # with a bag, and the figures agree
     assert {r["route"] for r in runs} == {"core"} and local["route"] == "core"
     assert local["law"] == "robust"  # NN_U's default learning law
+    # NN_U pre-trained by DAgger on the NMPC (the default), one data set per eta_Op
+    assert local["pretrained"] and [p["eta_op"] for p in local["pretraining"]] == [0.0, 1.0]
+    assert all(r["pretrained"] for r in runs if r["controller"] == "neural")
+    assert len(list((tmp_path / "pretraining").glob("imitation_*.npz"))) == 2
     checks = local["cross_check"]
     assert {c["controller"] for c in checks} == {"neural", "baseline", "nmpc"}
     for c in checks:
@@ -155,8 +160,15 @@ def test_law_option_reaches_only_the_neural_jobs(tmp_path) -> None:
     cfg = CompareConfig.quick(MODEL, tmp_path, law="paper")
     jobs = _jobs(cfg, _base_job(cfg), (1.5e-3, 0.4))
     assert {j.controller for j in jobs} == {"neural", "baseline", "nmpc"}
+    pre = {"network.inputs": "extended", "network.hidden": 20}
     for j in jobs:
         assert j.route == "core"
-        assert j.extra == ({"learning.law": "paper"} if j.controller == "neural" else {})
+        assert j.extra == ({"learning.law": "paper", **pre} if j.controller == "neural"
+                           else {})
+        assert j.pretrain == (j.controller == "neural")
+    # --no-pretrain: the paper's NN_U, eq. (23)'s five inputs, no pre-training
+    cfg = CompareConfig.quick(MODEL, tmp_path, pretrain=False)
+    for j in _jobs(cfg, _base_job(cfg), (1.5e-3, 0.4)):
+        assert j.extra == {} and not j.pretrain
     checks = cross_check_jobs(jobs, tmp_path / "cc")
     assert len(checks) == 6 and {j.route for j in checks} == {"nodes"}
