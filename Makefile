@@ -82,7 +82,8 @@ endif
 MYPY_CORE := diesel_ros/engine diesel_ros/signals diesel_ros/bag diesel_ros/nnsysid \
 	diesel_ros/identification diesel_ros/fitting diesel_ros/progress.py \
 	diesel_ros/control diesel_ros/topics.py diesel_ros/ros_env.py $(wildcard diesel_ros/fileformat.py) \
-	diesel_ros/share.py diesel_ros/lockstep.py diesel_ros/interrupt.py diesel_ros/outputs.py
+	diesel_ros/share.py diesel_ros/lockstep.py diesel_ros/interrupt.py diesel_ros/outputs.py \
+	diesel_ros/lazy.py
 
 lint: $(STAMP)
 	@status=0; \

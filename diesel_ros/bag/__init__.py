@@ -8,19 +8,16 @@ and ``read_signals`` hands identification (paper section 2) its signals as numpy
 on the k*Ts grid, refusing a bag with a missing or duplicated sample. Every failure is
 a ``BagError`` whose message names the bag and what to do.
 
-
-Every name below is imported on first use (PEP 562), not with the package: a recorder
-node needs the writer alone, and the readers pull in rosbags (ruamel.yaml, importlib.metadata),
-which was a third of the recorder's start-up. ``from diesel_ros.bag import X`` reads the
-same as before.
+Each name is imported on first use (diesel_ros.lazy): the recorder node needs the writer
+alone, and the readers pull in rosbags (ruamel.yaml, importlib.metadata), which was a
+third of its start-up.
 """
 
 from __future__ import annotations
 
-import importlib
-import sys
-import types
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING
+
+from diesel_ros.lazy import make_lazy
 
 if TYPE_CHECKING:
     from .cdr import decode_float64, encode_clock, encode_float64
@@ -39,36 +36,6 @@ if TYPE_CHECKING:
     from .recover import RecoverReport, bag_directories, recover
     from .signals import BagSignals, read_signals, write_signals
     from .writer import BagWriter
-
-#: name -> the submodule that defines it.
-_SOURCES: dict[str, str] = {
-    "KNOWN_TYPES": "msgtypes",
-    "BagError": "errors",
-    "BagInfo": "info",
-    "BagSignals": "signals",
-    "BagWriter": "writer",
-    "CorruptBagError": "errors",
-    "MessageType": "msgtypes",
-    "Qos": "qos",
-    "RawMessage": "reader",
-    "ReaderError": "errors",
-    "RecoverReport": "recover",
-    "SampleError": "errors",
-    "TopicInfo": "info",
-    "TruncatedBagError": "errors",
-    "WriterError": "errors",
-    "bag_directories": "recover",
-    "bag_info": "info",
-    "decode_float64": "cdr",
-    "encode_clock": "cdr",
-    "encode_float64": "cdr",
-    "iter_raw": "reader",
-    "message_type": "msgtypes",
-    "qos_yaml": "qos",
-    "read_signals": "signals",
-    "recover": "recover",
-    "write_signals": "signals",
-}
 
 __all__ = [
     "KNOWN_TYPES",
@@ -99,36 +66,34 @@ __all__ = [
     "write_signals",
 ]
 
+#: public name -> the submodule that defines it.
+_SOURCES: dict[str, str] = {
+    "KNOWN_TYPES": "msgtypes",
+    "BagError": "errors",
+    "BagInfo": "info",
+    "BagSignals": "signals",
+    "BagWriter": "writer",
+    "CorruptBagError": "errors",
+    "MessageType": "msgtypes",
+    "Qos": "qos",
+    "RawMessage": "reader",
+    "ReaderError": "errors",
+    "RecoverReport": "recover",
+    "SampleError": "errors",
+    "TopicInfo": "info",
+    "TruncatedBagError": "errors",
+    "WriterError": "errors",
+    "bag_directories": "recover",
+    "bag_info": "info",
+    "decode_float64": "cdr",
+    "encode_clock": "cdr",
+    "encode_float64": "cdr",
+    "iter_raw": "reader",
+    "message_type": "msgtypes",
+    "qos_yaml": "qos",
+    "read_signals": "signals",
+    "recover": "recover",
+    "write_signals": "signals",
+}
 
-class _Package(types.ModuleType):
-    """This package, whose exported names win over its submodules of the same name.
-
-    Importing ``diesel_ros.bag.recover`` (the module) binds it as this package's
-    ``recover`` attribute, which would hide the function ``recover`` that ``from
-    diesel_ros.bag import recover`` promises; the eager imports this replaces bound the
-    function last. Here the binding of such a submodule binds its namesake instead.
-    """
-
-    def __setattr__(self, name: str, value: object) -> None:
-        if isinstance(value, types.ModuleType) and _SOURCES.get(name) == name:
-            value = getattr(value, name)
-        super().__setattr__(name, value)
-
-
-def __getattr__(name: str) -> Any:
-    """Import the submodule that defines ``name`` (once: the name is then cached here)."""
-    try:
-        module = _SOURCES[name]
-    except KeyError:
-        raise AttributeError(f"module {__name__!r} has no attribute {name!r}") from None
-    value = getattr(importlib.import_module(f".{module}", __name__), name)
-    globals()[name] = value
-    return value
-
-
-def __dir__() -> list[str]:
-    """The public names, imported or not (for completion and ``dir()``)."""
-    return sorted(set(globals()) | set(_SOURCES))
-
-
-sys.modules[__name__].__class__ = _Package
+make_lazy(__name__, _SOURCES)

@@ -53,9 +53,13 @@ def _nodes(parameters: Parameters, shutdown_after: str | None) -> list[Any]:
     from launch.events import Shutdown
     from launch_ros.actions import Node
 
+    from diesel_ros.system.launching import node_environment
+
     config = Path(share_directory()) / "config"
+    env = node_environment(parameters)
     nodes = {name: Node(package=PACKAGE, executable=name, name=name, output="screen",
-                        parameters=[str(config / f"{name}.yaml"), params])
+                        parameters=[str(config / f"{name}.yaml"), params],
+                        additional_env=env.get(name))
              for name, params in parameters.items()}
     actions: list[Any] = list(nodes.values())
     if shutdown_after is not None:

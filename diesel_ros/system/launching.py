@@ -28,6 +28,7 @@ __all__ = [
     "LaunchArgumentError",
     "closed_loop_parameters",
     "closed_loop_spec",
+    "node_environment",
     "parse_bool",
     "record_parameters",
     "replay_parameters",
@@ -161,6 +162,24 @@ def closed_loop_spec(values: dict[str, str]) -> LoopSpec:
 def closed_loop_parameters(values: dict[str, str]) -> dict[str, dict[str, object]]:
     """Node name -> parameters of closed_loop.launch.py (through :func:`loop_parameters`)."""
     return loop_parameters(closed_loop_spec(values))
+
+
+def node_environment(parameters: dict[str, dict[str, object]]) -> dict[str, dict[str, str]]:
+    """Node name -> environment variables its process gets on top of the launch's own.
+
+    A realtime loop leaves each sample 100 ms of wall time, and the neural controller's
+    numpy reference takes a fraction of a millisecond of it (test_control_kernels.py
+    checks that it gives the kernels' commands to round-off). Its compiled kernels save
+    nothing there but cost over a second of CPU between the launch and the loop running:
+    numba's import, then its on-disk cache loaded at the first sample, while the other
+    nodes start on the same two cores. So a realtime loop's controller runs the
+    reference (``DIESEL_ROS_JIT=0``), as the realtime engine integrates interpreted; a
+    lockstep loop, which runs as fast as the nodes go, keeps the kernels.
+    """
+    engine = parameters.get("engine", {})
+    if engine.get("mode") != str(EngineMode.REALTIME):
+        return {}
+    return {name: {"DIESEL_ROS_JIT": "0"} for name in parameters if name == "controller"}
 
 
 def record_parameters(values: dict[str, str]) -> dict[str, dict[str, object]]:

@@ -9,6 +9,7 @@ this process collects the samples until the last one.
 
 from __future__ import annotations
 
+import os
 import signal
 import subprocess
 import time
@@ -17,6 +18,7 @@ from dataclasses import replace
 import numpy as np
 
 from diesel_ros.system import share
+from diesel_ros.system.launching import node_environment
 from diesel_ros.system.loop import LoopSpec, loop_parameters
 from diesel_ros.system.probe import Probe
 from diesel_ros.system.session import LocalSession
@@ -54,14 +56,15 @@ def ros_args(params: dict[str, object]) -> list[str]:
 def run_processes(spec: LoopSpec, timeout: float = 60.0) -> dict[str, np.ndarray]:
     """Each node its own process; a probe here collects the samples until the last one."""
     params = loop_parameters(replace(spec, observers=spec.observers + 1, start_delay=1.0))
+    env = node_environment(params)
     engine = params.pop("engine")
-    commands = [[executable(name), *ros_args(p)] for name, p in params.items()]
+    commands = [([executable(name), *ros_args(p)], name) for name, p in params.items()]
     procs: list[subprocess.Popen[bytes]] = []
     try:
         with LocalSession() as session:
             probe = session.add(Probe)
-            for cmd in commands:
-                procs.append(subprocess.Popen(cmd))
+            for cmd, name in commands:
+                procs.append(subprocess.Popen(cmd, env={**os.environ, **env.get(name, {})}))
             time.sleep(1.0)  # let the subscribers come up before the engine counts them
             procs.append(subprocess.Popen([executable("engine"), *ros_args(engine)]))
             session.spin_until(lambda: probe.samples_seen(spec.sample_time) >= spec.n_samples

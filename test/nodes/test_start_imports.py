@@ -19,17 +19,22 @@ from pathlib import Path
 import pytest
 
 import diesel_ros
+from diesel_ros.system import launching
 
 #: Never needed to start a node: fitting, figures, the cluster, the bag readers.
 NEVER = ("torch", "matplotlib", "dask", "distributed", "rosbags", "ruamel", "tqdm")
 
-#: node module, class, ROS arguments, what it may not hold on top of NEVER once built.
+#: node module, class, ROS arguments, what it may not hold on top of NEVER once built;
+#: "controller-realtime" is the controller as a realtime launch starts it
+#: (launching.node_environment: its numpy reference, no numba).
 CASES = {
     "engine-realtime": ("engine", "EngineNode", ["-p", "mode:=realtime"],
                         ("scipy", "numba", "casadi")),
     "reference": ("reference", "ReferenceNode", [], ("scipy", "numba", "casadi")),
     "baseline": ("baseline", "BaselineNode", [], ("scipy", "numba", "casadi")),
-    "controller": ("controller", "ControllerNode", [], ("scipy", "casadi")),
+    # compiled kernels: numba, which imports scipy itself (its version check at import)
+    "controller": ("controller", "ControllerNode", [], ("casadi",)),
+    "controller-realtime": ("controller", "ControllerNode", [], ("scipy", "casadi", "numba")),
     "nmpc": ("nmpc", "NmpcNode", [], ("scipy",)),
     "recorder": ("recorder", "Recorder", ["-p", "output:={tmp}/bag"],
                  ("scipy", "numba", "casadi")),
@@ -54,6 +59,10 @@ def test_node_starts_without_the_libraries_it_does_not_use(case: str, tmp_path: 
     args = [a.format(tmp=tmp_path) for a in args]
     tree = str(Path(diesel_ros.__file__).resolve().parent.parent)  # this diesel_ros
     env = dict(os.environ, PYTHONPATH=os.pathsep.join([tree, os.environ.get("PYTHONPATH", "")]))
+    if case == "controller-realtime":
+        params = launching.closed_loop_parameters(
+            {name: default for name, (default, _) in launching.CLOSED_LOOP_ARGUMENTS.items()})
+        env.update(launching.node_environment(params)["controller"])
     done = subprocess.run([sys.executable, "-c", CODE, module, cls, *args], env=env,
                           capture_output=True, text=True, timeout=240, cwd=tmp_path)
     assert done.returncode == 0, done.stderr[-3000:]

@@ -126,3 +126,15 @@ def test_launch_files_declare_the_shared_arguments(name: str) -> None:
     text = (Path(__file__).resolve().parents[2] / "launch" / f"{name}.launch.py").read_text()
     table = {"closed_loop": "CLOSED_LOOP", "record": "RECORD", "replay": "REPLAY"}[name]
     assert f"launch_description({table}_ARGUMENTS" in text
+
+
+@pytest.mark.parametrize(("mode", "controller", "expected"), [
+    ("realtime", "neural", {"controller": {"DIESEL_ROS_JIT": "0"}}),
+    ("lockstep", "neural", {}),
+    ("realtime", "baseline", {}),
+])
+def test_only_a_realtime_neural_controller_runs_its_numpy_reference(
+        mode: str, controller: str, expected: dict[str, dict[str, str]]) -> None:
+    params = launching.closed_loop_parameters(
+        _defaults(CLOSED_LOOP_ARGUMENTS, mode=mode, controller=controller))
+    assert launching.node_environment(params) == expected
