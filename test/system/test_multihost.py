@@ -33,6 +33,7 @@ import pytest
 
 from diesel_ros import topics
 from diesel_ros.bag import read_signals
+from diesel_ros.system.launching import node_environment
 from diesel_ros.system.loop import LoopSpec, loop_parameters, model_timing, pump_for_speed
 from diesel_ros.system.processes import ros_args
 
@@ -112,11 +113,14 @@ class Hosts:
             _ip("-n", a, "route", "replace", "224.0.0.0/4", "dev", va)
 
     def start(self, host: int, name: str, params: dict[str, object],
-              log: Path) -> subprocess.Popen[str]:
-        """Run node ``name`` of the working tree inside namespace A (0) or B (1)."""
+              log: Path, extra_env: dict[str, str] | None = None) -> subprocess.Popen[str]:
+        """Run node ``name`` of the working tree inside namespace A (0) or B (1).
+
+        ``extra_env``: what a launch gives that node's process (launching.node_environment).
+        """
         env = dict(os.environ, ROS_AUTOMATIC_DISCOVERY_RANGE="SUBNET",
                    FASTDDS_BUILTIN_TRANSPORTS="UDPv4", PYTHONUNBUFFERED="1",
-                   PYTHONPATH=str(ROOT))
+                   PYTHONPATH=str(ROOT), **(extra_env or {}))
         env.pop("ROS_STATIC_PEERS", None)
         cmd = ["ip", "netns", "exec", self.names[host], sys.executable, "-m",
                f"diesel_ros.nodes.{name}", *ros_args(params)]
@@ -196,17 +200,25 @@ class Run:
         params = self.params()
         self._params = params
         node = "controller" if self.controller == "neural" else "baseline"
+        self._env = node_environment(params)
         for host, name in ((0, "recorder"), (1, "reference"), (1, node), (0, "engine")):
-            self.procs[name] = self.hosts.start(host, name, params[name], self.log(name))
+            self.procs[name] = self.hosts.start(host, name, params[name], self.log(name),
+                                                self._env.get(name))
         started = "realtime loop started" if self.mode == "realtime" else "engine started"
         return _wait_log(self.log("engine"), started, timeout=60.0)
 
     def restart_controller(self) -> float:
-        """Start the neural controller again, from the same saved weights."""
+        """Start the neural controller again, from the same saved weights.
+
+        The wall time the engine has its commands back: the restart's end, however long
+        the new process took to start and answer on a loaded machine.
+        """
         log = self.log("controller2")
         self.procs["controller2"] = self.hosts.start(1, "controller",
-                                                     self._params["controller"], log)
-        return _wait_log(log, "controller started", timeout=30.0)
+                                                     self._params["controller"], log,
+                                                     self._env.get("controller"))
+        _wait_log(log, "controller started", timeout=60.0)
+        return _wait_log(self.log("engine"), "pump command back", timeout=60.0)
 
     def stop(self) -> dict[str, int | None]:
         """SIGINT to every node still running; their exit codes."""
