@@ -208,3 +208,9 @@ def run(repeats: int = 3) -> dict[str, Any]:
         out["launch_failed_runs"] = len(launches) - len(good)
     return {**out, "load_average_1min": load, "load_average_1min_after": os.getloadavg()[0],
             "cpus": os.cpu_count()}
+
+
+if __name__ == "__main__":  # python -m diesel_ros.benchmarks.startup: this section alone
+    import json
+
+    print(json.dumps(run(), indent=2))
