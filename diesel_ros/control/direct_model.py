@@ -141,6 +141,24 @@ class NeuralDirectModel:
         }
         return frozenset(direct | chained)
 
+    @property
+    def plans(self) -> dict[str, tuple[list[tuple[str, int]], list[int], Any]]:
+        """Per sub-model: (regressor as (signal, lag) pairs, positions of T(t-1), net).
+
+        What :mod:`.kernels_model` packs into arrays. Do not modify.
+        """
+        return {name: (p.entries, p.pump_lag1, p.net) for name, p in self._plans.items()}
+
+    @property
+    def horizon(self) -> list[tuple[list[tuple[str, int, int, int]], bool]]:
+        """The opacity prediction plan, one item per predicted sample k+1..k+d-1.
+
+        Each: the regressor entries (signal, time relative to k, kind (``KIND_*``),
+        samples back from that signal's newest value) and whether any of them can
+        depend on T(k-1). Do not modify.
+        """
+        return self._horizon
+
     # -- helpers -------------------------------------------------------------------------
     @staticmethod
     def _phi(plan: _Plan, t: int, value: Any) -> np.ndarray:
@@ -239,8 +257,9 @@ class NeuralDirectModel:
         return horizon
 
 
-#: Kinds of a regressor entry in the opacity horizon plan.
-_FIXED, _PRED, _PUMP_NOW, _MEASURED_NOW = 0, 1, 2, 3
+#: Kinds of a regressor entry in the opacity horizon plan (:attr:`NeuralDirectModel.horizon`).
+KIND_FIXED, KIND_PRED, KIND_PUMP_NOW, KIND_MEASURED_NOW = 0, 1, 2, 3
+_FIXED, _PRED, _PUMP_NOW, _MEASURED_NOW = KIND_FIXED, KIND_PRED, KIND_PUMP_NOW, KIND_MEASURED_NOW
 
 
 def regressor_entries(sub: Any) -> Sequence[tuple[str, int]]:

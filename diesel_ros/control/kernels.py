@@ -44,6 +44,7 @@ INSTALLED, REFUSED, NOT_FINITE = 1, 0, -1
 
 
 def _compiler() -> tuple[Callable[[_F], _F], bool]:
+    """The decorator ``njit(cache=True, nogil=True)``, or the identity (no compilation)."""
     if os.environ.get("DIESEL_ROS_JIT", "1") == "0":
         return (lambda fn: fn), False
     try:
@@ -54,7 +55,8 @@ def _compiler() -> tuple[Callable[[_F], _F], bool]:
     return cast("Callable[[_F], _F]", numba.njit(cache=True, nogil=True)), True
 
 
-_compile, COMPILED = _compiler()
+compile_kernel, COMPILED = _compiler()
+_compile = compile_kernel
 
 
 @_compile

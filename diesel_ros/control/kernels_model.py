@@ -24,9 +24,14 @@ from typing import Any
 
 import numpy as np
 
-from .direct_model import _FIXED, _MEASURED_NOW, _PRED, _PUMP_NOW, PUMP, NeuralDirectModel
+from .direct_model import KIND_FIXED as _FIXED
+from .direct_model import KIND_MEASURED_NOW as _MEASURED_NOW
+from .direct_model import KIND_PRED as _PRED
+from .direct_model import KIND_PUMP_NOW as _PUMP_NOW
+from .direct_model import PUMP, NeuralDirectModel
 from .history import SIGNALS, SignalHistory
-from .kernels import _compile, learn_and_command
+from .kernels import compile_kernel as _compile
+from .kernels import learn_and_command
 
 #: sample_kernel's answer when a signal's newest sample is not the one before k
 OUT_OF_ORDER = -2
@@ -124,14 +129,25 @@ class ModelPack:
 
 def _raw_net(net: Any) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, float] | None:
     """(A, b, v, a, c) with y = v . tanh(A phi + b) + a . phi + c in raw units, or None."""
-    raw = getattr(net, "_raw_weights", None)
-    if callable(raw):  # diesel_ros.nnsysid.NNOE: y = w2 . tanh(W1 phi + b1) + b2
-        A, b, v, c = raw()
+    raw = getattr(net, "raw_weights", None)
+    if callable(raw):  # the surrogate's RegressorNet
+        A, b, v, a, c = raw()
         return (np.asarray(A, float), np.asarray(b, float), np.asarray(v, float),
-                np.zeros(np.shape(A)[1]), float(c))
-    if all(hasattr(net, f) for f in ("_A", "_b", "_v", "_a", "_c")):  # surrogate.RegressorNet
-        return (np.asarray(net._A, float), np.asarray(net._b, float),
-                np.asarray(net._v, float), np.asarray(net._a, float), float(net._c))
+                np.asarray(a, float), float(c))
+    weights, scaling = getattr(net, "weights_", None), getattr(net, "scaling_", None)
+    if isinstance(weights, dict) and isinstance(scaling, dict) and "W1" in weights:
+        # diesel_ros.nnsysid.NNOE: phi_n = (phi - m) / s, y = y_s (w2 . [tanh(W1 [phi_n; 1]);
+        # 1]) + y_m, the normalisation folded into the weights as NNOE.predict_step does
+        na, nb = int(net.na), [int(b) for b in net.nb]
+        m = np.concatenate([np.full(na, float(scaling["y_mean"])),
+                            np.repeat(scaling["u_mean"], nb)])
+        s = np.concatenate([np.full(na, float(scaling["y_std"])),
+                            np.repeat(scaling["u_std"], nb)])
+        W1, w2 = np.asarray(weights["W1"], float), np.asarray(weights["w2"], float)
+        A = W1[:, :-1] / s
+        y_s, y_m = float(scaling["y_std"]), float(scaling["y_mean"])
+        return A, W1[:, -1] - A @ m, y_s * w2[:-1], np.zeros(A.shape[1]), \
+            y_s * float(w2[-1]) + y_m
     return None
 
 
@@ -144,15 +160,15 @@ def pack_direct_model(model: Any) -> ModelPack | None:
     """
     if type(model) is not NeuralDirectModel:
         return None
-    plans = model._plans
-    raws = {name: _raw_net(plan.net) for name, plan in plans.items()}
+    plans = model.plans
+    raws = {name: _raw_net(net) for name, (_, _, net) in plans.items()}
     if any(r is None for r in raws.values()) or any(name not in _INDEX for name in plans):
         return None
-    for plan in plans.values():
-        if plan.pump_lag1 and any(s == PUMP and lag < 1 for s, lag in plan.entries):
+    for entries, lag1, _ in plans.values():
+        if lag1 and any(s == PUMP and lag < 1 for s, lag in entries):
             return None
     n_sig = len(SIGNALS)
-    n_reg = max(len(p.entries) for p in plans.values())
+    n_reg = max(len(entries) for entries, _, _ in plans.values())
     n_hid = max(r[0].shape[0] for r in raws.values() if r is not None)
     A = np.zeros((n_sig, n_hid, n_reg))
     b, v = np.zeros((n_sig, n_hid)), np.zeros((n_sig, n_hid))
@@ -160,25 +176,25 @@ def pack_direct_model(model: Any) -> ModelPack | None:
     sizes = np.zeros((n_sig, 3), dtype=np.int64)  # has a sub-model, hidden units, regressors
     # per sub-model and regressor entry: signal, lag, whether it is T(t-1)
     packed = np.zeros((n_sig, n_reg, 3), dtype=np.int64)
-    for name, plan in plans.items():
+    for name, (entries, lag1, _) in plans.items():
         s = _INDEX[name]
         r = raws[name]
         assert r is not None
         h, m = r[0].shape
-        if m != len(plan.entries):
+        if m != len(entries):
             return None
         A[s, :h, :m], b[s, :h], v[s, :h], alin[s, :m], c[s] = r
         sizes[s] = (1, h, m)
-        for i, (sig, lag) in enumerate(plan.entries):
-            packed[s, i] = (_INDEX[sig], lag, 1 if i in plan.pump_lag1 else 0)
+        for i, (sig, lag) in enumerate(entries):
+            packed[s, i] = (_INDEX[sig], lag, 1 if i in lag1 else 0)
     # the opacity horizon: per predicted sample, entries (signal, rel, kind, back) and
     # whether it may depend on T(k-1) (in column 0 of an extra leading entry)
-    steps = model._horizon
-    m_op = len(plans["opacity"].entries)
+    steps = model.horizon
+    m_op = len(plans["opacity"][0])
     horizon = np.zeros((max(len(steps), 1), m_op + 1, 4), dtype=np.int64)
-    for j, (entries, may_depend) in enumerate(steps):
+    for j, (step_entries, may_depend) in enumerate(steps):
         horizon[j, 0, 0] = 1 if may_depend else 0
-        for i, (sig, rel, kind, back) in enumerate(entries):
+        for i, (sig, rel, kind, back) in enumerate(step_entries):
             horizon[j, i + 1] = (_INDEX[sig], rel, kind, back)
     return ModelPack((A, b, v, alin, c, sizes), packed, horizon, int(model.delay))
 

@@ -57,6 +57,10 @@ class RegressorNet:
         self._a = self.y_s * self.a / self.sd
         self._c = self.y_c + self.y_s * (self.c - (self.a / self.sd) @ self.mu)
 
+    def raw_weights(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, float]:
+        """(A, b, v, a, c) in raw units: y = v . tanh(A phi + b) + a . phi + c (read only)."""
+        return self._A, self._b, self._v, self._a, self._c
+
     def predict_step(self, phi: np.ndarray) -> float:
         """One-step output for the raw regressor ``phi`` (NNSYSID order)."""
         return float(self._v @ np.tanh(self._A @ phi + self._b) + self._a @ phi + self._c)
