@@ -141,19 +141,29 @@ def _lockstep_rate(
 
 
 def _ack_only(context: Any) -> Any:
-    """The floor: acknowledge each /clock at once, record nothing (one callback a sample)."""
+    """The floor: acknowledge each /clock at once, record nothing (one callback a sample).
+
+    It reads the recorder's topics as the recorder does, on readers no executor waits on
+    (never taken: depth 1), so the engine sees its subscribers and DDS delivers to it.
+    """
     from rclpy.node import Node
+    from rclpy.qos import QoSProfile
     from rosgraph_msgs.msg import Clock
-    from std_msgs.msg import Int64
+    from std_msgs.msg import Float64, Int64
 
     from diesel_ros.bag.cdr import decode_clock, encode_int64
     from diesel_ros.nodes.qos import SAMPLE_QOS
-    from diesel_ros.topics import RECORDER_ACK
+    from diesel_ros.nodes.recorder_take import SampleReaders
+    from diesel_ros.topics import RECORDER_ACK, SIGNAL_OF_TOPIC
 
     node = Node("bench_ack_only", context=context)
     ack = node.create_publisher(Int64, RECORDER_ACK, SAMPLE_QOS)
     node.create_subscription(Clock, "/clock", lambda raw: ack.publish(encode_int64(
         decode_clock(raw))), SAMPLE_QOS, raw=True)
+    readers = SampleReaders(node, lambda *_: None, lambda: False,
+                            lambda callback: node.create_timer(3600.0, callback))
+    for topic in SIGNAL_OF_TOPIC:
+        readers.add(topic, Float64, QoSProfile(depth=1, reliability=SAMPLE_QOS.reliability))
     return node
 
 
