@@ -1,9 +1,10 @@
-"""A tiny CDR codec for the two fixed-size messages ROS-free code writes and reads.
+"""A tiny CDR codec for the few fixed-size messages ROS-free code writes and reads.
 
-std_msgs/msg/Float64 and rosgraph_msgs/msg/Clock are a 4-byte encapsulation header
-(``00 01 00 00``: plain CDR, little endian) followed by fixed-size fields, so a struct
-format is the whole codec. Tests and the sample-bag maker write bags with it, and the
-signal reader decodes millions of samples with it, without rclpy or a typestore.
+std_msgs/msg/Float64, std_msgs/msg/Int64 and rosgraph_msgs/msg/Clock are a 4-byte
+encapsulation header (``00 01 00 00``: plain CDR, little endian) followed by fixed-size
+fields, so a struct format is the whole codec. Tests and the sample-bag maker write bags
+with it, the signal reader decodes millions of samples with it, without rclpy or a
+typestore, and the recorder sends its acknowledgment with it.
 """
 
 from __future__ import annotations

@@ -1,15 +1,17 @@
 """recorder: record topics into a rosbag2 MCAP bag, each message logged at its sample's sim time.
 
-Subscribes raw (no decode on the hot path) to the known sample topics and to every
-topic discovered under the configured prefixes, and hands the CDR bytes to
+Reads the known sample topics and every topic discovered under the configured prefixes
+raw (no decode on the hot path) and hands the CDR bytes to
 :class:`diesel_ros.bag.BagWriter`. Log times come from a PublicationStamper
 (``stamp:=publication``, the default: the /clock value when each message was sent, exact
-however far the recorder lags) or from the node's clock when the callback runs
-(``stamp:=reception``, for the EventsExecutor, which cannot hand a callback the message
-info the stamper needs: each message takes the sim time of the newest /clock received,
-:class:`diesel_ros.lockstep.ArrivalSamples`). Both stamps can acknowledge each complete
-sample on /recorder/ack for a lockstep engine; on the EventsExecutor that lossless
-recording runs at close to the unrecorded loop's rate (docs/BENCHMARKS.md, "recorder").
+however far the recorder lags). By default (``batch_take``) the topics are read on DDS
+readers no executor waits on and taken a sample at a time when /clock arrives
+(:mod:`diesel_ros.nodes.recorder_take`), which gives the message info the stamper needs
+on the EventsExecutor too. ``stamp:=reception`` keeps the
+per-message callbacks of before: each message takes the sim time of the newest /clock
+received (:class:`diesel_ros.lockstep.ArrivalSamples`). Either can acknowledge each
+complete sample on /recorder/ack for a lockstep engine (docs/BENCHMARKS.md, "lockstep
+recorded", for what that costs).
 Received and lost counts go to ``~/received`` and ``~/lost``.
 """
 

@@ -1,15 +1,18 @@
 """The recorder's DDS readers that no executor waits on: a sample's messages in one go.
 
-Why: each message an executor serves is one executor turn (tens of microseconds in
-rclpy, on either executor), and a lockstep sample is /clock, five engine outputs, the
-command and the applied command. Recording them one callback each halved the loop's
-rate. Here every recorded topic has a reader the executor does not know about; the
-recorder takes all that is queued in them (with the message info, so publication
-stamps are exact on the EventsExecutor too) when a *wake* subscription fires. The wake
-topics are /clock and the acknowledged topics that other nodes send in answer to a
-sample (the command, the references): the engine publishes its outputs right after
-/clock from the same callback, and within one process FastDDS hands them to the
-readers before ``publish`` returns, so they are there when /clock's callback runs.
+Why: each message an executor serves is one executor turn, and a lockstep sample is
+/clock, five engine outputs, the command and the applied command: eight turns a sample
+for the recorder, and the EventsExecutor hands a callback no message info, so no
+publication stamps there. Here every recorded topic has a reader the executor does not
+know about; the recorder takes all that is queued in them (message info included, so
+publication stamps are exact on the EventsExecutor too) when a *wake* subscription
+fires. The wake topics are /clock and the acknowledged topics that other nodes send in
+answer to a sample (the command, the references): the engine publishes its outputs
+right after /clock from the same callback, and within one process FastDDS hands them to
+the readers before ``publish`` returns, so they are there when /clock's callback runs.
+What it saves, beside the per-message path (``batch_take:=false``) and the cost of the
+acknowledgment alone: docs/BENCHMARKS.md, "lockstep recorded" (the turns turned out to
+be the smaller part; the per-message stamping and writing in Python is the larger).
 
 Where they are not (the engine in another process), :meth:`SampleReaders.drain` reports
 the sample incomplete; the recorder then polls on a short timer, and the first time
@@ -89,8 +92,8 @@ class SampleReaders:
         node = self._node
         check_is_valid_msg_type(msg_class)  # loads its type support, as create_subscription
         with node.handle:
-            handle = _rclpy.Subscription(node.handle, msg_class, topic,
-                                         qos.get_c_qos_profile(), None)
+            handle: Any = _rclpy.Subscription(node.handle, msg_class, topic,
+                                              qos.get_c_qos_profile(), None)
         # The rclpy wrapper builds the event handlers (message lost) the executor serves.
         wrapper = Subscription(handle, msg_class, topic, _never, node.default_callback_group,
                                qos, True, events or SubscriptionEventCallbacks(

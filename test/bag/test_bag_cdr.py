@@ -7,10 +7,10 @@ import struct
 import pytest
 from rclpy.serialization import deserialize_message, serialize_message
 from rosgraph_msgs.msg import Clock
-from std_msgs.msg import Float64
+from std_msgs.msg import Float64, Int64
 
 from diesel_ros.bag import decode_float64, encode_clock, encode_float64
-from diesel_ros.bag.cdr import decode_clock
+from diesel_ros.bag.cdr import decode_clock, encode_int64
 
 
 @pytest.mark.parametrize("value", [0.0, -1.5, 1234.5678, float("inf"), 5e-324])
@@ -35,3 +35,10 @@ def test_clock_matches_rclpy() -> None:
     assert decode_clock(serialize_message(msg)) == 12_300_000_000
     back = deserialize_message(encode_clock(7), Clock)
     assert (back.clock.sec, back.clock.nanosec) == (0, 7)
+
+
+@pytest.mark.parametrize("value", [0, -1, 123_456_789_000, 2**63 - 1, -(2**63)])
+def test_int64_matches_rclpy(value: int) -> None:
+    """The recorder's ack goes out as these bytes: the engine must read what was sent."""
+    assert encode_int64(value) == serialize_message(Int64(data=value))
+    assert deserialize_message(encode_int64(value), Int64).data == value
