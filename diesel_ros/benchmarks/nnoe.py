@@ -208,10 +208,10 @@ U = load('u.txt')'; Y = load('y.txt')';
 rand('state', {seed});
 NetDef = ['{hidden_row}'; 'L{dashes}'];
 tr = settrain; tr.maxiter = {max_iter}; tr.critterm = 0; tr.gradterm = 0; tr.paramterm = 0;
-t0 = tic;
+t0 = tic; c0 = cputime;
 [W1, W2, crit, it] = nnoe(NetDef, [2 2 1], [], [], tr, Y, U);
-s = toc(t0);
-printf('\\nNNOE_RESULT %.6f %d %.12g\\n', s, it, crit(end));
+c = cputime - c0; s = toc(t0);
+printf('\\nNNOE_RESULT %.6f %.6f %d %.12g\\n', s, c, it, crit(end));
 """
 
 
@@ -224,9 +224,9 @@ def octave_nnoe(u: np.ndarray, y: np.ndarray, hidden: int = 5, max_iter: int = 1
     ``make bench`` without Octave still run. The toolbox is not part of this project
     (nothing here fetches or builds it): point the variable at a copy of it.
 
-    The time is ``tic``/``toc`` around the ``nnoe`` call (Octave's start and the data's
-    load excluded). NNSYSID's criterion is SSE / (2 N), so the simulation MSE is twice its
-    last value; its ``iteration`` counts accepted steps only.
+    The times are ``tic``/``toc`` (wall) and ``cputime`` (CPU) around the ``nnoe`` call
+    (Octave's start and the data's load excluded). NNSYSID's criterion is SSE / (2 N), so
+    the simulation MSE is twice its last value; its ``iteration`` counts accepted steps.
     """
     import shutil
     import tempfile
@@ -259,8 +259,9 @@ def octave_nnoe(u: np.ndarray, y: np.ndarray, hidden: int = 5, max_iter: int = 1
     if line is None:
         tail = (done.stderr or done.stdout).strip().splitlines()[-3:]
         return {"skipped": f"octave exited {done.returncode} without a result: {tail}"}
-    seconds, iterations, crit = line.split()[1:]
-    return {"seconds": float(seconds), "accepted_iterations": int(iterations),
+    seconds, cpu, iterations, crit = line.split()[1:]
+    return {"seconds": float(seconds), "cpu_seconds": float(cpu),
+            "accepted_iterations": int(iterations),
             "mse": 2.0 * float(crit), "octave": octave, "toolbox": str(Path(root).resolve())}
 
 
@@ -272,21 +273,24 @@ def bench_nnoe_vs_nnsysid(max_iter: int = 100) -> dict[str, Any]:
     the two is the figure): the plain API as a user writes it (``NNOE(na=2, nb=[2],
     nk=[1], hidden=5, seed=0).fit(u, y, max_iter=100)``: 3 restarts, each with a 50-step
     NARX start, more work than nnoe's one start) and the like-for-like fit (one start, a
-    100-step NARX start as nnoe's, no early stop). Without Octave or the toolbox the
-    Octave side says why it was skipped and no ratio is given.
+    100-step NARX start as nnoe's, no early stop). Wall and CPU time both: on a shared
+    machine the wall times also count the neighbours, the CPU times each side's own work.
+    Without Octave or the toolbox the Octave side says why it was skipped and no ratio is
+    given.
     """
     from diesel_ros.nnsysid import NNOE
 
     u, y = narendra_data(1000, 0)
 
     def ours() -> dict[str, float]:
-        t0 = time.perf_counter()
+        t0, c0 = time.perf_counter(), time.process_time()
         plain = NNOE(na=2, nb=[2], nk=[1], hidden=5, seed=0).fit(u, y, max_iter=max_iter)
-        t1 = time.perf_counter()
+        t1, c1 = time.perf_counter(), time.process_time()
         like = NNOE(na=2, nb=[2], nk=[1], hidden=5, seed=0, restarts=1, narx_iter=100,
                     rel_tol=0.0).fit(u, y, max_iter=max_iter)
-        t2 = time.perf_counter()
-        return {"plain": t1 - t0, "one_start": t2 - t1, "plain_mse": float(plain.mse_),
+        t2, c2 = time.perf_counter(), time.process_time()
+        return {"plain": t1 - t0, "one_start": t2 - t1, "plain_cpu": c1 - c0,
+                "one_start_cpu": c2 - c1, "plain_mse": float(plain.mse_),
                 "one_start_mse": float(like.mse_)}
 
     load = [os.getloadavg()[0]]
@@ -300,8 +304,10 @@ def bench_nnoe_vs_nnsysid(max_iter: int = 100) -> dict[str, Any]:
         "problem": f"Narendra 2nd order, N=1000, 5 tanh units, NN=[2 2 1], {max_iter} LM "
                    "iterations",
         "plain_api_seconds": max(before["plain"], after["plain"]),
+        "plain_api_cpu_seconds": max(before["plain_cpu"], after["plain_cpu"]),
         "plain_api_mse": before["plain_mse"],
         "one_start_seconds": max(before["one_start"], after["one_start"]),
+        "one_start_cpu_seconds": max(before["one_start_cpu"], after["one_start_cpu"]),
         "one_start_mse": before["one_start_mse"],
         "nnsysid_octave": octave,
         "load_average_1min": load,
@@ -309,6 +315,9 @@ def bench_nnoe_vs_nnsysid(max_iter: int = 100) -> dict[str, Any]:
     if "seconds" in octave:
         out["octave_over_plain_api"] = octave["seconds"] / out["plain_api_seconds"]
         out["octave_over_one_start"] = octave["seconds"] / out["one_start_seconds"]
+        out["octave_over_plain_api_cpu"] = octave["cpu_seconds"] / out["plain_api_cpu_seconds"]
+        out["octave_over_one_start_cpu"] = (octave["cpu_seconds"]
+                                            / out["one_start_cpu_seconds"])
     return out
 
 

@@ -49,12 +49,13 @@ def test_result_parsed_and_data_handed_over(monkeypatch: pytest.MonkeyPatch,
     # the stand-in keeps the script and the data, then prints nnoe's progress and a result
     _fake_octave(tmp_path, f"""for last; do :; done
 cp "$last" {seen}.m; cp u.txt {seen}_u.txt; cp y.txt {seen}_y.txt
-printf 'Network training started\\niteration # 1\\r\\nNNOE_RESULT 12.5 97 0.00071\\n'
+printf 'Network training started\\niteration # 1\\r\\nNNOE_RESULT 12.5 11.25 97 0.00071\\n'
 """)
     monkeypatch.setenv("PATH", f"{tmp_path}{os.pathsep}{os.environ['PATH']}")
     monkeypatch.setenv(bench.NNSYSID_ENV, str(toolbox))
     out = bench.octave_nnoe(U, Y, hidden=3, max_iter=7)
-    assert out["seconds"] == 12.5 and out["accepted_iterations"] == 97
+    assert out["seconds"] == 12.5 and out["cpu_seconds"] == 11.25
+    assert out["accepted_iterations"] == 97
     assert out["mse"] == pytest.approx(2 * 0.00071)  # NNSYSID's criterion is SSE / (2 N)
     script = Path(f"{seen}.m").read_text()
     assert f"addpath('{toolbox.resolve()}')" in script
