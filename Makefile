@@ -27,9 +27,13 @@ venv: $(STAMP)
 # A real (non-editable) install, so data files and the ros2-run shims land in the prefix.
 # setuptools builds into build/lib and never removes a file from there, so a module that
 # moved or was deleted would still ship: the build tree goes first.
+# The controller's numba kernels are compiled into their on-disk cache here, from / so
+# that the installed copy is the one warmed: a node's first sample then loads them
+# instead of compiling (about 20 s of CPU; diesel_ros/control/kernels_warm.py).
 install: $(STAMP)
 	rm -rf build
 	$(PY) -m pip install --quiet --disable-pip-version-check --no-deps --no-build-isolation --force-reinstall .
+	cd / && $(abspath $(PY)) -m diesel_ros.control.kernels_warm
 
 test: install
 	$(ROS) $(PY) -m pytest -q test
@@ -60,8 +64,18 @@ model: install
 demo: install
 	$(ROS) $(PY) -m diesel_ros demo --out runs/demo --force
 
+# The launch start-up figure needs a ros2 command: on PATH (a ROS 2 install), or
+# ROS2CLI_VENV=<a venv with ros2cli, launch and launch_ros, built from their sources (they
+# are not on PyPI)>: this tree is reinstalled there first, its dependencies already in it
+# (one `python -m pip install .` there beforehand).
+ROS2CLI_VENV ?=
 bench: install
-	$(ROS) $(PY) -m diesel_ros.benchmarks --out docs/BENCHMARKS.md
+ifneq ($(ROS2CLI_VENV),)
+	rm -rf build
+	$(ROS2CLI_VENV)/bin/python -m pip install --quiet --disable-pip-version-check --no-deps --no-build-isolation --force-reinstall .
+	rm -rf build
+endif
+	$(if $(ROS2CLI_VENV),DIESEL_ROS_ROS2=$(abspath $(ROS2CLI_VENV))/bin/ros2) $(ROS) $(PY) -m diesel_ros.benchmarks --out docs/BENCHMARKS.md
 
 # Style (ruff.toml) over the tree and types (mypy.ini) over the ROS-free core; both run
 # before the target fails, so one pass shows every finding.
