@@ -14,7 +14,10 @@ Systems (all simulated here, so no published figures exist for these exact recor
   the search was developed on;
 - ``wiener_hammerstein``: Chebyshev filter, tanh, Chebyshev filter (six states);
 - ``duffing``: a Silverbox-style forced Duffing oscillator
-  ``y'' + 2 zeta w y' + w^2 y + a y^3 = u`` (RK4), driven by low-pass noise.
+  ``y'' + 2 zeta w y' + w^2 y + a y^3 = u`` (RK4), driven by low-pass noise;
+- ``bouc_wen``: the Bouc-Wen hysteretic oscillator of the Noël-Schoukens benchmark
+  (its equations and parameters, our own excitation and records), added after the
+  search was finished, as a check it was never run on while it was being changed.
 
 ``python -m diesel_ros.benchmarks.fit_search [SYSTEM ...] [--budget=S] [--search-only]``
 prints one JSON object per system (``--search-only``: without the hand-picked grid).
@@ -73,6 +76,46 @@ def duffing_data(n: int, seed: int, noise: float = 0.01) -> Data:
     return u[:, None], y + noise * rng.normal(size=n), y
 
 
+def bouc_wen_data(n: int, seed: int, noise: float = 0.01) -> Data:
+    """``(u, noisy y, clean y)`` of a Bouc-Wen hysteretic oscillator at 750 Hz.
+
+    The structure and parameters of the Bouc-Wen benchmark of Noël and Schoukens (2016):
+    ``m y'' + c y' + k y + z = u`` with the hysteretic force
+    ``z' = alpha y' - beta (gamma |y'| |z|^(nu-1) z + delta y' |z|^nu)``, m = 2 kg,
+    c = 10 N s/m, k = 5e4 N/m, alpha = 5e4 N/m, beta = 1e3 m^-1, gamma = 0.8,
+    delta = -1.1, nu = 1; sampled at 750 Hz, RK4 with 20 steps per sample. The input
+    here is Gaussian noise low-passed at about 150 Hz (the benchmark's band edge) at
+    50 N RMS, the benchmark's level, not its multisine; output noise ``noise`` times
+    the output's standard deviation. Three states (y, y', z) and a non-smooth
+    nonlinearity: a system this search was not developed on.
+    """
+    from scipy.signal import butter, lfilter
+
+    rng = np.random.default_rng(seed)
+    fs, sub = 750.0, 20
+    b, a = butter(4, 150.0 / (fs / 2))
+    w = np.asarray(lfilter(b, a, rng.normal(size=n + 200)))[200:]
+    u = 50.0 * w / np.std(w)
+    m, c, k, alpha, beta, gamma, delta = 2.0, 10.0, 5e4, 5e4, 1e3, 0.8, -1.1
+    h = 1.0 / (fs * sub)
+
+    def f(x: np.ndarray, uk: float) -> np.ndarray:
+        v, z = x[1], x[2]
+        return np.array([v, (uk - c * v - k * x[0] - z) / m,
+                         alpha * v - beta * (gamma * abs(v) * z + delta * v * abs(z))])
+
+    x, y = np.zeros(3), np.empty(n)
+    for i in range(n):
+        y[i] = x[0]
+        for _ in range(sub):
+            k1 = f(x, u[i])
+            k2 = f(x + h / 2 * k1, u[i])
+            k3 = f(x + h / 2 * k2, u[i])
+            k4 = f(x + h * k3, u[i])
+            x = x + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
+    return u[:, None], y + noise * float(np.std(y)) * rng.normal(size=n), y
+
+
 def _wh(n: int, seed: int) -> Data:
     return wiener_hammerstein_data(n, seed)
 
@@ -84,6 +127,8 @@ SYSTEMS: dict[str, tuple[Callable[[int, int], Data], int, int,
     "wiener_hammerstein": (_wh, 2000, 2000, [(2, 2, 1), (3, 3, 1), (4, 4, 1), (5, 5, 1)],
                            [6, 10, 15]),
     "duffing": (duffing_data, 2000, 2000, [(2, 2, 1), (3, 3, 1), (4, 4, 1)], [4, 6, 10]),
+    "bouc_wen": (bouc_wen_data, 2000, 2000, [(2, 2, 1), (3, 3, 1), (4, 4, 1), (5, 5, 1)],
+                 [4, 6, 10, 15]),
 }
 
 

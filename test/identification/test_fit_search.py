@@ -139,3 +139,18 @@ def test_cli_budget_summary_and_bad_budget(
         assert main([*args, "--budget", bad]) == 2
         err = capsys.readouterr().err.strip()
         assert err.startswith("error: --budget must be a positive number"), err
+
+
+def test_the_bouc_wen_records_are_reproducible_and_noisy_at_the_stated_level() -> None:
+    """The benchmark's fourth system: same seed, same record; another seed, a fresh one;
+    the output noise is 1 % of the output's standard deviation."""
+    from diesel_ros.benchmarks.fit_search import bouc_wen_data
+
+    u, y, clean = bouc_wen_data(400, 1)
+    u2, _, _ = bouc_wen_data(400, 1)
+    u3, _, _ = bouc_wen_data(400, 2)
+    assert u.shape == (400, 1) and y.shape == clean.shape == (400,)
+    assert np.array_equal(u, u2) and not np.allclose(u, u3)
+    assert np.all(np.isfinite(clean)) and np.std(clean) > 0
+    ratio = np.std(y - clean) / np.std(clean)
+    assert 0.005 < ratio < 0.02, ratio
