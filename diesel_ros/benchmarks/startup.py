@@ -113,6 +113,28 @@ def _ros2_env(ros2: str) -> dict[str, str]:
     return env
 
 
+def _session_cpu_s(sid: int) -> float | None:
+    """CPU seconds (user + system) of every live process of session ``sid`` (Linux /proc).
+
+    The launch and its nodes, counted when the loop runs: what this package's start-up
+    costs whatever the load, where the wall time is the CPU share the machine gives.
+    None where /proc is not there.
+    """
+    proc = Path("/proc")
+    if not (proc / "self" / "stat").is_file():
+        return None
+    tick = os.sysconf("SC_CLK_TCK")
+    total = 0
+    for stat in proc.glob("[0-9]*/stat"):
+        try:
+            fields = stat.read_text().rsplit(")", 1)[1].split()
+        except OSError:  # ended meanwhile
+            continue
+        if int(fields[3]) == sid:  # fields after the name: state ppid pgrp session ...
+            total += int(fields[11]) + int(fields[12])  # utime, stime
+    return total / tick
+
+
 def _launch_until(ros2: str, args: list[str], wanted: tuple[str, ...],
                   timeout: float) -> dict[str, Any]:
     """Seconds from ``ros2 launch ARGS`` to the first message on each topic of ``wanted``.
@@ -145,11 +167,12 @@ def _launch_until(ros2: str, args: list[str], wanted: tuple[str, ...],
                     stdout=sink, stderr=subprocess.STDOUT, cwd=scratch) as proc:
                 session.spin_until(lambda: len(seen) == len(wanted) or proc.poll() is not None,
                                    timeout, f"the first messages of ros2 launch {args[-1]}")
+                cpu = _session_cpu_s(proc.pid)
             said = log.read_text()[-1500:]
     if len(seen) < len(wanted):
         return {"error": f"ros2 launch {' '.join(args)} exited {proc.returncode} before "
                          f"{sorted(set(wanted) - set(seen))}", "launch_output": said}
-    return {topic: at - t0 for topic, at in seen.items()}
+    return {"cpu_s": cpu, **{topic: at - t0 for topic, at in seen.items()}}
 
 
 def launch_first_sample(timeout: float = 60.0) -> dict[str, Any]:
@@ -161,7 +184,9 @@ def launch_first_sample(timeout: float = 60.0) -> dict[str, Any]:
     which the engine's realtime clock runs. Beside them, in the same call:
     ``bare_launch_s``, ``ros2 launch`` of one bare rclpy node to its first message (what
     any launch of a Python node costs), and ``ros2_floor_s``, ``ros2 launch ...
-    --show-args`` (the ros2 command and this launch file, no node started).
+    --show-args`` (the ros2 command and this launch file, no node started). ``cpu_s`` and
+    ``bare_launch_cpu_s``: CPU seconds of each launch and its processes until then, the
+    part that does not depend on the load.
     """
     from diesel_ros import topics
 
@@ -184,6 +209,7 @@ def launch_first_sample(timeout: float = 60.0) -> dict[str, Any]:
     first = min(loop[topics.OPACITY], loop[topics.PUMP_POSITION])
     return {"first_sample_s": first, "loop_running_s": loop[topics.PUMP_POSITION],
             "bare_launch_s": bare["/bench/bare"], "ros2_floor_s": time.perf_counter() - t1,
+            "cpu_s": loop["cpu_s"], "bare_launch_cpu_s": bare["cpu_s"],
             "ros2": ros2}
 
 
@@ -199,8 +225,11 @@ def run(repeats: int = 3) -> dict[str, Any]:
     if not good:
         out["launch"] = launches[0]
     else:
-        for key in ("first_sample_s", "loop_running_s", "bare_launch_s", "ros2_floor_s"):
-            values = [r[key] for r in good]
+        for key in ("first_sample_s", "loop_running_s", "bare_launch_s", "ros2_floor_s",
+                    "cpu_s", "bare_launch_cpu_s"):
+            values = [r[key] for r in good if r[key] is not None]
+            if not values:
+                continue
             out[f"launch_{key}"] = statistics.median(values)
             out[f"launch_{key}_worst"] = max(values)
         out["launch_loop_running_over_bare_launch"] = (out["launch_loop_running_s"]
