@@ -82,29 +82,36 @@ def test_ctrl_c_on_loop_processes_is_quiet(tmp_path: Path, ros_env) -> None:
 
 
 def test_safe_interrupt_raises_at_the_loop_and_keeps_an_outer_alarm() -> None:
+    """Where each KeyboardInterrupt comes from is read from its traceback, not timed.
+
+    At the session loop it is raised by ``safe_point`` (its next call), in a loop with no
+    safe point by the fallback alarm's handler; how long either takes depends on the
+    load of the machine, which a test must not.
+    """
     from diesel_ros.cli._run import SafeInterrupt
     from diesel_ros.system.session import LocalSession
 
     fired: list[int] = []
     previous = signal.signal(signal.SIGALRM, lambda s, f: fired.append(s))
-    signal.setitimer(signal.ITIMER_REAL, 30.0)
+    signal.setitimer(signal.ITIMER_REAL, 120.0)
     try:
         with LocalSession() as session:
-            with pytest.raises(KeyboardInterrupt), SafeInterrupt() as guard:
+            with pytest.raises(KeyboardInterrupt) as at_loop, SafeInterrupt() as guard:
                 os.kill(os.getpid(), signal.SIGINT)
                 os.kill(os.getpid(), signal.SIGINT)  # a second one is ignored
-                sent = time.monotonic()
-                session.spin_until(lambda: False, timeout=20.0)  # raised at its call
-            assert time.monotonic() - sent < 1.0  # at once, not by the 3 s fallback
+                session.spin_until(lambda: False, timeout=60.0)  # raised at its call
+            assert at_loop.traceback[-1].name == "safe_point"  # not the fallback alarm
         assert guard.requested == signal.SIGINT
-        assert 20.0 < signal.getitimer(signal.ITIMER_REAL)[0] <= 30.0  # given back
+        # given back, counting down from where it was: not cleared, not the fallback's 3 s
+        assert 3.0 < signal.getitimer(signal.ITIMER_REAL)[0] <= 120.0
         assert signal.getsignal(signal.SIGINT) is not signal.SIG_IGN
-        with pytest.raises(KeyboardInterrupt), SafeInterrupt():
+        with pytest.raises(KeyboardInterrupt) as by_alarm, SafeInterrupt():
             os.kill(os.getpid(), signal.SIGINT)
             sent = time.monotonic()
-            while time.monotonic() - sent < 10.0:  # no safe call here: the fallback
+            while time.monotonic() - sent < 60.0:  # no safe call here: the fallback
                 sum(range(100))
-        assert 2.5 < time.monotonic() - sent < 5.0
+        assert by_alarm.traceback[-1].name == "_on_alarm"
+        assert time.monotonic() - sent >= 2.5  # not before the fallback's 3 s (load only delays)
     finally:
         signal.setitimer(signal.ITIMER_REAL, 0.0)
         signal.signal(signal.SIGALRM, previous)
