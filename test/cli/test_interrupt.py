@@ -93,6 +93,7 @@ def test_safe_interrupt_raises_at_the_loop_and_keeps_an_outer_alarm() -> None:
 
     fired: list[int] = []
     previous = signal.signal(signal.SIGALRM, lambda s, f: fired.append(s))
+    sigint_before = signal.getsignal(signal.SIGINT)  # SIG_IGN in a background job
     signal.setitimer(signal.ITIMER_REAL, 120.0)
     try:
         with LocalSession() as session:
@@ -104,7 +105,7 @@ def test_safe_interrupt_raises_at_the_loop_and_keeps_an_outer_alarm() -> None:
         assert guard.requested == signal.SIGINT
         # given back, counting down from where it was: not cleared, not the fallback's 3 s
         assert 3.0 < signal.getitimer(signal.ITIMER_REAL)[0] <= 120.0
-        assert signal.getsignal(signal.SIGINT) is not signal.SIG_IGN
+        assert signal.getsignal(signal.SIGINT) == sigint_before  # given back, not left ignored
         with pytest.raises(KeyboardInterrupt) as by_alarm, SafeInterrupt():
             os.kill(os.getpid(), signal.SIGINT)
             sent = time.monotonic()
