@@ -81,3 +81,20 @@ def engine_model_dir(tmp_path_factory: pytest.TempPathFactory) -> object:
     out = tmp_path_factory.mktemp("engine_model") / "model"
     save_model(DieselEngineModel(subs, sample_time=0.1), out)
     return out
+
+
+@pytest.fixture(scope="session", autouse=True)
+def compiled_controller_kernels() -> None:
+    """Compile (or load) the neural controller's numba kernels once, before any test runs.
+
+    They are compiled at a controller's first sample into numba's on-disk cache beside
+    the sources; in a fresh checkout or a fresh ``colcon build`` that cache is cold, and
+    the first controller of the session would spend some 20 s of CPU on its first
+    sample, inside a test that waits seconds for an answer. Done here, once, every test
+    meets the cache warm (nodes started as processes from the same sources too), on a
+    loaded machine as on an idle one. With ``DIESEL_ROS_JIT=0`` it only runs a few numpy
+    steps.
+    """
+    from diesel_ros.control import kernels_warm
+
+    kernels_warm.warm()

@@ -127,10 +127,13 @@ class DriverNode(Node):
         if not valid:
             self.rejected += 1  # hold the last command; still answer, so lockstep goes on
         self._pub.publish(Float64(data=self.command))
+        # The silence is counted from the answer: this node's own time on a sample (its
+        # first one compiling the kernels into a cold cache) is not the engine's silence.
+        self._last_sample_at = time.monotonic()
 
     def _check_gap(self) -> None:
         now = time.monotonic()
-        last, self._last_sample_at = self._last_sample_at, now
+        last = self._last_sample_at
         if last is None or now - last <= self.max_age:
             return
         self.gaps += 1
