@@ -49,6 +49,11 @@ class SampleAck:
         """Whether the newest /clock's sample still waits for an acknowledged message."""
         return self._clock_sim > self.acked
 
+    @property
+    def missing(self) -> frozenset[str]:
+        """The topics the newest /clock's sample still waits for (empty once acked)."""
+        return frozenset(self._missing) if self._clock_sim > self.acked else frozenset()
+
     def message(self, topic: str, source_ns: int) -> None:
         """A message of ``topic`` arrived (topics not acknowledged are ignored)."""
         latest = self._latest.get(topic)

@@ -25,6 +25,23 @@ def test_a_sample_is_acked_once_every_topic_of_it_arrived_in_any_order() -> None
     assert sent == [0]
 
 
+def test_what_a_pending_sample_still_misses_is_named() -> None:
+    """The recorder polls only while a topic no wake brings is missing (recorder_take.py)."""
+    ack, sent = _ack()
+    assert not ack.pending and ack.missing == frozenset()  # no /clock yet
+    ack.clock(1000, 0)
+    assert ack.pending and ack.missing == set(TOPICS)
+    ack.message("/engine/speed", 1001)
+    ack.message("/engine/opacity", 999)  # older than the clock: not of this sample
+    assert ack.missing == {"/engine/opacity", "/engine/pump_position"}
+    ack.message("/engine/opacity", 1002)
+    ack.message("/engine/pump_position", 1003)
+    assert sent == [0] and not ack.pending and ack.missing == frozenset()
+    ack.message("/engine/speed", 2001)  # ahead of the next clock: counts for it
+    ack.clock(2000, 100_000_000)
+    assert ack.missing == {"/engine/opacity", "/engine/pump_position"}
+
+
 def test_messages_before_the_clock_of_a_sample_do_not_count_for_it() -> None:
     ack, sent = _ack()
     ack.clock(1000, 0)

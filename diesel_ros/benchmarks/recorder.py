@@ -160,7 +160,7 @@ def _ack_only(context: Any) -> Any:
     ack = node.create_publisher(Int64, RECORDER_ACK, SAMPLE_QOS)
     node.create_subscription(Clock, "/clock", lambda raw: ack.publish(encode_int64(
         decode_clock(raw))), SAMPLE_QOS, raw=True)
-    readers = SampleReaders(node, lambda *_: None, lambda: False,
+    readers = SampleReaders(node, lambda *_: None, lambda: (),
                             lambda callback: node.create_timer(3600.0, callback))
     for topic in SIGNAL_OF_TOPIC:
         readers.add(topic, Float64, QoSProfile(depth=1, reliability=SAMPLE_QOS.reliability))

@@ -156,7 +156,7 @@ class Recorder(Node):
             self.create_subscription(ClockMsg, CLOCK, self._on_clock, self._qos(RELIABLE), raw=True)
             return None
         ack = self._ack
-        readers = SampleReaders(self, self._on_taken, lambda: ack is not None and ack.pending,
+        readers = SampleReaders(self, self._on_taken, lambda: () if ack is None else ack.missing,
                                 lambda callback: self.create_timer(retry, callback, clock=steady))
         readers.add(CLOCK, ClockMsg, self._qos(RELIABLE), wake=True)
         # Off the ack's path: what no /clock wakes (a recording without a clock).

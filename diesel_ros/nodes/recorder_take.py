@@ -14,15 +14,15 @@ What it saves, beside the per-message path (``batch_take:=false``) and the cost 
 acknowledgment alone: docs/BENCHMARKS.md, "lockstep recorded" (the turns turned out to
 be the smaller part; the per-message stamping and writing in Python is the larger).
 
-Where they are not (the engine in another process), :meth:`SampleReaders.drain` reports
-the sample incomplete; the recorder then polls on a short timer, and the first time
-that happens it makes every acknowledged topic a wake topic, the per-message pace of
-before, which never waits on a timer.
+Where they are not (the engine in another process), :meth:`SampleReaders.drain` finds
+the sample lacking a topic that no wake brings; the recorder then polls on a short
+timer, and the first time that happens it makes every acknowledged topic a wake topic,
+the per-message pace of before, which never waits on a timer.
 """
 
 from __future__ import annotations
 
-from collections.abc import Callable, Iterable
+from collections.abc import Callable, Collection, Iterable
 from typing import Any
 
 from rclpy.event_handler import SubscriptionEventCallbacks
@@ -51,20 +51,21 @@ class SampleReaders:
 
     ``sink(topic, raw, info)`` receives every message once, /clock's before the others
     of the same drain, so a stamper by source time sees each sample's clock first.
-    ``incomplete()`` says, after a drain, whether the newest sample still lacks an
-    acknowledged message (then a timer drains again every ``retry`` s, steady time).
+    ``missing()`` gives, after a drain, the acknowledged topics the newest sample still
+    lacks; when one of them is not a wake topic, a timer drains again every ``retry`` s
+    (steady time) until none is (a wake topic's message drains by itself).
     """
 
     def __init__(
         self,
         node: Node,
         sink: Sink,
-        incomplete: Callable[[], bool],
+        missing: Callable[[], Collection[str]],
         retry_timer: Callable[[Callable[[], None]], Any],
     ) -> None:
         self._node = node
         self._sink = sink
-        self._incomplete = incomplete
+        self._missing = missing
         self._clocks: list[tuple[str, Any, type]] = []  # (topic, rcl handle, msg class)
         self._readers: list[tuple[str, Any, type]] = []  # the same, of every other topic
         self._wrappers: list[Subscription[Any]] = []
@@ -148,7 +149,7 @@ class SampleReaders:
     def drain(self) -> None:
         """:meth:`take_all`, then poll on the retry timer while the sample is not whole."""
         self.take_all()
-        if not self._incomplete():
+        if all(topic in self._wakes for topic in self._missing()):
             if not self._retry.is_canceled():
                 self._retry.cancel()
             return
