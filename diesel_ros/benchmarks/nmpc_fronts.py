@@ -10,6 +10,7 @@ seeds and profiles) and the solve CPU time per sample; beside a reference route 
 each point's relative change and the runs whose metrics differ.
 
     python -m diesel_ros.benchmarks.nmpc_fronts --out runs/nmpc_fronts          # sqp vs ipopt
+    python -m diesel_ros.benchmarks.nmpc_fronts --out D --routes ipopt:300,sqp  # IPOPT, 300 its
     python -m diesel_ros.benchmarks.nmpc_fronts --out D --seeds 3 --routes sqp  # no reference
 
 A route already written under ``--out`` (``<route>.json`` with the same seeds) is read
@@ -36,35 +37,46 @@ def nmpc_jobs(model: Path, out: Path, seeds: int) -> list[Any]:
     return [j for j in _jobs(cfg, _base_job(cfg), (0.0, 0.0)) if j.controller == "nmpc"]
 
 
-def _controller(job: Any, path: str, solver: str) -> Any:
-    """The controller the compare's core route builds for ``job``, on ``solver``."""
+def _controller(job: Any, path: str, solver: str, max_iter: int | None = None) -> Any:
+    """The controller the compare's core route builds for ``job``, on ``solver``.
+
+    ``max_iter`` None keeps the configuration's iteration budget per start.
+    """
     from diesel_ros.control.nmpc import NmpcConfig, NmpcController
     from diesel_ros.system.compare_jobs import _model
     from diesel_ros.system.loop import load_profile, pump_for_speed
 
     profile = load_profile(path)
     t0 = pump_for_speed(profile.speed(0), profile.sample_time)
+    budget = {} if max_iter is None else {"max_iter": int(max_iter)}
     return NmpcController(_model(job), NmpcConfig(opacity_weight=float(job.value),
-                                                  init_command=t0, solver=solver))
+                                                  init_command=t0, solver=solver, **budget))
 
 
-def run_route(model: Path, out: Path, seeds: int, solver: str) -> dict[str, Any]:
-    """Every NMPC job on ``solver`` ("sqp" or "ipopt"): records, fronts, solve times."""
+def run_route(model: Path, out: Path, seeds: int, route: str) -> dict[str, Any]:
+    """Every NMPC job on ``route``: records, fronts, solve times.
+
+    ``route`` is a solver ("sqp" or "ipopt"), optionally with its iteration budget per
+    start: "ipopt:300".
+    """
+    solver, _, budget = route.partition(":")
+    max_iter = int(budget) if budget else None
     from diesel_ros.system.compare_jobs import evaluate_core
     from diesel_ros.system.compare_report import fronts, nmpc_stats
 
     started = time.perf_counter()
     runs: list[dict[str, Any]] = []
-    for job in nmpc_jobs(model, out / solver, seeds):
+    for job in nmpc_jobs(model, out / route.replace(":", "_"), seeds):
         for name, path in job.evaluate:
-            runs.append(evaluate_core(job, name, path, _controller(job, path, solver)))
+            ctrl = _controller(job, path, solver, max_iter)
+            runs.append(evaluate_core(job, name, path, ctrl))
     solve_ms = [x for r in runs for x in r.pop("solve_ms")]
     cpu_ms = [x for r in runs for x in r.pop("solve_cpu_ms")]
     points = {}
     for plant, front in fronts(runs).items():
         for p in front["controllers"]["nmpc"]["points"]:
             points[f"{plant} w{p['value']:g}"] = {m: p[m]["median"] for m in METRICS}
-    return {"solver": solver, "seeds": seeds, "runs": runs, "points": points,
+    return {"solver": route, "seeds": seeds, "runs": runs, "points": points,
             "solve": nmpc_stats(solve_ms, cpu_ms), "wall_s": time.perf_counter() - started}
 
 
@@ -102,17 +114,25 @@ def main() -> None:
     parser.add_argument("--out", type=Path, required=True)
     parser.add_argument("--seeds", type=int, default=10)
     parser.add_argument("--routes", default="ipopt,sqp",
-                        help="solvers, comma-separated; the first is the reference")
+                        help="solvers, comma-separated, each optionally with its "
+                             "iteration budget (ipopt:300); the first is the reference")
     parser.add_argument("--rerun", action="store_true",
                         help="run every route again, even one already written")
     args = parser.parse_args()
+    routes = args.routes.split(",")
+    for route in routes:
+        solver, _, budget = route.partition(":")
+        if solver not in ("sqp", "ipopt") or (budget and not budget.isdigit()):
+            parser.error(f"a route is sqp or ipopt, optionally :ITERATIONS, got {route!r}")
+    if args.seeds < 1:
+        parser.error(f"--seeds must be at least 1, got {args.seeds}")
     from diesel_ros.system.share import default_model
 
     model = args.model or default_model()
     args.out.mkdir(parents=True, exist_ok=True)
     results = []
-    for i, solver in enumerate(args.routes.split(",")):
-        path = args.out / f"{solver}.json"
+    for i, solver in enumerate(routes):
+        path = args.out / f"{solver.replace(':', '_')}.json"
         old = json.loads(path.read_text()) if path.is_file() else None
         # the reference is reused when it matches; the routes under test always run
         if old and old.get("seeds") == args.seeds and i == 0 and not args.rerun:
@@ -129,7 +149,8 @@ def main() -> None:
             cmp = against(res, results[0])
             summary[res["solver"]]["vs_reference"] = {k: v for k, v in cmp.items()
                                                       if k != "differing"}
-            (args.out / f"{res['solver']}_vs_{results[0]['solver']}.json").write_text(
+            name = f"{res['solver']}_vs_{results[0]['solver']}".replace(":", "_")
+            (args.out / f"{name}.json").write_text(
                 json.dumps(cmp, indent=1))
     print(json.dumps(summary, indent=2, default=float))
 
