@@ -22,6 +22,7 @@ from __future__ import annotations
 import argparse
 import json
 import time
+from dataclasses import replace
 from pathlib import Path
 from typing import Any
 
@@ -48,9 +49,10 @@ def _controller(job: Any, path: str, solver: str, max_iter: int | None = None) -
 
     profile = load_profile(path)
     t0 = pump_for_speed(profile.speed(0), profile.sample_time)
-    budget = {} if max_iter is None else {"max_iter": int(max_iter)}
-    return NmpcController(_model(job), NmpcConfig(opacity_weight=float(job.value),
-                                                  init_command=t0, solver=solver, **budget))
+    config = NmpcConfig(opacity_weight=float(job.value), init_command=t0, solver=solver)
+    if max_iter is not None:
+        config = replace(config, max_iter=int(max_iter))
+    return NmpcController(_model(job), config)
 
 
 def run_route(model: Path, out: Path, seeds: int, route: str) -> dict[str, Any]:
