@@ -29,6 +29,7 @@ import json
 import sys
 import time
 from collections.abc import Callable
+from dataclasses import replace
 from typing import Any
 
 import numpy as np
@@ -137,7 +138,8 @@ def _rmse(y: np.ndarray, yhat: np.ndarray) -> float:
     return float(np.sqrt(np.mean(e**2))) if np.all(np.isfinite(e)) else float("inf")
 
 
-def bench_system(name: str, budget: float | None = None, hand: bool = True) -> dict[str, Any]:
+def bench_system(name: str, budget: float | None = None, hand: bool = True,
+                 prune: bool | None = None) -> dict[str, Any]:
     """The default search and the oracle hand-pick on system ``name`` (module doc)."""
     from diesel_ros.cli.fit import DEFAULT_BUDGET
     from diesel_ros.fitting.dataset import Experiment
@@ -149,7 +151,9 @@ def bench_system(name: str, budget: float | None = None, hand: bool = True) -> d
     u_t, _, y_t = build(n_test, 2)
     budget = DEFAULT_BUDGET if budget is None else budget
     t0 = time.perf_counter()
-    model = fit_model([Experiment(name, u, y)], ["u"], "y", "nnoe", SearchSpace(budget=budget))
+    space = SearchSpace(budget=budget)
+    space = space if prune is None else replace(space, prune=prune)
+    model = fit_model([Experiment(name, u, y)], ["u"], "y", "nnoe", space)
     seconds = time.perf_counter() - t0
     rep = model.report
     out: dict[str, Any] = {
@@ -158,6 +162,8 @@ def bench_system(name: str, budget: float | None = None, hand: bool = True) -> d
                    "structure": {k: rep["selected"][k] for k in ("na", "nb", "nk", "hidden")},
                    "tried": rep["tried"], "skipped": len(rep["skipped"]),
                    "abandoned": rep["abandoned"],
+                   "pruning": {k: v for k, v in rep.get("pruning", {}).items()
+                               if k != "heldout_rmse_by_count"},
                    "test_rmse": _rmse(y_t, model.simulate(u_t, y_t))},
     }
     if hand:
@@ -180,5 +186,6 @@ if __name__ == "__main__":
     budget = next((float(a.split("=", 1)[1]) for a in sys.argv[1:] if a.startswith("--budget=")),
                   None)
     for system in names or list(SYSTEMS):
-        print(json.dumps(bench_system(system, budget, hand="--search-only" not in sys.argv)),
-              flush=True)
+        flag = "--prune" in sys.argv or ("--no-prune" not in sys.argv and None)
+        print(json.dumps(bench_system(system, budget, hand="--search-only" not in sys.argv,
+                                      prune=flag)), flush=True)

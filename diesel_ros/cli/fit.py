@@ -62,6 +62,9 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
                    help="wall time in seconds the search may use, loading the data and the "
                         f"final fit included (default {DEFAULT_BUDGET:g}); what it had no time "
                         "for is listed in the report")
+    p.add_argument("--prune", action=argparse.BooleanOptionalAction, default=None,
+                   help="OBS-prune the chosen NNOE (weights chosen on held-out data) when the "
+                        "budget allows; default: the library's (SearchSpace.prune)")
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--quiet", action="store_true", help="no progress lines")
     p.set_defaults(func=guarded(run))
@@ -92,6 +95,8 @@ def _space(args: argparse.Namespace, used: float) -> Any:
     space = replace(SearchSpace(), na=args.na, nb=args.nb, nk=args.nk, hidden=args.hidden,
                     tail=args.holdout, seed=args.seed, blocks=args.blocks,
                     budget=max(args.budget - used, 1e-3))
+    if args.prune is not None:
+        space = replace(space, prune=args.prune)
     if args.max_iter is not None:
         space = replace(space, max_iter=args.max_iter, final_max_iter=args.max_iter)
     return space

@@ -217,6 +217,9 @@ def _header(model: FittedModel) -> dict[str, Any]:
     net = model.net
     if model.kind == "nnoe":
         structure: dict[str, Any] = net.structure()
+        mask = getattr(net, "mask_", None)
+        if mask is not None:  # an OBS-pruned network: its removed weights stay removed
+            structure["pruned"] = np.flatnonzero(~np.asarray(mask, dtype=bool)).tolist()
         scaling = net.scaling_
     else:
         structure = {"n_u": net.n_u, **net.settings.structure()}
@@ -309,6 +312,14 @@ def _nnoe_net(st: dict[str, Any], scaling: dict[str, np.ndarray], directory: Pat
         raise ValueError("nb does not match the inputs")
     theta = read_tensors(GENERIC_FORMAT, directory, {"theta": (net.n_params,)})["theta"]
     net.set_weights(theta, scaling)
+    pruned = st.get("pruned")
+    if pruned is not None:
+        index = np.asarray(pruned, dtype=int)
+        if index.ndim != 1 or np.any((index < 0) | (index >= net.n_params)) or np.any(
+                theta[index] != 0):
+            raise ValueError("'pruned' names weights that do not exist or are not zero")
+        net.mask_ = np.ones(net.n_params, dtype=bool)
+        net.mask_[index] = False
     return net
 
 

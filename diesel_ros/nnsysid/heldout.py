@@ -59,6 +59,7 @@ from .blas import on_one_blas_thread
 from .errors import IdentificationError
 from .nnoe import NNOE
 from .problems import input_regressors, output_lags
+from .prune import obs_prune, pruning_count
 from .segments import Fold, Segment, make_folds, scaling
 from .settings import Seeded
 
@@ -76,7 +77,9 @@ class SearchSpace(Seeded):
     ``final_restarts_max`` the most starts the final fit makes when the budget leaves time
     for them (:func:`_final_restarts`);
     ``abandon`` stops scoring a candidate whose held-out RMSE over its first folds is
-    more than that factor above the best so far.
+    more than that factor above the best so far. ``prune`` applies OBS pruning to the
+    chosen network when the budget allows (:func:`_prune_plan`), retraining
+    ``prune_retrain_iter`` LM iterations after each removed weight.
     """
 
     orders: tuple[tuple[int, int], ...] = ((1, 1), (2, 1), (2, 2), (3, 2), (3, 3))
@@ -100,6 +103,8 @@ class SearchSpace(Seeded):
     final_restarts_max: int = 5
     blocks: int = 3
     abandon: float = 1.5
+    prune: bool = False
+    prune_retrain_iter: int = 5
 
     def check(self) -> None:
         """Refuse settings no search can run with, naming the bad one.
@@ -139,6 +144,7 @@ class Selection:
     skipped: list[dict[str, Any]] = field(default_factory=list)
     fold_rmse: list[float] = field(default_factory=list)
     budget: float | None = None
+    pruning: dict[str, Any] = field(default_factory=dict)
 
     def to_dict(self) -> dict[str, Any]:
         """The report: choice, held-out RMSE, FPE of the final fit, what was tried and skipped."""
@@ -157,6 +163,7 @@ class Selection:
             "abandoned": sum(1 for r in self.table if r.get("abandoned")),
             "budget": self.budget,
             "seconds": round(self.seconds, 2),
+            "pruning": self.pruning,
         }
 
 
@@ -381,15 +388,53 @@ def _select(segments: Sequence[Segment], space: SearchSpace, say: Report) -> Sel
     say(f"nnoe: training {best.label()} on all the data (held-out RMSE "
         f"{chosen['heldout_rmse']:.4g}; {len(stages.table)} tried, {len(stages.skipped)} "
         f"skipped for the budget)")
+    pruning = _prune_plan(stages, space, best) if space.prune else {"applied": False,
+                                                                      "reason": "not asked"}
     probe = best.model(space, 1, final=True)
     final = best.model(space, _residual_count(segments, probe.max_lag), final=True)
-    final.set_params(restarts=_final_restarts(stages, space, best))
+    reserve = pruning.get("final_cost", 0.0) if pruning.get("remove") else 0.0
+    final.set_params(restarts=_final_restarts(stages, space, best, reserve))
     say(f"nnoe: {final.restarts} start(s) of the final fit (the held-out seed first; the "
         f"lowest training criterion is kept)")
     final.fit_segments(segments, space.final_max_iter)
+    if pruning.get("remove"):
+        done = obs_prune(final, segments, steps=pruning["remove"],
+                         retrain_iter=space.prune_retrain_iter)
+        pruning.update(applied=True, removed=done.removed, weights=done.kept)
+        say(f"nnoe: pruned {len(done.removed)} of {final.n_params} weights (OBS)")
     return Selection(final, chosen["heldout_rmse"], stages.table, delay_rows,
                      time.perf_counter() - started, stages.skipped, chosen["fold_rmse"],
-                     space.budget)
+                     space.budget, pruning)
+
+
+def _prune_plan(stages: _Stages, space: SearchSpace, best: _Candidate) -> dict[str, Any]:
+    """How many weights OBS should remove from the final network, by held-out error.
+
+    The chosen candidate is fitted on each fold's training part and pruned there, each
+    step scored by its free run on the fold's held-out part (:func:`.prune.pruning_count`);
+    the final fit then loses that many weights. Skipped (and said why) when the budget
+    cannot hold the fold prunes, the final fit and the final prune: a prune costs about
+    ``2 p (retrain + 2) / max_iter`` fits of the network (p weights, one step each).
+    """
+    p = best.model(space, 1).n_params
+    per_fit = stages.clock.cost(p, stages.n_train)
+    steps_cost = 2.0 * p * (space.prune_retrain_iter + 2) / max(space.max_iter, 1)
+    fold_cost = per_fit * (1.0 + steps_cost)
+    final_cost = stages.final_cost(best) * steps_cost
+    need = fold_cost + stages.final_cost(best) + final_cost
+    if not stages.clock.allows(need):
+        return {"applied": False, "reason": f"budget: needs about {need:.1f} s, "
+                                            f"{stages._left():.1f} s left"}
+    fits = []
+    for fold in stages.folds:
+        model = best.model(space, _residual_count(fold.train, best.model(space, 1).max_lag))
+        model.fit_segments(fold.train, space.max_iter)
+        fits.append((model, fold))
+    remove, rmse = pruning_count(fits, stages.skip, space.prune_retrain_iter)
+    stages.say(f"nnoe prune: held-out RMSE {rmse[0]:.4g} unpruned, {rmse[remove]:.4g} with "
+               f"{remove} of {p} weights removed")
+    return {"applied": False, "remove": remove, "heldout_rmse_by_count": rmse,
+            "final_cost": final_cost, "reason": "" if remove else "no removal helped"}
 
 
 def search_folds(segments: Sequence[Segment], space: SearchSpace) -> list[Fold]:
@@ -423,7 +468,8 @@ MIN_BLOCK = 400
 LONG_TAIL = 2000
 
 
-def _final_restarts(stages: _Stages, space: SearchSpace, best: _Candidate) -> int:
+def _final_restarts(stages: _Stages, space: SearchSpace, best: _Candidate,
+                    reserve: float = 0.0) -> int:
     """Starts of the final fit: ``final_restarts``, more as the budget left allows.
 
     The final fit on all the data has no held-out data to judge its starts by, so it
@@ -436,7 +482,7 @@ def _final_restarts(stages: _Stages, space: SearchSpace, best: _Candidate) -> in
     low, high = space.final_restarts, max(space.final_restarts, space.final_restarts_max)
     if space.budget is None:
         return low
-    left = space.budget - stages.clock.elapsed()
+    left = space.budget - stages.clock.elapsed() - reserve  # reserve: the final prune
     per_start = stages.final_cost(best, 1)
     fits = int(left // per_start) if per_start > 0 else high
     return int(min(max(fits, low), high))

@@ -389,6 +389,8 @@ class NNOE:
         p = self.n_params
         gamma = effective_parameters(best.jacobian, decay) if decay > 0 else None
         self._install(best.theta, scale)
+        #: free-weight mask of a pruned network (:mod:`.prune`); None: every weight free
+        self.mask_: np.ndarray | None = None
         self.criterion_ = best.criterion  # LM criterion, normalised units
         self.mse_ = best.sse / M * y_std**2  # in the output's units squared
         self.n_samples_ = M
@@ -442,6 +444,7 @@ class NNOE:
         if theta.size != self.n_params:
             raise IdentificationError(f"expected {self.n_params} weights, got {theta.size}")
         self._install(theta.copy(), {k: np.asarray(v, dtype=float) for k, v in scaling.items()})
+        self.mask_ = None  # new weights: none is known to be removed
 
     # ----------------------------------------------------------------- simulation
     def simulate(self, u: Any, y0: Any = ()) -> np.ndarray:
