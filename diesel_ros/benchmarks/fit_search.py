@@ -4,9 +4,20 @@ For each system: a noisy record to fit and a fresh noise-free record to test the
 on. The default search (``fit_model(kind="nnoe")`` with ``diesel-ros fit``'s default
 budget) is timed and scored on the test record; beside it, every structure of a grid an
 expert would try is trained on the same record with the library's default training
-(``NNOE(...).fit``: 3 restarts, 100 LM iterations) and the best *test* RMSE of the grid is
-kept: an oracle hand-pick, the most an expert choosing by hand could reach with these
-structures. The ratio of the two is the search's gap.
+(``NNOE(...).fit``: 3 restarts, 100 LM iterations, the start of lowest *training*
+criterion kept). Three references come from that grid:
+
+- ``best`` (``ratio``): the structure of lowest *test* RMSE. It selects on the test
+  record, which no expert has: an oracle, the most a hand-pick among these structures
+  could reach, and where the structures fit to the noise level but free-run
+  differently (Duffing), it is the luckiest of the grid's draws, not a structure choice;
+- ``by_fpe`` (``ratio_by_fpe``): the structure of lowest FPE on the training record, the
+  pick an expert following NNSYSID makes without the test record;
+- ``median_test_rmse`` (``ratio_median``): the grid's median test RMSE, what a structure
+  picked from the grid without information typically gets.
+
+The default search's ratio to each is reported; the bar (``ratio`` <= 1.10) is the
+oracle's and stays so.
 
 Systems (all simulated here, so no published figures exist for these exact records):
 
@@ -172,12 +183,17 @@ def bench_system(name: str, budget: float | None = None, hand: bool = True,
             for h in hidden:
                 t1 = time.perf_counter()
                 net = NNOE(na, [nb], [nk], h).fit(u, y, max_iter=100)
-                rows.append({"na": na, "nb": nb, "nk": nk, "hidden": h,
+                rows.append({"na": na, "nb": nb, "nk": nk, "hidden": h, "fpe": net.fpe_,
                              "test_rmse": _rmse(y_t, net.simulate(u_t, y_t[: net.max_lag])),
                              "seconds": round(time.perf_counter() - t1, 1)})
         best = min(rows, key=lambda r: r["test_rmse"])
-        out["hand"] = {"best": best, "grid": rows}
-        out["ratio"] = out["search"]["test_rmse"] / best["test_rmse"]
+        expert = min(rows, key=lambda r: r["fpe"])
+        median = float(np.median([r["test_rmse"] for r in rows]))
+        out["hand"] = {"best": best, "by_fpe": expert, "median_test_rmse": median, "grid": rows}
+        test = out["search"]["test_rmse"]
+        out["ratio"] = test / best["test_rmse"]
+        out["ratio_by_fpe"] = test / expert["test_rmse"]
+        out["ratio_median"] = test / median
     return out
 
 

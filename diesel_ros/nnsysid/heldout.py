@@ -414,17 +414,20 @@ def _prune_plan(stages: _Stages, space: SearchSpace, best: _Candidate) -> dict[s
     step scored by its free run on the fold's held-out part (:func:`.prune.pruning_count`);
     the final fit then loses that many weights. Skipped (and said why) when the budget
     cannot hold the fold prunes, the final fit and the final prune: a prune costs about
-    ``2 p (retrain + 2) / max_iter`` fits of the network (p weights, one step each).
+    ``p (retrain + 2) / (2 max_iter)`` fits of the network (p weights, one step each of
+    a few criterion evaluations and Jacobians, against a fit's ``max_iter`` evaluations
+    and about half as many Jacobians).
     """
     p = best.model(space, 1).n_params
     per_fit = stages.clock.cost(p, stages.n_train)
-    steps_cost = 2.0 * p * (space.prune_retrain_iter + 2) / max(space.max_iter, 1)
+    steps_cost = p * (space.prune_retrain_iter + 2) / (2.0 * max(space.max_iter, 1))
     fold_cost = per_fit * (1.0 + steps_cost)
     final_cost = stages.final_cost(best) * steps_cost
     need = fold_cost + stages.final_cost(best) + final_cost
     if not stages.clock.allows(need):
         return {"applied": False, "reason": f"budget: needs about {need:.1f} s, "
                                             f"{stages._left():.1f} s left"}
+    t0 = time.perf_counter()
     fits = []
     for fold in stages.folds:
         model = best.model(space, _residual_count(fold.train, best.model(space, 1).max_lag))
@@ -434,7 +437,9 @@ def _prune_plan(stages: _Stages, space: SearchSpace, best: _Candidate) -> dict[s
     stages.say(f"nnoe prune: held-out RMSE {rmse[0]:.4g} unpruned, {rmse[remove]:.4g} with "
                f"{remove} of {p} weights removed")
     return {"applied": False, "remove": remove, "heldout_rmse_by_count": rmse,
-            "final_cost": final_cost, "reason": "" if remove else "no removal helped"}
+            "heldout_rmse": [rmse[0], rmse[remove]], "final_cost": final_cost,
+            "estimated_s": round(fold_cost, 1), "seconds": round(time.perf_counter() - t0, 1),
+            "reason": "" if remove else "no removal helped"}
 
 
 def search_folds(segments: Sequence[Segment], space: SearchSpace) -> list[Fold]:
