@@ -83,6 +83,8 @@ class Recorder(Node):
         fsync = declare_bool(self, "fsync", False, "fsync each chunk (survives power loss)")
         open_fraction = declare_float(self, "max_open_fraction", 0.005, 0.0, 1.0,
                                       "most of the messages written a kill may lose (1: off)")
+        min_open = declare_int(self, "min_open_messages", 7, 0, 1_000_000,
+                               "messages a kill may lose whatever the fraction (7: one sample)")
         acknowledge = declare_bool(self, "acknowledge", False,
                                    "publish /recorder/ack per complete sample (lockstep)")
         batch = declare_bool(self, "batch_take", True,
@@ -101,6 +103,7 @@ class Recorder(Node):
                 sample_time_ns=round(ts * 1e9) or None,
                 fsync=fsync,
                 max_open_fraction=open_fraction if open_fraction < 1.0 else None,
+                min_open_messages=min_open,
             )
         except BagError as exc:
             raise ParameterError(f"parameter 'output': {exc}") from exc

@@ -76,6 +76,31 @@ def test_the_fraction_keeps_long_bags_in_few_chunks(tmp_path: Path) -> None:
     assert chunks <= 200 * math.log(n / 200) + 202, chunks
 
 
+def test_a_floor_of_messages_cuts_the_closes_and_bounds_a_kill(tmp_path: Path) -> None:
+    """The recorder keeps one sample (7 messages) open: max(fraction, floor) is lost."""
+    counts = {}
+    for floor in (0, 7):
+        bag = tmp_path / f"bag_{floor}"
+        writer = BagWriter(bag, max_open_fraction=0.005, min_open_messages=floor)
+        ids = [writer.add_connection(t, "std_msgs/msg/Float64") for t in TOPICS]
+        written = 0
+        for k in range(3000):
+            for cid in ids:
+                writer.write(cid, k * 100_000_000, encode_float64(float(k)))
+                written += 1
+                if floor and written in KILL_POINTS:
+                    got = recover(_killed_copy(bag, tmp_path / f"killed_{written}")).messages
+                    assert got >= written - max(math.floor(0.005 * written), floor), written
+        writer.close()
+        counts[floor] = recover(bag).chunks
+    assert counts[7] <= 0.8 * counts[0], counts  # 3 000 samples of 7 topics: 1 045 -> 703
+
+
+def test_a_negative_floor_is_refused(tmp_path: Path) -> None:
+    with pytest.raises(WriterError, match="min_open_messages"):
+        BagWriter(tmp_path / "bag", min_open_messages=-1)
+
+
 @pytest.mark.parametrize("bad", [-0.1, 1.5, float("nan")])
 def test_a_bad_fraction_is_refused(tmp_path: Path, bad: float) -> None:
     with pytest.raises(WriterError, match="max_open_fraction"):
