@@ -68,8 +68,11 @@ def bench_lockstep_recording(
     what the lockstep acknowledgment alone costs. Keys: ``{ex}_{variant}_samples_per_s``
     and ``{ex}_{variant}_over_unrecorded`` per executor and variant,
     ``{ex}_unrecorded_samples_per_s``, ``{ex}_recorded_over_unrecorded`` (the figure),
-    CPU microseconds per sample (``{ex}_{variant}_cpu_us``, all threads, less sensitive
-    to other processes than the rates), ``samples`` and the load average.
+    CPU microseconds per sample (``{ex}_{variant}_cpu_us``, all threads) and their ratio
+    to the unrecorded loop's (``{ex}_{variant}_over_unrecorded_cpu``): less sensitive
+    than the rates to what other processes do to a shared machine during the run (the
+    rates' best rounds can fall in quiet and busy spells alike); ``samples`` and the
+    load average.
     """
     out: dict[str, float] = {"samples": float(n_samples)}
     with tempfile.TemporaryDirectory(prefix="diesel_bench_") as tmp:
@@ -95,6 +98,7 @@ def bench_lockstep_recording(
                 out[f"{name}_{variant}_cpu_us"] = cpu
                 if variant != "unrecorded":
                     out[f"{name}_{variant}_over_unrecorded"] = rate / unrecorded
+                    out[f"{name}_{variant}_over_unrecorded_cpu"] = best["unrecorded"][1] / cpu
     out["load_average_1min"] = os.getloadavg()[0]
     return out
 

@@ -29,3 +29,5 @@ def test_bench_lockstep_recording_puts_both_loops_side_by_side() -> None:
         assert result[f"events_{variant}_over_unrecorded"] == (
             result[f"events_{variant}_samples_per_s"] / unrecorded)
         assert result[f"events_{variant}_cpu_us"] > 0
+        assert result[f"events_{variant}_over_unrecorded_cpu"] == (
+            result["events_unrecorded_cpu_us"] / result[f"events_{variant}_cpu_us"])
