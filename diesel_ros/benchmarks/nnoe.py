@@ -293,6 +293,8 @@ def bench_nnoe_vs_nnsysid(max_iter: int = 100) -> dict[str, Any]:
                 "one_start_cpu": c2 - c1, "plain_mse": float(plain.mse_),
                 "one_start_mse": float(like.mse_)}
 
+    # one small fit first: the imports and first-call set-up are not the fit's speed
+    NNOE(na=2, nb=[2], nk=[1], hidden=5, seed=0, restarts=1).fit(u[:200], y[:200], max_iter=2)
     load = [os.getloadavg()[0]]
     before = ours()
     load.append(os.getloadavg()[0])
