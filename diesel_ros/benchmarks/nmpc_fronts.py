@@ -31,11 +31,33 @@ METRICS = ("speed_rmse_transient", "opacity_excess")
 
 
 def nmpc_jobs(model: Path, out: Path, seeds: int) -> list[Any]:
-    """The compare's NMPC jobs: both plants, every opacity weight, the seeds it runs."""
-    from diesel_ros.system.compare import CompareConfig, _base_job, _jobs
+    """The compare's NMPC jobs: both plants, every opacity weight, the seeds it runs.
+
+    Built as ``diesel-ros compare`` builds them (its grids, profiles, seeds and noise),
+    from its public pieces.
+    """
+    from diesel_ros.system.compare import (
+        TRAINING_PROFILE,
+        CompareConfig,
+        profile_directory,
+        seeds_for,
+    )
+    from diesel_ros.system.compare_jobs import Job, with_out
+    from diesel_ros.system.loop import model_timing
 
     cfg = CompareConfig(model=model, out=out, seeds=seeds)
-    return [j for j in _jobs(cfg, _base_job(cfg), (0.0, 0.0)) if j.controller == "nmpc"]
+    pdir = profile_directory()
+    delay, _ = model_timing(model)
+    train = (TRAINING_PROFILE, str(pdir / f"{TRAINING_PROFILE}.yaml"))
+    evaluate = tuple((name, str(pdir / f"{name}.yaml")) for name in cfg.profiles)
+    return [with_out(Job(plant=plant, controller="nmpc", value=float(w), seed=seed,
+                         model=str(model), out="", evaluate=evaluate, train=train,
+                         delay=delay, noise=cfg.noise), out)
+            for plant in cfg.plants for w in cfg.opacity_weight
+            for seed in seeds_for(cfg, plant, "nmpc")]
+
+
+_MODELS: dict[str, Any] = {}
 
 
 def _controller(job: Any, path: str, solver: str, max_iter: int | None = None) -> Any:
@@ -44,15 +66,17 @@ def _controller(job: Any, path: str, solver: str, max_iter: int | None = None) -
     ``max_iter`` None keeps the configuration's iteration budget per start.
     """
     from diesel_ros.control.nmpc import NmpcConfig, NmpcController
-    from diesel_ros.system.compare_jobs import _model
+    from diesel_ros.identification import load_model
     from diesel_ros.system.loop import load_profile, pump_for_speed
 
+    if job.model not in _MODELS:
+        _MODELS[job.model] = load_model(Path(job.model))
     profile = load_profile(path)
     t0 = pump_for_speed(profile.speed(0), profile.sample_time)
     config = NmpcConfig(opacity_weight=float(job.value), init_command=t0, solver=solver)
     if max_iter is not None:
         config = replace(config, max_iter=int(max_iter))
-    return NmpcController(_model(job), config)
+    return NmpcController(_MODELS[job.model], config)
 
 
 def run_route(model: Path, out: Path, seeds: int, route: str) -> dict[str, Any]:
