@@ -49,9 +49,10 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
     p.add_argument("--law", default="", choices=("", "paper", "robust"),
                    help="NN_U's learning law: paper (eq. (21) as written) or robust "
                         "(the default)")
-    p.add_argument("--no-pretrain", action="store_true",
-                   help="the paper's NN_U: eq. (23)'s five inputs, learning online from "
-                        "scratch (default: pre-trained by DAgger on the NMPC, then online)")
+    p.add_argument("--pretrain", action="store_true",
+                   help="NN_U pre-trained by DAgger on the NMPC (extended inputs, 20 hidden "
+                        "units), then online; default: the paper's NN_U, eq. (23)'s five "
+                        "inputs, learning online from its initial law")
     p.add_argument("--pretrain-cache", type=Path, default=None,
                    help="directory caching the DAgger data sets (default: "
                         "$XDG_CACHE_HOME/diesel_ros/pretraining, else ~/.cache/...)")
@@ -75,7 +76,7 @@ def run(args: argparse.Namespace) -> int:
     kw = {"plants": tuple(args.plants), "workers": args.workers, "scheduler": args.scheduler,
           "noise": not args.no_noise, "profile_dir": args.profile_dir,
           "route": args.route, "cross_check": not args.no_cross_check, "law": args.law,
-          "pretrain": not args.no_pretrain,
+          "pretrain": args.pretrain,
           "pretrain_cache": None if args.pretrain_cache is None else args.pretrain_cache.absolute()}
     if args.seeds is not None:
         kw["seeds"] = args.seeds

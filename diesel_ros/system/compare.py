@@ -86,8 +86,9 @@ class CompareConfig:
     law: str = ""  #: NN_U's learning law ("paper" or "robust"); "" = the controller's default
     cross_check: bool = True  #: one job per (plant, controller) through the nodes too
     #: NN_U pre-trained by DAgger on the NMPC (extended inputs) before its online passes;
-    #: False: the paper's NN_U (eq. (23)'s five inputs, online learning from scratch)
-    pretrain: bool = True
+    #: False (the default, the better front in docs/COMPARE.md): the paper's NN_U, eq.
+    #: (23)'s five inputs, learning online from its initial law
+    pretrain: bool = False
     #: the DAgger data sets' cache; None: $XDG_CACHE_HOME (else ~/.cache)/diesel_ros/pretraining
     pretrain_cache: Path | None = None
     pretrain_size: tuple[int, int] = (8, 2)  #: DAgger's random profiles and rounds

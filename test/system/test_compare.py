@@ -104,7 +104,7 @@ def _comparable(result: dict) -> list:
 
 def test_a_dask_cluster_gives_the_local_results(tmp_path, monkeypatch, capsys) -> None:
     distributed = pytest.importorskip("distributed")
-    local = _compare(tmp_path, "local", "--workers", "1")
+    local = _compare(tmp_path, "local", "--workers", "1", "--pretrain")
     out = capsys.readouterr()
     assert out.err.count("[run ") == 6 and "hypervolume" in out.out  # a line per run
     runs = local["runs"]
@@ -117,7 +117,7 @@ def test_a_dask_cluster_gives_the_local_results(tmp_path, monkeypatch, capsys) -
     # with a bag, and the figures agree
     assert {r["route"] for r in runs} == {"core"} and local["route"] == "core"
     assert local["law"] == "robust"  # NN_U's default learning law
-    # NN_U pre-trained by DAgger on the NMPC (the default), one data set per eta_Op
+    # NN_U pre-trained by DAgger on the NMPC (--pretrain), one data set per eta_Op
     assert local["pretrained"] and [p["eta_op"] for p in local["pretraining"]] == [0.0, 1.0]
     assert all(r["pretrained"] for r in runs if r["controller"] == "neural")
     assert len(list((tmp_path / "pretraining").glob("imitation_*.npz"))) == 2
@@ -134,7 +134,8 @@ def test_a_dask_cluster_gives_the_local_results(tmp_path, monkeypatch, capsys) -
     with distributed.LocalCluster(host="127.0.0.1", n_workers=1, threads_per_worker=1,
                                   processes=True, dashboard_address=None) as cluster:
         assert cluster.scheduler_address.startswith("tcp://127.0.0.1:")
-        remote = _compare(tmp_path, "dask", "--scheduler", cluster.scheduler_address)
+        remote = _compare(tmp_path, "dask", "--scheduler", cluster.scheduler_address,
+                          "--pretrain")
     assert _comparable(remote) == _comparable(local)
     assert remote["baseline_tuning"]["kp"] == local["baseline_tuning"]["kp"]
 
@@ -157,7 +158,7 @@ def test_law_option_reaches_only_the_neural_jobs(tmp_path) -> None:
     """--law paper sets learning.law on NN_U's jobs; the baseline and NMPC get nothing."""
     from diesel_ros.system.compare import CompareConfig, _base_job, _jobs, cross_check_jobs
 
-    cfg = CompareConfig.quick(MODEL, tmp_path, law="paper")
+    cfg = CompareConfig.quick(MODEL, tmp_path, law="paper", pretrain=True)
     jobs = _jobs(cfg, _base_job(cfg), (1.5e-3, 0.4))
     assert {j.controller for j in jobs} == {"neural", "baseline", "nmpc"}
     pre = {"network.inputs": "extended", "network.hidden": 20}
@@ -166,8 +167,8 @@ def test_law_option_reaches_only_the_neural_jobs(tmp_path) -> None:
         assert j.extra == ({"learning.law": "paper", **pre} if j.controller == "neural"
                            else {})
         assert j.pretrain == (j.controller == "neural")
-    # --no-pretrain: the paper's NN_U, eq. (23)'s five inputs, no pre-training
-    cfg = CompareConfig.quick(MODEL, tmp_path, pretrain=False)
+    # the default: the paper's NN_U, eq. (23)'s five inputs, no pre-training
+    cfg = CompareConfig.quick(MODEL, tmp_path)
     for j in _jobs(cfg, _base_job(cfg), (1.5e-3, 0.4)):
         assert j.extra == {} and not j.pretrain
     checks = cross_check_jobs(jobs, tmp_path / "cc")
