@@ -9,12 +9,9 @@ commands as T(k)), and the network is fitted to the NMPC's commands by nonlinear
 squares (Levenberg-Marquardt on the analytic Jacobian). The fitted weights can start the
 online learning of eq. (21), which then refines them on the plant the controller meets.
 
-Status: the pieces are here and tested; ``diesel-ros compare`` does not use them yet.
-Imitation of the NMPC's own trajectories alone generalises poorly to the evaluation
-profiles (the student drifts off the states it was shown); labelling the states the
-student itself visits (DAgger) closes much of the gap but needs the NMPC to accept the
-applied command as T(k) in its history, which its interface does not offer yet
-(docs/COMPARE.md has the measurements).
+:mod:`.pretraining` builds DAgger on these pieces (imitating the NMPC's own
+trajectories alone generalises poorly: the student drifts off the states it was shown),
+and ``diesel-ros compare --pretrain`` and ``diesel-ros pretrain`` use it.
 
 The NMPC's opacity weight plays eta_Op's part: :func:`nmpc_weight_for` maps one knob to
 the other (w_Op = ``NMPC_WEIGHT_PER_ETA`` * eta_Op), so the eta_Op front of the

@@ -36,7 +36,13 @@ import numpy as np
 
 from .controller import ControllerConfig, NeuralController, ReferenceWindow
 from .errors import ControlConfigError
-from .imitation import Demonstrations, demonstrate, fit_network, random_profiles
+from .imitation import (
+    NMPC_WEIGHT_PER_ETA,
+    Demonstrations,
+    demonstrate,
+    fit_network,
+    random_profiles,
+)
 
 __all__ = ["PretrainConfig", "Pretrained", "apply", "dagger_round", "pretrained"]
 
@@ -50,7 +56,7 @@ class PretrainConfig:
 
     profiles: int = 8  #: random step-and-ramp profiles besides the training profile
     rounds: int = 2  #: DAgger rounds after the first fit
-    weight_per_eta: float = 3.0  #: NMPC opacity weight = this x eta_Op
+    weight_per_eta: float = NMPC_WEIGHT_PER_ETA  #: NMPC opacity weight = this x eta_Op
     profile_seed: int = 0  #: seed of the random profiles
     student_seed: int = 0  #: network seed of the student that visits states in DAgger
     ridge: float = 1e-4  #: weight ridge of the fit

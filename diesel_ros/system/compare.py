@@ -16,7 +16,9 @@ against the opacity excess. Steps:
    NMPC are evaluated directly. On the physics plant the sensors carry the shipped bags'
    measurement noise, seeded by the seed, so every controller sees several noise draws;
    on the noise-free neural plant the baseline and the NMPC run once (seed 0): a second
-   seed would repeat the run bit for bit;
+   seed would repeat the run bit for bit. With ``pretrain`` NN_U starts from a network
+   fitted by DAgger to the NMPC (:mod:`diesel_ros.control.pretraining`): one job per
+   eta_Op fills the cache of those first, then the online passes refine it;
 3. the jobs go to a ``concurrent.futures`` executor: worker processes here, or a Dask
    cluster's executor with ``scheduler`` (the workers must see ``out``: shared disk).
    They run through the ROS-free core (``route="core"``, the objects the nodes wrap in
