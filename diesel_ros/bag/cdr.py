@@ -1,9 +1,10 @@
-"""A tiny CDR codec for the two fixed-size messages ROS-free code writes and reads.
+"""A tiny CDR codec for the few fixed-size messages ROS-free code writes and reads.
 
-std_msgs/msg/Float64 and rosgraph_msgs/msg/Clock are a 4-byte encapsulation header
-(``00 01 00 00``: plain CDR, little endian) followed by fixed-size fields, so a struct
-format is the whole codec. Tests and the sample-bag maker write bags with it, and the
-signal reader decodes millions of samples with it, without rclpy or a typestore.
+std_msgs/msg/Float64, std_msgs/msg/Int64 and rosgraph_msgs/msg/Clock are a 4-byte
+encapsulation header (``00 01 00 00``: plain CDR, little endian) followed by fixed-size
+fields, so a struct format is the whole codec. Tests and the sample-bag maker write bags
+with it, the signal reader decodes millions of samples with it, without rclpy or a
+typestore, and the recorder sends its acknowledgment with it.
 """
 
 from __future__ import annotations
@@ -14,6 +15,7 @@ _HEADER_LE = b"\x00\x01\x00\x00"
 _FLOAT64_LE = struct.Struct("<4xd")
 _FLOAT64_BE = struct.Struct(">4xd")
 _CLOCK_LE = struct.Struct("<4xiI")
+_INT64_LE = struct.Struct("<q")
 _CLOCK_BE = struct.Struct(">4xiI")
 
 #: Length of a serialized Float64 (header + one double at offset 0 of the body).
@@ -23,6 +25,11 @@ FLOAT64_SIZE = 12
 def encode_float64(value: float) -> bytes:
     """Serialize a std_msgs/msg/Float64 exactly as rclpy does (little-endian CDR)."""
     return _HEADER_LE + struct.pack("<d", value)
+
+
+def encode_int64(value: int) -> bytes:
+    """Serialize a std_msgs/msg/Int64 (the recorder's ack, published without a message)."""
+    return _HEADER_LE + _INT64_LE.pack(value)
 
 
 def decode_float64(raw: bytes) -> float:
