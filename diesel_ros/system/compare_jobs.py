@@ -83,7 +83,7 @@ class Job:
         return f"{self.plant}/{self.controller}_{self.knob}{self.value:g}_s{self.seed}"
 
 
-_PREPARED: dict[str, Any] = {}
+_PREPARED: dict[Any, Any] = {}  #: per process: "pid", "handle", ("model", path)
 
 
 def _prepare_worker(log: Path) -> None:
@@ -134,7 +134,7 @@ def _quiet_run(spec: LoopSpec) -> Any:
         return run_loop(spec)
 
 
-def train_neural(job: Job) -> tuple[Path, list[float]]:
+def train_neural(job: Job) -> tuple[Path | None, list[float]]:
     """Online training on the training profile until the pass criterion settles.
 
     Returns the trained weights' directory and the criterion of each pass.
@@ -235,7 +235,7 @@ def _core_controller(job: Job, profile: Any) -> Any:
     from diesel_ros.system.loop import pump_for_speed
 
     t0 = pump_for_speed(profile.speed(0), profile.sample_time)
-    params = {**_controller_params(job), **job.extra}
+    params: dict[str, Any] = {**_controller_params(job), **job.extra}
     if job.controller == "baseline":
         from diesel_ros.control import BaselineConfig, BaselineController
 
@@ -312,7 +312,8 @@ def pretraining_data(job: Job) -> dict[str, Any]:
     from diesel_ros.system.loop import pump_for_speed
 
     started = time.perf_counter()
-    net = {k.partition(".")[2]: v for k, v in job.extra.items() if k.startswith("network.")}
+    net: dict[str, Any] = {k.partition(".")[2]: v for k, v in job.extra.items()
+                           if k.startswith("network.")}
     config = ControllerConfig(network=NetworkConfig(**net), eta_op=float(job.value))
     result = pretrained(Path(job.model), float(job.value), config,
                         load_profile(job.train[1]), start_pump=pump_for_speed,
