@@ -7,7 +7,7 @@ engine:
     plant: physics          # physics (virtual engine) or neural (identified model)
     model: ""               # model directory for plant: neural
     max_samples: 0          # stop advancing after this many samples (0: never)
-    republish_period: 1.0   # lockstep: re-send sample 0 every this many s until a command
+    republish_period: 1.0   # lockstep: every this many s, re-send sample 0 to newly matched nodes
     command_timeout: 0.5    # realtime: s without a fresh command before the limp-home governor takes over (0: off)
     executor: single        # single (SingleThreadedExecutor) or events (EventsExecutor: faster lockstep)
     sample_time: 0.1        # Ts, s

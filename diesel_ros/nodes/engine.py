@@ -63,7 +63,7 @@ class EngineNode(Node):
         self.max_samples = declare_int(self, "max_samples", 0, 0, 10**9,
                                        "stop advancing after this many samples (0: never)")
         republish = declare_float(self, "republish_period", 1.0, 0.01, 60.0,
-                                  "lockstep: wall seconds between re-sends of sample 0")
+                                  "lockstep: wall s between checks for newly matched nodes")
         self.wait_for = declare_int(self, "wait_for_subscribers", 1, 0, 100,
                                     "send sample 0 once this many subscribe to the outputs")
         self.wait_for_clock = declare_int(self, "wait_for_clock_subscribers", 0, 0, 100,
@@ -91,7 +91,7 @@ class EngineNode(Node):
                                                   SAMPLE_QOS)
         # With its source timestamp (which sample it was sent in), where the executor gives
         # one: the EventsExecutor hands callbacks no message info.
-        self.create_subscription(
+        self._command_sub = self.create_subscription(
             Float64, topics.PUMP_POSITION,
             self.on_command if executor == "events" else self.on_command_info, SAMPLE_QOS)
         self.guard = CommandGuard(self, "pump_position", 0.0, 1.0)
@@ -221,6 +221,15 @@ class EngineNode(Node):
         for topic, value in zip(topics.ENGINE_OUTPUTS, _values(out), strict=True):
             self._out_pubs[topic].publish(Float64(data=value))
 
+    def matched(self) -> tuple[int, ...]:
+        """DDS matches now: readers of /clock and of each output, writers of the command.
+
+        Counted on this node's own endpoints (what DDS delivers to), not from the graph.
+        """
+        return (self._clock_pub.get_subscription_count(),
+                *(p.get_subscription_count() for p in self._out_pubs.values()),
+                self._command_sub.get_publisher_count())
+
     def debug_matching(self) -> str:
         """Who is matched, for the debug line of a (re-)sent sample 0."""
         return ("subscribers per output: "
@@ -297,14 +306,21 @@ class LockstepPacing:
     """Lockstep: sample k+1 goes out once sample k has its command (and its ack).
 
     Sample 0 goes out once the driver (a pump_position publisher) and enough subscribers
-    are matched, and again every ``republish`` wall s until the first command, so a
-    driver or recorder that joins late can still start the loop. With
+    are matched. Until the first command it goes out again only for someone who matched
+    since it was sent (checked every ``republish`` wall s), so a driver or recorder that
+    joins late can still start the loop. A driver that is merely slow with its first
+    answer (a cold numba cache, a loaded machine) never sees sample 0 twice: answering
+    both copies would leave one command too many in the pipe, and every later sample
+    would take its predecessor's command, a result that depended on wall-clock time.
+    Only after ``UNANSWERED_S`` without any answer is sample 0 re-sent regardless (and a
+    warning says why), for an answer lost in a discovery race. With
     ``wait_for_recorder`` the engine also waits for the recorder's acknowledgment of
     sample k (/recorder/ack), so the bag never falls behind however slow the disk.
     """
 
     stale_episodes = 0  # no command watchdog: lockstep waits for the command
     overruns = 0
+    UNANSWERED_S = 60.0  #: wall s without a first command before sample 0 is re-sent anyway
     late: LateCommands  # never counts: lockstep waits for the command
 
     def __init__(self, engine: EngineNode, republish: float, wait_for_recorder: bool) -> None:
@@ -316,6 +332,8 @@ class LockstepPacing:
         self.acked_ns = -1  # newest sample the recorder acknowledged (sim ns)
         self._commanded = False  # a command for the current sample has arrived
         self._sent_zero_at: float | None = None
+        self._first_sent_at: float | None = None
+        self._matched_at_send: tuple[int, ...] = ()
         if wait_for_recorder:
             engine.create_subscription(Int64, topics.RECORDER_ACK, self.on_ack, SAMPLE_QOS)
         self._resend = engine.create_timer(0.01, self.on_resend,
@@ -345,17 +363,27 @@ class LockstepPacing:
         engine.advance()
 
     def on_resend(self) -> None:
-        """Send sample 0 once matched, and re-send it until the first command arrives."""
+        """Send sample 0 once matched; re-send it to those who matched since."""
         engine = self._engine
         if engine.started:
             return
         now = time.monotonic()
+        matched = engine.matched()
         if self._sent_zero_at is None:
             if not engine.ready(now, driver=True):
                 return
+            self._first_sent_at = now
         elif now - self._sent_zero_at < self._republish:
             return
+        elif matched == self._matched_at_send:
+            if now - (self._first_sent_at or now) < self.UNANSWERED_S:
+                return  # everyone matched has sample 0: a slow answer is not a lost one
+            self._first_sent_at = now
+            engine.get_logger().warning(
+                f"no command {self.UNANSWERED_S:.0f} s after sample 0: sending it again "
+                "(a driver that answers both copies puts its commands one sample late)")
         self._sent_zero_at = now
+        self._matched_at_send = matched
         engine.get_logger().debug(f"sending sample 0; {engine.debug_matching()}")
         engine.publish_sample(engine.output)
 

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+import time
 
 import pytest
 from rclpy.node import Node
@@ -91,6 +92,36 @@ def test_late_driver_gets_sample_zero(executor, spin, ros_context) -> None:
     executor.add_node(driver.node)
     assert spin(executor, lambda: len(driver.samples) >= 3, timeout=10.0)
     assert engine.k == 2
+
+
+class SlowFirstDriver(Driver):
+    """A driver whose first answer takes longer than the engine's re-send period."""
+
+    def on_sample(self, values: dict[str, float], valid: bool) -> None:
+        if not self.samples:
+            time.sleep(0.3)
+        super().on_sample(values, valid)
+
+
+def test_slow_first_answer_does_not_shift_the_commands(executor, spin, ros_context) -> None:
+    """Sample 0 is not re-sent to a driver that has it, however slow its first answer.
+
+    Before, a first answer slower than ``republish_period`` drew a second sample 0, the
+    driver answered both, and every later sample took its predecessor's command: a
+    lockstep result that depended on wall-clock time.
+    """
+    commands = [0.3, 0.7, 0.2, 0.9, 0.5]
+    engine = EngineNode(context=ros_context, parameter_overrides=overrides(
+        mode="lockstep", republish_period=0.01))
+    driver = SlowFirstDriver(ros_context, commands)
+    applied: list[float] = []
+    driver.node.create_subscription(Float64, topics.APPLIED_PUMP_POSITION,
+                                    lambda m: applied.append(m.data), SAMPLE_QOS)
+    executor.add_node(engine)
+    executor.add_node(driver.node)
+    assert spin(executor, lambda: len(applied) >= len(commands), timeout=20.0)
+    assert driver.clock.count(0.0) == 1
+    assert applied[:len(commands)] == commands
 
 
 def test_load_steps_can_be_set_and_default_to_none(executor, spin, ros_context) -> None:
