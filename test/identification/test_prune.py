@@ -117,3 +117,24 @@ def test_bad_calls_are_refused(tmp_path: Path) -> None:
     (path / "model.json").write_text(json.dumps(doc))
     with pytest.raises(ModelFileError, match="pruned"):
         load_model_dir(path)
+
+
+def test_search_prunes_the_chosen_network_when_asked() -> None:
+    from diesel_ros.nnsysid.heldout import SearchSpace, select_nnoe
+
+    u, y = _record(600, 5)
+    space = SearchSpace(orders=((2, 2),), hidden_candidates=(4,), decays=(0.0,), max_delay=1,
+                        seed_restarts=1, max_iter=20, final_max_iter=20, blocks=1, prune=True,
+                        prune_retrain_iter=2)
+    selection = select_nnoe([(u, y)], space)
+    pruning = selection.to_dict()["pruning"]
+    net = selection.model
+    counts = pruning["heldout_rmse_by_count"]
+    assert pruning["remove"] == int(np.argmin(counts))
+    assert pruning["applied"] == bool(pruning["remove"])
+    if pruning["remove"]:
+        assert pruning["applied"] and int((~net.mask_).sum()) == pruning["remove"]
+        assert np.all(net.theta_[~net.mask_] == 0.0)
+    off = select_nnoe([(u, y)], SearchSpace(**{**space.__dict__, "prune": False}))
+    assert off.to_dict()["pruning"] == {"applied": False, "reason": "not asked"}
+    assert off.model.mask_ is None
