@@ -388,8 +388,8 @@ def _select(segments: Sequence[Segment], space: SearchSpace, say: Report) -> Sel
     say(f"nnoe: training {best.label()} on all the data (held-out RMSE "
         f"{chosen['heldout_rmse']:.4g}; {len(stages.table)} tried, {len(stages.skipped)} "
         f"skipped for the budget)")
-    pruning = _prune_plan(stages, space, best) if space.prune else {"applied": False,
-                                                                      "reason": "not asked"}
+    not_asked: dict[str, Any] = {"applied": False, "reason": "not asked"}
+    pruning = _prune_plan(stages, space, best) if space.prune else not_asked
     probe = best.model(space, 1, final=True)
     final = best.model(space, _residual_count(segments, probe.max_lag), final=True)
     reserve = pruning.get("final_cost", 0.0) if pruning.get("remove") else 0.0

@@ -158,7 +158,6 @@ def obs_prune(
     mask = mask_of(model).copy()
     theta = np.where(mask, model.theta_, 0.0)
     D = np.full(theta.size, float(model.weight_decay))
-    M = oe.target.size if hasattr(oe, "target") else int(oe.residuals(theta)[0].size)
 
     def score(th: np.ndarray, mk: np.ndarray, e: np.ndarray) -> dict[str, Any]:
         model._install(th.copy(), scale)
@@ -173,6 +172,7 @@ def obs_prune(
     by = "heldout_rmse" if held is not None else "fpe"
     oe.forget_reference()
     e, cache = oe.residuals(theta)
+    M = e.size
     trace = [score(theta, mask, e)]
     best = (trace[0][by], theta.copy(), mask.copy(), 0)
     removed: list[int] = []
