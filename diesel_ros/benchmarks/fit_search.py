@@ -30,8 +30,9 @@ Systems (all simulated here, so no published figures exist for these exact recor
   (its equations and parameters, our own excitation and records), added after the
   search was finished, as a check it was never run on while it was being changed.
 
-``python -m diesel_ros.benchmarks.fit_search [SYSTEM ...] [--budget=S] [--search-only]``
-prints one JSON object per system (``--search-only``: without the hand-picked grid).
+``python -m diesel_ros.benchmarks.fit_search [SYSTEM ...] [--budget=S] [--search-only]
+[--prune|--no-prune]`` prints one JSON object per system (``--search-only``: without the
+hand-picked grid; ``--prune``: the search with OBS pruning, default: the library's).
 """
 
 from __future__ import annotations
