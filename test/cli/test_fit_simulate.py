@@ -159,3 +159,19 @@ def test_fit_never_replaces_a_directory_that_is_not_a_model(
         assert main(["fit", *map(str, data), "--inputs", "u", "--output", "y",
                      "--out", str(model), *FAST]) == 0
     assert sorted(p.name for p in model.iterdir()) == ["model.json", "weights.safetensors"]
+
+
+def test_fit_with_prune_writes_the_removed_weights(
+    tmp_path: Path, data: list[Path], capsys: pytest.CaptureFixture[str]
+) -> None:
+    model = tmp_path / "model"
+    assert main(["fit", *map(str, data), "--inputs", "u", "--output", "y", "--out", str(model),
+                 *FAST, "--prune"]) == 0
+    doc = json.loads((model / "model.json").read_text())
+    pruning = doc["report"]["pruning"]
+    assert pruning["applied"] == bool(pruning.get("remove")), pruning
+    assert len(doc["structure"].get("pruned", [])) == (pruning.get("remove") or 0)
+    assert main(["fit", *map(str, data), "--inputs", "u", "--output", "y", "--out", str(model),
+                 *FAST, "--no-prune"]) == 0
+    doc = json.loads((model / "model.json").read_text())
+    assert doc["report"]["pruning"]["reason"] == "not asked" and "pruned" not in doc["structure"]
