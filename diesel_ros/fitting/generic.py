@@ -311,15 +311,15 @@ def _nnoe_net(st: dict[str, Any], scaling: dict[str, np.ndarray], directory: Pat
     if len(net.nb) != scaling["u_mean"].size:
         raise ValueError("nb does not match the inputs")
     theta = read_tensors(GENERIC_FORMAT, directory, {"theta": (net.n_params,)})["theta"]
-    net.set_weights(theta, scaling)
-    pruned = st.get("pruned")
+    pruned, mask = st.get("pruned"), None
     if pruned is not None:
         index = np.asarray(pruned, dtype=int)
         if index.ndim != 1 or np.any((index < 0) | (index >= net.n_params)) or np.any(
                 theta[index] != 0):
             raise ValueError("'pruned' names weights that do not exist or are not zero")
-        net.mask_ = np.ones(net.n_params, dtype=bool)
-        net.mask_[index] = False
+        mask = np.ones(net.n_params, dtype=bool)
+        mask[index] = False
+    net.set_weights(theta, scaling, mask)
     return net
 
 

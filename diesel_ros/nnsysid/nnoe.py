@@ -433,18 +433,29 @@ class NNOE:
         self.scaling_ = scale
         self._raw = None
 
-    def set_weights(self, theta: np.ndarray, scaling: dict[str, np.ndarray]) -> None:
+    def set_weights(self, theta: np.ndarray, scaling: dict[str, np.ndarray],
+                    mask: np.ndarray | None = None) -> None:
         """Install weights and scaling (used by :func:`load_model`); no training info.
 
+        ``mask`` (True: a free weight) marks the weights OBS pruning removed
+        (:mod:`.prune`); they must be zero, and retraining keeps them so.
+
         Raises:
-            IdentificationError: bad parameters, or a weight count that does not match.
+            IdentificationError: bad parameters, a weight count that does not match, or a
+                mask of another size or whose removed weights are not zero.
         """
         _check_params(self)
         theta = np.asarray(theta, dtype=float).ravel()
         if theta.size != self.n_params:
             raise IdentificationError(f"expected {self.n_params} weights, got {theta.size}")
+        if mask is not None:
+            mask = np.asarray(mask, dtype=bool).ravel()
+            if mask.size != theta.size or np.any(theta[~mask] != 0.0):
+                raise IdentificationError("the mask must have one entry per weight, and the "
+                                          "weights it removes must be zero")
+            mask = mask.copy()
         self._install(theta.copy(), {k: np.asarray(v, dtype=float) for k, v in scaling.items()})
-        self.mask_ = None  # new weights: none is known to be removed
+        self.mask_ = mask
 
     # ----------------------------------------------------------------- simulation
     def simulate(self, u: Any, y0: Any = ()) -> np.ndarray:

@@ -107,11 +107,18 @@ class PruneResult:
 
 
 def _free_run_sse(model: NNOE, held: Sequence[Segment], skip: int) -> tuple[float, int]:
-    """Sum of squared free-run errors on ``held`` and their count (inf if it diverges)."""
-    from .heldout import free_run_errors  # heldout imports this module
+    """Squared free-run errors on ``held`` summed, and their count (inf if it diverges).
 
-    e = free_run_errors(model, held, skip)
-    return (float(e @ e) if np.all(np.isfinite(e)) else np.inf), int(e.size)
+    Each record starts from its first ``max(skip, max_lag)`` measured outputs, as the
+    search's held-out scores do (``heldout.free_run_errors``, which imports this module).
+    """
+    sse, n = 0.0, 0
+    for u, y in held:
+        start = max(skip, model.max_lag)
+        if len(y) > start:
+            e = y[start:] - model.simulate(u, y[:start])[start:]
+            sse, n = sse + float(e @ e), n + e.size
+    return (sse if np.isfinite(sse) else np.inf), n
 
 
 def obs_prune(
@@ -153,15 +160,13 @@ def obs_prune(
             f"got {retrain_iter}, {min_weights}, {stop_ratio} and {steps}")
     checked = model.check_segments(segments)
     oe, _, scale = model.training_problems(checked)
-    model.scaling_ = scale
     y_std2 = float(scale["y_std"]) ** 2
     mask = mask_of(model).copy()
     theta = np.where(mask, model.theta_, 0.0)
     D = np.full(theta.size, float(model.weight_decay))
 
     def score(th: np.ndarray, mk: np.ndarray, e: np.ndarray) -> dict[str, Any]:
-        model._install(th.copy(), scale)
-        model.mask_ = mk.copy()
+        model.set_weights(th, scale, mk)
         mse = float(e @ e) / e.size * y_std2
         row = {"weights": int(mk.sum()), "mse": mse, "fpe": fpe(mse, e.size, int(mk.sum()))}
         if held is not None:
@@ -201,8 +206,7 @@ def obs_prune(
             best = (row[by], theta.copy(), mask.copy(), len(removed))
     _, theta, mask, n_removed = best
     e, _ = oe.residuals(theta)
-    model._install(theta, scale)
-    model.mask_ = mask
+    model.set_weights(theta, scale, mask)
     model.mse_ = float(e @ e) / M * y_std2
     model.p_eff_ = float(mask.sum())
     model.fpe_ = fpe(model.mse_, M, int(mask.sum()))
@@ -258,8 +262,7 @@ def retrain(model: NNOE, segments: Sequence[Segment], max_iter: int = 50) -> NNO
     problem = MaskedProblem(oe, mask)
     result = marquardt(problem, model.theta_[mask], max_iter=max_iter,
                        decay=float(model.weight_decay))
-    model._install(problem.full(result.theta), scale)
-    model.mask_ = mask.copy()
+    model.set_weights(problem.full(result.theta), scale, mask)
     M = result.residuals.size
     model.mse_ = result.sse / M * float(scale["y_std"]) ** 2
     model.fpe_ = fpe(model.mse_, M, int(mask.sum()))
