@@ -16,7 +16,9 @@ against the opacity excess. Steps:
    NMPC are evaluated directly. On the physics plant the sensors carry the shipped bags'
    measurement noise, seeded by the seed, so every controller sees several noise draws;
    on the noise-free neural plant the baseline and the NMPC run once (seed 0): a second
-   seed would repeat the run bit for bit;
+   seed would repeat the run bit for bit. With ``pretrain`` NN_U starts from a network
+   fitted by DAgger to the NMPC (:mod:`diesel_ros.control.pretraining`): one job per
+   eta_Op fills the cache of those first, then the online passes refine it;
 3. the jobs go to a ``concurrent.futures`` executor: worker processes here, or a Dask
    cluster's executor with ``scheduler`` (the workers must see ``out``: shared disk).
    They run through the ROS-free core (``route="core"``, the objects the nodes wrap in
@@ -86,8 +88,9 @@ class CompareConfig:
     law: str = ""  #: NN_U's learning law ("paper" or "robust"); "" = the controller's default
     cross_check: bool = True  #: one job per (plant, controller) through the nodes too
     #: NN_U pre-trained by DAgger on the NMPC (extended inputs) before its online passes;
-    #: False: the paper's NN_U (eq. (23)'s five inputs, online learning from scratch)
-    pretrain: bool = True
+    #: False (the default, the better front in docs/COMPARE.md): the paper's NN_U, eq.
+    #: (23)'s five inputs, learning online from its initial law
+    pretrain: bool = False
     #: the DAgger data sets' cache; None: $XDG_CACHE_HOME (else ~/.cache)/diesel_ros/pretraining
     pretrain_cache: Path | None = None
     pretrain_size: tuple[int, int] = (8, 2)  #: DAgger's random profiles and rounds
