@@ -110,6 +110,10 @@ def test_bad_calls_are_refused(tmp_path: Path) -> None:
     with pytest.raises(IdentificationError, match="stop_ratio"):
         obs_prune(net, [(u, y)], stop_ratio=0.5)
     obs_prune(net, [(u, y)], steps=1, retrain_iter=0)
+    with pytest.raises(IdentificationError, match="mask"):
+        net.set_weights(net.theta_, net.scaling_, ~net.mask_)  # removes non-zero weights
+    with pytest.raises(IdentificationError, match="mask"):
+        net.set_weights(net.theta_, net.scaling_, net.mask_[:-1])
     path = save_model_dir(FittedModel("nnoe", ["u"], "y", net, 0.1), tmp_path / "m")
     doc = json.loads((path / "model.json").read_text())
     free = int(np.flatnonzero(net.mask_)[0])
