@@ -27,11 +27,14 @@ import sys
 import time
 from dataclasses import dataclass, field, replace
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
 from diesel_ros.system.loop import LoopSpec, at_rest, load_profile, run_loop
+
+if TYPE_CHECKING:
+    from diesel_ros.control.nmpc import NmpcConfig
 
 __all__ = ["KNOBS", "ROUTES", "Job", "cross_check", "pretraining_data", "run_job"]
 
@@ -241,12 +244,30 @@ def _core_controller(job: Job, profile: Any) -> Any:
 
         return BaselineController(BaselineConfig(sample_time=profile.sample_time,
                                                  initial_integral=t0, **params))
-    from diesel_ros.control.nmpc import NmpcConfig, NmpcController
+    from diesel_ros.control.nmpc import NmpcController
 
-    # offline, nothing waits in real time: no wall-clock budget (max_iter alone), so the
-    # result never depends on the machine's load (the lockstep node does the same)
-    return NmpcController(_model(job), NmpcConfig(opacity_weight=float(job.value),
-                                                  init_command=t0))
+    return NmpcController(_model(job), nmpc_config(job, t0, params))
+
+
+def nmpc_config(job: Job, init_command: float, params: dict[str, Any]) -> NmpcConfig:
+    """The NMPC's settings for ``job``: its weight, its start, and the job's own settings.
+
+    ``job.extra`` (``solver``, ``horizon``, ...) reaches the core route as it reaches the
+    node's parameters, so both routes run the same NMPC; an unknown name is refused.
+    Offline nothing waits in real time, so no wall-clock budget is taken (``max_iter``
+    alone), as in the lockstep node: the result never depends on the machine's load.
+    """
+    from dataclasses import fields as dc_fields
+
+    from diesel_ros.control.nmpc import NmpcConfig
+
+    settings = {k: v for k, v in params.items() if k != "max_solve_time"}
+    unknown = sorted(set(settings) - {f.name for f in dc_fields(NmpcConfig)})
+    if unknown:
+        raise ValueError(f"NMPC settings {unknown} of job {job.controller}/{job.value} are "
+                         "not NmpcConfig fields")
+    return NmpcConfig(**{"opacity_weight": float(job.value), "init_command": init_command,
+                         **settings})
 
 
 def neural_start(job: Job) -> Any:

@@ -173,3 +173,16 @@ def test_law_option_reaches_only_the_neural_jobs(tmp_path) -> None:
         assert j.extra == {} and not j.pretrain
     checks = cross_check_jobs(jobs, tmp_path / "cc")
     assert len(checks) == 6 and {j.route for j in checks} == {"nodes"}
+
+
+def test_core_route_runs_the_nmpc_settings_a_job_carries() -> None:
+    """``job.extra`` reaches the core's NMPC as it reaches the node's parameters."""
+    from diesel_ros.system.compare_jobs import Job, nmpc_config
+
+    job = Job(plant="physics", controller="nmpc", value=3.0, seed=0, model="m", out="o",
+              evaluate=(), train=("training", "t.yaml"), extra={"solver": "ipopt"})
+    cfg = nmpc_config(job, 0.25, {**job.extra, "max_solve_time": 0.1})
+    assert (cfg.solver, cfg.opacity_weight, cfg.init_command) == ("ipopt", 3.0, 0.25)
+    assert cfg.max_solve_time is None  # offline: no wall-clock budget, whatever was asked
+    with pytest.raises(ValueError, match="horizn"):
+        nmpc_config(job, 0.25, {"horizn": 12})
