@@ -372,6 +372,19 @@ class NeuralController:
             float(e_y), float(c_y), float(e_z), float(c_z), self._eta_op, self._law,
             self._sat_prev, self._out, self._hidden, raw, self._centre, self._inv_scale,
             self._x)
+        cfg = self.config
+        command = min(max(u_raw, cfg.pump_min), cfg.pump_max)
+        hist.push("pump_position", k, command)
+        return self._close_sample(k, status, u_raw, command, e_y, e_z, d_speed, op_hat, d_op)
+
+    def _close_sample(self, k: int, status: int, u_raw: float, command: float, e_y: float,
+                      e_z: float, d_speed: float, op_hat: float,
+                      d_op: float) -> tuple[float, StepDiagnostics]:
+        """The end of a compiled sample, once its kernel has answered.
+
+        Installs the new factor (swapped with the spare, not copied), counts refusals,
+        keeps the saturation side for the next sample's rule, and advances k.
+        """
         update_norm, updated = 0.0, False
         if status == INSTALLED:
             self._S, self._S_spare = self._S_spare, self._S
@@ -379,11 +392,8 @@ class NeuralController:
             update_norm, updated = float(self._out[1]), True
         elif status == NOT_FINITE:
             self.skipped_updates += 1
-        cfg = self.config
-        command = min(max(u_raw, cfg.pump_min), cfg.pump_max)
         saturated = command != u_raw
         self._sat_prev = 0 if not saturated else (1 if u_raw > command else -1)
-        hist.push("pump_position", k, command)
         self._k = k + 1
         diag = StepDiagnostics(
             k, command, u_raw, saturated, updated, e_y * e_y, self._eta_op * e_z * e_z,
@@ -428,22 +438,7 @@ class NeuralController:
             raise ValueError(f"sample {k}: the history's newest samples are not {k - 1}")
         if faults:
             self.model_faults += faults
-        update_norm, updated = 0.0, False
-        if status == INSTALLED:
-            self._S, self._S_spare = self._S_spare, self._S
-            self._trace_p = float(self._out[0])
-            update_norm, updated = float(self._out[1]), True
-        elif status == NOT_FINITE:
-            self.skipped_updates += 1
-        saturated = command != u_raw
-        self._sat_prev = 0 if not saturated else (1 if u_raw > command else -1)
-        self._k = k + 1
-        diag = StepDiagnostics(
-            k, command, u_raw, saturated, updated, e_y * e_y, self._eta_op * e_z * e_z,
-            d_speed, op_hat, d_op, update_norm, self._trace_p, self.skipped_updates,
-            self.model_faults)
-        self.last_diagnostics = diag
-        return command, diag
+        return self._close_sample(k, status, u_raw, command, e_y, e_z, d_speed, op_hat, d_op)
 
     def _check_inputs(self, speed: float, airflow: float, opacity: float,
                       refs: ReferenceWindow, intake_pressure: float | None) -> None:
