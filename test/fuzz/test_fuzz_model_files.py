@@ -11,6 +11,7 @@ writes into the directory.
 
 from __future__ import annotations
 
+import importlib.util
 import json
 import shutil
 from collections.abc import Callable
@@ -27,6 +28,8 @@ from diesel_ros.fileformat import WEIGHTS_FILE, FileFormatError
 
 ROOT = Path(__file__).resolve().parents[2]
 SHIPPED = ROOT / "models" / "default"
+#: the deep model needs the ``.[deep]`` extra (torch); without it its cases are left out
+HAVE_TORCH = importlib.util.find_spec("torch") is not None
 
 
 def _generic(kind: str, directory: Path) -> Path:
@@ -67,14 +70,17 @@ def seeds(tmp_path_factory: pytest.TempPathFactory) -> dict[str, tuple[Path, Cal
     base = tmp_path_factory.mktemp("seeds")
     model = shutil.copytree(SHIPPED, base / "engine")
     direct = NeuralDirectModel(load_model(SHIPPED))
-    return {"engine": (model, load_model),
-            "nnoe": (_generic("nnoe", base / "nnoe"), load_model_dir),
-            "deep": (_generic("deep", base / "deep"), load_model_dir),
-            "controller": (_controller(base / "controller"),
-                           lambda d: load_controller(d, direct))}
+    kinds = {"engine": (model, load_model),
+             "nnoe": (_generic("nnoe", base / "nnoe"), load_model_dir),
+             "controller": (_controller(base / "controller"),
+                            lambda d: load_controller(d, direct))}
+    if HAVE_TORCH:
+        kinds["deep"] = (_generic("deep", base / "deep"), load_model_dir)
+    return kinds
 
 
-KINDS = st.sampled_from(["engine", "nnoe", "deep", "controller"])
+KINDS = st.sampled_from([k for k in ("engine", "nnoe", "deep", "controller")
+                         if HAVE_TORCH or k != "deep"])
 
 
 def _header_name(directory: Path) -> str:
@@ -182,6 +188,7 @@ def test_intact_seed_loads(tmp_path: Path, seeds, kind: str, data: st.DataObject
     assert _load(loader, _case(tmp_path, seed)) is not None
 
 
+@pytest.mark.skipif(not HAVE_TORCH, reason="the deep model needs the .[deep] extra (torch)")
 @pytest.mark.parametrize("key", ["hidden", "n_lag", "nx"])
 def test_a_huge_deep_structure_is_refused_before_allocating(tmp_path: Path, seeds,
                                                            key: str) -> None:
