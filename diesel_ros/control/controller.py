@@ -404,7 +404,11 @@ class NeuralController:
 
     def _learning_signals(self, speed: float, op_hat: float, d_op: float,
                           refs: ReferenceWindow) -> tuple[float, float, float, float, float]:
-        """(dR/dT(k-1), e_y, c_y, e_z, c_z) of :meth:`_learn`, for the compiled step."""
+        """(dR/dT(k-1), e_y, c_y, e_z, c_z): eq. (21)'s errors and sensitivities of sample k.
+
+        One place for both routes (:meth:`_learn`, the numpy reference, and the compiled
+        step whose direct model is not packed), so they cannot drift apart.
+        """
         d_speed = float(self.model.speed_sensitivity(self._history))
         if not math.isfinite(d_speed):
             self.model_faults += 1
@@ -476,19 +480,11 @@ class NeuralController:
     def _learn(self, speed: float, op_hat: float, d_op: float,
                refs: ReferenceWindow) -> _Learning:
         """Part (a): eq. (21) for T(k-1), with the errors and Jacobians of sample k."""
-        d_speed = float(self.model.speed_sensitivity(self._history))
-        if not math.isfinite(d_speed):
-            self.model_faults += 1
-            d_speed = 0.0
-        e_y = (refs.speed - speed) * self._inv_speed
-        e_z = (refs.opacity - op_hat) * self._inv_opacity
-        if self._excess_only and e_z > 0.0:
-            e_z = 0.0
+        d_speed, e_y, c_y, e_z, c_z = self._learning_signals(speed, op_hat, d_op, refs)
         g = self._grad_prev  # dU(k-1)/dW
         # Psi_y = c_y g with c_y = -dR(k)/dT(k-1); Psi_z = c_z g, c_z = -dOp_hat/dT(k-1)
-        result = update_eq21_along(self.net.w, self._S, g, e_y, -d_speed * self._inv_speed,
-                                   e_z, -d_op * self._inv_opacity, 1.0, self._eta_op,
-                                   self.config.learning)
+        result = update_eq21_along(self.net.w, self._S, g, e_y, c_y, e_z, c_z, 1.0,
+                                   self._eta_op, self.config.learning)
         update_norm, updated = self._apply(result, g)
         return _Learning(d_speed, e_y * e_y, self._eta_op * e_z * e_z, update_norm, updated)
 
