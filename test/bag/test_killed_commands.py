@@ -24,9 +24,10 @@ from pathlib import Path
 
 import pytest
 
-from diesel_ros.bag import bag_directories, read_signals
+from diesel_ros.bag import bag_directories, bag_info, read_signals
 from diesel_ros.cli import main
 from diesel_ros.system.share import default_model
+from diesel_ros.topics import SIGNAL_OF_TOPIC
 
 ROOT = Path(__file__).resolve().parents[2]
 PROGRESS = re.compile(r"^(?P<label>.*): (?P<done>\d+)/(?P<total>\d+) \(\d+ %\)$")
@@ -85,12 +86,24 @@ def _recover(out: Path, capsys: pytest.CaptureFixture[str]) -> dict[Path, int]:
     code = main(["bag", "recover", str(out)])
     captured = capsys.readouterr()
     assert code == 0, captured.err
-    return {bag: read_signals(bag).n_samples for bag in bag_directories(out)}
+    return {bag: _samples(bag) for bag in bag_directories(out)}
+
+
+def _samples(bag: Path) -> int:
+    """The complete samples of ``bag``; 0 when it was killed before its first chunk.
+
+    A command that records several bags in turn (``compare``) may be killed just after
+    opening the next one: recovery rightly leaves that bag empty, and ``read_signals``
+    refuses a bag with nothing on the signal topics.
+    """
+    if not any(t.count for t in bag_info(bag).topics if t.name in SIGNAL_OF_TOPIC):
+        return 0
+    return read_signals(bag).n_samples
 
 
 def _closed_bags(out: Path) -> dict[Path, int]:
     """Bags that were closed before the kill (metadata.yaml written), with their samples."""
-    return {bag: read_signals(bag).n_samples for bag in bag_directories(out)
+    return {bag: _samples(bag) for bag in bag_directories(out)
             if (bag / "metadata.yaml").is_file()}
 
 
