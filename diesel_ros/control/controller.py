@@ -40,6 +40,8 @@ from typing import Any, NamedTuple
 
 import numpy as np
 
+from diesel_ros.fixed_order import dot
+
 from .direct_model import DirectModel
 from .errors import ControlConfigError, ControlInputError
 from .history import SignalHistory
@@ -505,7 +507,7 @@ class NeuralController:
         w_new, self._S, self._trace_p = result
         dw = w_new - self.net.w
         self.net.w[:] = w_new
-        return math.sqrt(float(dw @ dw)), True
+        return math.sqrt(dot(dw, dw)), True
 
     def _command(self, k: int, speed: float, op_hat: float,
                  refs: ReferenceWindow) -> tuple[float, float, bool]:

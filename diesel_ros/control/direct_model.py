@@ -30,6 +30,8 @@ from typing import Any, Protocol, runtime_checkable
 
 import numpy as np
 
+from diesel_ros.fixed_order import dot
+
 from .errors import ModelInterfaceError
 from .history import SIGNALS, SignalHistory
 
@@ -217,7 +219,7 @@ class NeuralDirectModel:
                     s[i] = now_sens[name]
             if s.any():
                 g = np.asarray(net.regressor_gradient(phi), dtype=float)
-                pred_sens.append(float(g @ s))
+                pred_sens.append(dot(g, s))
             else:
                 pred_sens.append(0.0)
         return predicted[-1], pred_sens[-1]

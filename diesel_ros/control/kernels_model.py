@@ -24,6 +24,8 @@ from typing import Any
 
 import numpy as np
 
+from diesel_ros.fixed_order import matvec
+
 from .direct_model import KIND_FIXED as _FIXED
 from .direct_model import KIND_MEASURED_NOW as _MEASURED_NOW
 from .direct_model import KIND_PRED as _PRED
@@ -146,7 +148,7 @@ def _raw_net(net: Any) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, 
         W1, w2 = np.asarray(weights["W1"], float), np.asarray(weights["w2"], float)
         A = W1[:, :-1] / s
         y_s, y_m = float(scaling["y_std"]), float(scaling["y_mean"])
-        return A, W1[:, -1] - A @ m, y_s * w2[:-1], np.zeros(A.shape[1]), \
+        return A, W1[:, -1] - matvec(A, m), y_s * w2[:-1], np.zeros(A.shape[1]), \
             y_s * float(w2[-1]) + y_m
     return None
 

@@ -16,6 +16,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from diesel_ros.fixed_order import gram, solve
+
 from .errors import ControlConfigError
 
 #: Names of the five inputs of eq. (23), in order.
@@ -165,8 +167,10 @@ class ControllerNetwork:
         x = rng.uniform(-1.5, 1.5, (400, self.n_inputs))
         target = c.init_command + c.init_gain * (x[:, 0] - x[:, 1]) + c.init_feedforward * x[:, 0]
         feats = np.hstack([np.tanh(np.einsum("ij,kj->ik", x, W1) + b1), np.ones((len(x), 1))])
-        ridge = 1e-3 * np.eye(feats.shape[1])
-        sol = np.linalg.solve(feats.T @ feats + ridge, feats.T @ target)
+        # In a fixed order, not BLAS: the initial weights, and so every run that learns
+        # from them, are the same bits whatever kernel OpenBLAS picks (fixed_order.py).
+        normal, rhs = gram(feats, target)
+        sol = solve(normal + 1e-3 * np.eye(feats.shape[1]), rhs)
         w2[:] = sol[:-1]
         b2[:] = sol[-1]
 

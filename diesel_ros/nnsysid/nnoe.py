@@ -25,6 +25,8 @@ from typing import Any
 
 import numpy as np
 
+from diesel_ros.fixed_order import dot, matvec, vecmat
+
 from . import mlp
 from .blas import on_one_blas_thread
 from .errors import IdentificationError, NotFittedError
@@ -502,7 +504,7 @@ class NNOE:
             s = np.concatenate([np.full(na, float(sc["y_std"])), np.repeat(sc["u_std"], nb)])
             W1, w2 = self.weights_["W1"], self.weights_["w2"]
             W1raw = W1[:, :-1] / s
-            b1raw = W1[:, -1] - W1raw @ m
+            b1raw = W1[:, -1] - matvec(W1raw, m)
             y_s, y_m = float(sc["y_std"]), float(sc["y_mean"])
             self._raw = (W1raw, b1raw, y_s * w2[:-1], y_s * float(w2[-1]) + y_m)
         return self._raw
@@ -528,16 +530,20 @@ class NNOE:
         return phi
 
     def predict_step(self, phi: np.ndarray) -> float:
-        """y(t) = F(phi(t)) for a raw (unnormalised) regressor vector."""
+        """y(t) = F(phi(t)) for a raw (unnormalised) regressor vector.
+
+        One sample of a plant or a controller's model: its products run in a fixed order
+        (:mod:`diesel_ros.fixed_order`), so a closed loop through it gives the same bits
+        whatever BLAS kernel the machine picks.
+        """
         W1, b1, w2, b2 = self._raw_weights()
-        return float(w2 @ np.tanh(W1 @ phi + b1) + b2)
+        return dot(w2, np.tanh(matvec(W1, phi) + b1)) + b2
 
     def regressor_gradient(self, phi: np.ndarray) -> np.ndarray:
         """The gradient d y(t) / d phi(t) in raw units, in phi's order."""
         W1, b1, w2, _ = self._raw_weights()
-        h = np.tanh(W1 @ phi + b1)
-        grad: np.ndarray = (w2 * (1.0 - h * h)) @ W1
-        return grad
+        h = np.tanh(matvec(W1, phi) + b1)
+        return vecmat(w2 * (1.0 - h * h), W1)
 
     def __repr__(self) -> str:
         return (
