@@ -12,6 +12,7 @@ import argparse
 import os
 import sys
 from pathlib import Path
+from typing import Any
 
 from diesel_ros.cli._run import (
     CommandError,
@@ -56,10 +57,43 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
     p.add_argument("--pretrain-cache", type=Path, default=None,
                    help="directory caching the DAgger data sets (default: "
                         "$XDG_CACHE_HOME/diesel_ros/pretraining, else ~/.cache/...)")
+    p.add_argument("--adapt", action="store_true",
+                   help="NN_U keeps learning online while it is evaluated (from its trained "
+                        "weights, each profile afresh), as the controller node does; "
+                        "default: evaluated with frozen weights")
+    p.add_argument("--eta-op", type=float, nargs="+", default=None, metavar="ETA",
+                   help="NN_U's eta_Op grid (default 0 0.2 0.5 1 3 10)")
     p.add_argument("--no-cross-check", action="store_true",
                    help="skip re-running one job per plant and controller through the nodes")
     add_force(p)
     p.set_defaults(func=guarded(run))
+
+
+def _config_options(args: argparse.Namespace) -> dict[str, Any]:
+    """The CompareConfig fields the options set, every option checked first."""
+    check_number("--workers", args.workers, lo=1, hi=256)
+    if args.seeds is not None:
+        check_number("--seeds", args.seeds, lo=1, hi=1000)
+    check_scheduler(args.scheduler)
+    if not (args.model / "model.json").is_file():
+        raise CommandError(f"--model {args.model} is not a model directory (no model.json)")
+    kw: dict[str, Any] = {
+        "plants": tuple(args.plants), "workers": args.workers, "scheduler": args.scheduler,
+        "noise": not args.no_noise, "profile_dir": args.profile_dir,
+        "route": args.route, "cross_check": not args.no_cross_check, "law": args.law,
+        "pretrain": args.pretrain, "adapt": args.adapt,
+        "pretrain_cache": None if args.pretrain_cache is None else args.pretrain_cache.absolute()}
+    if args.seeds is not None:
+        kw["seeds"] = args.seeds
+    if args.eta_op is not None:
+        for eta in args.eta_op:
+            check_number("--eta-op", eta, lo=0.0, hi=1e6)
+        kw["eta_op"] = tuple(sorted(set(args.eta_op)))
+    if args.profile_dir is not None:
+        if not args.profile_dir.is_dir():
+            raise CommandError(f"--profile-dir {args.profile_dir} is not a directory")
+        kw["profile_dir"] = args.profile_dir.absolute()
+    return kw
 
 
 def run(args: argparse.Namespace) -> int:
@@ -67,23 +101,7 @@ def run(args: argparse.Namespace) -> int:
     from diesel_ros.system.compare import CompareConfig, run_compare
     from diesel_ros.system.compare_report import format_table
 
-    check_number("--workers", args.workers, lo=1, hi=256)
-    if args.seeds is not None:
-        check_number("--seeds", args.seeds, lo=1, hi=1000)
-    check_scheduler(args.scheduler)
-    if not (args.model / "model.json").is_file():
-        raise CommandError(f"--model {args.model} is not a model directory (no model.json)")
-    kw = {"plants": tuple(args.plants), "workers": args.workers, "scheduler": args.scheduler,
-          "noise": not args.no_noise, "profile_dir": args.profile_dir,
-          "route": args.route, "cross_check": not args.no_cross_check, "law": args.law,
-          "pretrain": args.pretrain,
-          "pretrain_cache": None if args.pretrain_cache is None else args.pretrain_cache.absolute()}
-    if args.seeds is not None:
-        kw["seeds"] = args.seeds
-    if args.profile_dir is not None:
-        if not args.profile_dir.is_dir():
-            raise CommandError(f"--profile-dir {args.profile_dir} is not a directory")
-        kw["profile_dir"] = args.profile_dir.absolute()
+    kw = _config_options(args)
     model = args.model.absolute()
     with SafeInterrupt(), recording_directory(args.out, args.force) as out:
         cfg = (CompareConfig.quick(model, out, **kw) if args.quick

@@ -94,6 +94,9 @@ class CompareConfig:
     #: the DAgger data sets' cache; None: $XDG_CACHE_HOME (else ~/.cache)/diesel_ros/pretraining
     pretrain_cache: Path | None = None
     pretrain_size: tuple[int, int] = (8, 2)  #: DAgger's random profiles and rounds
+    #: NN_U keeps learning (eq. (21)) during its evaluation runs, as the controller node
+    #: does by default, each profile from the trained weights; False: frozen weights
+    adapt: bool = False
     report: Callable[[str], None] = field(default_factory=Progress)  #: lines or a bar
 
     @classmethod
@@ -211,7 +214,8 @@ def _jobs(cfg: CompareConfig, base: Job, gains: tuple[float, float]) -> list[Job
                 for seed in seeds_for(cfg, plant, controller):
                     job = replace(base, plant=plant, controller=controller, value=float(value),
                                   seed=seed, gains=gains, extra=extra,
-                                  pretrain=cfg.pretrain and controller == "neural")
+                                  pretrain=cfg.pretrain and controller == "neural",
+                                  adapt=cfg.adapt and controller == "neural")
                     jobs.append(with_out(job, cfg.out / "runs"))
     # the longest first (NN_U trains), so the pool is not left waiting on a straggler
     return sorted(jobs, key=lambda j: j.controller != "neural")
@@ -322,6 +326,7 @@ def run_compare(cfg: CompareConfig) -> dict[str, Any]:
               "seeds": cfg.seeds, "noise": cfg.noise, "route": cfg.route,
               "law": cfg.law or _default_law(),
               "pretrained": cfg.pretrain, "pretraining": pretraining,
+              "adapting": cfg.adapt,
               "cross_check": checks}
     from diesel_ros.system.compare_report import draw_fronts
 

@@ -74,6 +74,9 @@ class Job:
     pretrain: bool = False
     pretrain_cache: str = ""  #: directory of the cached DAgger data sets ("" = none)
     pretrain_size: tuple[int, int] = (8, 2)  #: DAgger's random profiles and rounds
+    #: NN_U keeps learning by eq. (21) while it is evaluated, each profile from the trained
+    #: weights and P (the node's default); False: evaluated with frozen weights
+    adapt: bool = False
 
     @property
     def knob(self) -> str:
@@ -163,14 +166,18 @@ def train_neural(job: Job) -> tuple[Path | None, list[float]]:
 
 
 def evaluate(job: Job, name: str, path: str, weights: Any) -> dict[str, Any]:
-    """One frozen run of ``job`` on a profile, recorded to a bag; metrics from the bag."""
+    """One run of ``job`` on a profile, recorded to a bag; metrics from the bag.
+
+    NN_U starts from the trained ``weights`` (and their P), frozen or, with
+    ``job.adapt``, learning on.
+    """
     from diesel_ros.bag import read_signals
     from diesel_ros.control import closed_loop_metrics
 
     bag = Path(job.out) / name / "bag"
     kw: dict[str, Any] = {"bag": bag}
     if job.controller == "neural":
-        kw.update(eta_op=job.value, learning=False, weights=weights)
+        kw.update(eta_op=job.value, learning=job.adapt, weights=weights)
     elif job.controller == "nmpc":
         kw.update(opacity_weight=job.value)
     spec = _spec(job, path, job.controller, **kw)
@@ -367,6 +374,20 @@ def _core_neural(job: Job) -> tuple[Any, list[float]]:
     return ctrl, history
 
 
+def _adapting(job: Job) -> Any:
+    """NN_U as the nodes route evaluates it with ``adapt``: reloaded, learning on.
+
+    Reloaded from what training saved (weights and P), once per profile, so no profile
+    starts from what another one taught it, and the run is the node's bit for bit.
+    """
+    from diesel_ros.control import load_controller
+    from diesel_ros.control.direct_model import NeuralDirectModel
+
+    ctrl = load_controller(Path(job.out) / "controller", NeuralDirectModel(_model(job)))
+    ctrl.learning = True
+    return ctrl
+
+
 def evaluate_core(job: Job, name: str, path: str, controller: Any) -> dict[str, Any]:
     """One run of ``job`` on a profile through the ROS-free core; metrics from the trace."""
     from diesel_ros.control import closed_loop_metrics
@@ -375,6 +396,8 @@ def evaluate_core(job: Job, name: str, path: str, controller: Any) -> dict[str, 
     profile = load_profile(path)
     if controller is None:
         controller = _core_controller(job, profile)
+    elif job.adapt and job.controller == "neural":
+        controller = _adapting(job)
     started = time.perf_counter()
     run = run_closed_loop(_core_plant(job, profile), controller, profile)
     wall = time.perf_counter() - started
@@ -429,7 +452,7 @@ def run_job(job: Job) -> list[dict[str, Any]]:
         if history:
             rec.update(training_passes=len(history), training_criterion=history)
         if job.controller == "neural":
-            rec.update(pretrained=job.pretrain)
+            rec.update(pretrained=job.pretrain, adapting=job.adapt)
         if job.controller == "baseline":
             rec.update(kp=job.gains[0], ti=job.gains[1])
         records.append(rec)

@@ -186,3 +186,43 @@ def test_core_route_runs_the_nmpc_settings_a_job_carries() -> None:
     assert cfg.max_solve_time is None  # offline: no wall-clock budget, whatever was asked
     with pytest.raises(ValueError, match="horizn"):
         nmpc_config(job, 0.25, {"horizn": 12})
+
+
+def _neural_job(tmp_path: Path, adapt: bool, evaluate: tuple[str, ...], route: str = "core"):
+    from diesel_ros.system.compare_jobs import Job
+
+    profiles = tmp_path / "profiles"
+    if not profiles.exists():
+        _short_profiles(profiles)
+        step = "initial_speed: {0}\nsegments:\n  - {{hold: 0.5}}\n  - {{step: {1}, hold: 2.5}}\n"
+        (profiles / "down.yaml").write_text(step.format(1600, 1100))
+    out = tmp_path / f"{route}_{int(adapt)}_{'_'.join(evaluate)}"
+    return Job(plant="physics", controller="neural", value=3.0, seed=0, model=str(MODEL),
+               out=str(out), evaluate=tuple((n, str(profiles / f"{n}.yaml")) for n in evaluate),
+               train=("training", str(profiles / "training.yaml")), delay=4, noise=False,
+               passes=(1, 1, 0.02), route=route, adapt=adapt)
+
+
+def test_adapt_keeps_nn_u_learning_on_each_profile_afresh(tmp_path) -> None:
+    """--adapt: NN_U learns while evaluated, every profile from the trained weights."""
+    from diesel_ros.system.compare_jobs import run_job
+
+    frozen = run_job(_neural_job(tmp_path, False, ("fig11", "down")))
+    adapting = run_job(_neural_job(tmp_path, True, ("fig11", "down")))
+    assert [r["adapting"] for r in frozen + adapting] == [False, False, True, True]
+    for a, b in zip(frozen, adapting, strict=True):
+        assert a["speed_rmse"] != b["speed_rmse"]  # it did learn
+        assert a["training_criterion"] == b["training_criterion"]  # the same training
+    # "down" after "fig11" is "down" alone: no profile starts from what another taught
+    alone = run_job(_neural_job(tmp_path, True, ("down",)))
+    assert alone[0]["speed_rmse"] == adapting[1]["speed_rmse"]
+    assert alone[0]["opacity_excess"] == adapting[1]["opacity_excess"]
+
+
+def test_adapt_runs_the_same_through_the_nodes(tmp_path, ros_env) -> None:
+    """The core's adapting evaluation is the controller node's, to the cross-check's 1e-9."""
+    from diesel_ros.system.compare_jobs import cross_check, run_job
+
+    core = run_job(_neural_job(tmp_path, True, ("fig11",)))
+    nodes = run_job(_neural_job(tmp_path, True, ("fig11",), route="nodes"))
+    assert cross_check(core, nodes)["equal"], cross_check(core, nodes)
