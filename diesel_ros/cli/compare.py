@@ -57,12 +57,12 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
     p.add_argument("--pretrain-cache", type=Path, default=None,
                    help="directory caching the DAgger data sets (default: "
                         "$XDG_CACHE_HOME/diesel_ros/pretraining, else ~/.cache/...)")
-    p.add_argument("--adapt", action="store_true",
-                   help="NN_U keeps learning online while it is evaluated (from its trained "
-                        "weights, each profile afresh), as the controller node does; "
-                        "default: evaluated with frozen weights")
+    p.add_argument("--frozen", action="store_true",
+                   help="evaluate NN_U with the weights it trained, frozen; default: it "
+                        "keeps learning online while evaluated (each profile from the "
+                        "trained weights), as the controller node does")
     p.add_argument("--eta-op", type=float, nargs="+", default=None, metavar="ETA",
-                   help="NN_U's eta_Op grid (default 0 0.2 0.5 1 3 10)")
+                   help="NN_U's eta_Op grid (default 0 0.2 0.5 1 3 10 30)")
     p.add_argument("--no-cross-check", action="store_true",
                    help="skip re-running one job per plant and controller through the nodes")
     add_force(p)
@@ -81,7 +81,7 @@ def _config_options(args: argparse.Namespace) -> dict[str, Any]:
         "plants": tuple(args.plants), "workers": args.workers, "scheduler": args.scheduler,
         "noise": not args.no_noise, "profile_dir": args.profile_dir,
         "route": args.route, "cross_check": not args.no_cross_check, "law": args.law,
-        "pretrain": args.pretrain, "adapt": args.adapt,
+        "pretrain": args.pretrain, "adapt": not args.frozen,
         "pretrain_cache": None if args.pretrain_cache is None else args.pretrain_cache.absolute()}
     if args.seeds is not None:
         kw["seeds"] = args.seeds

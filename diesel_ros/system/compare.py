@@ -73,7 +73,7 @@ class CompareConfig:
     out: Path
     plants: tuple[str, ...] = ("neural", "physics")
     seeds: int = 10
-    eta_op: tuple[float, ...] = (0.0, 0.2, 0.5, 1.0, 3.0, 10.0)
+    eta_op: tuple[float, ...] = (0.0, 0.2, 0.5, 1.0, 3.0, 10.0, 30.0)
     lambda_min: tuple[float, ...] = (0.0, 1.1, 1.2, 1.3, 1.4, 1.5)  #: 0: no limiter
     opacity_weight: tuple[float, ...] = (0.0, 0.3, 3.0, 30.0)
     kp_grid: tuple[float, ...] = (1e-3, 1.5e-3, 2e-3, 3e-3)
@@ -95,8 +95,9 @@ class CompareConfig:
     pretrain_cache: Path | None = None
     pretrain_size: tuple[int, int] = (8, 2)  #: DAgger's random profiles and rounds
     #: NN_U keeps learning (eq. (21)) during its evaluation runs, as the controller node
-    #: does by default, each profile from the trained weights; False: frozen weights
-    adapt: bool = False
+    #: does by default, each profile from the trained weights and P; False: evaluated with
+    #: frozen weights (``--frozen``: what it learned on the training profile, alone)
+    adapt: bool = True
     report: Callable[[str], None] = field(default_factory=Progress)  #: lines or a bar
 
     @classmethod

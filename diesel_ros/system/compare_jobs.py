@@ -76,7 +76,7 @@ class Job:
     pretrain_size: tuple[int, int] = (8, 2)  #: DAgger's random profiles and rounds
     #: NN_U keeps learning by eq. (21) while it is evaluated, each profile from the trained
     #: weights and P (the node's default); False: evaluated with frozen weights
-    adapt: bool = False
+    adapt: bool = True
 
     @property
     def knob(self) -> str:

@@ -204,10 +204,10 @@ def _neural_job(tmp_path: Path, adapt: bool, evaluate: tuple[str, ...], route: s
 
 
 def test_adapt_keeps_nn_u_learning_on_each_profile_afresh(tmp_path) -> None:
-    """--adapt: NN_U learns while evaluated, every profile from the trained weights."""
+    """By default NN_U learns while evaluated, every profile from the trained weights."""
     from diesel_ros.system.compare_jobs import run_job
 
-    frozen = run_job(_neural_job(tmp_path, False, ("fig11", "down")))
+    frozen = run_job(_neural_job(tmp_path, False, ("fig11", "down")))  # --frozen
     adapting = run_job(_neural_job(tmp_path, True, ("fig11", "down")))
     assert [r["adapting"] for r in frozen + adapting] == [False, False, True, True]
     for a, b in zip(frozen, adapting, strict=True):
