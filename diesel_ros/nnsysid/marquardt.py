@@ -26,7 +26,7 @@ from typing import Any, Protocol
 
 import numpy as np
 
-from .blas import on_one_blas_thread
+from .blas import on_one_blas_thread, one_blas_thread
 
 
 class LeastSquaresProblem(Protocol):
@@ -150,49 +150,111 @@ def marquardt(
     Raises:
         FloatingPointError: W is not finite at ``theta0``.
     """
-    theta = np.array(theta0, dtype=float)
-    D = np.broadcast_to(np.asarray(decay, dtype=float), (theta.size,)).copy()
-    point = _evaluate(problem, theta, D)
-    if not np.isfinite(point.crit):
-        raise FloatingPointError("criterion is not finite at the starting point")
-    J = problem.jacobian(point.theta, point.cache)
-    lam = float(lambda0)
-    history = [point.crit]
-    n_iter = n_accepted = slow = 0
-    step: _Step | None = None
-    while True:
-        if step is None:
-            step = _Step(J, point, D)
-            if float(np.max(np.abs(step.G))) < grad_tol:
-                stop = "gradient"
+    run = Marquardt(problem, theta0, decay=decay, lambda0=lambda0, lambda_max=lambda_max,
+                    grad_tol=grad_tol, crit_tol=crit_tol, rel_tol=rel_tol, patience=patience)
+    return run.run(max_iter)
+
+
+class Marquardt:
+    """One Levenberg-Marquardt minimisation that can stop at a budget and go on later.
+
+    ``run(k)`` iterates until ``k`` trial steps have been taken in all (or another stop
+    test ends the minimisation for good); a later ``run(m)`` with ``m > k`` continues
+    from the very state it stopped in (point, damping, patience count, diagonalised
+    system), so ``run(k)`` then ``run(m)`` gives the same bits as ``run(m)`` alone. That
+    is what lets :class:`~.nnoe.NNOE` screen several starts for a few steps and finish
+    only the best one. :func:`marquardt` is ``Marquardt(...).run(max_iter)``; the
+    arguments are its own. The problem must not be used by another minimisation in
+    between (an output-error problem remembers its last accepted point: give each
+    minimisation its own ``fork()``).
+
+    Raises:
+        FloatingPointError: W is not finite at ``theta0``.
+    """
+
+    def __init__(
+        self,
+        problem: LeastSquaresProblem,
+        theta0: np.ndarray,
+        *,
+        decay: np.ndarray | float = 0.0,
+        lambda0: float = 1.0,
+        lambda_max: float = 1e8,
+        grad_tol: float = 1e-7,
+        crit_tol: float = 0.0,
+        rel_tol: float = 1e-7,
+        patience: int = 5,
+    ) -> None:
+        self.problem = problem
+        self._tests = (float(lambda_max), float(grad_tol), float(crit_tol), float(rel_tol),
+                       int(patience))
+        theta = np.array(theta0, dtype=float)
+        self._D = np.broadcast_to(np.asarray(decay, dtype=float), (theta.size,)).copy()
+        with one_blas_thread():
+            self._point = _evaluate(problem, theta, self._D)
+            if not np.isfinite(self._point.crit):
+                raise FloatingPointError("criterion is not finite at the starting point")
+            self._J = problem.jacobian(self._point.theta, self._point.cache)
+        self._lam = float(lambda0)
+        self._history = [self._point.crit]
+        self._n_iter = self._n_accepted = self._slow = 0
+        self._step: _Step | None = None
+        self._stop = ""  # why it stopped last; final unless "max_iter"
+
+    @property
+    def criterion(self) -> float:
+        """W at the current (last accepted) point."""
+        return self._point.crit
+
+    @property
+    def finished(self) -> bool:
+        """True when a test other than the trial budget ended it: more budget does nothing."""
+        return self._stop not in ("", "max_iter")
+
+    @on_one_blas_thread
+    def run(self, max_iter: int) -> MarquardtResult:
+        """Iterate until ``max_iter`` trial steps in all, or another stop; the result so far."""
+        lambda_max, grad_tol, crit_tol, rel_tol, patience = self._tests
+        problem, D = self.problem, self._D
+        point, J, lam, step = self._point, self._J, self._lam, self._step
+        n_iter, n_accepted, slow = self._n_iter, self._n_accepted, self._slow
+        history = self._history
+        stop = self._stop
+        while not self.finished:  # (self._stop is only written after the loop)
+            if step is None:
+                step = _Step(J, point, D)
+                if float(np.max(np.abs(step.G))) < grad_tol:
+                    stop = "gradient"
+                    break
+            stop = _limit_reached(point.crit <= crit_tol, n_iter >= max_iter, lam > lambda_max)
+            if stop:
                 break
-        stop = _limit_reached(point.crit <= crit_tol, n_iter >= max_iter, lam > lambda_max)
-        if stop:
-            break
-        n_iter += 1
-        h, predicted = step.solve(lam)
-        trial = _evaluate(problem, point.theta + h, D)
-        lam = _damping(lam, _gain_ratio(point.crit, trial.crit, predicted))
-        if np.isfinite(trial.crit) and trial.crit < point.crit:  # accept the step
-            slow = slow + 1 if point.crit - trial.crit < rel_tol * point.crit else 0
-            point, step = trial, None
-            J = problem.jacobian(point.theta, point.cache)
-            n_accepted += 1
-            history.append(point.crit)
-            if slow >= patience:
-                stop = "relative_decrease"
-                break
-    return MarquardtResult(
-        theta=point.theta,
-        criterion=point.crit,
-        sse=point.sse,
-        residuals=point.e,
-        jacobian=J,
-        n_iter=n_iter,
-        n_accepted=n_accepted,
-        stop_reason=stop,
-        history=history,
-    )
+            n_iter += 1
+            h, predicted = step.solve(lam)
+            trial = _evaluate(problem, point.theta + h, D)
+            lam = _damping(lam, _gain_ratio(point.crit, trial.crit, predicted))
+            if np.isfinite(trial.crit) and trial.crit < point.crit:  # accept the step
+                slow = slow + 1 if point.crit - trial.crit < rel_tol * point.crit else 0
+                point, step = trial, None
+                J = problem.jacobian(point.theta, point.cache)
+                n_accepted += 1
+                history.append(point.crit)
+                if slow >= patience:
+                    stop = "relative_decrease"
+                    break
+        self._point, self._J, self._lam, self._step = point, J, lam, step
+        self._n_iter, self._n_accepted, self._slow, self._stop = n_iter, n_accepted, slow, stop
+        return MarquardtResult(
+            theta=point.theta,
+            criterion=point.crit,
+            sse=point.sse,
+            residuals=point.e,
+            jacobian=J,
+            n_iter=n_iter,
+            n_accepted=n_accepted,
+            stop_reason=stop,
+            history=list(history),
+        )
 
 
 def _limit_reached(criterion: bool, iterations: bool, damping: bool) -> str:

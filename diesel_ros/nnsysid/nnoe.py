@@ -13,7 +13,10 @@ Training, as NNSYSID does it: each restart draws random weights, fits them first
 NARX model (one step ahead, measured outputs in the regressor: a static, well-conditioned
 least-squares problem), then refines them as an OE model with Levenberg-Marquardt using
 the true gradient through the recursion (:func:`.problems.nnoe_sensitivities`). The best
-restart, by criterion, is kept.
+restart, by criterion, is kept. With several restarts, each is screened first (its NARX
+start and ``screen_iter`` OE steps) and only the best of them goes on to ``max_iter``:
+most of a start's work is its OE refinement, and a start that is behind after a few
+steps rarely ends ahead (see :meth:`NNOE.fit_segments`).
 """
 
 from __future__ import annotations
@@ -29,7 +32,7 @@ from . import mlp
 from .blas import on_one_blas_thread
 from .errors import IdentificationError, NotFittedError
 from .fpe import effective_parameters, fpe
-from .marquardt import MarquardtResult, marquardt
+from .marquardt import Marquardt, MarquardtResult, marquardt
 from .problems import NarxProblem, OutputErrorProblem, input_regressors, max_lag
 from .segments import Segment, SegmentsProblem, scaling, training_problems
 
@@ -38,7 +41,11 @@ _Structure = tuple[int, list[int], list[int], int]
 
 #: The constructor's arguments, in order: what get_params returns and set_params takes.
 PARAMS = ("na", "nb", "nk", "hidden", "weight_decay", "seed", "restarts", "init",
-          "narx_iter", "rel_tol")
+          "narx_iter", "rel_tol", "screen_iter")
+
+#: LM trial steps every start of a fit of several gets before only the best goes on
+#: (``screen_iter``'s default; see :meth:`NNOE.fit_segments`).
+SCREEN_ITER = 10
 
 
 def _check_params(m: NNOE) -> None:
@@ -50,6 +57,9 @@ def _check_params(m: NNOE) -> None:
         raise IdentificationError(f"restarts must be an integer of at least 1, got {m.restarts!r}")
     if not _is_int(m.narx_iter) or m.narx_iter < 0:
         raise IdentificationError(f"narx_iter must be a non-negative integer, got {m.narx_iter!r}")
+    if not _is_int(m.screen_iter) or m.screen_iter < 0:
+        raise IdentificationError(
+            f"screen_iter must be a non-negative integer (0: no screening), got {m.screen_iter!r}")
     if not _is_int(m.seed):
         raise IdentificationError(f"seed must be an integer, got {m.seed!r}")
     for name in ("weight_decay", "rel_tol"):
@@ -107,10 +117,14 @@ class NNOE:
         hidden: number of tanh hidden units.
         weight_decay: alpha of the weight-decay term alpha |theta|^2 (normalised units).
         seed: seeds the restarts; the same seed and data give the same model.
-        restarts: number of random starts; the best final criterion wins.
+        restarts: number of random starts; the lowest criterion wins.
         init: "narx" (fit one step ahead first, as NNSYSID) or "random".
         narx_iter: LM iterations for the NARX start.
         rel_tol: LM stops after a few accepted steps each improving less than this.
+        screen_iter: with several restarts, OE trial steps each start gets before the
+            one of lowest criterion alone goes on to ``max_iter`` (the others are
+            dropped); 0 runs every start to ``max_iter`` (the behaviour before
+            screening). One restart is never screened.
     """
 
     def __init__(
@@ -126,6 +140,7 @@ class NNOE:
         init: str = "narx",
         narx_iter: int = 50,
         rel_tol: float = 1e-7,
+        screen_iter: int = SCREEN_ITER,
     ) -> None:
         self.na = na
         self.nb = nb
@@ -137,6 +152,7 @@ class NNOE:
         self.init = init
         self.narx_iter = narx_iter
         self.rel_tol = rel_tol
+        self.screen_iter = screen_iter
         self._raw: tuple[np.ndarray, np.ndarray, np.ndarray, float] | None = None
 
     # ----------------------------------------------------------------- parameters
@@ -220,6 +236,7 @@ class NNOE:
             "init": self.init,
             "narx_iter": int(self.narx_iter),
             "rel_tol": float(self.rel_tol),
+            "screen_iter": int(self.screen_iter),
         }
 
     # ----------------------------------------------------------------- data checks
@@ -283,13 +300,14 @@ class NNOE:
         """Train on inputs ``u`` (N x n_u) and output ``y`` (N,) by output-error LM.
 
         The first ``max_lag`` measured outputs start the simulation; the criterion covers
-        the remaining ``N - max_lag`` samples. The restart of lowest criterion is kept.
+        the remaining ``N - max_lag`` samples. The restart of lowest criterion is kept
+        (after screening, :meth:`fit_segments`).
         The solves run on one BLAS thread (:mod:`.blas`), the caller's limits restored.
 
         Args:
             u: inputs, one column per input (a 1-D array for a single input).
             y: the measured output.
-            max_iter: LM trial steps of the output-error fit, per restart.
+            max_iter: LM trial steps of the output-error fit (of the start that goes on).
 
         Returns:
             ``self``, with the weights and the fit's statistics (``mse_``, ``fpe_``, ...).
@@ -310,6 +328,13 @@ class NNOE:
         no regressor reaches from one record into the next; the scaling is computed over
         all of them together (:mod:`.segments`). One record is exactly :meth:`fit`.
 
+        Restarts: each start gets its NARX fit and ``screen_iter`` OE trial steps; the
+        one of lowest criterion then goes on to ``max_iter`` from the very state it
+        stopped in (:class:`~.marquardt.Marquardt`), so the weights kept are exactly
+        those a full run of that start alone gives, and the others cost
+        ``screen_iter`` steps instead of ``max_iter``. ``restarts_`` lists every start
+        (``"stop": "screened_out"`` for the ones dropped, with their criterion then).
+
         Raises:
             IdentificationError: bad parameters, bad data, a record too short for the
                 structure, fewer residuals than parameters, or a negative ``max_iter``.
@@ -329,15 +354,26 @@ class NNOE:
         if max_iter < 0:
             raise IdentificationError(f"max_iter must be >= 0, got {max_iter}")
         oe, narx, scale = self.training_problems(checked)
-        best: MarquardtResult | None = None
+        restarts, screen = int(self.restarts), int(self.screen_iter)
+        screen = min(screen, max_iter) if restarts > 1 and screen > 0 else max_iter
+        y_std = float(scale["y_std"])
+        best: tuple[Marquardt, int] | None = None
         runs = []
-        for r in range(int(self.restarts)):
-            result, run = self._restart(r, oe, narx, max_iter, float(scale["y_std"]))
-            runs.append(run)
-            if best is None or result.criterion < best.criterion:
-                best = result
+        for r in range(restarts):
+            lm, narx_iters = self._start(r, oe, narx)
+            result = lm.run(screen)
+            runs.append(self._record(r, result, narx_iters, oe.target.size, y_std))
+            if best is None or result.criterion < best[0].criterion:
+                best = (lm, r)  # strict: the first of equal criteria stays
         assert best is not None
-        self._keep(best, scale, M)
+        final = best[0].run(max_iter)
+        for run in runs:
+            if run["restart"] != best[1]:
+                run["stop"] = "screened_out" if screen < max_iter else run["stop"]
+            else:
+                run.update(self._record(best[1], final, run["narx_iter"], oe.target.size,
+                                        y_std))
+        self._keep(final, scale, M)
         self.restarts_ = runs
         self.fit_seconds_ = time.perf_counter() - started
         return self
@@ -355,13 +391,13 @@ class NNOE:
                                      [int(k) for k in self.nk], int(self.hidden))
         return oe, narx, scale
 
-    def _restart(
-        self, r: int, oe: OutputErrorProblem | SegmentsProblem, narx: NarxProblem,
-        max_iter: int, y_std: float,
-    ) -> tuple[MarquardtResult, dict[str, Any]]:
-        """Restart ``r``: random weights, the NARX start, then output-error LM.
+    def _start(
+        self, r: int, oe: OutputErrorProblem | SegmentsProblem, narx: NarxProblem
+    ) -> tuple[Marquardt, int]:
+        """Start ``r``: random weights, the NARX start, and its output-error LM, not run yet.
 
-        ``y_std`` (the output's scale) gives the restart's MSE in output units.
+        The LM gets its own fork of ``oe`` (its own reference trajectory), so it can be
+        run on after other starts ran. Returns it and the NARX fit's trial steps.
         """
         decay = float(self.weight_decay)
         rng = np.random.default_rng([int(self.seed), r])
@@ -370,17 +406,21 @@ class NNOE:
         if self.init == "narx" and self.na > 0 and self.narx_iter > 0:
             start = marquardt(narx, theta0, max_iter=int(self.narx_iter), decay=decay)
             theta0, narx_iters = start.theta, start.n_iter
-        oe.forget_reference()
-        result = marquardt(oe, theta0, max_iter=max_iter, decay=decay, rel_tol=float(self.rel_tol))
-        run = {
+        lm = Marquardt(oe.fork(), theta0, decay=decay, rel_tol=float(self.rel_tol))
+        return lm, narx_iters
+
+    @staticmethod
+    def _record(r: int, result: MarquardtResult, narx_iters: int, M: int,
+                y_std: float) -> dict[str, Any]:
+        """What ``restarts_`` says of start ``r``; ``y_std`` gives its MSE in output units."""
+        return {
             "restart": r,
             "criterion": result.criterion,
-            "mse": result.sse / oe.target.size * y_std**2,
+            "mse": result.sse / M * y_std**2,
             "narx_iter": narx_iters,
             "oe_iter": result.n_iter,
             "stop": result.stop_reason,
         }
-        return result, run
 
     def _keep(self, best: MarquardtResult, scale: dict[str, np.ndarray], M: int) -> None:
         """Install the best restart's weights and its statistics (FPE, history, ...)."""

@@ -15,6 +15,7 @@ record (:func:`newton_trajectory`), which uses the same banded matrix as the gra
 
 from __future__ import annotations
 
+import copy
 from collections.abc import Sequence
 from typing import Any
 
@@ -152,6 +153,16 @@ class OutputErrorProblem:
     def forget_reference(self) -> None:
         """Drop the last accepted point (a new start is not near it)."""
         self._ref = None
+
+    def fork(self) -> OutputErrorProblem:
+        """The same problem (data shared, not copied) with no last accepted point.
+
+        For minimisations that alternate (the screened starts of a fit): each remembers
+        its own reference trajectory, so each goes on exactly as if it ran alone.
+        """
+        twin = copy.copy(self)
+        twin._ref = None
+        return twin
 
     def _input_part(self, theta: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         W1, w2 = mlp.unpack(theta, self.n_inputs, self.hidden)

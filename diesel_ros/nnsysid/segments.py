@@ -39,6 +39,10 @@ class SegmentsProblem:
         for part in self.parts:
             part.forget_reference()
 
+    def fork(self) -> SegmentsProblem:
+        """The same records (data shared) with no last accepted point in any of them."""
+        return SegmentsProblem([part.fork() for part in self.parts])
+
     def residuals(self, theta: np.ndarray) -> tuple[np.ndarray, Any]:
         """Every record's simulation errors, one after the other."""
         pairs = [p.residuals(theta) for p in self.parts]
