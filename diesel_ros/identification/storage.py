@@ -162,6 +162,8 @@ def _network(st: dict[str, Any], where: str) -> NNOE:
             init=str(st.get("init", "narx")),
             narx_iter=int(st.get("narx_iter", 50)),
             rel_tol=float(st.get("rel_tol", 1e-7)),
+            # files from before screening were trained without it: 0 repeats that training
+            screen_iter=int(st.get("screen_iter", 0)),
         ).validate()
     except (IdentificationError, TypeError, ValueError) as exc:
         raise ModelFileError(f"{where}: bad structure ({exc})") from None

@@ -6,12 +6,23 @@ past outputs are computed beforehand, vectorised, into ``C[t, j]`` (input part p
 of hidden unit j), and the loop only adds ``sum_k Wy[j, k] yhat(t-k)``, applies tanh and
 sums the output layer. Plain Python floats beat per-sample numpy calls for networks this
 small (measured: 1.3 us against 2.3 us per sample with 8 units and na = 2; torch 26 us).
+
+A fit runs the same loop compiled by numba (:func:`compiled_recursion`: about 15 us for
+NNSYSID's case of 1 000 samples and 5 units, where the loop in Python takes 1.3 ms and the
+Newton trajectory solve of :mod:`.problems` about 1 ms). It makes the same operations in
+the same order as :func:`simulate_recursion` (no fast-math, so no fused multiply-adds),
+and gives the same bits (test/identification/test_nnoe.py checks). Compilation waits
+for the first fit (numba's import is a quarter of a second a plain ``simulate`` does not
+need) and is kept on disk (``cache=True``; ``make install`` warms it).
 """
 
 from __future__ import annotations
 
+import functools
 import math
-from collections.abc import Sequence
+import os
+from collections.abc import Callable, Sequence
+from typing import Any
 
 import numpy as np
 
@@ -106,3 +117,138 @@ def _any_order(
         past.pop()
         past.insert(0, s)
     return out
+
+
+def _recursion_loop(C: np.ndarray, Wy: np.ndarray, w_out: np.ndarray, b_out: float,
+                    past: np.ndarray, out: np.ndarray) -> None:
+    """:func:`simulate_recursion` in the subset numba compiles; writes ``out`` (M,).
+
+    ``past`` (na,) holds the last na outputs, most recent first, and is overwritten. The
+    sums run in :func:`simulate_recursion`'s order: ``C[t, j] + Wy[j, 0] y1 + Wy[j, 1]
+    y2 ...`` inside the tanh, ``b_out + w_out[0] h_0 + ...`` outside.
+    """
+    M, H = C.shape
+    na = Wy.shape[1]
+    for t in range(M):
+        s = b_out
+        for j in range(H):
+            a = C[t, j]
+            for k in range(na):
+                a += Wy[j, k] * past[k]
+            s += w_out[j] * math.tanh(a)
+        out[t] = s
+        for k in range(na - 1, 0, -1):
+            past[k] = past[k - 1]
+        if na > 0:
+            past[0] = s
+
+
+def _sensitivity_loop(Xu: np.ndarray, past0: np.ndarray, yhat: np.ndarray, W1: np.ndarray,
+                      w2: np.ndarray, psi: np.ndarray) -> None:
+    """The OE Jacobian ``psi`` (M x p, row t = d yhat(t) / d theta), in one pass over t.
+
+    Per sample: the regressor phi(t) = [yhat(t-1) .. yhat(t-na), Xu[t]] (``past0``: the
+    na outputs before the first row, most recent first), the hidden units
+    h = tanh(W1 [phi; 1]), dF/dtheta (dF/dW1[j, k] = w2[j] (1 - h_j^2) phi_k with phi_n = 1,
+    dF/dw2[j] = h_j, dF/dw2[H] = 1, the layout of :func:`.mlp.unpack`), dF/dyhat(t-k) =
+    sum_j w2[j] (1 - h_j^2) W1[j, k-1], and the forward sensitivity equation
+    psi(t) = dF/dtheta(t) + sum_k dF/dyhat(t-k) psi(t-k) (psi = 0 before the first row).
+    The same quantities as :meth:`.problems.OutputErrorProblem.jacobian` computes with
+    numpy and LAPACK's banded solver; the sums run in another order (same to round-off).
+    """
+    M = Xu.shape[0]
+    H = W1.shape[0]
+    n = W1.shape[1] - 1
+    na = past0.shape[0]
+    p = psi.shape[1]
+    split = H * (n + 1)
+    phi = np.empty(n)
+    delta = np.empty(H)
+    dfdy = np.empty(na)
+    for t in range(M):
+        for k in range(na):
+            phi[k] = yhat[t - 1 - k] if t - 1 - k >= 0 else past0[k - t]
+        for k in range(n - na):
+            phi[na + k] = Xu[t, k]
+        row = psi[t]
+        for j in range(H):
+            a = W1[j, n]
+            for k in range(n):
+                a += W1[j, k] * phi[k]
+            h = math.tanh(a)
+            d = w2[j] * (1.0 - h * h)
+            delta[j] = d
+            base = j * (n + 1)
+            for k in range(n):
+                row[base + k] = d * phi[k]
+            row[base + n] = d
+            row[split + j] = h
+        row[p - 1] = 1.0
+        for k in range(na):
+            g = 0.0
+            for j in range(H):
+                g += delta[j] * W1[j, k]
+            dfdy[k] = g
+        for k in range(na):
+            if t - 1 - k >= 0:
+                g = dfdy[k]
+                before = psi[t - 1 - k]
+                for i in range(p):
+                    row[i] += g * before[i]
+
+
+@functools.cache
+def _compiled(name: str) -> Callable[..., Any] | None:
+    """Loop ``name`` of this module compiled by numba (cached on disk); None without
+    numba or with ``DIESEL_ROS_JIT=0``."""
+    if os.environ.get("DIESEL_ROS_JIT", "1") == "0":
+        return None
+    try:
+        import numba
+    except ImportError:  # pragma: no cover - numba is a requirement; keep working without
+        return None
+    loop: Callable[..., Any] = numba.njit(cache=True, nogil=True)(globals()[name])
+    return loop
+
+
+def compiled_sensitivities() -> Callable[..., np.ndarray] | None:
+    """The OE Jacobian of :func:`_sensitivity_loop`, compiled; None where nothing compiles.
+
+    The function returned takes ``(Xu, y_init, yhat, W1, w2)`` (``y_init`` oldest first,
+    as :class:`.problems.OutputErrorProblem` keeps it) and returns psi (M x p, C order).
+    """
+    loop = _compiled("_sensitivity_loop")
+    if loop is None:
+        return None
+
+    def run(Xu: np.ndarray, y_init: np.ndarray, yhat: np.ndarray, W1: np.ndarray,
+            w2: np.ndarray) -> np.ndarray:
+        psi = np.empty((Xu.shape[0], W1.size + w2.size))
+        past0 = np.ascontiguousarray(np.asarray(y_init, dtype=float)[::-1])
+        loop(np.ascontiguousarray(Xu, dtype=float), past0,
+             np.ascontiguousarray(yhat, dtype=float), np.ascontiguousarray(W1, dtype=float),
+             np.ascontiguousarray(w2, dtype=float), psi)
+        return psi
+
+    return run
+
+
+def compiled_recursion() -> Callable[..., np.ndarray] | None:
+    """:func:`simulate_recursion`, compiled; None with ``DIESEL_ROS_JIT=0`` or no numba.
+
+    The first call imports numba and compiles the loop, or loads it from numba's cache.
+    """
+    loop = _compiled("_recursion_loop")
+    if loop is None:
+        return None
+
+    def run(C: np.ndarray, Wy: np.ndarray, w_out: np.ndarray, b_out: float,
+            y_init: Sequence[float] | np.ndarray) -> np.ndarray:
+        na = Wy.shape[1]
+        out = np.empty(C.shape[0])
+        past = np.array([float(v) for v in y_init[:na]], dtype=float)
+        loop(np.ascontiguousarray(C, dtype=float), np.ascontiguousarray(Wy, dtype=float),
+             np.ascontiguousarray(w_out, dtype=float), float(b_out), past, out)
+        return out
+
+    return run

@@ -333,7 +333,8 @@ class NNOE:
         stopped in (:class:`~.marquardt.Marquardt`), so the weights kept are exactly
         those a full run of that start alone gives, and the others cost
         ``screen_iter`` steps instead of ``max_iter``. ``restarts_`` lists every start
-        (``"stop": "screened_out"`` for the ones dropped, with their criterion then).
+        (``"stop": "screened_out"`` for the ones dropped, with their criterion then;
+        ``screen_criterion``: every start's criterion after screening).
 
         Raises:
             IdentificationError: bad parameters, bad data, a record too short for the
@@ -363,6 +364,8 @@ class NNOE:
             lm, narx_iters = self._start(r, oe, narx)
             result = lm.run(screen)
             runs.append(self._record(r, result, narx_iters, oe.target.size, y_std))
+            if screen < max_iter:
+                runs[-1]["screen_criterion"] = result.criterion
             if best is None or result.criterion < best[0].criterion:
                 best = (lm, r)  # strict: the first of equal criteria stays
         assert best is not None

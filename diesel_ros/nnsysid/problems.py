@@ -8,9 +8,10 @@ Two problems share one network and one data set (normalised units):
   outputs, so each output depends on theta also through all earlier ones, and the
   Jacobian is the forward sensitivity of :func:`nnoe_sensitivities`.
 
-The per-sample recursion is the only sequential code (:mod:`._kernels`); near an
-accepted LM point the trajectory is obtained instead by Newton's method on the whole
-record (:func:`newton_trajectory`), which uses the same banded matrix as the gradient.
+The per-sample recursion is the only sequential code (:mod:`._kernels`), compiled by
+numba in a fit. Without numba (or with ``DIESEL_ROS_JIT=0``), near an accepted LM point
+the trajectory is obtained instead by Newton's method on the whole record
+(:func:`newton_trajectory`), which uses the same banded matrix as the gradient.
 """
 
 from __future__ import annotations
@@ -22,7 +23,7 @@ from typing import Any
 import numpy as np
 
 from . import mlp
-from ._kernels import simulate_recursion
+from ._kernels import compiled_recursion, compiled_sensitivities, simulate_recursion
 
 
 def nnoe_sensitivities(dF_dtheta_t: np.ndarray, dF_dy: np.ndarray) -> np.ndarray:
@@ -132,6 +133,11 @@ class OutputErrorProblem:
         hidden: tanh units of the network.
         newton: solve trial trajectories by Newton's method near the last accepted
             point (False: always the recursion).
+        compiled: run the recursion compiled (:func:`._kernels.compiled_recursion`)
+            wherever numba is at hand, and then never Newton's method: the compiled
+            loop is several times faster than a Newton solve and gives the recursion's
+            own bits. What a fit uses (:func:`.segments.training_problems`); the
+            default, False, imports no numba (:meth:`NNOE.simulate`).
     """
 
     def __init__(
@@ -142,13 +148,15 @@ class OutputErrorProblem:
         na: int,
         hidden: int,
         newton: bool = True,
+        compiled: bool = False,
     ) -> None:
         self.Xu, self.target, self.na, self.hidden = Xu, target, na, hidden
         self.y_init = y_init  # the na outputs before the first residual, oldest first
         self.n_inputs = na + Xu.shape[1]
         self.newton = newton and na > 0
+        self.compiled = compiled
         self._ref: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None
-        self.stats = {"newton": 0, "sequential": 0, "sweeps": 0}
+        self.stats = {"newton": 0, "sequential": 0, "sweeps": 0, "compiled": 0}
 
     def forget_reference(self) -> None:
         """Drop the last accepted point (a new start is not near it)."""
@@ -170,11 +178,16 @@ class OutputErrorProblem:
         return C, W1[:, : self.na], w2
 
     def simulate(self, theta: np.ndarray) -> np.ndarray:
-        """Normalised OE simulation: Newton from the predicted trajectory, else sequential."""
+        """Normalised OE simulation: compiled, or Newton from the predicted trajectory, or
+        the recursion in Python."""
         C, Wy, w2 = self._input_part(theta)
         if self.na == 0:
             y_static: np.ndarray = np.tanh(C) @ w2[:-1] + w2[-1]
             return y_static
+        recursion = compiled_recursion() if self.compiled else None
+        if recursion is not None:
+            self.stats["compiled"] += 1
+            return recursion(C, Wy, w2[:-1], float(w2[-1]), self.y_init[::-1])
         if self.newton and self._ref is not None:
             theta_ref, y_ref, psi_ref = self._ref
             y, sweeps = newton_trajectory(
@@ -202,6 +215,12 @@ class OutputErrorProblem:
 
         The point becomes the reference the next trial trajectories start from.
         """
+        sensitivities = compiled_sensitivities() if self.compiled and self.na > 0 else None
+        if sensitivities is not None:
+            W1, w2 = mlp.unpack(theta, self.n_inputs, self.hidden)
+            psi_c = sensitivities(self.Xu, self.y_init, cache, W1, w2)
+            self._ref = (theta.copy(), cache, psi_c)
+            return psi_c
         X = self.regressors(cache)
         Hh = mlp.hidden_activations(theta, X, self.hidden)
         G = mlp.param_gradient_t(theta, X, Hh)

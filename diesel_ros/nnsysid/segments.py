@@ -90,7 +90,8 @@ def training_problems(
         un = (u - scale["u_mean"]) / scale["u_std"]
         yn = (y - float(scale["y_mean"])) / float(scale["y_std"])
         Xu = input_regressors(un, L, nb, nk, 0)
-        oe_parts.append(OutputErrorProblem(Xu, yn[L:], yn[L - na : L], na, hidden))
+        oe_parts.append(OutputErrorProblem(Xu, yn[L:], yn[L - na : L], na, hidden,
+                                           compiled=True))
         narx_rows.append(np.hstack([output_lags(yn, L, na), Xu]))
         narx_target.append(yn[L:])
     narx = NarxProblem(np.vstack(narx_rows), np.concatenate(narx_target), hidden)

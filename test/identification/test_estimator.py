@@ -22,7 +22,8 @@ def test_get_params_returns_the_constructor_arguments_and_set_params_changes_the
              narx_iter=7, rel_tol=1e-5)
     assert m.get_params() == {"na": 2, "nb": (1, 2), "nk": (1, 0), "hidden": 4,
                               "weight_decay": 0.1, "seed": 3, "restarts": 2,
-                              "init": "random", "narx_iter": 7, "rel_tol": 1e-5}
+                              "init": "random", "narx_iter": 7, "rel_tol": 1e-5,
+                              "screen_iter": 10}
     assert NNOE(**m.get_params()).get_params() == m.get_params()
     assert m.set_params(hidden=6, seed=9) is m
     assert (m.hidden, m.seed) == (6, 9)
@@ -89,13 +90,19 @@ def test_the_solves_run_on_one_blas_thread_and_the_callers_limit_comes_back(
         seen.append(_blas_threads())
         return real(*args, **kwargs)
 
+    class Watching(nnoe_module.Marquardt):
+        def run(self, max_iter: int):  # type: ignore[no-untyped-def]
+            seen.append(_blas_threads())
+            return super().run(max_iter)
+
     monkeypatch.setattr(nnoe_module, "marquardt", watching)
+    monkeypatch.setattr(nnoe_module, "Marquardt", Watching)
     u, y = _data()
     with threadpool_limits(2, user_api="blas"):
         assert set(_blas_threads()) == {2}
         NNOE(1, [1], [1], 3, restarts=2).fit(u, y, max_iter=5)
         assert set(_blas_threads()) == {2}, "fit did not restore the caller's BLAS threads"
-    assert len(seen) == 4  # NARX start and OE fit of each of the two restarts
+    assert len(seen) == 5  # NARX start and OE screening of both restarts, the best goes on
     assert all(set(threads) == {1} for threads in seen), seen
 
 

@@ -146,6 +146,9 @@ def test_bad_data_is_refused(u, y, match):
         dict(restarts=0),
         dict(weight_decay=-1.0),
         dict(init="bogus"),
+        dict(screen_iter=-1),
+        dict(screen_iter=2.5),
+        dict(screen_iter=True),
     ],
 )
 def test_bad_structures_are_refused_by_fit_not_by_the_constructor(kwargs):
