@@ -61,15 +61,18 @@ def bench_nnoe(
 
     Returns:
         A dict with ``ours`` (whole ``NNOE.fit``: NARX start + OE LM), ``ours_lm`` (the
-        OE LM alone), ``ours_lm_sequential`` (the same with the per-sample recursion
-        instead of the Newton trajectory solve) and ``scipy_minpack_lm``; times in seconds.
+        OE LM alone), ``ours_lm_newton_numpy`` and ``ours_lm_sequential`` (the same LM
+        through the numpy routes, :func:`_our_lm_runs`) and ``scipy_minpack_lm``; times
+        in seconds.
     """
     from diesel_ros.nnsysid import mlp
     from diesel_ros.nnsysid.marquardt import marquardt
     from diesel_ros.nnsysid.nnoe import NNOE
+    from diesel_ros.nnsysid.problems import compile_kernels
 
     u, y = narendra_data(n_samples, seed)
     model = NNOE(na=2, nb=[2], nk=[1], hidden=hidden, seed=seed, restarts=1, rel_tol=0.0)
+    compile_kernels()  # numba's first call (cache load or compile) is not the fit's speed
     t0 = time.perf_counter()
     model.fit(u, y, max_iter=max_iter)
     t_fit = time.perf_counter() - t0
@@ -95,24 +98,31 @@ def bench_nnoe(
 def _our_lm_runs(
     oe: OutputErrorProblem, theta0: np.ndarray, max_iter: int, var: float
 ) -> dict[str, Any]:
-    """Our OE LM from ``theta0``, with the Newton trajectory solve and without it."""
+    """Our OE LM from ``theta0``: as a fit runs it, and the two numpy routes it replaced.
+
+    ``ours_lm``: the compiled recursion and Jacobian (numba; what ``NNOE.fit`` runs);
+    ``ours_lm_newton_numpy``: the Newton trajectory solve and LAPACK's banded solver for
+    the Jacobian (what a fit runs with ``DIESEL_ROS_JIT=0``, and ran before the compiled
+    loops); ``ours_lm_sequential``: the same with the recursion in Python instead of
+    Newton's method.
+    """
     from diesel_ros.nnsysid.marquardt import marquardt
 
     M = oe.target.size
     results: dict[str, Any] = {}
-    for name, newton in (("ours_lm", True), ("ours_lm_sequential", False)):
-        oe.newton = newton
-        oe.forget_reference()
+    routes = (("ours_lm", True, True), ("ours_lm_newton_numpy", False, True),
+              ("ours_lm_sequential", False, False))
+    for name, compiled, newton in routes:
+        run = oe.fork()
+        run.compiled, run.newton = compiled, newton
         t0 = time.perf_counter()
-        r = marquardt(oe, theta0, max_iter=max_iter, rel_tol=0.0)
+        r = marquardt(run, theta0, max_iter=max_iter, rel_tol=0.0)
         results[name] = {
             "seconds": time.perf_counter() - t0,
             "mse": r.sse / M * var,
             "evaluations": r.n_iter,
             "accepted": r.n_accepted,
         }
-    oe.newton = True
-    oe.forget_reference()
     return results
 
 
@@ -150,6 +160,10 @@ def _minpack_run(
 def plain_fit_seconds(repeats: int = 3) -> dict[str, Any]:
     """Best of ``repeats`` of the plain API on the NNSYSID case, in this process.
 
+    ``first_seconds`` is the first of them, which in a fresh process also loads numba
+    and the compiled loops from its cache (the imports of ``diesel_ros.nnsysid``
+    themselves are not counted).
+
     ``NNOE(na=2, nb=[2], nk=[1], hidden=5, seed=0).fit(u, y, max_iter=100)``: the call a
     user writes, with nothing around it (the library picks its BLAS threads itself).
     """
@@ -165,7 +179,8 @@ def plain_fit_seconds(repeats: int = 3) -> dict[str, Any]:
         times.append(time.perf_counter() - t0)
         mse = model.mse_
     blas = [int(i["num_threads"]) for i in threadpool_info() if i.get("user_api") == "blas"]
-    return {"seconds": min(times), "mse": mse, "caller_blas_threads": max(blas, default=0)}
+    return {"seconds": min(times), "first_seconds": times[0], "mse": mse,
+            "caller_blas_threads": max(blas, default=0)}
 
 
 def bench_nnoe_plain_api(repeats: int = 3) -> dict[str, Any]:
@@ -184,10 +199,12 @@ def bench_nnoe_plain_api(repeats: int = 3) -> dict[str, Any]:
     pinned = json.loads(done.stdout.strip().splitlines()[-1])
     return {
         "problem": "Narendra 2nd order, N=1000, NNOE(na=2, nb=[2], nk=[1], hidden=5, seed=0)"
-        ".fit(u, y, max_iter=100), 3 restarts (the default)",
+        ".fit(u, y, max_iter=100), 3 restarts (the default; screened: the best of them after "
+        "screen_iter OE steps goes on)",
         "plain_api_seconds": plain["seconds"],
         "plain_api_caller_blas_threads": plain["caller_blas_threads"],
         "openblas_num_threads_1_seconds": pinned["seconds"],
+        "first_fit_in_fresh_process_seconds": pinned["first_seconds"],
         "plain_over_one_thread": plain["seconds"] / pinned["seconds"],
         "same_mse": plain["mse"] == pinned["mse"],
         "mse": plain["mse"],
@@ -272,7 +289,8 @@ def bench_nnoe_vs_nnsysid(max_iter: int = 100) -> dict[str, Any]:
     sides. Ours twice around Octave's run, so the two meet the same load (the slower of
     the two is the figure): the plain API as a user writes it (``NNOE(na=2, nb=[2],
     nk=[1], hidden=5, seed=0).fit(u, y, max_iter=100)``: 3 restarts, each with a 50-step
-    NARX start, more work than nnoe's one start) and the like-for-like fit (one start, a
+    NARX start and screened for ``screen_iter`` OE steps, the best going on to 100: more
+    work than nnoe's one start) and the like-for-like fit (one start, a
     100-step NARX start as nnoe's, no early stop). Wall and CPU time both: on a shared
     machine the wall times also count the neighbours, the CPU times each side's own work.
     Without Octave or the toolbox the Octave side says why it was skipped and no ratio is

@@ -1,5 +1,7 @@
 """Compile the controller's kernels into numba's on-disk cache: ``make install`` runs this.
 
+It also compiles the NNOE fit's two loops (:func:`diesel_ros.nnsysid.problems.compile_kernels`).
+
 The kernels of :mod:`.kernels` and :mod:`.kernels_model` are compiled on their first call
 and kept on disk (``cache=True``), keyed by the source file; a reinstall writes new source
 files, so the first controller to run after it would compile: some 20 s of CPU, on a
@@ -17,6 +19,7 @@ from __future__ import annotations
 import sys
 import time
 
+from ..nnsysid.problems import compile_kernels
 from .controller import ControllerConfig, NeuralController, ReferenceWindow
 from .direct_model import NeuralDirectModel
 from .history import SignalHistory
@@ -64,6 +67,10 @@ def main() -> None:
               "no numba): nothing to warm")
         return
     print(f"diesel_ros.control kernels compiled or loaded in {warm():.1f} s", file=sys.stderr)
+    t0 = time.perf_counter()
+    if compile_kernels():  # the NNOE fit's loops (diesel_ros.nnsysid._kernels)
+        print(f"diesel_ros.nnsysid kernels compiled or loaded in {time.perf_counter() - t0:.1f} s",
+              file=sys.stderr)
 
 
 if __name__ == "__main__":

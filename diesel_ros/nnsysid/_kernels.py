@@ -143,64 +143,56 @@ def _recursion_loop(C: np.ndarray, Wy: np.ndarray, w_out: np.ndarray, b_out: flo
             past[0] = s
 
 
-def _sensitivity_loop(Xu: np.ndarray, past0: np.ndarray, yhat: np.ndarray, W1: np.ndarray,
-                      w2: np.ndarray, psi: np.ndarray) -> None:
-    """The OE Jacobian ``psi`` (M x p, row t = d yhat(t) / d theta), in one pass over t.
+def _sensitivity_loop(Xu: np.ndarray, y_full: np.ndarray, W1: np.ndarray, w2: np.ndarray,
+                      psi: np.ndarray) -> None:
+    """The OE Jacobian into ``psi[na:]`` (row na + t = d yhat(t) / d theta), one pass over t.
 
-    Per sample: the regressor phi(t) = [yhat(t-1) .. yhat(t-na), Xu[t]] (``past0``: the
-    na outputs before the first row, most recent first), the hidden units
-    h = tanh(W1 [phi; 1]), dF/dtheta (dF/dW1[j, k] = w2[j] (1 - h_j^2) phi_k with phi_n = 1,
-    dF/dw2[j] = h_j, dF/dw2[H] = 1, the layout of :func:`.mlp.unpack`), dF/dyhat(t-k) =
-    sum_j w2[j] (1 - h_j^2) W1[j, k-1], and the forward sensitivity equation
-    psi(t) = dF/dtheta(t) + sum_k dF/dyhat(t-k) psi(t-k) (psi = 0 before the first row).
-    The same quantities as :meth:`.problems.OutputErrorProblem.jacobian` computes with
-    numpy and LAPACK's banded solver; the sums run in another order (same to round-off).
+    ``y_full`` holds the na outputs before the first row (oldest first) then the M
+    simulated ones; ``psi`` has na rows of zeros on top (psi = 0 for the fixed initial
+    outputs). Per sample: the regressor phi(t) = [yhat(t-1) .. yhat(t-na), Xu[t]], the
+    hidden units h = tanh(W1 [phi; 1]), dF/dtheta (dF/dW1[j, k] = w2[j] (1 - h_j^2) phi_k
+    with phi_n = 1, dF/dw2[j] = h_j, dF/dw2[H] = 1: the layout of :func:`.mlp.unpack`),
+    dF/dyhat(t-k) = sum_j w2[j] (1 - h_j^2) W1[j, k-1], and the forward sensitivity
+    equation psi(t) = dF/dtheta(t) + sum_k dF/dyhat(t-k) psi(t-k). The quantities of
+    :meth:`.problems.OutputErrorProblem.jacobian` (numpy and LAPACK's banded solver);
+    the sums run in another order, so they agree to round-off.
     """
-    M = Xu.shape[0]
-    H = W1.shape[0]
-    n = W1.shape[1] - 1
-    na = past0.shape[0]
+    M, H, n = Xu.shape[0], W1.shape[0], W1.shape[1] - 1
+    na = y_full.shape[0] - M
     p = psi.shape[1]
     split = H * (n + 1)
     phi = np.empty(n)
     delta = np.empty(H)
-    dfdy = np.empty(na)
     for t in range(M):
-        for k in range(na):
-            phi[k] = yhat[t - 1 - k] if t - 1 - k >= 0 else past0[k - t]
-        for k in range(n - na):
-            phi[na + k] = Xu[t, k]
-        row = psi[t]
+        for k in range(n):
+            phi[k] = y_full[t + na - 1 - k] if k < na else Xu[t, k - na]
+        row = psi[t + na]
         for j in range(H):
             a = W1[j, n]
             for k in range(n):
                 a += W1[j, k] * phi[k]
             h = math.tanh(a)
-            d = w2[j] * (1.0 - h * h)
-            delta[j] = d
-            base = j * (n + 1)
+            delta[j] = w2[j] * (1.0 - h * h)
             for k in range(n):
-                row[base + k] = d * phi[k]
-            row[base + n] = d
+                row[j * (n + 1) + k] = delta[j] * phi[k]
+            row[j * (n + 1) + n] = delta[j]
             row[split + j] = h
         row[p - 1] = 1.0
         for k in range(na):
             g = 0.0
             for j in range(H):
                 g += delta[j] * W1[j, k]
-            dfdy[k] = g
-        for k in range(na):
-            if t - 1 - k >= 0:
-                g = dfdy[k]
-                before = psi[t - 1 - k]
-                for i in range(p):
-                    row[i] += g * before[i]
+            before = psi[t + na - 1 - k]
+            for i in range(p):
+                row[i] += g * before[i]
 
 
 @functools.cache
 def _compiled(name: str) -> Callable[..., Any] | None:
-    """Loop ``name`` of this module compiled by numba (cached on disk); None without
-    numba or with ``DIESEL_ROS_JIT=0``."""
+    """Loop ``name`` of this module compiled by numba (cached on disk).
+
+    None without numba or with ``DIESEL_ROS_JIT=0``.
+    """
     if os.environ.get("DIESEL_ROS_JIT", "1") == "0":
         return None
     try:
@@ -223,12 +215,12 @@ def compiled_sensitivities() -> Callable[..., np.ndarray] | None:
 
     def run(Xu: np.ndarray, y_init: np.ndarray, yhat: np.ndarray, W1: np.ndarray,
             w2: np.ndarray) -> np.ndarray:
-        psi = np.empty((Xu.shape[0], W1.size + w2.size))
-        past0 = np.ascontiguousarray(np.asarray(y_init, dtype=float)[::-1])
-        loop(np.ascontiguousarray(Xu, dtype=float), past0,
-             np.ascontiguousarray(yhat, dtype=float), np.ascontiguousarray(W1, dtype=float),
+        na = len(y_init)
+        psi = np.zeros((Xu.shape[0] + na, W1.size + w2.size))
+        y_full = np.concatenate([np.asarray(y_init, dtype=float), np.asarray(yhat, dtype=float)])
+        loop(np.ascontiguousarray(Xu, dtype=float), y_full, np.ascontiguousarray(W1, dtype=float),
              np.ascontiguousarray(w2, dtype=float), psi)
-        return psi
+        return psi[na:]
 
     return run
 

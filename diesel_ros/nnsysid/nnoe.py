@@ -45,7 +45,7 @@ PARAMS = ("na", "nb", "nk", "hidden", "weight_decay", "seed", "restarts", "init"
 
 #: LM trial steps every start of a fit of several gets before only the best goes on
 #: (``screen_iter``'s default; see :meth:`NNOE.fit_segments`).
-SCREEN_ITER = 10
+SCREEN_ITER = 50
 
 
 def _check_params(m: NNOE) -> None:

@@ -178,8 +178,11 @@ class OutputErrorProblem:
         return C, W1[:, : self.na], w2
 
     def simulate(self, theta: np.ndarray) -> np.ndarray:
-        """Normalised OE simulation: compiled, or Newton from the predicted trajectory, or
-        the recursion in Python."""
+        """Normalised OE simulation.
+
+        Compiled where it can be, else Newton from the predicted trajectory, else the
+        recursion in Python.
+        """
         C, Wy, w2 = self._input_part(theta)
         if self.na == 0:
             y_static: np.ndarray = np.tanh(C) @ w2[:-1] + w2[-1]
@@ -228,6 +231,23 @@ class OutputErrorProblem:
         psi = nnoe_sensitivities(G, dF_dy)
         self._ref = (theta.copy(), cache, psi)
         return psi
+
+
+def compile_kernels() -> bool:
+    """Compile the fit's loops into numba's on-disk cache (or load them); False without.
+
+    ``make install`` runs it (through :mod:`diesel_ros.control.kernels_warm`), so the
+    first fit after an install loads the machine code instead of compiling it (about
+    2 s of CPU). Every signature a fit calls is the one of this small problem: float64
+    arrays, whatever the structure.
+    """
+    if compiled_recursion() is None or compiled_sensitivities() is None:
+        return False
+    oe = OutputErrorProblem(np.zeros((8, 1)), np.zeros(8), np.zeros(2), 2, 2, compiled=True)
+    theta = np.full(mlp.n_params(3, 2), 0.1)
+    _, yhat = oe.residuals(theta)
+    oe.jacobian(theta, yhat)
+    return True
 
 
 def newton_trajectory(
