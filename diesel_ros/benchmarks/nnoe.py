@@ -199,8 +199,7 @@ def bench_nnoe_plain_api(repeats: int = 3) -> dict[str, Any]:
     pinned = json.loads(done.stdout.strip().splitlines()[-1])
     return {
         "problem": "Narendra 2nd order, N=1000, NNOE(na=2, nb=[2], nk=[1], hidden=5, seed=0)"
-        ".fit(u, y, max_iter=100), 3 restarts (the default; screened: the best of them after "
-        "screen_iter OE steps goes on)",
+        ".fit(u, y, max_iter=100), 3 restarts (the default, not screened)",
         "plain_api_seconds": plain["seconds"],
         "plain_api_caller_blas_threads": plain["caller_blas_threads"],
         "openblas_num_threads_1_seconds": pinned["seconds"],
@@ -289,8 +288,8 @@ def bench_nnoe_vs_nnsysid(max_iter: int = 100) -> dict[str, Any]:
     sides. Ours twice around Octave's run, so the two meet the same load (the slower of
     the two is the figure): the plain API as a user writes it (``NNOE(na=2, nb=[2],
     nk=[1], hidden=5, seed=0).fit(u, y, max_iter=100)``: 3 restarts, each with a 50-step
-    NARX start and screened for ``screen_iter`` OE steps, the best going on to 100: more
-    work than nnoe's one start) and the like-for-like fit (one start, a
+    NARX start and 100 OE steps, three times nnoe's work; ``screened_*`` is the same
+    with ``screen_iter=30``) and the like-for-like fit (one start, a
     100-step NARX start as nnoe's, no early stop). Wall and CPU time both: on a shared
     machine the wall times also count the neighbours, the CPU times each side's own work.
     Without Octave or the toolbox the Octave side says why it was skipped and no ratio is
@@ -307,9 +306,13 @@ def bench_nnoe_vs_nnsysid(max_iter: int = 100) -> dict[str, Any]:
         like = NNOE(na=2, nb=[2], nk=[1], hidden=5, seed=0, restarts=1, narx_iter=100,
                     rel_tol=0.0).fit(u, y, max_iter=max_iter)
         t2, c2 = time.perf_counter(), time.process_time()
+        screened = NNOE(na=2, nb=[2], nk=[1], hidden=5, seed=0,
+                        screen_iter=30).fit(u, y, max_iter=max_iter)
+        t3 = time.perf_counter()
         return {"plain": t1 - t0, "one_start": t2 - t1, "plain_cpu": c1 - c0,
                 "one_start_cpu": c2 - c1, "plain_mse": float(plain.mse_),
-                "one_start_mse": float(like.mse_)}
+                "one_start_mse": float(like.mse_), "screened": t3 - t2,
+                "screened_mse": float(screened.mse_)}
 
     # one small fit first: the imports and first-call set-up are not the fit's speed
     NNOE(na=2, nb=[2], nk=[1], hidden=5, seed=0, restarts=1).fit(u[:200], y[:200], max_iter=2)
@@ -329,12 +332,15 @@ def bench_nnoe_vs_nnsysid(max_iter: int = 100) -> dict[str, Any]:
         "one_start_seconds": max(before["one_start"], after["one_start"]),
         "one_start_cpu_seconds": max(before["one_start_cpu"], after["one_start_cpu"]),
         "one_start_mse": before["one_start_mse"],
+        "screened_seconds": max(before["screened"], after["screened"]),
+        "screened_mse": before["screened_mse"],
         "nnsysid_octave": octave,
         "load_average_1min": load,
     }
     if "seconds" in octave:
         out["octave_over_plain_api"] = octave["seconds"] / out["plain_api_seconds"]
         out["octave_over_one_start"] = octave["seconds"] / out["one_start_seconds"]
+        out["octave_over_screened"] = octave["seconds"] / out["screened_seconds"]
         out["octave_over_plain_api_cpu"] = octave["cpu_seconds"] / out["plain_api_cpu_seconds"]
         out["octave_over_one_start_cpu"] = (octave["cpu_seconds"]
                                             / out["one_start_cpu_seconds"])

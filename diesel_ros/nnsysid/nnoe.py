@@ -13,10 +13,10 @@ Training, as NNSYSID does it: each restart draws random weights, fits them first
 NARX model (one step ahead, measured outputs in the regressor: a static, well-conditioned
 least-squares problem), then refines them as an OE model with Levenberg-Marquardt using
 the true gradient through the recursion (:func:`.problems.nnoe_sensitivities`). The best
-restart, by criterion, is kept. With several restarts, each is screened first (its NARX
-start and ``screen_iter`` OE steps) and only the best of them goes on to ``max_iter``:
-most of a start's work is its OE refinement, and a start that is behind after a few
-steps rarely ends ahead (see :meth:`NNOE.fit_segments`).
+restart, by criterion, is kept. With ``screen_iter > 0`` each restart is screened first
+(its NARX start and ``screen_iter`` OE steps) and only the best of them goes on to
+``max_iter``, the others costing ``screen_iter`` steps instead of ``max_iter``; off by
+default, because a start behind after a few steps often ends ahead (:data:`SCREEN_ITER`).
 """
 
 from __future__ import annotations
@@ -43,9 +43,13 @@ _Structure = tuple[int, list[int], list[int], int]
 PARAMS = ("na", "nb", "nk", "hidden", "weight_decay", "seed", "restarts", "init",
           "narx_iter", "rel_tol", "screen_iter")
 
-#: LM trial steps every start of a fit of several gets before only the best goes on
-#: (``screen_iter``'s default; see :meth:`NNOE.fit_segments`).
-SCREEN_ITER = 50
+#: ``screen_iter``'s default: no screening, every start runs to ``max_iter``. On the
+#: fit-search systems (diesel_ros/benchmarks/fit_search.py, 46 structures x 2 seeds, 3
+#: starts each) the start of lowest criterion after 10 / 30 / 50 OE steps was the one of
+#: lowest final criterion in 61 / 68 / 74 of 92 fits, and the criterion kept was 4.4 /
+#: 3.4 / 2.1 % higher on average (up to twice as high on Bouc-Wen, whose starts cross
+#: late), for 40 / 53 / 67 % of the work: a trade a caller may choose, not a default.
+SCREEN_ITER = 0
 
 
 def _check_params(m: NNOE) -> None:
@@ -123,8 +127,8 @@ class NNOE:
         rel_tol: LM stops after a few accepted steps each improving less than this.
         screen_iter: with several restarts, OE trial steps each start gets before the
             one of lowest criterion alone goes on to ``max_iter`` (the others are
-            dropped); 0 runs every start to ``max_iter`` (the behaviour before
-            screening). One restart is never screened.
+            dropped); 0 (the default, :data:`SCREEN_ITER` says why) runs every start to
+            ``max_iter``. One restart is never screened.
     """
 
     def __init__(

@@ -23,7 +23,7 @@ def test_get_params_returns_the_constructor_arguments_and_set_params_changes_the
     assert m.get_params() == {"na": 2, "nb": (1, 2), "nk": (1, 0), "hidden": 4,
                               "weight_decay": 0.1, "seed": 3, "restarts": 2,
                               "init": "random", "narx_iter": 7, "rel_tol": 1e-5,
-                              "screen_iter": 50}
+                              "screen_iter": 0}
     assert NNOE(**m.get_params()).get_params() == m.get_params()
     assert m.set_params(hidden=6, seed=9) is m
     assert (m.hidden, m.seed) == (6, 9)

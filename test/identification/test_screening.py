@@ -83,7 +83,7 @@ def test_screen_iter_is_a_parameter_and_part_of_the_stored_structure() -> None:
     m = NNOE(1, [1], [1], 3).set_params(screen_iter=4)
     assert m.get_params()["screen_iter"] == 4
     assert m.structure()["screen_iter"] == 4
-    assert NNOE(1, [1], [1], 3).get_params()["screen_iter"] > 0  # screened by default
+    assert NNOE(1, [1], [1], 3).get_params()["screen_iter"] == 0  # off by default
 
 
 class _Exponential:
