@@ -120,8 +120,11 @@ def _any_order(
 
 
 def _recursion_loop(C: np.ndarray, Wy: np.ndarray, w_out: np.ndarray, b_out: float,
-                    past: np.ndarray, out: np.ndarray) -> None:
+                    past: np.ndarray, out: np.ndarray, hidden: np.ndarray) -> None:
     """:func:`simulate_recursion` in the subset numba compiles; writes ``out`` (M,).
+
+    ``hidden`` (M x H) receives the hidden units' outputs, which the Jacobian at the
+    same point reuses (:func:`_sensitivity_loop`) instead of evaluating the tanh again.
 
     ``past`` (na,) holds the last na outputs, most recent first, and is overwritten. The
     sums run in :func:`simulate_recursion`'s order: ``C[t, j] + Wy[j, 0] y1 + Wy[j, 1]
@@ -135,7 +138,9 @@ def _recursion_loop(C: np.ndarray, Wy: np.ndarray, w_out: np.ndarray, b_out: flo
             a = C[t, j]
             for k in range(na):
                 a += Wy[j, k] * past[k]
-            s += w_out[j] * math.tanh(a)
+            h = math.tanh(a)
+            hidden[t, j] = h
+            s += w_out[j] * h
         out[t] = s
         for k in range(na - 1, 0, -1):
             past[k] = past[k - 1]
@@ -143,14 +148,15 @@ def _recursion_loop(C: np.ndarray, Wy: np.ndarray, w_out: np.ndarray, b_out: flo
             past[0] = s
 
 
-def _sensitivity_loop(Xu: np.ndarray, y_full: np.ndarray, W1: np.ndarray, w2: np.ndarray,
-                      psi: np.ndarray) -> None:
+def _sensitivity_loop(Xu: np.ndarray, y_full: np.ndarray, hidden: np.ndarray,
+                      W1: np.ndarray, w2: np.ndarray, psi: np.ndarray) -> None:
     """The OE Jacobian into ``psi[na:]`` (row na + t = d yhat(t) / d theta), one pass over t.
 
     ``y_full`` holds the na outputs before the first row (oldest first) then the M
     simulated ones; ``psi`` has na rows of zeros on top (psi = 0 for the fixed initial
     outputs). Per sample: the regressor phi(t) = [yhat(t-1) .. yhat(t-na), Xu[t]], the
-    hidden units h = tanh(W1 [phi; 1]), dF/dtheta (dF/dW1[j, k] = w2[j] (1 - h_j^2) phi_k
+    hidden units h = tanh(W1 [phi; 1]) (given: ``hidden``, from the simulation that
+    gave ``y_full``), dF/dtheta (dF/dW1[j, k] = w2[j] (1 - h_j^2) phi_k
     with phi_n = 1, dF/dw2[j] = h_j, dF/dw2[H] = 1: the layout of :func:`.mlp.unpack`),
     dF/dyhat(t-k) = sum_j w2[j] (1 - h_j^2) W1[j, k-1], and the forward sensitivity
     equation psi(t) = dF/dtheta(t) + sum_k dF/dyhat(t-k) psi(t-k). The quantities of
@@ -168,10 +174,7 @@ def _sensitivity_loop(Xu: np.ndarray, y_full: np.ndarray, W1: np.ndarray, w2: np
             phi[k] = y_full[t + na - 1 - k] if k < na else Xu[t, k - na]
         row = psi[t + na]
         for j in range(H):
-            a = W1[j, n]
-            for k in range(n):
-                a += W1[j, k] * phi[k]
-            h = math.tanh(a)
+            h = hidden[t, j]
             delta[j] = w2[j] * (1.0 - h * h)
             for k in range(n):
                 row[j * (n + 1) + k] = delta[j] * phi[k]
@@ -206,20 +209,22 @@ def _compiled(name: str) -> Callable[..., Any] | None:
 def compiled_sensitivities() -> Callable[..., np.ndarray] | None:
     """The OE Jacobian of :func:`_sensitivity_loop`, compiled; None where nothing compiles.
 
-    The function returned takes ``(Xu, y_init, yhat, W1, w2)`` (``y_init`` oldest first,
-    as :class:`.problems.OutputErrorProblem` keeps it) and returns psi (M x p, C order).
+    The function returned takes ``(Xu, y_init, yhat, hidden, W1, w2)`` (``y_init``
+    oldest first, as :class:`.problems.OutputErrorProblem` keeps it; ``hidden`` the
+    hidden units along ``yhat``, which :func:`compiled_recursion` writes) and returns psi
+    (M x p, C order).
     """
     loop = _compiled("_sensitivity_loop")
     if loop is None:
         return None
 
-    def run(Xu: np.ndarray, y_init: np.ndarray, yhat: np.ndarray, W1: np.ndarray,
-            w2: np.ndarray) -> np.ndarray:
+    def run(Xu: np.ndarray, y_init: np.ndarray, yhat: np.ndarray, hidden: np.ndarray,
+            W1: np.ndarray, w2: np.ndarray) -> np.ndarray:
         na = len(y_init)
         psi = np.zeros((Xu.shape[0] + na, W1.size + w2.size))
         y_full = np.concatenate([np.asarray(y_init, dtype=float), np.asarray(yhat, dtype=float)])
-        loop(np.ascontiguousarray(Xu, dtype=float), y_full, np.ascontiguousarray(W1, dtype=float),
-             np.ascontiguousarray(w2, dtype=float), psi)
+        loop(np.ascontiguousarray(Xu, dtype=float), y_full, hidden,
+             np.ascontiguousarray(W1, dtype=float), np.ascontiguousarray(w2, dtype=float), psi)
         return psi[na:]
 
     return run
@@ -235,12 +240,14 @@ def compiled_recursion() -> Callable[..., np.ndarray] | None:
         return None
 
     def run(C: np.ndarray, Wy: np.ndarray, w_out: np.ndarray, b_out: float,
-            y_init: Sequence[float] | np.ndarray) -> np.ndarray:
+            y_init: Sequence[float] | np.ndarray, hidden: np.ndarray | None = None,
+            ) -> np.ndarray:
         na = Wy.shape[1]
         out = np.empty(C.shape[0])
         past = np.array([float(v) for v in y_init[:na]], dtype=float)
+        hidden = np.empty(C.shape) if hidden is None else hidden
         loop(np.ascontiguousarray(C, dtype=float), np.ascontiguousarray(Wy, dtype=float),
-             np.ascontiguousarray(w_out, dtype=float), float(b_out), past, out)
+             np.ascontiguousarray(w_out, dtype=float), float(b_out), past, out, hidden)
         return out
 
     return run

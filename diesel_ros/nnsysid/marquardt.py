@@ -14,9 +14,9 @@ and compares the actual decrease with the one the local quadratic model predicts
 
 to move lambda (Marquardt 1963; Fletcher's ratio test): ratio > 0.75 halves it, ratio < 0.25
 doubles it; the step is kept only if W decreased. One iteration is one trial step, i.e. one
-evaluation of the criterion, accepted or not (so ``max_iter`` bounds the work). R is
-diagonalised once per accepted step, so a rejected trial costs a simulation and no
-factorisation.
+evaluation of the criterion, accepted or not (so ``max_iter`` bounds the work). Each trial
+factorises the small p x p system by Cholesky (an eigendecomposition of R, once per
+accepted point, where that fails).
 """
 
 from __future__ import annotations
@@ -76,10 +76,14 @@ def _evaluate(problem: LeastSquaresProblem, theta: np.ndarray, D: np.ndarray) ->
 
 
 class _Step:
-    """The damped Gauss-Newton system at an accepted point, diagonalised once.
+    """The damped Gauss-Newton system at an accepted point.
 
-    R = (J'J + D)/M and G = (J'e - D theta)/M; with R = Q diag(S) Q', the step of any
-    damping is h = Q (Q'G / (S + lambda)), so a rejected trial needs no factorisation.
+    R = (J'J + D)/M and G = (J'e - D theta)/M. Each trial solves (R + lambda I) h = G by
+    Cholesky (LAPACK's dpotrf/dpotrs: about 17 us for NNSYSID's 26 x 26, where the
+    eigendecomposition this replaced took 150 us, a quarter of a whole LM step); where
+    R + lambda I is not positive definite to working precision (a tiny lambda on a
+    rank-deficient J), R is diagonalised once, R = Q diag(S) Q', and h = Q (Q'G / (S +
+    lambda)), as before.
     """
 
     def __init__(self, J: np.ndarray, point: _Point, D: np.ndarray) -> None:
@@ -90,13 +94,29 @@ class _Step:
 
     def solve(self, lam: float) -> tuple[np.ndarray, float]:
         """Solve (R + lambda I) h = G; returns h and the predicted decrease L(0) - L(h)."""
-        if self._eig is None:  # first trial from this point: diagonalise R
-            S, Q = np.linalg.eigh(self.R)
-            self._eig = (S, Q, Q.T @ self.G)
-        S, Q, QG = self._eig
-        h = Q @ (QG / (S + lam))  # (R + lambda I) h = G
+        h = self._cholesky(lam) if self._eig is None else None
+        if h is None:
+            if self._eig is None:  # not positive definite: diagonalise R, once
+                S, Q = np.linalg.eigh(self.R)
+                self._eig = (S, Q, Q.T @ self.G)
+            S, Q, QG = self._eig
+            h = Q @ (QG / (S + lam))  # (R + lambda I) h = G
         predicted = 0.5 * (float(h @ self.G) + lam * float(h @ h))  # L(0) - L(h)
         return h, predicted
+
+    def _cholesky(self, lam: float) -> np.ndarray | None:
+        """The step by Cholesky of R + lambda I; None where it is not positive definite."""
+        from scipy.linalg.lapack import dpotrf, dpotrs  # here: scipy's import, as problems
+
+        A = self.R + lam * np.eye(self.R.shape[0])
+        factor, info = dpotrf(A, lower=1, clean=0, overwrite_a=1)
+        if info != 0:
+            return None
+        h, info = dpotrs(factor, self.G, lower=1)
+        if info != 0 or not np.all(np.isfinite(h)):
+            return None
+        step: np.ndarray = h
+        return step
 
 
 def _gain_ratio(crit: float, crit_new: float, predicted: float) -> float:

@@ -156,6 +156,8 @@ class OutputErrorProblem:
         self.newton = newton and na > 0
         self.compiled = compiled
         self._ref: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None
+        # the last compiled simulation: its trajectory and hidden units (the Jacobian's)
+        self._hidden: tuple[np.ndarray, np.ndarray] | None = None
         self.stats = {"newton": 0, "sequential": 0, "sweeps": 0, "compiled": 0}
 
     def forget_reference(self) -> None:
@@ -169,7 +171,7 @@ class OutputErrorProblem:
         its own reference trajectory, so each goes on exactly as if it ran alone.
         """
         twin = copy.copy(self)
-        twin._ref = None
+        twin._ref = twin._hidden = None
         return twin
 
     def _input_part(self, theta: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -190,7 +192,10 @@ class OutputErrorProblem:
         recursion = compiled_recursion() if self.compiled else None
         if recursion is not None:
             self.stats["compiled"] += 1
-            return recursion(C, Wy, w2[:-1], float(w2[-1]), self.y_init[::-1])
+            hidden = np.empty(C.shape)
+            y_c = recursion(C, Wy, w2[:-1], float(w2[-1]), self.y_init[::-1], hidden)
+            self._hidden = (y_c, hidden)  # for the Jacobian, if this point is accepted
+            return y_c
         if self.newton and self._ref is not None:
             theta_ref, y_ref, psi_ref = self._ref
             y, sweeps = newton_trajectory(
@@ -221,7 +226,10 @@ class OutputErrorProblem:
         sensitivities = compiled_sensitivities() if self.compiled and self.na > 0 else None
         if sensitivities is not None:
             W1, w2 = mlp.unpack(theta, self.n_inputs, self.hidden)
-            psi_c = sensitivities(self.Xu, self.y_init, cache, W1, w2)
+            if self._hidden is None or self._hidden[0] is not cache:  # not the last trial's
+                self.simulate(theta)
+            assert self._hidden is not None
+            psi_c = sensitivities(self.Xu, self.y_init, cache, self._hidden[1], W1, w2)
             self._ref = (theta.copy(), cache, psi_c)
             return psi_c
         X = self.regressors(cache)

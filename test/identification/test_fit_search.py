@@ -129,12 +129,14 @@ def test_cli_budget_summary_and_bad_budget(
     np.savetxt(path, np.column_stack([u[:, 0], y]), delimiter=",", header="u,y", comments="")
     args = ["fit", str(path), "--inputs", "u", "--output", "y", "--out", str(tmp_path / "m"),
             "--max-iter", "10", "--quiet"]
-    assert main([*args, "--budget", "0.5"]) == 0
+    # 0.05 s: less than the 25 candidates take, however fast the fits (at 0.5 s all of
+    # them ran once the fits were compiled, and nothing was left to skip)
+    assert main([*args, "--budget", "0.05"]) == 0
     summary = json.loads(capsys.readouterr().out)
-    assert summary["budget"] == 0.5 and summary["tried"] >= 1 and summary["skipped"]
+    assert summary["budget"] == 0.05 and summary["tried"] >= 1 and summary["skipped"]
     assert set(summary["structure"]) == {"na", "nb", "nk", "hidden", "weight_decay", "seed"}
     report = json.loads((tmp_path / "m" / "model.json").read_text())["report"]
-    assert report["budget_seconds"] == 0.5 and len(report["skipped"]) == len(summary["skipped"])
+    assert report["budget_seconds"] == 0.05 and len(report["skipped"]) == len(summary["skipped"])
     for bad in ("0", "-3", "nan", "inf"):
         assert main([*args, "--budget", bad]) == 2
         err = capsys.readouterr().err.strip()
