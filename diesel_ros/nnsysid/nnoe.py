@@ -50,7 +50,8 @@ PARAMS = ("na", "nb", "nk", "hidden", "weight_decay", "seed", "restarts", "init"
 #: starts each) the start of lowest criterion after 10 / 30 / 50 OE steps was the one of
 #: lowest final criterion in 61 / 68 / 74 of 92 fits, and the criterion kept was 4.4 /
 #: 3.4 / 2.1 % higher on average (up to twice as high on Bouc-Wen, whose starts cross
-#: late), for 40 / 53 / 67 % of the work: a trade a caller may choose, not a default.
+#: late), for 40 / 54 / 67 % of the work: a trade a caller may choose, not a default
+#: (``python -m diesel_ros.benchmarks.screening``).
 SCREEN_ITER = 0
 
 
