@@ -151,3 +151,27 @@ def test_a_fit_simulates_compiled_where_numba_is_at_hand() -> None:
     lm.run(3)
     stats = lm.problem.stats  # type: ignore[attr-defined]
     assert stats["compiled"] >= 2 and stats["newton"] == 0 and stats["sequential"] == 0
+
+
+class _TwinParameters:
+    """yhat = (a + b) x: two parameters with one effect, so J'J is exactly singular."""
+
+    def __init__(self, x: np.ndarray, y: np.ndarray) -> None:
+        self.x, self.y = x, y
+
+    def residuals(self, theta: np.ndarray) -> tuple[np.ndarray, None]:
+        return self.y - (theta[0] + theta[1]) * self.x, None
+
+    def jacobian(self, theta: np.ndarray, cache: object) -> np.ndarray:
+        return np.column_stack([self.x, self.x])
+
+
+@pytest.mark.parametrize("lambda0", [1.0, 1e-12, 1e-300])
+def test_lm_steps_on_a_singular_system_stay_finite_and_reach_the_minimum(lambda0: float) -> None:
+    """Where R + lambda I is singular to working precision (Cholesky fails), the step
+    comes from the eigendecomposition instead: finite, and the fit still converges."""
+    x = np.linspace(-1.0, 1.0, 40)
+    r = marquardt(_TwinParameters(x, 3.0 * x), np.array([0.0, 0.0]), max_iter=60,
+                  lambda0=lambda0)
+    assert np.all(np.isfinite(r.theta))
+    assert r.theta[0] + r.theta[1] == pytest.approx(3.0, rel=1e-6)
