@@ -39,6 +39,10 @@ class SegmentsProblem:
         for part in self.parts:
             part.forget_reference()
 
+    def fork(self) -> SegmentsProblem:
+        """The same records (data shared) with no last accepted point in any of them."""
+        return SegmentsProblem([part.fork() for part in self.parts])
+
     def residuals(self, theta: np.ndarray) -> tuple[np.ndarray, Any]:
         """Every record's simulation errors, one after the other."""
         pairs = [p.residuals(theta) for p in self.parts]
@@ -86,7 +90,8 @@ def training_problems(
         un = (u - scale["u_mean"]) / scale["u_std"]
         yn = (y - float(scale["y_mean"])) / float(scale["y_std"])
         Xu = input_regressors(un, L, nb, nk, 0)
-        oe_parts.append(OutputErrorProblem(Xu, yn[L:], yn[L - na : L], na, hidden))
+        oe_parts.append(OutputErrorProblem(Xu, yn[L:], yn[L - na : L], na, hidden,
+                                           compiled=True))
         narx_rows.append(np.hstack([output_lags(yn, L, na), Xu]))
         narx_target.append(yn[L:])
     narx = NarxProblem(np.vstack(narx_rows), np.concatenate(narx_target), hidden)
