@@ -83,7 +83,7 @@ MYPY_CORE := diesel_ros/engine diesel_ros/signals diesel_ros/bag diesel_ros/nnsy
 	diesel_ros/identification diesel_ros/fitting diesel_ros/progress.py \
 	diesel_ros/control diesel_ros/topics.py diesel_ros/ros_env.py $(wildcard diesel_ros/fileformat.py) \
 	diesel_ros/share.py diesel_ros/lockstep.py diesel_ros/interrupt.py diesel_ros/outputs.py \
-	diesel_ros/lazy.py
+	diesel_ros/lazy.py diesel_ros/fixed_order.py
 
 lint: $(STAMP)
 	@status=0; \
