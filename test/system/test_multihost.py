@@ -327,6 +327,9 @@ def test_controller_killed_and_restarted_from_its_weights(hosts: Hosts, work: Pa
     killed = run.procs.pop("controller")
     killed.send_signal(signal.SIGKILL)
     assert killed.wait(timeout=10) == -signal.SIGKILL
+    # Restarted once the engine has noticed (its watchdog: command_timeout 0.5 s), as a
+    # supervisor would after a crash: a restart quicker than the timeout is no fault.
+    _wait_log(run.log("engine"), "pump command stale", timeout=30.0)
     fault_end = run.restart_controller()
     time.sleep(RECOVER_S + 3.0)
     stopped = time.monotonic()
