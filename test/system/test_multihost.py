@@ -304,12 +304,37 @@ def test_link_down_for_3_s(hosts: Hosts, work: Path, controller: str) -> None:
     _engine_said_stale(run)
 
 
+#: Linux x86-64 system calls a thread waits in (futex, poll, ppoll, select, pselect6,
+#: epoll_wait, epoll_pwait, nanosleep, clock_nanosleep): an executor with nothing to do.
+_WAITING_SYSCALLS = {"202", "7", "271", "23", "270", "232", "281", "35", "230"}
+
+
+def _freeze_while_waiting(proc: subprocess.Popen[bytes], tries: int = 200) -> None:
+    """SIGSTOP ``proc`` at a moment its main thread waits, not inside a callback.
+
+    Frozen in the middle of answering a sample, a driver finishes that answer after the
+    freeze and counts its silence from then: from its side there was no gap, and it says
+    nothing (rightly: it cannot tell its own freeze from a slow sample); the likeliest
+    reading of a run whose controller logged no gap at all. The freeze this test means is
+    the idle node's.
+    """
+    for _ in range(tries):
+        proc.send_signal(signal.SIGSTOP)
+        time.sleep(0.005)
+        call = Path(f"/proc/{proc.pid}/syscall").read_text().split()[:1]
+        if call and call[0] in _WAITING_SYSCALLS:
+            return
+        proc.send_signal(signal.SIGCONT)
+        time.sleep(0.01)
+    raise AssertionError(f"the controller was never caught waiting in {tries} tries")
+
+
 def test_controller_frozen_for_3_s(hosts: Hosts, work: Path) -> None:
     run = _run(hosts, work, "neural")
     run.start()
     time.sleep(6.0)
     frozen = run.procs["controller"]
-    frozen.send_signal(signal.SIGSTOP)
+    _freeze_while_waiting(frozen)
     time.sleep(FAULT_S)
     frozen.send_signal(signal.SIGCONT)
     fault_end = time.monotonic()
