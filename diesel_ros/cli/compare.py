@@ -63,6 +63,9 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
                         "trained weights), as the controller node does")
     p.add_argument("--eta-op", type=float, nargs="+", default=None, metavar="ETA",
                    help="NN_U's eta_Op grid (default 0 0.2 0.5 1 3 10 30)")
+    p.add_argument("--starts", type=int, default=None,
+                   help="NN_U's training starts per job; the one that tracks speed best on "
+                        "the validation profile is kept (default 5; 1: the seed alone)")
     p.add_argument("--no-cross-check", action="store_true",
                    help="skip re-running one job per plant and controller through the nodes")
     add_force(p)
@@ -85,6 +88,9 @@ def _config_options(args: argparse.Namespace) -> dict[str, Any]:
         "pretrain_cache": None if args.pretrain_cache is None else args.pretrain_cache.absolute()}
     if args.seeds is not None:
         kw["seeds"] = args.seeds
+    if args.starts is not None:
+        check_number("--starts", args.starts, lo=1, hi=100)
+        kw["starts"] = args.starts
     if args.eta_op is not None:
         for eta in args.eta_op:
             check_number("--eta-op", eta, lo=0.0, hi=1e6)

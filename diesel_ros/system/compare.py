@@ -11,8 +11,10 @@ against the opacity excess. Steps:
    the noise-free physics plant at the shipped lambda_min = 1.2: the fastest transient
    speed RMSE whose overshoot after a rise stays within ``OVERSHOOT_RPM``;
 2. every (plant, controller, knob value, seed) is one :class:`~.compare_jobs.Job`: NN_U
-   is trained online on the training profile (network seed = the seed), then every
-   evaluation profile is run with frozen weights and recorded; the baseline and the
+   is trained online on the training profile from ``starts`` network seeds (the first
+   is the seed), each start runs the validation profile, and the one of lowest speed
+   RMSE there is kept; then every evaluation profile is run (NN_U learning on, from the
+   kept weights, or frozen) and recorded; the baseline and the
    NMPC are evaluated directly. On the physics plant the sensors carry the shipped bags'
    measurement noise, seeded by the seed, so every controller sees several noise draws;
    on the noise-free neural plant the baseline and the NMPC run once (seed 0): a second
@@ -60,6 +62,8 @@ OVERSHOOT_RPM = 20.0
 
 EVALUATION_PROFILES = ("fig11", "tip_in_out", "ramps")
 TRAINING_PROFILE = "training"
+#: the profile that picks among NN_U's training starts (compare_jobs._best_start)
+VALIDATION_PROFILE = "validation"
 #: hidden units of the pre-trained NN_U: 10 cannot hold the NMPC's law (a fit RMS of
 #: 0.033 pump units on the DAgger set against 0.017 with 20)
 PRETRAIN_HIDDEN = 20
@@ -98,19 +102,24 @@ class CompareConfig:
     #: does by default, each profile from the trained weights and P; False: evaluated with
     #: frozen weights (``--frozen``: what it learned on the training profile, alone)
     adapt: bool = True
+    #: NN_U's training starts per job (network seeds); the one that tracks speed best on
+    #: the validation profile is kept. 1: the job's seed alone, no validation run
+    starts: int = 5
     report: Callable[[str], None] = field(default_factory=Progress)  #: lines or a bar
 
     @classmethod
     def quick(cls, model: Path, out: Path, **kw: Any) -> CompareConfig:
         """The small compare of the tests: two knob values each, one seed, one profile.
 
-        The PI gains are not searched (the shipped ones), NN_U trains one pass; its
+        The PI gains are not searched (the shipped ones), NN_U trains one pass from one
+        start; its
         pre-training runs DAgger on the training profile alone, one round.
         """
         base: dict[str, Any] = {
             "seeds": 1, "eta_op": (0.0, 1.0), "lambda_min": (0.0, 1.3),
             "opacity_weight": (0.0, 3.0), "kp_grid": (1.5e-3,), "ti_grid": (0.4,),
-            "profiles": ("fig11",), "passes": (1, 1, 0.02), "pretrain_size": (0, 1)}
+            "profiles": ("fig11",), "passes": (1, 1, 0.02), "pretrain_size": (0, 1),
+            "starts": 1}
         return cls(model=model, out=out, **{**base, **kw})
 
 
@@ -265,7 +274,8 @@ def _base_job(cfg: CompareConfig) -> Job:
     from diesel_ros.system.loop import model_timing
 
     pdir = cfg.profile_dir or profile_directory()
-    paths = {name: str(pdir / f"{name}.yaml") for name in (*cfg.profiles, TRAINING_PROFILE)}
+    names = (*cfg.profiles, TRAINING_PROFILE, *((VALIDATION_PROFILE,) if cfg.starts > 1 else ()))
+    paths = {name: str(pdir / f"{name}.yaml") for name in names}
     for name, path in paths.items():
         if not Path(path).is_file():
             raise FileNotFoundError(f"profile {name!r} not found: {path}")
@@ -273,6 +283,9 @@ def _base_job(cfg: CompareConfig) -> Job:
     return Job(plant="", controller="neural", value=0.0, seed=0, model=str(cfg.model),
                out="", evaluate=tuple((n, paths[n]) for n in cfg.profiles),
                train=(TRAINING_PROFILE, paths[TRAINING_PROFILE]), delay=delay,
+               starts=cfg.starts,
+               validation=((VALIDATION_PROFILE, paths[VALIDATION_PROFILE]) if cfg.starts > 1
+                           else None),
                noise=cfg.noise, passes=cfg.passes, route=cfg.route,
                pretrain_cache=str(pretraining_cache(cfg)), pretrain_size=cfg.pretrain_size)
 
@@ -323,7 +336,9 @@ def run_compare(cfg: CompareConfig) -> dict[str, Any]:
             r["bag"] = str(Path(r["bag"]).relative_to(cfg.out))
     result = {"runs": runs, "fronts": fronts(runs), "nmpc": nmpc_stats(solve_ms, solve_cpu_ms),
               "baseline_tuning": tuning,
-              "profiles": {"evaluation": list(cfg.profiles), "training": TRAINING_PROFILE},
+              "profiles": {"evaluation": list(cfg.profiles), "training": TRAINING_PROFILE,
+                           "validation": VALIDATION_PROFILE if cfg.starts > 1 else None},
+              "starts": cfg.starts,
               "seeds": cfg.seeds, "noise": cfg.noise, "route": cfg.route,
               "law": cfg.law or _default_law(),
               "pretrained": cfg.pretrain, "pretraining": pretraining,

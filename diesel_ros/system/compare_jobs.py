@@ -22,7 +22,9 @@ from __future__ import annotations
 
 import contextlib
 import io
+import math
 import os
+import shutil
 import sys
 import time
 from dataclasses import dataclass, field, replace
@@ -36,7 +38,8 @@ from diesel_ros.system.loop import LoopSpec, at_rest, load_profile, run_loop
 if TYPE_CHECKING:
     from diesel_ros.control.nmpc import NmpcConfig
 
-__all__ = ["KNOBS", "ROUTES", "Job", "cross_check", "pretraining_data", "run_job"]
+__all__ = ["KNOBS", "ROUTES", "Job", "Trained", "cross_check", "pretraining_data", "run_job",
+           "start_seed"]
 
 #: how a job runs: the ROS-free core, or the nodes with a bag (module docstring)
 ROUTES = ("core", "nodes")
@@ -50,6 +53,26 @@ NO_LIMITER = 1e-3
 #: measurement noise of the physics plant (the shipped bags' sensors), seeded per run.
 PHYSICS_NOISE = {"noise_speed": 5.0, "noise_intake_pressure": 1.0,
                  "noise_airflow_relative": 0.01, "noise_opacity": 0.5}
+
+
+#: network seed of start j of a job of seed s: s + START_STRIDE * j, so start 0 is the
+#: job's own seed and no two jobs of fewer than START_STRIDE seeds share a start
+START_STRIDE = 1000
+
+
+def start_seed(seed: int, j: int) -> int:
+    """The network seed of start ``j`` of a job of seed ``seed`` (start 0: the seed)."""
+    return int(seed) + START_STRIDE * int(j)
+
+
+@dataclass(frozen=True)
+class Trained:
+    """What a job's NN_U training hands its evaluation runs, and what it reports."""
+
+    controller: Any  #: the core's trained controller, or the nodes' weights directory
+    history: list[float]  #: the kept start's criterion per training pass
+    starts: list[dict[str, Any]]  #: per start: network seed, criteria, validation RMSE
+    kept: int  #: index of the start kept
 
 
 @dataclass(frozen=True)
@@ -77,6 +100,11 @@ class Job:
     #: NN_U keeps learning by eq. (21) while it is evaluated, each profile from the trained
     #: weights and P (the node's default); False: evaluated with frozen weights
     adapt: bool = True
+    #: NN_U trained from this many starts (network seeds, :func:`start_seed`); with more
+    #: than one, each start runs the validation profile and the one that tracks speed best
+    #: there is kept (:func:`_best_start`)
+    starts: int = 1
+    validation: tuple[str, str] | None = None  #: (name, YAML path): picks among the starts
 
     @property
     def knob(self) -> str:
@@ -140,7 +168,13 @@ def _quiet_run(spec: LoopSpec) -> Any:
         return run_loop(spec)
 
 
-def train_neural(job: Job) -> tuple[Path | None, list[float]]:
+def train_neural(job: Job) -> Trained:
+    """NN_U trained through the nodes from each start; the weights' directory of the kept one."""
+    return _best_start(job, _train_nodes, lambda start, weights: evaluate(
+        start, _validation(start)[0], _validation(start)[1], weights))
+
+
+def _train_nodes(job: Job) -> tuple[Path | None, list[float]]:
     """Online training on the training profile until the pass criterion settles.
 
     Returns the trained weights' directory and the criterion of each pass.
@@ -163,6 +197,51 @@ def train_neural(job: Job) -> tuple[Path | None, list[float]]:
         if i + 1 >= lo and settled:
             break
     return weights, history
+
+
+def _validation(job: Job) -> tuple[str, str]:
+    if job.validation is None:
+        raise ValueError(f"job {job.label} trains {job.starts} starts but names no "
+                         "validation profile to choose among them")
+    return job.validation
+
+
+def _start_job(job: Job, j: int) -> Job:
+    """Start ``j`` of ``job``: its own network seed and directory, trained once."""
+    return replace(job, out=str(Path(job.out) / f"start{j}"), starts=1,
+                   extra={**job.extra, "network.seed": start_seed(job.seed, j)})
+
+
+def _best_start(job: Job, train_one: Any, validate: Any) -> Trained:
+    """Train NN_U from ``job.starts`` starts; keep the one of lowest validation speed RMSE.
+
+    Online learning from a random start is a lottery at the tails: over 10 seeds a few
+    trained controllers lose the speed on profiles they never saw (transient RMSE above
+    250 rpm where the median is near 100), and which ones moves with the round-off of a
+    single sample. As identification restarts its fits and keeps the best on held-out
+    data, each start here runs a validation profile that no evaluation uses (learning on
+    or frozen, as the evaluation will), and the start that tracks speed best there is
+    kept. The criterion is the speed RMSE alone: eta_Op has already set the trade
+    during training, and a start that has lost the speed is what the choice must catch.
+    One start (the default of a bare :class:`Job`) is the job itself, with no validation.
+    """
+    if job.starts <= 1:
+        trained, history = train_one(job)
+        return Trained(trained, history, [{"network_seed": int(job.seed),
+                                           "training_criterion": history,
+                                           "validation_speed_rmse": None}], 0)
+    _validation(job)
+    tried = []
+    for j in range(job.starts):
+        start = _start_job(job, j)
+        trained, history = train_one(start)
+        rmse = float(validate(start, trained)["speed_rmse"])
+        tried.append((rmse if math.isfinite(rmse) else math.inf, j, trained, history, rmse))
+    _, kept, trained, history, _ = min(tried, key=lambda t: (t[0], t[1]))
+    report = [{"network_seed": start_seed(job.seed, j), "training_criterion": h,
+               "validation_speed_rmse": r if math.isfinite(r) else None}
+              for _, j, _, h, r in tried]
+    return Trained(trained, history, report, kept)
 
 
 def evaluate(job: Job, name: str, path: str, weights: Any) -> dict[str, Any]:
@@ -351,8 +430,22 @@ def pretraining_data(job: Job) -> dict[str, Any]:
             "fit_rms": result.fit_rms, "wall_s": time.perf_counter() - started}
 
 
-def _core_neural(job: Job) -> tuple[Any, list[float]]:
-    """NN_U trained online on the training profile, pass after pass (as train_neural)."""
+def _core_neural(job: Job) -> Trained:
+    """NN_U trained by the core from each start, as :func:`train_neural` does.
+
+    The kept start's controller is copied to ``job.out/controller``, where the
+    evaluations that go on learning reload it from.
+    """
+    trained = _best_start(job, _core_train, lambda start, ctrl: evaluate_core(
+        start, _validation(start)[0], _validation(start)[1], ctrl))
+    if job.starts > 1:
+        kept = Path(job.out) / f"start{trained.kept}" / "controller"
+        shutil.copytree(kept, Path(job.out) / "controller", dirs_exist_ok=True)
+    return trained
+
+
+def _core_train(job: Job) -> tuple[Any, list[float]]:
+    """Online training on the training profile, pass after pass (as :func:`_train_nodes`)."""
     from diesel_ros.control import save_controller
     from diesel_ros.control.runner import run_closed_loop
 
@@ -445,14 +538,14 @@ def run_job(job: Job) -> list[dict[str, Any]]:
     out.mkdir(parents=True, exist_ok=True)
     train, run = (_core_neural, evaluate_core) if job.route == "core" else (train_neural,
                                                                              evaluate)
-    trained, history = train(job) if job.controller == "neural" else (None, [])
+    trained = train(job) if job.controller == "neural" else None
     records = []
     for name, path in job.evaluate:
-        rec = run(job, name, path, trained)
-        if history:
-            rec.update(training_passes=len(history), training_criterion=history)
-        if job.controller == "neural":
-            rec.update(pretrained=job.pretrain, adapting=job.adapt)
+        rec = run(job, name, path, None if trained is None else trained.controller)
+        if trained is not None:
+            rec.update(training_passes=len(trained.history),
+                       training_criterion=trained.history, training_starts=trained.starts,
+                       start_kept=trained.kept, pretrained=job.pretrain, adapting=job.adapt)
         if job.controller == "baseline":
             rec.update(kp=job.gains[0], ti=job.gains[1])
         records.append(rec)

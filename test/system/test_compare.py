@@ -188,7 +188,8 @@ def test_core_route_runs_the_nmpc_settings_a_job_carries() -> None:
         nmpc_config(job, 0.25, {"horizn": 12})
 
 
-def _neural_job(tmp_path: Path, adapt: bool, evaluate: tuple[str, ...], route: str = "core"):
+def _neural_job(tmp_path: Path, adapt: bool, evaluate: tuple[str, ...], route: str = "core",
+                starts: int = 1):
     from diesel_ros.system.compare_jobs import Job
 
     profiles = tmp_path / "profiles"
@@ -196,11 +197,13 @@ def _neural_job(tmp_path: Path, adapt: bool, evaluate: tuple[str, ...], route: s
         _short_profiles(profiles)
         step = "initial_speed: {0}\nsegments:\n  - {{hold: 0.5}}\n  - {{step: {1}, hold: 2.5}}\n"
         (profiles / "down.yaml").write_text(step.format(1600, 1100))
-    out = tmp_path / f"{route}_{int(adapt)}_{'_'.join(evaluate)}"
+        (profiles / "validation.yaml").write_text(step.format(1300, 1800))
+    out = tmp_path / f"{route}_{int(adapt)}_{starts}_{'_'.join(evaluate)}"
     return Job(plant="physics", controller="neural", value=3.0, seed=0, model=str(MODEL),
                out=str(out), evaluate=tuple((n, str(profiles / f"{n}.yaml")) for n in evaluate),
                train=("training", str(profiles / "training.yaml")), delay=4, noise=False,
-               passes=(1, 1, 0.02), route=route, adapt=adapt)
+               passes=(1, 1, 0.02), route=route, adapt=adapt, starts=starts,
+               validation=("validation", str(profiles / "validation.yaml")))
 
 
 def test_adapt_keeps_nn_u_learning_on_each_profile_afresh(tmp_path) -> None:
@@ -225,4 +228,50 @@ def test_adapt_runs_the_same_through_the_nodes(tmp_path, ros_env) -> None:
 
     core = run_job(_neural_job(tmp_path, True, ("fig11",)))
     nodes = run_job(_neural_job(tmp_path, True, ("fig11",), route="nodes"))
+    assert cross_check(core, nodes)["equal"], cross_check(core, nodes)
+
+
+@pytest.mark.parametrize("adapt", [True, False])
+def test_starts_keep_the_one_that_tracks_speed_best_on_validation(tmp_path, adapt) -> None:
+    """Several starts: each is validated, the lowest validation speed RMSE is kept, and
+    the evaluation is that start's own job (its network seed, one start) bit for bit."""
+    from dataclasses import replace
+
+    from diesel_ros.system.compare_jobs import run_job, start_seed
+
+    job = _neural_job(tmp_path, adapt, ("fig11", "down"), starts=3)
+    records = run_job(job)
+    starts = records[0]["training_starts"]
+    assert [s["network_seed"] for s in starts] == [start_seed(0, j) for j in range(3)]
+    rmse = [s["validation_speed_rmse"] for s in starts]
+    assert len(set(rmse)) == 3  # three different networks
+    kept = records[0]["start_kept"]
+    assert kept == rmse.index(min(rmse))
+    assert records[0]["training_criterion"] == starts[kept]["training_criterion"]
+    alone = run_job(replace(job, out=str(tmp_path / "alone"), starts=1,
+                            extra={"network.seed": start_seed(0, kept)}))
+    for a, b in zip(records, alone, strict=True):
+        assert (a["speed_rmse"], a["opacity_excess"]) == (b["speed_rmse"], b["opacity_excess"])
+    assert alone[0]["training_starts"][0]["validation_speed_rmse"] is None
+
+
+def test_starts_need_a_validation_profile(tmp_path) -> None:
+    from dataclasses import replace
+
+    from diesel_ros.system.compare_jobs import run_job
+
+    job = replace(_neural_job(tmp_path, True, ("fig11",), starts=2), validation=None)
+    with pytest.raises(ValueError, match="validation profile"):
+        run_job(job)
+
+
+def test_starts_run_the_same_through_the_nodes(tmp_path, ros_env) -> None:
+    """The nodes route validates and keeps the same start as the core, to 1e-9."""
+    from diesel_ros.system.compare_jobs import cross_check, run_job
+
+    core = run_job(_neural_job(tmp_path, True, ("fig11",), starts=2))
+    nodes = run_job(_neural_job(tmp_path, True, ("fig11",), route="nodes", starts=2))
+    assert core[0]["start_kept"] == nodes[0]["start_kept"]
+    assert [s["validation_speed_rmse"] for s in core[0]["training_starts"]] == pytest.approx(
+        [s["validation_speed_rmse"] for s in nodes[0]["training_starts"]], abs=1e-9)
     assert cross_check(core, nodes)["equal"], cross_check(core, nodes)
