@@ -28,7 +28,11 @@ Systems (all simulated here, so no published figures exist for these exact recor
   ``y'' + 2 zeta w y' + w^2 y + a y^3 = u`` (RK4), driven by low-pass noise;
 - ``bouc_wen``: the Bouc-Wen hysteretic oscillator of the Noël-Schoukens benchmark
   (its equations and parameters, our own excitation and records), added after the
-  search was finished, as a check it was never run on while it was being changed.
+  search was finished, as a check it was never run on while it was being changed;
+- ``cascaded_tanks``: two tanks in cascade with overflow (the equations of the
+  cascaded-tanks benchmark, our parameters and records, its record lengths of 1024
+  samples), added after the search was changed on the Duffing record, for the same
+  reason.
 
 ``python -m diesel_ros.benchmarks.fit_search [SYSTEM ...] [--budget=S] [--search-only]
 [--prune|--no-prune]`` prints one JSON object per system (``--search-only``: without the
@@ -129,6 +133,50 @@ def bouc_wen_data(n: int, seed: int, noise: float = 0.01) -> Data:
     return u[:, None], y + noise * float(np.std(y)) * rng.normal(size=n), y
 
 
+def cascaded_tanks_data(n: int, seed: int, noise: float = 0.01) -> Data:
+    """``(u, noisy y, clean y)`` of two cascaded tanks with overflow, sampled every 4 s.
+
+    The equations of the cascaded-tanks benchmark of Schoukens, Mattsson, Wigren and
+    Noël (2016), Torricelli's law for each tank:
+    ``x1' = -k1 sqrt(x1) + k4 u``, ``x2' = k2 sqrt(x1) - k3 sqrt(x2)``, ``y = x2``, each
+    level held in [0, 10] (a tank that is full overflows and the spilt water is lost:
+    the benchmark's hard nonlinearity beside the soft square roots). k1 = k2 = 0.05,
+    k3 = 0.045, k4 = 0.025 are our values, not the benchmark's identified ones (the
+    upper tank fills at a steady 6.3 V, the lower one at 5.7 V; on the fit record the
+    lower tank is full 4 % of the time, on the test record never). RK4, 10 steps a
+    sample. The input is Gaussian noise low-passed at 0.115 of the Nyquist frequency
+    (the benchmark's multisine band), 5 V +- 2 V RMS, clipped to [0, 10] V; 200
+    samples of warm-up are dropped, so each record starts mid-motion. Output noise:
+    ``noise`` times the output's standard deviation. Added after the search was
+    changed for the Duffing record: a system the search was never developed on.
+    """
+    from scipy.signal import butter, lfilter
+
+    rng = np.random.default_rng(seed)
+    warm, sub, dt = 200, 10, 4.0
+    b, a = butter(2, 0.115)
+    w = np.asarray(lfilter(b, a, rng.normal(size=n + warm + 200)))[200:]
+    u = np.clip(5.0 + 2.0 * w / np.std(w), 0.0, 10.0)
+    k1, k2, k3, k4, top = 0.05, 0.05, 0.045, 0.025, 10.0
+    h = dt / sub
+
+    def f(x: np.ndarray, uk: float) -> np.ndarray:
+        r1, r2 = np.sqrt(max(x[0], 0.0)), np.sqrt(max(x[1], 0.0))
+        return np.array([-k1 * r1 + k4 * uk, k2 * r1 - k3 * r2])
+
+    x, y = np.array([5.0, 6.0]), np.empty(n + warm)
+    for i in range(n + warm):
+        y[i] = x[1]
+        for _ in range(sub):
+            k_1 = f(x, u[i])
+            k_2 = f(x + h / 2 * k_1, u[i])
+            k_3 = f(x + h / 2 * k_2, u[i])
+            k_4 = f(x + h * k_3, u[i])
+            x = np.clip(x + h / 6 * (k_1 + 2 * k_2 + 2 * k_3 + k_4), 0.0, top)
+    u, y = u[warm:], y[warm:]
+    return u[:, None], y + noise * float(np.std(y)) * rng.normal(size=n), y
+
+
 def _wh(n: int, seed: int) -> Data:
     return wiener_hammerstein_data(n, seed)
 
@@ -142,6 +190,8 @@ SYSTEMS: dict[str, tuple[Callable[[int, int], Data], int, int,
     "duffing": (duffing_data, 2000, 2000, [(2, 2, 1), (3, 3, 1), (4, 4, 1)], [4, 6, 10]),
     "bouc_wen": (bouc_wen_data, 2000, 2000, [(2, 2, 1), (3, 3, 1), (4, 4, 1), (5, 5, 1)],
                  [4, 6, 10, 15]),
+    "cascaded_tanks": (cascaded_tanks_data, 1024, 1024, [(1, 1, 1), (2, 2, 1), (3, 3, 1),
+                                                         (4, 4, 1)], [4, 6, 10]),
 }
 
 

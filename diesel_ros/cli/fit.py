@@ -149,6 +149,7 @@ def _summary(report: dict[str, Any]) -> dict[str, Any]:
     if "selected" in report:
         sel = report["selected"]
         out["structure"] = {k: sel[k] for k in ("na", "nb", "nk", "hidden", "weight_decay", "seed")}
+        out["merged_starts"] = int(report.get("merged_starts", 1))
     if "candidates" in report:
         out["tried"] = report.get("tried", len(report["candidates"]))
         out["abandoned"] = report.get("abandoned", 0)
@@ -164,7 +165,9 @@ def _summary(report: dict[str, Any]) -> dict[str, Any]:
 def _summary_lines(summary: dict[str, Any]) -> list[str]:
     lines = []
     if "structure" in summary:
-        lines.append(f"fit: chose {summary['structure']}; {summary['tried']} candidate(s) "
+        starts = summary.get("merged_starts", 1)
+        mean = f" (the mean of {starts} starts)" if starts > 1 else ""
+        lines.append(f"fit: chose {summary['structure']}{mean}; {summary['tried']} candidate(s) "
                      f"tried ({summary['abandoned']} abandoned early), "
                      f"{len(summary['skipped'])} skipped")
     lines += [f"fit: skipped {s}" for s in summary["skipped"]]

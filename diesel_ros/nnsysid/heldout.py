@@ -41,7 +41,10 @@ trains the chosen structure on all the data by the procedure the held-out data j
 record 200 iterations and 2 restarts gave a model that fits its training data, FIT 91 %,
 and diverges on the validation record, FIT -294 %, where 100 iterations and one start
 gave 90.7 %, measured), from as many starts as the budget left allows
-(:func:`_final_restarts`, at the same 100 iterations), the held-out seed first.
+(:func:`_final_restarts`, at the same 100 iterations), the held-out seed first; the
+starts within ``final_ensemble`` of the lowest training criterion are averaged into one
+network (:mod:`.ensemble`): starts that fit the record equally well free-run
+differently off it, and their mean varies less than any one of them.
 """
 
 from __future__ import annotations
@@ -56,12 +59,22 @@ import numpy as np
 
 from ..progress import Report, expect
 from .blas import on_one_blas_thread
+from .ensemble import merge_starts
 from .errors import IdentificationError
 from .nnoe import NNOE
 from .problems import input_regressors, output_lags
 from .prune import obs_prune, pruning_count
 from .segments import Fold, Segment, make_folds, scaling
 from .settings import Seeded
+
+#: ``SearchSpace.final_ensemble``'s default: the final network averages the starts of
+#: the final fit within 10 % of the lowest training criterion (:mod:`.ensemble`). On the
+#: fit-search records (diesel_ros/benchmarks/fit_search.py, search seeds 0 to 4) the test
+#: RMSE of the Narendra search went from 0.057-0.073 to 0.049-0.052, Duffing's median
+#: from 0.0142 to 0.0113; Wiener-Hammerstein and Bouc-Wen moved by under 1 % (Bouc-Wen's
+#: other starts end 30 % and more above the best and are left out). Starts that far
+#: apart are not equally good fits: averaging them adds the worse one's bias.
+FINAL_ENSEMBLE = 0.1
 
 
 @dataclass(frozen=True)
@@ -79,7 +92,12 @@ class SearchSpace(Seeded):
     ``abandon`` stops scoring a candidate whose held-out RMSE over its first folds is
     more than that factor above the best so far. ``prune`` applies OBS pruning to the
     chosen network when the budget allows (:func:`_prune_plan`), retraining
-    ``prune_retrain_iter`` LM iterations after each removed weight.
+    ``prune_retrain_iter`` LM iterations after each removed weight. ``final_ensemble``:
+    the final network is the mean of the final fit's starts whose training criterion is
+    within that fraction of the lowest (:func:`.ensemble.merge_starts`; 0: the start of
+    lowest criterion alone, as ``NNOE.fit`` keeps it; not with ``prune``).
+    ``delay_criterion`` ranks the input delays by the linear models' held-out one-step
+    ``"prediction"`` error or their free-run ``"simulation"`` error (:func:`_delays`).
     """
 
     orders: tuple[tuple[int, int], ...] = ((1, 1), (2, 1), (2, 2), (3, 2), (3, 3))
@@ -105,6 +123,8 @@ class SearchSpace(Seeded):
     abandon: float = 1.5
     prune: bool = False
     prune_retrain_iter: int = 5
+    final_ensemble: float = FINAL_ENSEMBLE
+    delay_criterion: str = "prediction"
 
     def check(self) -> None:
         """Refuse settings no search can run with, naming the bad one.
@@ -125,6 +145,12 @@ class SearchSpace(Seeded):
             raise IdentificationError(f"blocks must be >= 1, got {self.blocks}")
         if not 0 < self.tail < 1:
             raise IdentificationError(f"tail must be between 0 and 1, got {self.tail}")
+        if not self.final_ensemble >= 0:
+            raise IdentificationError(f"final_ensemble must be >= 0 (0: no averaging), "
+                                      f"got {self.final_ensemble}")
+        if self.delay_criterion not in DELAY_CRITERIA:
+            raise IdentificationError(f"delay_criterion must be one of "
+                                      f"{', '.join(DELAY_CRITERIA)}, got {self.delay_criterion!r}")
 
 
 @dataclass
@@ -164,6 +190,7 @@ class Selection:
             "budget": self.budget,
             "seconds": round(self.seconds, 2),
             "pruning": self.pruning,
+            "merged_starts": int(getattr(m, "merged_starts_", 1)),
         }
 
 
@@ -394,9 +421,12 @@ def _select(segments: Sequence[Segment], space: SearchSpace, say: Report) -> Sel
     final = best.model(space, _residual_count(segments, probe.max_lag), final=True)
     reserve = pruning.get("final_cost", 0.0) if pruning.get("remove") else 0.0
     final.set_params(restarts=_final_restarts(stages, space, best, reserve))
-    say(f"nnoe: {final.restarts} start(s) of the final fit (the held-out seed first; the "
-        f"lowest training criterion is kept)")
+    say(f"nnoe: {final.restarts} start(s) of the final fit (the held-out seed first)")
     final.fit_segments(segments, space.final_max_iter)
+    if space.final_ensemble > 0 and not pruning.get("remove"):
+        final = merge_starts(final, segments, space.final_ensemble)
+        say(f"nnoe: the final network is the mean of {final.merged_starts_} start(s) "
+            f"(those within {space.final_ensemble:.0%} of the lowest training criterion)")
     if pruning.get("remove"):
         done = obs_prune(final, segments, steps=pruning["remove"],
                          retrain_iter=space.prune_retrain_iter)
@@ -538,7 +568,7 @@ def _extend(stages: _Stages, space: SearchSpace, best: _Candidate) -> _Candidate
         if (space.na is None and space.nb is None and best.na >= top[0]
                 and best.nb[0] >= top[1]):
             cands.append(replace(best, na=best.na + 1, nb=(best.nb[0] + 1,) * n_u))
-            if min(best.nk) > 0:  # the linear delay may sit past the first sample that acts
+            if space.nk is None and min(best.nk) > 0:  # the delay may be past the first
                 cands.append(replace(best, na=best.na + 1, nb=(best.nb[0] + 2,) * n_u,
                                      nk=tuple(k - 1 if k > 0 else k for k in best.nk)))
         if not cands:
@@ -595,7 +625,19 @@ def max_candidate_lag(space: SearchSpace, n_u: int) -> int:
 def _delays(
     folds: Sequence[Fold], space: SearchSpace, n_u: int, skip: int
 ) -> tuple[tuple[int, ...], list[dict[str, Any]]]:
-    """Each input's delay: the one whose linear ARX(2, 2) model free-runs best on held-out data."""
+    """Each input's delay: the one whose linear ARX(2, 2) model does best on held-out data.
+
+    Best by one-step prediction error (``delay_criterion="prediction"``, the default), as
+    the classical delay estimate compares ARX loss functions across delays: an input
+    sample that does not act yet adds nothing to a one-step prediction, whatever the
+    system's nonlinearity. A free run of a linear model of a nonlinear system
+    (``"simulation"``) mixes the delay with how badly the linear model drifts: on the
+    benchmark's Duffing oscillator (the output acts one sample after the input, the
+    linear free runs at 0.75 of the output's standard deviation) delays 0, 1 and 2 came
+    within 1.2 % of each other and 0 was taken, a network input that cannot act; the
+    one-step errors were 0.104, 0.099, 0.107 and gave 1. On the other fit-search systems
+    both criteria give the same delays (measured).
+    """
     if space.nk is not None:
         return (int(space.nk),) * n_u, []
     nk = [1] * n_u
@@ -608,7 +650,8 @@ def _delays(
             scores = {}
             for d in range(space.max_delay + 1):
                 trial = [*nk[:i], d, *nk[i + 1 :]]
-                scores[d] = _linear_heldout(folds, trial, skip)
+                scores[d] = _linear_heldout(folds, trial, skip,
+                                            one_step=space.delay_criterion == "prediction")
                 rows.append({"sweep": sweep, "input": i, "nk": d, "heldout_rmse": scores[d]})
             best = min(scores.values())
             nk[i] = min(d for d, v in scores.items() if v <= best * (1.0 + DELAY_TOLERANCE))
@@ -617,6 +660,8 @@ def _delays(
     return tuple(nk), rows
 
 
+#: The criteria :func:`_delays` can rank input delays by.
+DELAY_CRITERIA = ("prediction", "simulation")
 #: A delay within this fraction of the best linear held-out RMSE is preferred when smaller:
 #: a delay too small costs the network one useless input sample, one too large loses the
 #: input's first effect, and a linear model of a nonlinear system ranks them only roughly
@@ -625,8 +670,9 @@ def _delays(
 DELAY_TOLERANCE = 0.01
 
 
-def _linear_heldout(folds: Sequence[Fold], nk: Sequence[int], skip: int, na: int = 2) -> float:
-    """Held-out free-run RMSE (normalised) of an ARX(na, 2) least-squares fit."""
+def _linear_heldout(folds: Sequence[Fold], nk: Sequence[int], skip: int, na: int = 2,
+                    one_step: bool = False) -> float:
+    """Held-out RMSE (normalised) of an ARX(na, 2) least-squares fit: free run, or ``one_step``."""
     nb = [2] * len(nk)
     lag = max(na, *(k + b - 1 for k, b in zip(nk, nb, strict=True)))
     sse, n = 0.0, 0
@@ -651,6 +697,10 @@ def _linear_heldout(folds: Sequence[Fold], nk: Sequence[int], skip: int, na: int
                 continue
             un, yn = (u - mu) / su, (y - my) / sy
             c = input_regressors(un, start, nb, nk, 0) @ coef[na:-1] + coef[-1]
+            if one_step:
+                e = yn[start:] - (output_lags(yn, start, na) @ coef[:na] + c)
+                sse, n = sse + float(e @ e), n + e.size
+                continue
             den = np.concatenate([[1.0], -coef[:na]])
             from scipy.signal import lfilter, lfiltic  # here: seconds of import for a node
 

@@ -227,6 +227,11 @@ class Marquardt:
         return self._point.crit
 
     @property
+    def theta(self) -> np.ndarray:
+        """The current (last accepted) point."""
+        return self._point.theta
+
+    @property
     def finished(self) -> bool:
         """True when a test other than the trial budget ended it: more budget does nothing."""
         return self._stop not in ("", "max_iter")

@@ -366,10 +366,11 @@ class NNOE:
         screen = min(screen, max_iter) if restarts > 1 and screen > 0 else max_iter
         y_std = float(scale["y_std"])
         best: tuple[Marquardt, int] | None = None
-        runs = []
+        runs, lms = [], []
         for r in range(restarts):
             lm, narx_iters = self._start(r, oe, narx)
             result = lm.run(screen)
+            lms.append(lm)
             runs.append(self._record(r, result, narx_iters, oe.target.size, y_std))
             if screen < max_iter:
                 runs[-1]["screen_criterion"] = result.criterion
@@ -385,6 +386,11 @@ class NNOE:
                                         y_std))
         self._keep(final, scale, M)
         self.restarts_ = runs
+        # every start that ran to max_iter (all unless screened), in start order, with its
+        # criterion: what :func:`.ensemble.merge_starts` averages
+        self.start_weights_ = [lm.theta for lm in lms if screen >= max_iter or lm is best[0]]
+        self.start_criteria_ = [lm.criterion for lm in lms
+                                if screen >= max_iter or lm is best[0]]
         self.fit_seconds_ = time.perf_counter() - started
         return self
 
