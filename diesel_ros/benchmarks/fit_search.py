@@ -222,6 +222,7 @@ def bench_system(name: str, budget: float | None = None, hand: bool = True,
         "system": name, "n_fit": n_fit, "n_test": n_test, "budget": budget,
         "search": {"seconds": round(seconds, 1),
                    "structure": {k: rep["selected"][k] for k in ("na", "nb", "nk", "hidden")},
+                   "merged_starts": rep.get("merged_starts", 1),
                    "tried": rep["tried"], "skipped": len(rep["skipped"]),
                    "abandoned": rep["abandoned"],
                    "pruning": {k: v for k, v in rep.get("pruning", {}).items()
