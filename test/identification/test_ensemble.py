@@ -3,11 +3,14 @@
 from __future__ import annotations
 
 from dataclasses import replace
+from pathlib import Path
 
 import numpy as np
 import pytest
 
 from diesel_ros.benchmarks.fit_search import duffing_data, narendra_data
+from diesel_ros.fitting.dataset import Experiment
+from diesel_ros.fitting.generic import fit_model, load_model_dir, save_model_dir
 from diesel_ros.nnsysid import NNOE, IdentificationError, SearchSpace, select_nnoe
 from diesel_ros.nnsysid.ensemble import merge_starts, merge_weights
 from diesel_ros.nnsysid.heldout import _delays, max_candidate_lag, search_folds
@@ -92,3 +95,17 @@ def test_a_fixed_delay_stays_fixed_beyond_the_grid() -> None:
     sel = select_nnoe([(u, y)], space)
     assert any(r["stage"] == "extend" for r in sel.table), "no step beyond the grid: moot"
     assert all(tuple(r["nk"]) == (2,) for r in sel.table) and list(sel.model.nk) == [2]
+
+
+def test_a_merged_model_file_reloads_to_the_same_free_run(tmp_path: Path) -> None:
+    """The mean of the starts is an ordinary NNOE in the model file: reloaded, it
+    simulates the same bits, and the report says how many starts it averages."""
+    u, y, _ = narendra_data(500, 4)
+    space = SearchSpace(orders=((2, 2),), hidden_candidates=(3,), decays=(0.0,),
+                        max_iter=30, final_max_iter=30, nk=1, seed_restarts=1,
+                        final_restarts=4, final_ensemble=1.0, budget=None)
+    model = fit_model([Experiment("n", u, y)], ["u"], "y", "nnoe", space)
+    assert model.report["merged_starts"] == 4 and model.net.hidden == 12
+    again = load_model_dir(save_model_dir(model, tmp_path / "m"))
+    assert again.report["merged_starts"] == 4
+    assert np.array_equal(again.simulate(u, y), model.simulate(u, y))
