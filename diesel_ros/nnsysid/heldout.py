@@ -8,9 +8,10 @@ record, or cross-validation over records), the quantity the final model is used 
 
 The search runs in stages, each keeping the best of the previous one:
 
-1. the delay of each input, by the held-out free-run error of linear ARX models
-   (milliseconds each, so a wide range of delays is cheap; with several inputs a second
-   sweep revisits each delay with the others' choices);
+1. the delay of each input, by the held-out one-step prediction error of linear ARX
+   models (milliseconds each, so a wide range of delays is cheap; :func:`_delays` says
+   why not their free run; with several inputs a second sweep revisits each delay with
+   the others' choices);
 2. the orders (na, nb) of the NNOE at a generous hidden-unit count;
 3. the hidden-unit count;
 4. beyond the grid, when the pick sits on its edge and the held-out data is long enough
@@ -73,7 +74,10 @@ from .settings import Seeded
 #: RMSE of the Narendra search went from 0.057-0.073 to 0.049-0.052, Duffing's median
 #: from 0.0142 to 0.0113; Wiener-Hammerstein and Bouc-Wen moved by under 1 % (Bouc-Wen's
 #: other starts end 30 % and more above the best and are left out). Starts that far
-#: apart are not equally good fits: averaging them adds the worse one's bias.
+#: apart are not equally good fits: averaging them adds the worse one's bias. Not a
+#: sharp optimum (median test RMSE over the seeds, with the one-step delays): 0.05 /
+#: 0.1 / 0.2 gave 0.068 / 0.049 / 0.051 on Narendra (at 0.05 no start is close enough
+#: to average), 0.0106 / 0.0106 / 0.0118 on Duffing, 2.57e-5 on Bouc-Wen for all three.
 FINAL_ENSEMBLE = 0.1
 
 
