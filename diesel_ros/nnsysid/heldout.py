@@ -72,8 +72,9 @@ from .settings import Seeded
 #: the final fit within 10 % of the lowest training criterion (:mod:`.ensemble`). On the
 #: fit-search records (diesel_ros/benchmarks/fit_search.py, search seeds 0 to 4) the test
 #: RMSE of the Narendra search went from 0.057-0.073 to 0.049-0.052, Duffing's median
-#: from 0.0142 to 0.0113; Wiener-Hammerstein and Bouc-Wen moved by under 1 % (Bouc-Wen's
-#: other starts end 30 % and more above the best and are left out). Starts that far
+#: from 0.0142 to 0.0113; Wiener-Hammerstein's by under 1 % (seeds 0 to 2); Bouc-Wen kept
+#: the very network on 3 of seeds 0 to 3 (its other starts end 30 % and more above the
+#: best and are left out) and went from 3.75e-5 to 3.09e-5 on the fourth. Starts that far
 #: apart are not equally good fits: averaging them adds the worse one's bias. Not a
 #: sharp optimum (median test RMSE over the seeds, with the one-step delays): 0.05 /
 #: 0.1 / 0.2 gave 0.068 / 0.049 / 0.051 on Narendra (at 0.05 no start is close enough
