@@ -80,6 +80,32 @@ class PublicationStamper(Generic[K]):
             if len(self._pending) > self._max_pending:
                 self.flush()
 
+    def messages(self, items: list[tuple[int, K, bytes]]) -> None:
+        """:meth:`message` for each ``(source_ns, key, data)``, sorted by source time.
+
+        The same rule in one loop: the recorder stamps a whole drain at once, and a
+        message whose sample is known (the previous sample's command, say) costs one
+        bisect and the sink, no method call of its own.
+        """
+        sources = self._sources
+        if not sources:
+            for source_ns, key, data in items:
+                self.message(key, source_ns, data)
+            return
+        newest, sims, sink, pending = sources[-1], self._sims, self._sink, self._pending
+        for item in items:
+            source_ns = item[0]
+            if source_ns < newest:
+                index = bisect_right(sources, source_ns) - 1
+                if index >= 0:
+                    sink(item[1], sims[index], item[2])
+                else:
+                    self.unplaced += 1
+            else:
+                pending.append(item)
+        if len(pending) > self._max_pending:
+            self.flush()
+
     def flush(self) -> None:
         """Stamp every held message with the newest clock (at close, or if /clock stopped)."""
         self._release(None)

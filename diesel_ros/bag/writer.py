@@ -11,28 +11,26 @@ each) and lets them grow with the recording, so a long bag still has few chunks 
 200 ln(N/200) + 200 for N messages, until the size and interval caps take over): 15 001
 samples of 7 topics take 22 % more disk than with 10 s chunks.
 Messages arrive already serialized (CDR) and are stored as they are: :meth:`BagWriter.write`
-packs each one into the open chunk itself, one record header and the bytes, with the same
-indexes and statistics ``mcap.Writer.add_message`` keeps (the file is byte for byte the
-same, test/bag/test_bag_writer_fast.py), at a third of its cost per message; with an
-``mcap`` whose internals differ it falls back to ``add_message``.
+packs each one into the open chunk itself and closes chunks itself (:mod:`._chunk`), with
+the same records, indexes and statistics ``mcap.Writer.add_message`` and ``flush`` write
+(the file is byte for byte the same, test/bag/test_bag_writer_fast.py); with an ``mcap``
+whose internals differ it falls back to ``add_message``.
 """
 
 from __future__ import annotations
 
-import io
 import os
 import statistics
-import struct
 from pathlib import Path
 from types import TracebackType
 from typing import BinaryIO
 
-from mcap.records import MessageIndex
 from mcap.writer import CompressionType
 from mcap.writer import Writer as McapWriter
 
 from .. import __version__
 from . import metadata as md
+from ._chunk import packed_chunk
 from .errors import WriterError
 from .msgtypes import MessageType, message_type
 from .qos import SAMPLE_QOS_YAML
@@ -44,10 +42,6 @@ _COMPRESSION = {
 }
 #: Bytes one message adds to a chunk besides its payload (record header and fields).
 _MESSAGE_OVERHEAD = 31
-#: A Message record's opcode, length, channel, sequence, log and publish times (MCAP spec).
-_MESSAGE_RECORD = struct.Struct("<BQHIQQ")
-_MESSAGE_OPCODE = 0x05
-_MESSAGE_FIELDS = 22  # record bytes before the payload, after opcode and length
 #: Log-time steps looked at to infer the sample time when none is given.
 _STEPS_FOR_SAMPLE_TIME = 1024
 
@@ -120,11 +114,10 @@ class BagWriter:
             compression=_COMPRESSION[compression],
         )
         self._mcap.start(profile="ros2", library=f"diesel_ros/{__version__}")
-        # The writer's chunk builder and statistics, for the packed path of write().
-        self._builder = getattr(self._mcap, "_Writer__chunk_builder", None)
-        self._stats = getattr(self._mcap, "_Writer__statistics", None)
-        self.packed = (self._builder is not None and self._stats is not None and isinstance(
-            getattr(getattr(self._builder, "record_writer", None), "_buffer", None), io.BytesIO))
+        self._chunk = packed_chunk(self._mcap, self._stream, _COMPRESSION[compression])
+        #: Whether chunks are packed by hand (:mod:`._chunk`); set False before the first
+        #: write for ``mcap``'s own ``add_message`` (the tests compare the two files).
+        self.packed = self._chunk is not None
         if self._custom:
             # Written now, outside any chunk, so that recover() still finds it after a kill.
             self._mcap.add_metadata("diesel_ros", dict(self._custom))
@@ -220,67 +213,59 @@ class BagWriter:
         return self._topics[connection_id].type_hash
 
     def write(self, connection_id: int, log_time_ns: int, raw_cdr: bytes) -> None:
-        """Append one serialized message logged at ``log_time_ns`` (the hot path)."""
-        try:
-            sequence = self._counts[connection_id] + 1
-        except KeyError:
-            raise WriterError(f"unknown connection id {connection_id}") from None
+        """Append one serialized message logged at ``log_time_ns`` (the hot path).
+
+        Written for the interpreter: locals and plain comparisons, no ``min``/``max``
+        calls, the open chunk's bookkeeping in :class:`._chunk.PackedChunk`.
+        """
+        counts = self._counts
+        sequence = counts.get(connection_id, -1) + 1
+        if not sequence:
+            raise WriterError(f"unknown connection id {connection_id}")
         if self._closed:
             raise WriterError(f"bag {self.path} is already closed")
-        if self._chunk_messages and (
+        open_messages = self._chunk_messages
+        if open_messages and (
             self._chunk_bytes >= self._chunk_size
             or log_time_ns - self._chunk_start >= self._chunk_interval
         ):
             self._close_chunk()
-        if not self._chunk_messages:
+            open_messages = 0
+        if not open_messages:
             self._chunk_start = log_time_ns
-        if self.packed:
-            self._pack(connection_id, log_time_ns, raw_cdr, sequence)
+        chunk = self._chunk
+        if chunk is not None and self.packed:
+            chunk.add(connection_id, log_time_ns, raw_cdr, sequence)
         else:
             self._mcap.add_message(connection_id, log_time_ns, raw_cdr, log_time_ns, sequence)
-        self._counts[connection_id] = sequence
-        self._written += 1
-        self._chunk_messages += 1
+        counts[connection_id] = sequence
+        written = self._written = self._written + 1
+        open_messages = self._chunk_messages = open_messages + 1
         self._chunk_bytes += len(raw_cdr) + _MESSAGE_OVERHEAD
-        self._start_ns = min(self._start_ns, log_time_ns)
-        self._end_ns = max(self._end_ns, log_time_ns)
-        if self._sample_time_ns is None and len(self._steps) < _STEPS_FOR_SAMPLE_TIME:
+        if log_time_ns < self._start_ns:
+            self._start_ns = log_time_ns
+        if log_time_ns > self._end_ns:
+            self._end_ns = log_time_ns
+        if self._sample_time_ns is None:
+            self._note_step(connection_id, log_time_ns)
+        if (open_messages > self._min_open and self._max_open is not None
+                and open_messages > self._max_open * written):
+            self._close_chunk()  # a kill now would lose more than the allowed fraction
+
+    def _note_step(self, connection_id: int, log_time_ns: int) -> None:
+        """Keep the first log-time steps of each topic, to infer the sample time from."""
+        if len(self._steps) < _STEPS_FOR_SAMPLE_TIME:
             last = self._last_time.get(connection_id)
             if last is not None and log_time_ns > last:
                 self._steps.append(log_time_ns - last)
             self._last_time[connection_id] = log_time_ns
-        if (self._max_open is not None and self._chunk_messages > self._min_open
-                and self._chunk_messages > self._max_open * self._written):
-            self._close_chunk()  # a kill now would lose more than the allowed fraction
-
-    def _pack(self, cid: int, log_time_ns: int, data: bytes, sequence: int) -> None:
-        """What ``add_message`` does for a chunked file, minus its per-call objects."""
-        builder, stats = self._builder, self._stats
-        assert builder is not None and stats is not None
-        buffer = builder.record_writer._buffer
-        offset = buffer.tell()
-        buffer.write(_MESSAGE_RECORD.pack(_MESSAGE_OPCODE, _MESSAGE_FIELDS + len(data), cid,
-                                          sequence, log_time_ns, log_time_ns))
-        buffer.write(data)
-        index = builder.message_indices.get(cid)
-        if index is None:
-            index = builder.message_indices[cid] = MessageIndex(channel_id=cid, records=[])
-        index.records.append((log_time_ns, offset))
-        if builder.num_messages == 0 or log_time_ns < builder.message_start_time:
-            builder.message_start_time = log_time_ns
-        if log_time_ns > builder.message_end_time:
-            builder.message_end_time = log_time_ns
-        builder.num_messages += 1
-        if stats.message_count == 0 or log_time_ns < stats.message_start_time:
-            stats.message_start_time = log_time_ns
-        if log_time_ns > stats.message_end_time:
-            stats.message_end_time = log_time_ns
-        stats.channel_message_counts[cid] += 1
-        stats.message_count += 1
 
     def _close_chunk(self) -> None:
         """Finish the open chunk and hand it to the OS so a SIGKILL cannot lose it."""
         try:
+            if self.packed:
+                assert self._chunk is not None
+                self._chunk.close()
             self._mcap.flush()
             if self._fsync:
                 os.fsync(self._stream.fileno())
@@ -311,6 +296,9 @@ class BagWriter:
             self.file_name, topics, self._start_ns, self._end_ns, self._custom
         )
         try:
+            if self.packed:
+                assert self._chunk is not None
+                self._chunk.close()
             self._mcap.flush()
             self._mcap.add_metadata(
                 "rosbag2",

@@ -49,7 +49,7 @@ from diesel_ros.nodes.parameters import (
     declare_str_list,
 )
 from diesel_ros.nodes.qos import SAMPLE_QOS
-from diesel_ros.nodes.recorder_take import SampleReaders
+from diesel_ros.nodes.recorder_take import SampleReaders, Stamped, Taken
 from diesel_ros.nodes.runtime import run_node
 from diesel_ros.topics import CLOCK, ENGINE_OUTPUTS, RECORDER_ACK, SIGNAL_OF_TOPIC
 
@@ -114,7 +114,9 @@ class Recorder(Node):
         self.lost = 0
         self._closed = False
         self._sim_ns = 0  # the newest /clock: what a sim-time clock would read (0 before)
-        self._stamper: PublicationStamper[str] = PublicationStamper(self._write, self._now_ns)
+        # Keyed by connection id: its sink is the writer itself.
+        self._stamper: PublicationStamper[int] = PublicationStamper(self._writer.write,
+                                                                    self._now_ns)
         if acknowledge and (missing := sorted(set(ack_topics) - set(self._topics))):
             raise ParameterError(f"ack_topics {missing} are not in 'topics'")
         self._ack: SampleAck | None = None
@@ -224,25 +226,43 @@ class Recorder(Node):
         if self._ack is not None:
             self._ack.clock(info["source_timestamp"], sim_ns)
 
-    def _on_taken(self, topic: str, raw: bytes, info: dict[str, Any]) -> None:
-        if topic == CLOCK:
+    def _on_taken(self, clocks: list[Taken], messages: list[Stamped]) -> None:
+        for _topic, raw, info in clocks:
             self._on_clock(raw, info)
-        else:
-            self._on_message(topic, raw, info)
+        if messages:
+            self._on_messages(messages)
 
     def _on_message(self, topic: str, raw: bytes, info: dict[str, Any]) -> None:
-        self.received += 1
-        seq = info["publication_sequence_number"]
-        if seq is not None:
-            gid = info.get("publisher_gid")
-            key = (topic, gid["data"] if gid else b"")
-            last = self._last_seq.get(key)
-            if last is not None and seq > last + 1:
-                self._count_lost(topic, seq - last - 1, "publication sequence gap")
-            self._last_seq[key] = seq
-        self._stamper.message(topic, info["source_timestamp"], raw)
-        if self._ack is not None:
-            self._ack.message(topic, info["source_timestamp"])
+        self._on_messages([(info["source_timestamp"], topic, raw, info)])
+
+    def _on_messages(self, messages: list[Stamped]) -> None:
+        """Check sequence numbers, acknowledge, then stamp and write (the hot path).
+
+        One loop over the drain and one stamper call for all of it: per message a few
+        dict lookups, no call chain. The ack may go out before the sample is stamped: it
+        says the recorder holds the messages, as it did before, when the sample's outputs
+        waited in the stamper for the next /clock.
+        """
+        self.received += len(messages)
+        last_seq, ids, ack = self._last_seq, self._ids, self._ack
+        stamped: list[tuple[int, int, bytes]] = []
+        for source, topic, raw, info in messages:
+            seq = info["publication_sequence_number"]
+            if seq is not None:
+                gid = info.get("publisher_gid")
+                key = (topic, gid["data"] if gid else b"")
+                last = last_seq.get(key)
+                if last is not None and seq > last + 1:
+                    self._count_lost(topic, seq - last - 1, "publication sequence gap")
+                last_seq[key] = seq
+            cid = ids.get(topic, -1)
+            if cid == -1:
+                cid = ids[topic] = self._add_connection(topic)
+            if cid is not None:
+                stamped.append((source, cid, raw))
+            if ack is not None:
+                ack.message(topic, source)
+        self._stamper.messages(stamped)
 
     def _on_clock_received(self, raw: bytes) -> None:
         sim_ns = self._sim_ns = decode_clock(raw)
@@ -260,9 +280,9 @@ class Recorder(Node):
         return self._sim_ns
 
     def _write(self, topic: str, log_time_ns: int, raw: bytes) -> None:
-        if topic not in self._ids:
-            self._ids[topic] = self._add_connection(topic)
-        cid = self._ids[topic]
+        cid = self._ids.get(topic, -1)
+        if cid == -1:
+            cid = self._ids[topic] = self._add_connection(topic)
         if cid is not None:
             self._writer.write(cid, log_time_ns, raw)
 

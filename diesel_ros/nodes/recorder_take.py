@@ -32,13 +32,17 @@ from rclpy.qos import QoSProfile
 from rclpy.subscription import Subscription
 from rclpy.type_support import check_is_valid_msg_type
 
-__all__ = ["SampleReaders"]
+__all__ = ["SampleReaders", "Sink", "Stamped", "Taken"]
 
-#: (topic, serialized message, message info) for every message taken.
-Sink = Callable[[str, bytes, dict[str, Any]], None]
+#: A /clock message taken: (topic, serialized message, message info).
+Taken = tuple[str, bytes, dict[str, Any]]
+#: Any other message taken: (source timestamp, topic, serialized message, message info).
+Stamped = tuple[int, str, bytes, dict[str, Any]]
+#: What one drain took: the /clock messages, then the others in publication order.
+Sink = Callable[[list[Taken], list[Stamped]], None]
 
 
-def _source(item: tuple[int, str, bytes, dict[str, Any]]) -> int:
+def _source(item: Stamped) -> int:
     return item[0]
 
 
@@ -49,8 +53,10 @@ def _never(_msg: object) -> None:  # pragma: no cover - an unwaited reader has n
 class SampleReaders:
     """Executor-free raw readers, drained by wake subscriptions and a retry timer.
 
-    ``sink(topic, raw, info)`` receives every message once, /clock's before the others
-    of the same drain, so a stamper by source time sees each sample's clock first.
+    ``sink(clocks, messages)`` receives every message once, a drain's in one call (one
+    Python call per drain, not per message: docs/BENCHMARKS.md, "lockstep recorded"):
+    /clock's first, so a stamper by source time sees each sample's clock before its
+    messages, then the others sorted by source timestamp.
     ``missing()`` gives, after a drain, the acknowledged topics the newest sample still
     lacks; when one of them is not a wake topic, a timer drains again every ``retry`` s
     (steady time) until none is (a wake topic's message drains by itself).
@@ -131,20 +137,21 @@ class SampleReaders:
         The order matters when several samples queued up (a recorder that lags, or no
         ack): taken reader by reader, a bag's chunks would each span the whole backlog.
         """
-        sink = self._sink
+        clocks: list[Taken] = []
         for topic, handle, msg_class in self._clocks:
             while (taken := handle.take_message(msg_class, True)) is not None:
-                self.taken += 1
-                sink(topic, taken[0], taken[1])
-        batch: list[tuple[int, str, bytes, dict[str, Any]]] = []
+                clocks.append((topic, *taken))
+        batch: list[Stamped] = []
         for topic, handle, msg_class in self._readers:
             while (taken := handle.take_message(msg_class, True)) is not None:
-                batch.append((taken[1]["source_timestamp"], topic, taken[0], taken[1]))
-        self.taken += len(batch)
+                raw, info = taken
+                batch.append((info["source_timestamp"], topic, raw, info))
+        if not clocks and not batch:
+            return
+        self.taken += len(clocks) + len(batch)
         if len(batch) > 1:
             batch.sort(key=_source)
-        for _, topic, raw, info in batch:
-            sink(topic, raw, info)
+        self._sink(clocks, batch)
 
     def drain(self) -> None:
         """:meth:`take_all`, then poll on the retry timer while the sample is not whole."""
