@@ -13,6 +13,8 @@ from collections.abc import Callable, Iterable
 
 __all__ = ["ArrivalSamples", "SampleAck"]
 
+_NONE: frozenset[str] = frozenset()
+
 
 class SampleAck:
     """Acknowledges each engine sample once all of its messages have been received.
@@ -52,7 +54,7 @@ class SampleAck:
     @property
     def missing(self) -> frozenset[str]:
         """The topics the newest /clock's sample still waits for (empty once acked)."""
-        return frozenset(self._missing) if self._clock_sim > self.acked else frozenset()
+        return frozenset(self._missing) if self._clock_sim > self.acked else _NONE
 
     def message(self, topic: str, source_ns: int) -> None:
         """A message of ``topic`` arrived (topics not acknowledged are ignored)."""

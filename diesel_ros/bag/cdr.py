@@ -16,6 +16,7 @@ _FLOAT64_LE = struct.Struct("<4xd")
 _FLOAT64_BE = struct.Struct(">4xd")
 _CLOCK_LE = struct.Struct("<4xiI")
 _INT64_LE = struct.Struct("<q")
+_INT64_BE = struct.Struct(">q")
 _CLOCK_BE = struct.Struct(">4xiI")
 
 #: Length of a serialized Float64 (header + one double at offset 0 of the body).
@@ -30,6 +31,14 @@ def encode_float64(value: float) -> bytes:
 def encode_int64(value: int) -> bytes:
     """Serialize a std_msgs/msg/Int64 (the recorder's ack, published without a message)."""
     return _HEADER_LE + _INT64_LE.pack(value)
+
+
+def decode_int64(raw: bytes) -> int:
+    """Deserialize a std_msgs/msg/Int64 (the ack, read raw by the engine); ``ValueError``."""
+    if len(raw) < 12 or raw[0] != 0 or raw[1] not in (0, 1):
+        raise ValueError(f"not a CDR std_msgs/msg/Int64 ({len(raw)} bytes)")
+    value: int = (_INT64_LE if raw[1] else _INT64_BE).unpack_from(raw, 4)[0]
+    return value
 
 
 def decode_float64(raw: bytes) -> float:

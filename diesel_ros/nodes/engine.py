@@ -34,6 +34,7 @@ from rosgraph_msgs.msg import Clock as ClockMsg
 from std_msgs.msg import Float64, Int64
 
 from diesel_ros import topics
+from diesel_ros.bag.cdr import decode_int64
 from diesel_ros.control.limp_home import LimpHome, LimpHomeConfig
 from diesel_ros.engine import EngineConfig, EngineError, PlantOutput
 from diesel_ros.nodes.gate import CommandGuard
@@ -334,8 +335,9 @@ class LockstepPacing:
         self._sent_zero_at: float | None = None
         self._first_sent_at: float | None = None
         self._matched_at_send: tuple[int, ...] = ()
-        if wait_for_recorder:
-            engine.create_subscription(Int64, topics.RECORDER_ACK, self.on_ack, SAMPLE_QOS)
+        if wait_for_recorder:  # raw: the ack is on every sample's path, struct decodes it
+            engine.create_subscription(Int64, topics.RECORDER_ACK, self.on_ack_raw, SAMPLE_QOS,
+                                       raw=True)
         self._resend = engine.create_timer(0.01, self.on_resend,
                                            clock=Clock(clock_type=ClockType.STEADY_TIME))
 
@@ -348,7 +350,20 @@ class LockstepPacing:
 
     def on_ack(self, msg: Int64) -> None:
         """The recorder holds every output of the sample at ``msg.data`` ns."""
-        self.acked_ns = max(self.acked_ns, int(msg.data))
+        self._acked(int(msg.data))
+
+    def on_ack_raw(self, raw: bytes) -> None:
+        """:meth:`on_ack` from the serialized message (a malformed one is ignored)."""
+        try:
+            sim_ns = decode_int64(raw)
+        except ValueError:
+            self._engine.get_logger().warning(f"ignoring a malformed {topics.RECORDER_ACK}")
+            return
+        self._acked(sim_ns)
+
+    def _acked(self, sim_ns: int) -> None:
+        if sim_ns > self.acked_ns:
+            self.acked_ns = sim_ns
         self._try_advance()
 
     def _try_advance(self) -> None:

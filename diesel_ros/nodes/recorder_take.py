@@ -81,6 +81,7 @@ class SampleReaders:
         self.taken = 0  #: messages taken
         self._retry = retry_timer(self._on_retry)
         self._retry.cancel()
+        self._polling = False  # the retry timer runs (kept here: asking it is a C++ call)
 
     def add(
         self,
@@ -156,8 +157,10 @@ class SampleReaders:
     def drain(self) -> None:
         """:meth:`take_all`, then poll on the retry timer while the sample is not whole."""
         self.take_all()
-        if all(topic in self._wakes for topic in self._missing()):
-            if not self._retry.is_canceled():
+        missing = self._missing()
+        if not missing or all(topic in self._wakes for topic in missing):
+            if self._polling:
+                self._polling = False
                 self._retry.cancel()
             return
         self.retries += 1
@@ -165,7 +168,8 @@ class SampleReaders:
             late, self._late_wakes = self._late_wakes, []
             for topic, msg_class, qos in late:
                 self._add_wake(topic, msg_class, qos)
-        if self._retry.is_canceled():
+        if not self._polling:
+            self._polling = True
             self._retry.reset()
 
     def destroy(self) -> None:

@@ -10,7 +10,7 @@ from rosgraph_msgs.msg import Clock
 from std_msgs.msg import Float64, Int64
 
 from diesel_ros.bag import decode_float64, encode_clock, encode_float64
-from diesel_ros.bag.cdr import decode_clock, encode_int64
+from diesel_ros.bag.cdr import decode_clock, decode_int64, encode_int64
 
 
 @pytest.mark.parametrize("value", [0.0, -1.5, 1234.5678, float("inf"), 5e-324])
@@ -42,3 +42,10 @@ def test_int64_matches_rclpy(value: int) -> None:
     """The recorder's ack goes out as these bytes: the engine must read what was sent."""
     assert encode_int64(value) == serialize_message(Int64(data=value))
     assert deserialize_message(encode_int64(value), Int64).data == value
+    assert decode_int64(serialize_message(Int64(data=value))) == value  # the engine reads raw
+
+
+def test_int64_big_endian_and_malformed() -> None:
+    assert decode_int64(b"\x00\x00\x00\x00" + struct.pack(">q", -5)) == -5
+    with pytest.raises(ValueError, match="Int64"):
+        decode_int64(b"\x00\x01\x00\x00\x01")
