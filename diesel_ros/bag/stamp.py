@@ -115,9 +115,21 @@ class PublicationStamper(Generic[K]):
         if len(pending) > 1:
             pending.sort(key=_source)
         cut = len(pending) if before_ns is None else bisect_left(pending, before_ns, key=_source)
-        ready, self._pending = pending[:cut], pending[cut:]
-        for source_ns, key, data in ready:
-            self._emit(key, source_ns, data)
+        if cut == len(pending):
+            ready, self._pending = pending, []  # the usual case: the whole previous sample
+        else:
+            ready, self._pending = pending[:cut], pending[cut:]
+        if not self._sources:
+            for source_ns, key, data in ready:
+                self._emit(key, source_ns, data)
+            return
+        sources, sims, sink = self._sources, self._sims, self._sink
+        for source_ns, key, data in ready:  # _emit, inlined: once per message of a sample
+            index = bisect_right(sources, source_ns) - 1
+            if index >= 0:
+                sink(key, sims[index], data)
+            else:
+                self.unplaced += 1
 
     def _emit(self, key: K, source_ns: int, data: bytes) -> None:
         index = bisect_right(self._sources, source_ns) - 1
