@@ -42,10 +42,11 @@ TS_NS = 100_000_000
 
 
 #: The recorded variants of the lockstep loop, by key prefix: recorder parameters, or
-#: None for the floor (an acknowledging node that records nothing).
+#: None for the floor of the DDS route (an acknowledging node that records nothing).
 _VARIANTS: dict[str, dict[str, object] | None] = {
-    "recorded": {},  # what ``diesel-ros record`` runs: a sample taken at its /clock
-    "per_message": {"batch_take": False},  # one executor callback per message, as before
+    "recorded": {"tap": True},  # what ``diesel-ros record`` runs: in-process publishers
+    "dds": {},  # read through DDS, a sample taken at its /clock, acknowledged (before)
+    "per_message": {"batch_take": False},  # one executor callback per message, acknowledged
     "ack_only": None,
 }
 
@@ -65,7 +66,12 @@ def bench_lockstep_recording(
     executor callback per message (``per_message``, the previous design; reception
     stamps on the EventsExecutor, which cannot hand a callback message info), and the
     floor (``ack_only``): a node that acknowledges each /clock and records nothing,
-    what the lockstep acknowledgment alone costs. Keys: ``{ex}_{variant}_samples_per_s``
+    what the lockstep acknowledgment alone costs. ``recorded`` is what ``diesel-ros
+    record`` runs: the recorder takes the engine's and the excitation's messages from
+    their ``publish`` calls (:mod:`diesel_ros.nodes.recorder_tap`), no DDS read and no
+    acknowledgment; ``dds`` is the recorder reading them through DDS with the per-sample
+    acknowledgment, as a recorder in another process must (what ``record`` ran before,
+    the sample taken at its /clock). Keys: ``{ex}_{variant}_samples_per_s``
     and ``{ex}_{variant}_over_unrecorded`` per executor and variant,
     ``{ex}_unrecorded_samples_per_s``, ``{ex}_recorded_over_unrecorded`` (the figure),
     CPU microseconds per sample (``{ex}_{variant}_cpu_us``, all threads) and their ratio
@@ -109,29 +115,29 @@ def _lockstep_rate(
     """(samples/s, CPU us/sample) of one lockstep engine-excitation loop.
 
     ``bag`` None: unrecorded. Else recorded into ``bag`` by a recorder with ``params``
-    over the defaults of ``diesel-ros record``, or, ``params`` None, paced by
-    :class:`_AckOnly` (nothing is written to ``bag``).
+    (``tap``: in-process publishers, else through DDS with the acknowledgment), or,
+    ``params`` None, paced by :func:`_ack_only` (nothing is written to ``bag``).
     """
-    from diesel_ros.nodes.engine import EngineNode
-    from diesel_ros.nodes.excitation import ExcitationNode
     from diesel_ros.nodes.parameters import overrides
     from diesel_ros.nodes.recorder import Recorder
+    from diesel_ros.system.record import add_recorded_loop
     from diesel_ros.system.session import LocalSession
 
+    params = dict(params) if params is not None else None
+    tap = bool(params.pop("tap", False)) if params is not None else False
     with LocalSession(executor) as session:
         recorder = None
         if bag is not None and params is not None:
             recorder = session.add(Recorder, parameter_overrides=overrides(**{
                 "output": str(bag), "sample_time": TS_NS / 1e9, "discovery_period": 0.0,
-                "acknowledge": True, "stamp": "publication", **params}))
+                "acknowledge": not tap, "stamp": "publication", **params}))
         elif bag is not None:
             session.add_node(_ack_only(session.context))
-        exc = session.add(ExcitationNode, parameter_overrides=overrides(
-            signal="aprbs", seed=0, sample_time=TS_NS / 1e9))
-        session.add(EngineNode, parameter_overrides=overrides(
-            mode="lockstep", max_samples=n_samples, sample_time=TS_NS / 1e9,
-            wait_for_subscribers=1 + (bag is not None), start_delay=0.05,
-            wait_for_recorder=bag is not None, executor=executor))
+        # The loop of diesel-ros record; unrecorded, it waits for the excitation alone.
+        exc = add_recorded_loop(session, n_samples, tap=tap or bag is None,
+                                sample_time=TS_NS / 1e9, executor=executor)
+        if recorder is not None and tap:
+            session.tap(recorder)
         session.spin_until(lambda: exc.k >= 20, 60.0, "loop start")
         k0, t0, c0 = exc.k, time.perf_counter(), time.process_time()
         session.spin_until(lambda: exc.k >= n_samples, 60.0 + n_samples * 0.05, "loop")

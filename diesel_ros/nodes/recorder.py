@@ -12,7 +12,9 @@ per-message callbacks of before: each message takes the sim time of the newest /
 received (:class:`diesel_ros.lockstep.ArrivalSamples`). Either can acknowledge each
 complete sample on /recorder/ack for a lockstep engine (docs/BENCHMARKS.md, "lockstep
 recorded", for what that costs).
-Received and lost counts go to ``~/received`` and ``~/lost``.
+Received and lost counts go to ``~/received`` and ``~/lost``. Publishers in the
+recorder's own process can hand it their messages directly instead (:meth:`Recorder.tap`,
+:mod:`diesel_ros.nodes.recorder_tap`): what ``diesel-ros record`` does.
 """
 
 from __future__ import annotations
@@ -121,6 +123,7 @@ class Recorder(Node):
             raise ParameterError(f"ack_topics {missing} are not in 'topics'")
         self._ack: SampleAck | None = None
         publish_ack = self._ack_publisher() if acknowledge else None
+        self._acknowledge = acknowledge
         # Reception stamps: held repeats only under the ack, which promises a next /clock.
         self._arrival = ArrivalSamples(self._write, self._now_ns, publish_ack,
                                        ack_topics if acknowledge else (),
@@ -143,6 +146,43 @@ class Recorder(Node):
             self.create_timer(scan, self._discover, clock=steady)
         self._discover()
         self.get_logger().info(f"started: recording to {self._writer.path} (stamp {self._stamp})")
+
+    def tap(self, topic: str, msgtype: str) -> Callable[[bytes], None] | None:
+        """The sink for an in-process publisher of ``topic``, or None if it is not recorded.
+
+        :mod:`diesel_ros.nodes.recorder_tap` (assembled by ``LocalSession.tap``): /clock's
+        sink moves the sim time on; any other recorded topic's sink writes each message at
+        once at that sim time (its publication stamp: one thread, publication order). The
+        topic is no longer read from DDS. Only for the default DDS route (publication
+        stamps, ``batch_take``) and without ``acknowledge``: a tapped sample is in the bag
+        before the next ``publish`` returns, so there is nothing to wait for.
+        """
+        if self._readers is None or self._acknowledge:
+            raise ParameterError("tap: only a recorder with batch_take, publication stamps "
+                                 "and no acknowledge takes in-process publishers")
+        if topic == CLOCK:
+            self._readers.remove(CLOCK)
+            stamper = self._stamper
+
+            def on_clock(raw: bytes) -> None:
+                # Wall time before the DDS write: what DDS-read topics are stamped against.
+                sim_ns = self._sim_ns = decode_clock(raw)
+                stamper.clock(time.time_ns(), sim_ns)
+            return on_clock
+        if not (topic in self._topics or topic.startswith(self._prefixes)):
+            return None
+        self._readers.remove(topic)
+        self._types[topic] = msgtype
+        ids, write = self._ids, self._writer.write
+
+        def on_message(raw: bytes) -> None:
+            self.received += 1
+            cid = ids.get(topic, -1)
+            if cid == -1:
+                cid = ids[topic] = self._add_connection(topic)
+            if cid is not None:
+                write(cid, self._sim_ns, raw)
+        return on_message
 
     def _ack_publisher(self) -> Callable[[int], None]:
         ack_pub = self.create_publisher(Int64, RECORDER_ACK, SAMPLE_QOS)

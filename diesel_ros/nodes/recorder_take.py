@@ -172,6 +172,21 @@ class SampleReaders:
             self._polling = True
             self._retry.reset()
 
+    def remove(self, topic: str) -> None:
+        """Stop reading ``topic`` (its reader, event handlers and wake subscription go)."""
+        for entries in (self._clocks, self._readers):
+            for entry in [e for e in entries if e[0] == topic]:
+                entries.remove(entry)
+        for wrapper in [w for w in self._wrappers if w.topic_name == topic]:
+            for handler in wrapper.event_handlers:
+                self._node.remove_waitable(handler)
+            wrapper.destroy()
+            self._wrappers.remove(wrapper)
+        wake = self._wakes.pop(topic, None)
+        if wake is not None:
+            self._node.destroy_subscription(wake)
+        self._late_wakes = [late for late in self._late_wakes if late[0] != topic]
+
     def destroy(self) -> None:
         """Destroy the readers and their event handlers (before the node goes)."""
         self._retry.cancel()

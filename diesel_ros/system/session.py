@@ -10,17 +10,25 @@ from __future__ import annotations
 import time
 from collections.abc import Callable
 from types import TracebackType
-from typing import TypeVar
+from typing import Protocol, TypeVar
 
 import rclpy
 from rclpy.executors import Executor
 from rclpy.node import Node
 
 from diesel_ros.interrupt import safe_point
+from diesel_ros.nodes.recorder_tap import message_type_name, tap_publisher
 from diesel_ros.nodes.runtime import make_executor
 from diesel_ros.ros_env import localhost_environment
 
 NodeT = TypeVar("NodeT", bound=Node)
+
+
+class Tappable(Protocol):
+    """A recorder that takes in-process publishers (``Recorder.tap``)."""
+
+    def tap(self, topic: str, msgtype: str) -> Callable[[bytes], None] | None:
+        """The sink for a publisher of ``topic``, or None when the topic is not recorded."""
 
 
 class SessionTimeoutError(RuntimeError):
@@ -54,6 +62,25 @@ class LocalSession:
         self.nodes.append(node)
         self.executor.add_node(node)
         return node
+
+    def tap(self, recorder: Tappable) -> int:
+        """Hand ``recorder`` every message the other nodes publish on a topic it records.
+
+        Call it once every node is added and before spinning: publishers created later
+        are not tapped. Returns how many publishers were tapped. The recorder then reads
+        none of them from DDS and the engine need not wait for an acknowledgment
+        (:mod:`diesel_ros.nodes.recorder_tap`: why, and what it saves).
+        """
+        tapped = 0
+        for node in self.nodes:
+            if node is recorder:
+                continue
+            for publisher in list(node.publishers):
+                sink = recorder.tap(publisher.topic_name, message_type_name(publisher.msg_type))
+                if sink is not None:
+                    tap_publisher(publisher, sink)
+                    tapped += 1
+        return tapped
 
     def spin_until(
         self, done: Callable[[], bool], timeout: float, what: str = "the loop"

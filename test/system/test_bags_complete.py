@@ -2,7 +2,8 @@
 
 In lockstep the engine waits for the recorder's acknowledgment of each whole sample
 (outputs, command, references), so even a recorder in its own process, slower than the
-loop, cannot fall behind far enough for a DDS history to overflow.
+loop, cannot fall behind far enough for a DDS history to overflow; ``diesel-ros record``
+taps its publishers instead (nodes/recorder_tap.py) and needs no acknowledgment.
 """
 
 from __future__ import annotations
@@ -45,6 +46,23 @@ def test_record_on_the_events_executor_is_complete_and_equal(tmp_path: Path) -> 
     single, events = read_signals(tmp_path / "single"), read_signals(tmp_path / "events")
     for name in SIGNALS[:6]:
         assert list(events.signals[name]) == list(single.signals[name]), name
+
+
+def test_tapped_record_holds_what_the_dds_route_holds(tmp_path: Path) -> None:
+    # record's default: the recorder takes the messages from the publishers' publish calls,
+    # no ack; the same messages on the same stamps as through DDS with the ack, both executors
+    from diesel_ros.bag import iter_raw
+
+    for executor in ("events", "single"):
+        record(tmp_path / f"tap_{executor}", 150, seed=3, executor=executor)
+        record(tmp_path / f"dds_{executor}", 150, seed=3, executor=executor, tap=False)
+        _complete(tmp_path / f"tap_{executor}", 150, SIGNALS[:6])
+        tapped, dds = ([(m.topic, m.log_time_ns, bytes(m.data))
+                        for m in iter_raw(tmp_path / f"{way}_{executor}")]
+                       for way in ("tap", "dds"))
+        assert sorted(tapped) == sorted(dds), executor
+        assert bag_info(tmp_path / f"tap_{executor}").topics == bag_info(
+            tmp_path / f"dds_{executor}").topics
 
 
 def test_one_process_events_loop_bag_is_complete(tmp_path: Path) -> None:

@@ -25,7 +25,7 @@ def test_bench_lockstep_recording_puts_both_loops_side_by_side() -> None:
                             result["events_unrecorded_samples_per_s"])
     assert recorded > 0 and unrecorded > 0
     assert result["events_recorded_over_unrecorded"] == recorded / unrecorded
-    for variant in ("per_message", "ack_only"):  # the previous design and the floor beside
+    for variant in ("dds", "per_message", "ack_only"):  # the DDS route and its floor beside
         assert result[f"events_{variant}_over_unrecorded"] == (
             result[f"events_{variant}_samples_per_s"] / unrecorded)
         assert result[f"events_{variant}_cpu_us"] > 0
