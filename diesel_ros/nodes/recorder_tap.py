@@ -60,10 +60,12 @@ def message_type_name(msg_class: type) -> str:
 
 
 def tap_publisher(publisher: Publisher[Any], sink: TapSink) -> None:
-    """Make ``publisher.publish(msg)`` publish ``msg`` serialized, then ``sink`` the bytes.
+    """Make ``publisher.publish(msg)`` hand ``sink`` the serialized bytes, then publish them.
 
-    The instance's ``publish`` is replaced (the class and other publishers are left
-    alone); a message of the wrong type still raises ``TypeError`` before anything is sent.
+    The sink goes first: a tapped /clock moves the recorder's sim time on before any
+    subscriber can answer it. The instance's ``publish`` is replaced (the class and other
+    publishers are left alone); a message of the wrong type still raises ``TypeError``
+    before anything is recorded or sent.
     """
     publish = publisher.publish
     msg_type = publisher.msg_type
@@ -72,7 +74,7 @@ def tap_publisher(publisher: Publisher[Any], sink: TapSink) -> None:
         if not isinstance(msg, (msg_type, bytes)):
             raise TypeError(f"Expected {msg_type}, got {type(msg)}")
         raw = serialized(msg)
-        publish(raw)
         sink(raw)
+        publish(raw)
 
     publisher.publish = tapped  # type: ignore[method-assign]
