@@ -1,7 +1,8 @@
 """Recording at the loop's pace, and recorder throughput against a bare mcap writer.
 
 :func:`bench_lockstep_recording` is the figure users feel: a lossless lockstep recording
-(the recorder acknowledges every sample) against the same loop unrecorded, side by side.
+(what ``diesel-ros record`` runs: the recorder taps the publishers of its process) against
+the same loop unrecorded, side by side, with the DDS route (a per-sample ack) beside it.
 
 The recorder's figure is messages per second through the whole path in one process: a
 source node publishes bursts of samples (/clock, then six Float64 topics, as the engine
