@@ -80,6 +80,32 @@ class PublicationStamper(Generic[K]):
             if len(self._pending) > self._max_pending:
                 self.flush()
 
+    def messages(self, items: list[tuple[int, K, bytes]]) -> None:
+        """:meth:`message` for each ``(source_ns, key, data)``, sorted by source time.
+
+        The same rule in one loop: the recorder stamps a whole drain at once, and a
+        message whose sample is known (the previous sample's command, say) costs one
+        bisect and the sink, no method call of its own.
+        """
+        sources = self._sources
+        if not sources:
+            for source_ns, key, data in items:
+                self.message(key, source_ns, data)
+            return
+        newest, sims, sink, pending = sources[-1], self._sims, self._sink, self._pending
+        for item in items:
+            source_ns = item[0]
+            if source_ns < newest:
+                index = bisect_right(sources, source_ns) - 1
+                if index >= 0:
+                    sink(item[1], sims[index], item[2])
+                else:
+                    self.unplaced += 1
+            else:
+                pending.append(item)
+        if len(pending) > self._max_pending:
+            self.flush()
+
     def flush(self) -> None:
         """Stamp every held message with the newest clock (at close, or if /clock stopped)."""
         self._release(None)
@@ -89,9 +115,21 @@ class PublicationStamper(Generic[K]):
         if len(pending) > 1:
             pending.sort(key=_source)
         cut = len(pending) if before_ns is None else bisect_left(pending, before_ns, key=_source)
-        ready, self._pending = pending[:cut], pending[cut:]
-        for source_ns, key, data in ready:
-            self._emit(key, source_ns, data)
+        if cut == len(pending):
+            ready, self._pending = pending, []  # the usual case: the whole previous sample
+        else:
+            ready, self._pending = pending[:cut], pending[cut:]
+        if not self._sources:
+            for source_ns, key, data in ready:
+                self._emit(key, source_ns, data)
+            return
+        sources, sims, sink = self._sources, self._sims, self._sink
+        for source_ns, key, data in ready:  # _emit, inlined: once per message of a sample
+            index = bisect_right(sources, source_ns) - 1
+            if index >= 0:
+                sink(key, sims[index], data)
+            else:
+                self.unplaced += 1
 
     def _emit(self, key: K, source_ns: int, data: bytes) -> None:
         index = bisect_right(self._sources, source_ns) - 1

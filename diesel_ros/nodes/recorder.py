@@ -12,7 +12,9 @@ per-message callbacks of before: each message takes the sim time of the newest /
 received (:class:`diesel_ros.lockstep.ArrivalSamples`). Either can acknowledge each
 complete sample on /recorder/ack for a lockstep engine (docs/BENCHMARKS.md, "lockstep
 recorded", for what that costs).
-Received and lost counts go to ``~/received`` and ``~/lost``.
+Received and lost counts go to ``~/received`` and ``~/lost``. Publishers in the
+recorder's own process can hand it their messages directly instead (:meth:`Recorder.tap`,
+:mod:`diesel_ros.nodes.recorder_tap`): what ``diesel-ros record`` does.
 """
 
 from __future__ import annotations
@@ -49,7 +51,7 @@ from diesel_ros.nodes.parameters import (
     declare_str_list,
 )
 from diesel_ros.nodes.qos import SAMPLE_QOS
-from diesel_ros.nodes.recorder_take import SampleReaders
+from diesel_ros.nodes.recorder_take import SampleReaders, Stamped, Taken
 from diesel_ros.nodes.runtime import run_node
 from diesel_ros.topics import CLOCK, ENGINE_OUTPUTS, RECORDER_ACK, SIGNAL_OF_TOPIC
 
@@ -114,11 +116,14 @@ class Recorder(Node):
         self.lost = 0
         self._closed = False
         self._sim_ns = 0  # the newest /clock: what a sim-time clock would read (0 before)
-        self._stamper: PublicationStamper[str] = PublicationStamper(self._write, self._now_ns)
+        # Keyed by connection id: its sink is the writer itself.
+        self._stamper: PublicationStamper[int] = PublicationStamper(self._writer.write,
+                                                                    self._now_ns)
         if acknowledge and (missing := sorted(set(ack_topics) - set(self._topics))):
             raise ParameterError(f"ack_topics {missing} are not in 'topics'")
         self._ack: SampleAck | None = None
         publish_ack = self._ack_publisher() if acknowledge else None
+        self._acknowledge = acknowledge
         # Reception stamps: held repeats only under the ack, which promises a next /clock.
         self._arrival = ArrivalSamples(self._write, self._now_ns, publish_ack,
                                        ack_topics if acknowledge else (),
@@ -141,6 +146,43 @@ class Recorder(Node):
             self.create_timer(scan, self._discover, clock=steady)
         self._discover()
         self.get_logger().info(f"started: recording to {self._writer.path} (stamp {self._stamp})")
+
+    def tap(self, topic: str, msgtype: str) -> Callable[[bytes], None] | None:
+        """The sink for an in-process publisher of ``topic``, or None if it is not recorded.
+
+        :mod:`diesel_ros.nodes.recorder_tap` (assembled by ``LocalSession.tap``): /clock's
+        sink moves the sim time on; any other recorded topic's sink writes each message at
+        once at that sim time (its publication stamp: one thread, publication order). The
+        topic is no longer read from DDS. Only for the default DDS route (publication
+        stamps, ``batch_take``) and without ``acknowledge``: a tapped sample is in the bag
+        before the next ``publish`` returns, so there is nothing to wait for.
+        """
+        if self._readers is None or self._acknowledge:
+            raise ParameterError("tap: only a recorder with batch_take, publication stamps "
+                                 "and no acknowledge takes in-process publishers")
+        if topic == CLOCK:
+            self._readers.remove(CLOCK)
+            stamper = self._stamper
+
+            def on_clock(raw: bytes) -> None:
+                # Wall time before the DDS write: what DDS-read topics are stamped against.
+                sim_ns = self._sim_ns = decode_clock(raw)
+                stamper.clock(time.time_ns(), sim_ns)
+            return on_clock
+        if not (topic in self._topics or topic.startswith(self._prefixes)):
+            return None
+        self._readers.remove(topic)
+        self._types[topic] = msgtype
+        ids, write = self._ids, self._writer.write
+
+        def on_message(raw: bytes) -> None:
+            self.received += 1
+            cid = ids.get(topic, -1)
+            if cid == -1:
+                cid = ids[topic] = self._add_connection(topic)
+            if cid is not None:
+                write(cid, self._sim_ns, raw)
+        return on_message
 
     def _ack_publisher(self) -> Callable[[int], None]:
         ack_pub = self.create_publisher(Int64, RECORDER_ACK, SAMPLE_QOS)
@@ -224,25 +266,43 @@ class Recorder(Node):
         if self._ack is not None:
             self._ack.clock(info["source_timestamp"], sim_ns)
 
-    def _on_taken(self, topic: str, raw: bytes, info: dict[str, Any]) -> None:
-        if topic == CLOCK:
+    def _on_taken(self, clocks: list[Taken], messages: list[Stamped]) -> None:
+        for _topic, raw, info in clocks:
             self._on_clock(raw, info)
-        else:
-            self._on_message(topic, raw, info)
+        if messages:
+            self._on_messages(messages)
 
     def _on_message(self, topic: str, raw: bytes, info: dict[str, Any]) -> None:
-        self.received += 1
-        seq = info["publication_sequence_number"]
-        if seq is not None:
-            gid = info.get("publisher_gid")
-            key = (topic, gid["data"] if gid else b"")
-            last = self._last_seq.get(key)
-            if last is not None and seq > last + 1:
-                self._count_lost(topic, seq - last - 1, "publication sequence gap")
-            self._last_seq[key] = seq
-        self._stamper.message(topic, info["source_timestamp"], raw)
-        if self._ack is not None:
-            self._ack.message(topic, info["source_timestamp"])
+        self._on_messages([(info["source_timestamp"], topic, raw, info)])
+
+    def _on_messages(self, messages: list[Stamped]) -> None:
+        """Check sequence numbers, acknowledge, then stamp and write (the hot path).
+
+        One loop over the drain and one stamper call for all of it: per message a few
+        dict lookups, no call chain. The ack may go out before the sample is stamped: it
+        says the recorder holds the messages, as it did before, when the sample's outputs
+        waited in the stamper for the next /clock.
+        """
+        self.received += len(messages)
+        last_seq, ids, ack = self._last_seq, self._ids, self._ack
+        stamped: list[tuple[int, int, bytes]] = []
+        for source, topic, raw, info in messages:
+            seq = info["publication_sequence_number"]
+            if seq is not None:
+                gid = info.get("publisher_gid")
+                key = (topic, gid["data"] if gid else b"")
+                last = last_seq.get(key)
+                if last is not None and seq > last + 1:
+                    self._count_lost(topic, seq - last - 1, "publication sequence gap")
+                last_seq[key] = seq
+            cid = ids.get(topic, -1)
+            if cid == -1:
+                cid = ids[topic] = self._add_connection(topic)
+            if cid is not None:
+                stamped.append((source, cid, raw))
+            if ack is not None:
+                ack.message(topic, source)
+        self._stamper.messages(stamped)
 
     def _on_clock_received(self, raw: bytes) -> None:
         sim_ns = self._sim_ns = decode_clock(raw)
@@ -260,9 +320,9 @@ class Recorder(Node):
         return self._sim_ns
 
     def _write(self, topic: str, log_time_ns: int, raw: bytes) -> None:
-        if topic not in self._ids:
-            self._ids[topic] = self._add_connection(topic)
-        cid = self._ids[topic]
+        cid = self._ids.get(topic, -1)
+        if cid == -1:
+            cid = self._ids[topic] = self._add_connection(topic)
         if cid is not None:
             self._writer.write(cid, log_time_ns, raw)
 
