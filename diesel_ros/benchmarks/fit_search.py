@@ -177,6 +177,149 @@ def cascaded_tanks_data(n: int, seed: int, noise: float = 0.01) -> Data:
     return u[:, None], y + noise * float(np.std(y)) * rng.normal(size=n), y
 
 
+def _random_steps(rng: np.random.Generator, n: int, lo: float, hi: float, hold: tuple[int, int]
+                  ) -> np.ndarray:
+    """Multi-level random steps: levels uniform in [lo, hi], each held for ``hold`` samples.
+
+    The hold is a uniform random count in ``hold`` (inclusive), so the record visits the
+    whole operating range and settles at some levels, where a static nonlinearity shows.
+    """
+    u = np.empty(n)
+    k = 0
+    while k < n:
+        m = int(rng.integers(hold[0], hold[1] + 1))
+        u[k:k + m] = rng.uniform(lo, hi)
+        k += m
+    return u
+
+
+def _rk4(f: Callable[[np.ndarray, float], np.ndarray], x: np.ndarray, uk: float, h: float,
+         steps: int) -> np.ndarray:
+    """``steps`` classical Runge-Kutta steps of ``x' = f(x, uk)``, the input held."""
+    for _ in range(steps):
+        k1 = f(x, uk)
+        k2 = f(x + h / 2 * k1, uk)
+        k3 = f(x + h / 2 * k2, uk)
+        k4 = f(x + h * k3, uk)
+        x = x + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
+    return x
+
+
+def ph_data(n: int, seed: int, noise: float = 0.01) -> Data:
+    """``(u, noisy y, clean y)`` of a pH neutralisation tank, sampled every 10 s.
+
+    The model and parameters of Henson and Seborg (1994), "Adaptive nonlinear control
+    of a pH neutralization process" (IEEE Trans. Control Systems Technology 2(3)), after
+    Hall and Seborg (1989): acid (HNO3, q1 = 16.6 ml/s), buffer (NaHCO3, q2 = 0.55 ml/s)
+    and base (NaOH + NaHCO3, q3: the input) streams into a well-mixed tank, here at the
+    constant volume V = 2900 ml (their nominal level; the level loop is left out). The
+    reaction invariants ``V Wa' = sum_i q_i (Wa_i - Wa)`` (and the same for Wb) are
+    linear in the state for a held input and are integrated exactly; the pH is the root
+    of ``Wa + 10^(pH-14) - 10^-pH + Wb (1 + 2 10^(pH-pK2)) / (1 + 10^(pK1-pH) +
+    10^(pH-pK2)) = 0`` (pK1 = 6.35, pK2 = 10.25; bisection, the left side rises with
+    pH). Stream invariants Wa1 = 3e-3, Wb1 = 0, Wa2 = -3e-2, Wb2 = 3e-2, Wa3 = -3.05e-3,
+    Wb3 = 5e-5 M: at their nominal q3 = 15.6 ml/s the pH is 7.0. The input is
+    multi-level random steps of q3 in [11, 21] ml/s held 10 to 50 samples (steady pH
+    4.9 to 10.2: the titration curve's steep middle and both flat ends, a steady-state
+    gain dpH/dq3 from 0.13 to 2.9 per ml/s, 23-fold); output noise ``noise`` times the
+    output's standard deviation. Added after every change to the search: a system it
+    was never developed on.
+    """
+    rng = np.random.default_rng(seed)
+    u = _random_steps(rng, n, 11.0, 21.0, (10, 50))
+    q1, q2, vol, dt, pk1, pk2 = 16.6, 0.55, 2900.0, 10.0, 6.35, 10.25
+    wa_in, wb_in = np.array([3e-3, -3e-2, -3.05e-3]), np.array([0.0, 3e-2, 5e-5])
+    w, ws = np.array([-4.36e-4, 5.28e-4]), np.empty((n, 2))  # the nominal steady state
+    for k in range(n):
+        ws[k] = w
+        q = np.array([q1, q2, u[k]])
+        total = q.sum()
+        target = np.array([q @ wa_in, q @ wb_in]) / total  # the state it relaxes to
+        w = target + (w - target) * np.exp(-total * dt / vol)
+    wa, wb = ws[:, 0], ws[:, 1]
+    lo, hi = np.zeros(n), np.full(n, 14.0)
+    for _ in range(50):
+        mid = (lo + hi) / 2
+        f = (wa + 10.0 ** (mid - 14) - 10.0 ** -mid
+             + wb * (1 + 2 * 10.0 ** (mid - pk2)) / (1 + 10.0 ** (pk1 - mid) + 10.0 ** (mid - pk2)))
+        hi, lo = np.where(f > 0, mid, hi), np.where(f > 0, lo, mid)
+    y = (lo + hi) / 2
+    return u[:, None], y + noise * float(np.std(y)) * rng.normal(size=n), y
+
+
+def cstr_data(n: int, seed: int, noise: float = 0.01) -> Data:
+    """``(u, noisy y, clean y)`` of an exothermic CSTR, sampled every 0.1 min.
+
+    The reactor of Morningred, Paden, Seborg and Mellichamp (1992), "An adaptive
+    nonlinear predictive controller" (Chemical Engineering Science 47(4)): a first-order
+    irreversible exothermic reaction A -> B with a cooling jacket,
+    ``Ca' = q/V (Ca0 - Ca) - k0 Ca exp(-E/RT)``,
+    ``T' = q/V (T0 - T) - dH k0 Ca exp(-E/RT) / (rho Cp)
+    + rho_c Cp_c qc (1 - exp(-hA / (qc rho_c Cp_c))) (Tc0 - T) / (rho Cp V)``,
+    its parameters (q = 100 l/min, V = 100 l, Ca0 = 1 mol/l, T0 = Tc0 = 350 K,
+    k0 = 7.2e10 /min, E/R = 1e4 K, dH = -2e5 cal/mol, rho = rho_c = 1000 g/l,
+    Cp = Cp_c = 1 cal/(g K), hA = 7e5 cal/(min K)); input the coolant flow qc, output
+    the concentration Ca (0.1 mol/l at the nominal qc = 103.41 l/min). RK4, 10 steps a
+    sample. The input is multi-level random steps of qc in [92, 110] l/min held 10 to
+    40 samples: steady Ca from 0.066 to 0.13 mol/l, transients to 0.06 and 0.16, the
+    steady-state gain rising toward 110 (past about 111 l/min the reaction dies out
+    and Ca jumps to 0.96, so the range stops short of it). Output noise ``noise``
+    times the output's standard deviation. Added after every change to the search: a
+    system it was never developed on.
+    """
+    rng = np.random.default_rng(seed)
+    u = _random_steps(rng, n, 92.0, 110.0, (10, 40))
+    q, vol, ca0, t0, tc0, k0, e_r, dh, hA = 100.0, 100.0, 1.0, 350.0, 350.0, 7.2e10, 1e4, \
+        -2e5, 7e5
+    rcp = 1e3  # rho Cp = rho_c Cp_c, cal/(l K)
+
+    def f(x: np.ndarray, qc: float) -> np.ndarray:
+        r = k0 * x[0] * np.exp(-e_r / x[1])
+        cool = qc * (1 - np.exp(-hA / (qc * rcp))) * (tc0 - x[1]) / vol
+        return np.array([q / vol * (ca0 - x[0]) - r, q / vol * (t0 - x[1]) - dh / rcp * r + cool])
+
+    x, y = np.array([0.1, 438.54]), np.empty(n)
+    for k in range(n):
+        y[k] = x[0]
+        x = _rk4(f, x, float(u[k]), 0.01, 10)
+    return u[:, None], y + noise * float(np.std(y)) * rng.normal(size=n), y
+
+
+def dead_zone_backlash_data(n: int, seed: int, noise: float = 0.01) -> Data:
+    """``(u, noisy y, clean y)`` of a dead zone, a resonance and a backlash, at 20 Hz.
+
+    A Hammerstein-Wiener chain. The input dead zone and the output backlash are the
+    models of Tao and Kokotovic (1996), "Adaptive Control of Systems with Actuator and
+    Sensor Nonlinearities" (Wiley): ``v = m (u - b)`` above b, ``m (u + b)`` below -b, 0
+    between (m = 1, b = 0.5: a valve or a motor that needs a push to move); between them
+    a linear resonance ``wn^2 / (s^2 + 2 zeta wn s + wn^2)`` (wn = 2 pi rad/s, zeta =
+    0.3) sampled with a zero-order hold; then a backlash of half-width c = 0.1 (a gear
+    train): the output follows ``x - c`` while x rises past it, ``x + c`` while x falls
+    past it, and holds in between. Three states (two linear, one of the backlash), both
+    nonlinearities non-smooth, the backlash a memory the past outputs do not reveal
+    inside its band. The input is multi-level random steps in [-2, 2] held 4 to 30
+    samples (every step rings the resonance, many end inside the dead zone); output
+    noise ``noise`` times the output's standard deviation. Added after every change to
+    the search: a system it was never developed on.
+    """
+    from scipy.signal import cont2discrete
+
+    rng = np.random.default_rng(seed)
+    u = _random_steps(rng, n, -2.0, 2.0, (4, 30))
+    b, c, wn, zeta = 0.5, 0.1, 2 * np.pi, 0.3
+    v = np.where(u > b, u - b, np.where(u < -b, u + b, 0.0))
+    ad, bd, cd, _, _ = cont2discrete((np.array([[0.0, 1.0], [-wn**2, -2 * zeta * wn]]),
+                                      np.array([[0.0], [wn**2]]), np.array([[1.0, 0.0]]),
+                                      np.zeros((1, 1))), 0.05, "zoh")
+    x, out, y = np.zeros(2), 0.0, np.empty(n)
+    for k in range(n):
+        lin = float(cd[0] @ x)
+        out = min(max(out, lin - c), lin + c)  # the backlash: move only when pushed
+        y[k] = out
+        x = ad @ x + bd[:, 0] * v[k]
+    return u[:, None], y + noise * float(np.std(y)) * rng.normal(size=n), y
+
+
 def _wh(n: int, seed: int) -> Data:
     return wiener_hammerstein_data(n, seed)
 
@@ -192,6 +335,10 @@ SYSTEMS: dict[str, tuple[Callable[[int, int], Data], int, int,
                  [4, 6, 10, 15]),
     "cascaded_tanks": (cascaded_tanks_data, 1024, 1024, [(1, 1, 1), (2, 2, 1), (3, 3, 1),
                                                          (4, 4, 1)], [4, 6, 10]),
+    "ph": (ph_data, 2000, 2000, [(1, 1, 1), (2, 2, 1), (3, 3, 1)], [4, 6, 10]),
+    "cstr": (cstr_data, 2000, 2000, [(1, 1, 1), (2, 2, 1), (3, 3, 1)], [4, 6, 10]),
+    "dead_zone_backlash": (dead_zone_backlash_data, 2000, 2000,
+                           [(2, 2, 1), (3, 3, 1), (4, 4, 1), (5, 5, 1)], [4, 6, 10]),
 }
 
 
