@@ -32,7 +32,12 @@ Systems (all simulated here, so no published figures exist for these exact recor
 - ``cascaded_tanks``: two tanks in cascade with overflow (the equations of the
   cascaded-tanks benchmark, our parameters and records, its record lengths of 1024
   samples), added after the search was changed on the Duffing record, for the same
-  reason.
+  reason;
+- ``ph``, ``cstr``, ``dead_zone_backlash``: a pH neutralisation tank (Henson and Seborg
+  1994), an exothermic CSTR (Morningred, Paden, Seborg and Mellichamp 1992) and a dead
+  zone, resonance and backlash chain (the nonlinearities of Tao and Kokotovic 1996),
+  each driven by multi-level random steps, added after every change to the search and
+  never used to change it: the measurement of what it does on records it has not seen.
 
 ``python -m diesel_ros.benchmarks.fit_search [SYSTEM ...] [--budget=S] [--search-only]
 [--prune|--no-prune]`` prints one JSON object per system (``--search-only``: without the

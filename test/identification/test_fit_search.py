@@ -156,3 +156,38 @@ def test_the_bouc_wen_records_are_reproducible_and_noisy_at_the_stated_level() -
     assert np.all(np.isfinite(clean)) and np.std(clean) > 0
     ratio = np.std(y - clean) / np.std(clean)
     assert 0.005 < ratio < 0.02, ratio
+
+
+@pytest.mark.parametrize("name", ["ph", "cstr", "dead_zone_backlash"])
+def test_the_new_systems_records_are_reproducible_and_noisy_at_the_stated_level(
+        name: str) -> None:
+    """The systems added after every change to the search: each record is N x 1 input and
+    N outputs, the same seed gives the same record bit for bit, another seed a fresh one,
+    and the output noise is 1 % of the output's standard deviation."""
+    from diesel_ros.benchmarks.fit_search import SYSTEMS
+
+    build = SYSTEMS[name][0]
+    u, y, clean = build(300, 1)
+    u2, y2, clean2 = build(300, 1)
+    u3, _, clean3 = build(300, 2)
+    assert u.shape == (300, 1) and y.shape == clean.shape == (300,)
+    assert np.array_equal(u, u2) and np.array_equal(y, y2) and np.array_equal(clean, clean2)
+    assert not np.allclose(u, u3) and not np.allclose(clean, clean3)
+    assert np.all(np.isfinite(clean)) and np.std(clean) > 0
+    ratio = np.std(y - clean) / np.std(clean)
+    assert 0.005 < ratio < 0.02, ratio
+
+
+def test_the_new_systems_stay_in_their_stated_operating_ranges() -> None:
+    """What their docstrings claim of the records: the pH between its flat ends, the
+    reactor's concentration short of the extinction at 0.96 mol/l, and a backlash that
+    holds the output still on a good part of the record (0.4 of the samples here)."""
+    from diesel_ros.benchmarks.fit_search import cstr_data, dead_zone_backlash_data, ph_data
+
+    _, _, ph = ph_data(1000, 1)
+    assert 4.5 < ph.min() < 6.0 and 9.5 < ph.max() < 10.5, (ph.min(), ph.max())
+    u, _, ca = cstr_data(600, 1)
+    assert u.min() >= 92.0 and u.max() <= 110.0 and ca.min() > 0.05 and ca.max() < 0.2
+    _, _, out = dead_zone_backlash_data(1000, 1)
+    held = float(np.mean(np.diff(out) == 0.0))  # a linear output never repeats exactly
+    assert 0.2 < held < 0.8 and np.ptp(out) > 2.0, (held, np.ptp(out))
