@@ -266,6 +266,22 @@ def _pick(rows: list[dict[str, Any]], tolerance: float) -> dict[str, Any]:
     return min(close, key=lambda r: (r["n_params"], r["heldout_rmse"]))
 
 
+def _warm_up(n_u: int) -> None:
+    """One tiny NNOE fit, so a process's one-time costs do not enter the cost estimates.
+
+    The first fit of a fresh process also loads the compiled loops from numba's cache,
+    the BLAS-thread control and the lazy imports (0.6 to 0.9 s on 2 cores, whatever the
+    structure). Counted in that first candidate, they made every later estimate several
+    times too large, and a search given a few seconds stopped after a third of them (pH,
+    3 s: 1.2 s used, 5 candidates). Here they count against the budget, as all work does,
+    but no candidate's rate includes them.
+    """
+    rng = np.random.default_rng(0)
+    u = rng.standard_normal((40, n_u))
+    y = np.convolve(u[:, 0], [0.0, 0.5, 0.2])[:40]
+    NNOE(na=1, nb=[1] * n_u, nk=[1] * n_u, hidden=2, restarts=1).fit(u, y, max_iter=2)
+
+
 class _Clock:
     """The budget: time used since the start, and estimates of what a fit will cost.
 
@@ -402,6 +418,7 @@ def _select(segments: Sequence[Segment], space: SearchSpace, say: Report) -> Sel
     """:func:`select_nnoe` with its defaults resolved."""
     started = time.perf_counter()
     clock = _Clock(space.budget, started)
+    _warm_up(segments[0][0].shape[1])
     folds = search_folds(segments, space)
     n_u = segments[0][0].shape[1]
     skip = max_candidate_lag(space, n_u)
