@@ -89,12 +89,7 @@ def duffing_data(n: int, seed: int, noise: float = 0.01) -> Data:
     x, y = np.zeros(2), np.empty(n)
     for k in range(n):
         y[k] = x[0]
-        for _ in range(sub):  # input held over the sample (zero-order hold)
-            k1 = f(x, u[k])
-            k2 = f(x + h / 2 * k1, u[k])
-            k3 = f(x + h / 2 * k2, u[k])
-            k4 = f(x + h * k3, u[k])
-            x = x + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
+        x = _rk4(f, x, u[k], h, sub)  # input held over the sample (zero-order hold)
     return u[:, None], y + noise * rng.normal(size=n), y
 
 
@@ -129,12 +124,7 @@ def bouc_wen_data(n: int, seed: int, noise: float = 0.01) -> Data:
     x, y = np.zeros(3), np.empty(n)
     for i in range(n):
         y[i] = x[0]
-        for _ in range(sub):
-            k1 = f(x, u[i])
-            k2 = f(x + h / 2 * k1, u[i])
-            k3 = f(x + h / 2 * k2, u[i])
-            k4 = f(x + h * k3, u[i])
-            x = x + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
+        x = _rk4(f, x, u[i], h, sub)
     return u[:, None], y + noise * float(np.std(y)) * rng.normal(size=n), y
 
 
