@@ -127,8 +127,10 @@ def main() -> None:
     results: dict[str, Any] = {}
     _run("physics core", _physics_compiled_vs_interpreted, results)
     _run("lockstep vs ping-pong (two processes)", dds.run, results)
-    _run("lockstep recorded (lossless) vs unrecorded, one process", bench_lockstep_recording,
-         results)
+    # five rounds, the best of each variant: with two, one slow unrecorded round put the
+    # ack-only floor at 1.44 of the unrecorded loop in one run (0.84-0.86 with five)
+    _run("lockstep recorded (lossless) vs unrecorded, one process",
+         lambda: bench_lockstep_recording(rounds=5), results)
     _run("recorder vs bare mcap writer", bench_recorder, results)
     _run("NNOE fit vs scipy MINPACK", bench_nnoe, results)
     _run("NNOE plain API vs OPENBLAS_NUM_THREADS=1, NNSYSID case", bench_nnoe_plain_api,
