@@ -134,6 +134,10 @@ class NNOE:
             ``max_iter``. One restart is never screened.
     """
 
+    #: how many trained starts this network averages (:func:`.ensemble.merge_starts`);
+    #: 1 for a network trained as one
+    merged_starts_: int = 1
+
     def __init__(
         self,
         na: int = 2,
