@@ -29,6 +29,18 @@ PUMP = "pump_position"
 SIGNALS = ("pump_position", "speed", "intake_pressure", "airflow", "fuel_flow", "opacity")
 #: Cylinders the pump map's fuel per cycle and cylinder is counted over: the engine's.
 N_CYL = EngineParams().n_cyl
+#: What each output can physically be: opacity is the share of the opacimeter's light the
+#: smoke blocks (0 to 100 %), the rest are magnitudes that cannot be negative. The clips of
+#: :meth:`DieselEngineModel.output_limits` never reach beyond these. Without them a
+#: recurrent opacity network may run below 0 %: the shipped model's did, and it fell into a
+#: period-2 cycle between -6 % and +23 % at every steady speed from 1 170 to 1 240 rpm,
+#: where clipping at 0 % leaves it at 0 to 0.2 %.
+PHYSICAL_RANGES: dict[str, tuple[float, float]] = {
+    "opacity": (0.0, 100.0),
+    "speed": (0.0, np.inf),
+    "intake_pressure": (0.0, np.inf),
+    "airflow": (0.0, np.inf),
+}
 
 
 def engine_default_u_f_max_mg() -> float:
@@ -174,6 +186,8 @@ class DieselEngineModel:
 
         A model built without ``signal_ranges`` falls back on its network's output
         scaling, mean +- 6 standard deviations (wider than any training record's range).
+        Either is then cut to the output's :data:`PHYSICAL_RANGES`: a margin below a
+        training minimum of 0 % opacity is room for the network to run negative, not data.
         """
         limits = {}
         for name, sub in self.submodels.items():
@@ -183,7 +197,8 @@ class DieselEngineModel:
                 mean, std = float(sub.net.scaling_["y_mean"]), float(sub.net.scaling_["y_std"])
                 lo, hi = mean - 6.0 * std, mean + 6.0 * std
             pad = margin * (hi - lo)
-            limits[name] = (lo - pad, hi + pad)
+            low, high = PHYSICAL_RANGES.get(name, (-np.inf, np.inf))
+            limits[name] = (max(lo - pad, low), min(hi + pad, high))
         return limits
 
     def simulate(

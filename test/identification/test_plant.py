@@ -58,3 +58,29 @@ def test_sample_time_and_pump_position_are_checked():
         NeuralEnginePlant(known_engine_model(), 0.05, 0.3)
     with pytest.raises(IdentificationError, match="initial_pump_position"):
         NeuralEnginePlant(known_engine_model(), 0.1, 1.5)
+
+
+def test_limits_never_reach_beyond_what_the_outputs_can_physically_be():
+    model = known_engine_model()
+    lo, hi = model.signal_ranges["opacity"]
+    wide = DieselEngineModel(list(model.submodels.values()), 0.1,
+                             signal_ranges={**model.signal_ranges, "opacity": (0.0, 99.0)})
+    limits = wide.output_limits(0.1)
+    assert limits["opacity"] == (0.0, 100.0)  # the 10 % margin is cut on both sides
+    assert limits["speed"][0] >= 0.0
+    assert model.output_limits(0.1)["opacity"][0] == max(lo - 0.1 * (hi - lo), 0.0)
+
+
+def test_the_shipped_model_holds_a_steady_opacity_where_it_once_cycled():
+    """At 1 200 rpm the shipped opacity network, unclipped below 0 %, cycled -6 % / +23 %."""
+    from diesel_ros.identification import load_model
+    from diesel_ros.system.loop import pump_for_speed
+    from diesel_ros.system.share import default_model
+
+    model = load_model(default_model())
+    for speed in (1170.0, 1200.0, 1240.0):
+        T = pump_for_speed(speed, 0.1)
+        plant = NeuralEnginePlant(model, 0.1, T)
+        tail = [plant.step(T).opacity for _ in range(200)][-40:]
+        assert min(tail) >= 0.0
+        assert max(tail) - min(tail) < 1.0, (speed, min(tail), max(tail))
