@@ -27,6 +27,7 @@ import os
 import shutil
 import sys
 import time
+from collections.abc import Callable
 from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
@@ -36,6 +37,7 @@ import numpy as np
 from diesel_ros.system.loop import LoopSpec, at_rest, load_profile, run_loop
 
 if TYPE_CHECKING:
+    from diesel_ros.control import NeuralController
     from diesel_ros.control.nmpc import NmpcConfig
 
 __all__ = ["KNOBS", "ROUTES", "Job", "Trained", "cross_check", "pretraining_data", "run_job",
@@ -67,12 +69,22 @@ def start_seed(seed: int, j: int) -> int:
 
 @dataclass(frozen=True)
 class Trained:
-    """What a job's NN_U training hands its evaluation runs, and what it reports."""
+    """What a job's NN_U training hands its evaluation runs, and what it reports.
 
-    controller: Any  #: the core's trained controller, or the nodes' weights directory
+    Both routes hand on the kept start's saved controller directory (weights and P):
+    every run that goes on learning starts from it afresh, so no profile starts from what
+    another one taught. The core route also hands on the trained object itself, learning
+    off, which its frozen runs step as they are.
+    """
+
+    #: the kept start's controller directory: the core's ``controller/``, the nodes' last
+    #: ``controller_pass<i>/``, under the kept start's own directory when there are starts
+    weights: Path
     history: list[float]  #: the kept start's criterion per training pass
-    starts: list[dict[str, Any]]  #: per start: network seed, criteria, validation RMSE
-    kept: int  #: index of the start kept
+    #: per start: network seed, criteria, validation RMSE (:func:`_best_start` fills it)
+    starts: list[dict[str, Any]] = field(default_factory=list)
+    kept: int = 0  #: index of the start kept
+    controller: NeuralController | None = None  #: the core's trained NN_U (nodes: None)
 
 
 @dataclass(frozen=True)
@@ -170,33 +182,53 @@ def _quiet_run(spec: LoopSpec) -> Any:
 
 def train_neural(job: Job) -> Trained:
     """NN_U trained through the nodes from each start; the weights' directory of the kept one."""
-    return _best_start(job, _train_nodes, lambda start, weights: evaluate(
-        start, _validation(start)[0], _validation(start)[1], weights))
+    return _best_start(job, _train_nodes, _run_nodes)
 
 
-def _train_nodes(job: Job) -> tuple[Path | None, list[float]]:
-    """Online training on the training profile until the pass criterion settles.
+def _train_passes(passes: tuple[int, int, float], one_pass: Callable[[int], float]) -> list[float]:
+    """Run ``one_pass(i)`` (pass i's criterion) until the criterion settles; the criteria.
 
-    Returns the trained weights' directory and the criterion of each pass.
+    The one rule both routes train by, ``passes = (lo, hi, tol)``: at least ``lo`` passes
+    and at most ``hi``, stopping after the first pass from the ``lo``-th on whose criterion
+    moved by less than ``tol`` (relative) from the pass before.
     """
-    from diesel_ros.control import save_controller
-
-    lo, hi, tol = job.passes
-    weights: Path | None = None
-    if job.pretrain:
-        weights = save_controller(neural_start(job), Path(job.out) / "controller_pretrained")
+    lo, hi, tol = passes
+    if hi < 1:
+        raise ValueError(f"NN_U trains at least one pass: passes (min, max, tolerance) "
+                         f"{passes} has max {hi}")
     history: list[float] = []
     for i in range(hi):
-        save = Path(job.out) / f"controller_pass{i}"
-        result = _quiet_run(_spec(job, job.train[1], "neural", eta_op=job.value, learning=True,
-                                  weights=weights, save_weights=save))
-        history.append(0.5 * float(np.sum(result.criterion)))
-        weights = save
+        history.append(one_pass(i))
         settled = len(history) > 1 and (
             abs(history[-1] - history[-2]) / max(abs(history[-2]), 1e-12) < tol)
         if i + 1 >= lo and settled:
             break
-    return weights, history
+    return history
+
+
+def _train_nodes(job: Job) -> Trained:
+    """Online training through the nodes on the training profile (:func:`_train_passes`).
+
+    Pass i starts from pass i-1's weights (the first from the pre-trained network, or
+    fresh) and saves its own to ``controller_pass<i>/``; the last pass's are kept.
+    """
+    from diesel_ros.control import save_controller
+
+    first: Path | None = None
+    if job.pretrain:
+        first = save_controller(neural_start(job), Path(job.out) / "controller_pretrained")
+
+    def saved(i: int) -> Path:
+        return Path(job.out) / f"controller_pass{i}"
+
+    def one_pass(i: int) -> float:
+        result = _quiet_run(_spec(job, job.train[1], "neural", eta_op=job.value, learning=True,
+                                  weights=first if i == 0 else saved(i - 1),
+                                  save_weights=saved(i)))
+        return 0.5 * float(np.sum(result.criterion))
+
+    history = _train_passes(job.passes, one_pass)
+    return Trained(saved(len(history) - 1), history)
 
 
 def _validation(job: Job) -> tuple[str, str]:
@@ -212,7 +244,8 @@ def _start_job(job: Job, j: int) -> Job:
                    extra={**job.extra, "network.seed": start_seed(job.seed, j)})
 
 
-def _best_start(job: Job, train_one: Any, validate: Any) -> Trained:
+def _best_start(job: Job, train_one: Callable[[Job], Trained],
+                validate: Callable[[Job, str, str, Trained], dict[str, Any]]) -> Trained:
     """Train NN_U from ``job.starts`` starts; keep the one of lowest validation speed RMSE.
 
     Online learning from a random start is a lottery at the tails: over 10 seeds a few
@@ -224,30 +257,36 @@ def _best_start(job: Job, train_one: Any, validate: Any) -> Trained:
     kept. The criterion is the speed RMSE alone: eta_Op has already set the trade
     during training, and a start that has lost the speed is what the choice must catch.
     One start (the default of a bare :class:`Job`) is the job itself, with no validation.
+    ``train_one`` trains one start; ``validate`` runs it on the (name, path) profile.
     """
     if job.starts <= 1:
-        trained, history = train_one(job)
-        return Trained(trained, history, [{"network_seed": int(job.seed),
-                                           "training_criterion": history,
-                                           "validation_speed_rmse": None}], 0)
-    _validation(job)
+        trained = train_one(job)
+        return replace(trained, starts=[{"network_seed": int(job.seed),
+                                         "training_criterion": trained.history,
+                                         "validation_speed_rmse": None}], kept=0)
+    name, path = _validation(job)
     tried = []
     for j in range(job.starts):
         start = _start_job(job, j)
-        trained, history = train_one(start)
-        rmse = float(validate(start, trained)["speed_rmse"])
-        tried.append((rmse if math.isfinite(rmse) else math.inf, j, trained, history, rmse))
-    _, kept, trained, history, _ = min(tried, key=lambda t: (t[0], t[1]))
-    report = [{"network_seed": start_seed(job.seed, j), "training_criterion": h,
+        trained = train_one(start)
+        rmse = float(validate(start, name, path, trained)["speed_rmse"])
+        tried.append((rmse if math.isfinite(rmse) else math.inf, j, trained, rmse))
+    _, kept, trained, _ = min(tried, key=lambda t: (t[0], t[1]))
+    report = [{"network_seed": start_seed(job.seed, j), "training_criterion": t.history,
                "validation_speed_rmse": r if math.isfinite(r) else None}
-              for _, j, _, h, r in tried]
-    return Trained(trained, history, report, kept)
+              for _, j, t, r in tried]
+    return replace(trained, starts=report, kept=kept)
 
 
-def evaluate(job: Job, name: str, path: str, weights: Any) -> dict[str, Any]:
+def _run_nodes(job: Job, name: str, path: str, trained: Trained | None) -> dict[str, Any]:
+    """:func:`evaluate` from what training handed on (None: nothing trained)."""
+    return evaluate(job, name, path, None if trained is None else trained.weights)
+
+
+def evaluate(job: Job, name: str, path: str, weights: Path | None) -> dict[str, Any]:
     """One run of ``job`` on a profile, recorded to a bag; metrics from the bag.
 
-    NN_U starts from the trained ``weights`` (and their P), frozen or, with
+    NN_U starts from the trained ``weights`` directory (and its P), frozen or, with
     ``job.adapt``, learning on.
     """
     from diesel_ros.bag import read_signals
@@ -431,66 +470,93 @@ def pretraining_data(job: Job) -> dict[str, Any]:
 
 
 def _core_neural(job: Job) -> Trained:
-    """NN_U trained by the core from each start, as :func:`train_neural` does.
-
-    The kept start's controller is copied to ``job.out/controller``, where the
-    evaluations that go on learning reload it from.
-    """
-    trained = _best_start(job, _core_train, lambda start, ctrl: evaluate_core(
-        start, _validation(start)[0], _validation(start)[1], ctrl))
+    """NN_U trained by the core from each start, as :func:`train_neural` does."""
+    trained = _best_start(job, _core_train, _run_core)
     if job.starts > 1:
-        kept = Path(job.out) / f"start{trained.kept}" / "controller"
-        shutil.copytree(kept, Path(job.out) / "controller", dirs_exist_ok=True)
+        _name_kept(job, trained)
     return trained
 
 
-def _core_train(job: Job) -> tuple[Any, list[float]]:
-    """Online training on the training profile, pass after pass (as :func:`_train_nodes`)."""
+def _name_kept(job: Job, trained: Trained) -> None:
+    """``job.out/controller``: a relative link to the kept start's controller directory.
+
+    INTERFACE.md names that path as NN_U's trained weights, the kept start's, and users
+    read it; nothing in the job does (every run reloads ``trained.weights``), so a link
+    keeps the path without a copy of the directory per job.
+    """
+    link = Path(job.out) / "controller"
+    if link.is_symlink() or link.is_file():
+        link.unlink()
+    elif link.exists():  # a directory from an earlier run into the same place
+        shutil.rmtree(link)
+    link.symlink_to(trained.weights.relative_to(Path(job.out)), target_is_directory=True)
+
+
+def _core_train(job: Job) -> Trained:
+    """Online training on the training profile (:func:`_train_passes`, as the nodes train).
+
+    The trained NN_U is saved to ``controller/`` and handed on with learning off.
+    """
     from diesel_ros.control import save_controller
     from diesel_ros.control.runner import run_closed_loop
 
     profile = load_profile(job.train[1])
     ctrl = neural_start(job)
     plant = _core_plant(job, profile)
-    lo, hi, tol = job.passes
-    history: list[float] = []
-    for i in range(hi):
+
+    def one_pass(_i: int) -> float:
         run = run_closed_loop(plant, ctrl, profile)
-        history.append(0.5 * float(np.sum(run["speed_error_sq"]
-                                          + run["opacity_error_sq_weighted"])))
-        settled = len(history) > 1 and (
-            abs(history[-1] - history[-2]) / max(abs(history[-2]), 1e-12) < tol)
-        if i + 1 >= lo and settled:
-            break
-    save_controller(ctrl, Path(job.out) / "controller")
+        return 0.5 * float(np.sum(run["speed_error_sq"] + run["opacity_error_sq_weighted"]))
+
+    history = _train_passes(job.passes, one_pass)
+    weights = save_controller(ctrl, Path(job.out) / "controller")
     ctrl.learning = False
-    return ctrl, history
+    return Trained(weights, history, controller=ctrl)
 
 
-def _adapting(job: Job) -> Any:
+def _adapting(job: Job, weights: Path) -> NeuralController:
     """NN_U as the nodes route evaluates it with ``adapt``: reloaded, learning on.
 
-    Reloaded from what training saved (weights and P), once per profile, so no profile
-    starts from what another one taught it, and the run is the node's bit for bit.
+    Reloaded from what training saved (``weights``: weights and P), once per profile, so
+    no profile starts from what another one taught it, and the run is the node's bit for
+    bit.
     """
     from diesel_ros.control import load_controller
     from diesel_ros.control.direct_model import NeuralDirectModel
 
-    ctrl = load_controller(Path(job.out) / "controller", NeuralDirectModel(_model(job)))
+    ctrl = load_controller(weights, NeuralDirectModel(_model(job)))
     ctrl.learning = True
     return ctrl
 
 
+def _run_core(job: Job, name: str, path: str, trained: Trained | None) -> dict[str, Any]:
+    """:func:`evaluate_core` of NN_U from what training handed on (None: nothing trained).
+
+    With ``job.adapt`` NN_U is reloaded from the kept start's directory, learning on;
+    frozen, the trained object itself runs.
+    """
+    if trained is None:
+        return evaluate_core(job, name, path, None)
+    if job.adapt:
+        return evaluate_core(job, name, path, _adapting(job, trained.weights))
+    if trained.controller is None:
+        raise ValueError(f"job {job.label}: a frozen core run steps the trained NN_U, and "
+                         "this training handed on only its weights' directory")
+    return evaluate_core(job, name, path, trained.controller)
+
+
 def evaluate_core(job: Job, name: str, path: str, controller: Any) -> dict[str, Any]:
-    """One run of ``job`` on a profile through the ROS-free core; metrics from the trace."""
+    """One run of ``job`` on a profile through the ROS-free core; metrics from the trace.
+
+    ``controller`` is the object to step (None: the baseline or NMPC object its node would
+    build for ``job``).
+    """
     from diesel_ros.control import closed_loop_metrics
     from diesel_ros.control.runner import run_closed_loop
 
     profile = load_profile(path)
     if controller is None:
         controller = _core_controller(job, profile)
-    elif job.adapt and job.controller == "neural":
-        controller = _adapting(job)
     started = time.perf_counter()
     run = run_closed_loop(_core_plant(job, profile), controller, profile)
     wall = time.perf_counter() - started
@@ -536,12 +602,12 @@ def run_job(job: Job) -> list[dict[str, Any]]:
     if job.route == "nodes":
         _prepare_worker(out.parents[1] / "logs" / f"worker_{os.getpid()}.log")
     out.mkdir(parents=True, exist_ok=True)
-    train, run = (_core_neural, evaluate_core) if job.route == "core" else (train_neural,
-                                                                             evaluate)
+    train, run = (_core_neural, _run_core) if job.route == "core" else (train_neural,
+                                                                         _run_nodes)
     trained = train(job) if job.controller == "neural" else None
     records = []
     for name, path in job.evaluate:
-        rec = run(job, name, path, None if trained is None else trained.controller)
+        rec = run(job, name, path, trained)
         if trained is not None:
             rec.update(training_passes=len(trained.history),
                        training_criterion=trained.history, training_starts=trained.starts,
