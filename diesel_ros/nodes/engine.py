@@ -26,6 +26,7 @@ from __future__ import annotations
 import sys
 import time
 from collections import deque
+from collections.abc import Callable
 
 from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
@@ -303,6 +304,57 @@ class LateCommands:
         self._answered = True
 
 
+class TickDeadlines:
+    """Realtime: how late each tick of the engine's timer came, and the overruns.
+
+    Each tick's deadline is read from the rcl timer that fires it, never re-derived.
+    rcl (``rcl_timer_call_with_info``, rcl/src/rcl/timer.c) moves a timer's next call on
+    by one period as it runs a call and, when that call came a period or more late, on to
+    the first point of its own grid after the moment it ran it: the missed calls are
+    skipped, the phase is kept. That moment is rcl's clock reading, taken before the
+    executor reaches the Python callback, so the node cannot redo the skip from its own
+    reading: a call rcl ran just before a grid point whose callback begins just after it
+    moved the node's grid one period past the timer's, and every tick after read about
+    -Ts (9-10 ms of jitter at 100 Hz). So after each tick the next deadline is taken as
+    now plus the timer's time until its next call (off by the microseconds between the
+    two readings, not more), and a tick's lateness is its start against the deadline read
+    at the tick before. ROS-free (the timer and the clock are handed in), so it is tested
+    with a fake of both.
+    """
+
+    def __init__(self, period: float, clock: Callable[[], float] = time.monotonic,
+                 keep: int = 1_000_000) -> None:
+        self.period = period
+        self.overruns = 0  #: ticks more than one period late
+        self.lateness: deque[float] = deque(maxlen=keep)  #: s each tick came after its deadline
+        self._clock = clock
+        self._until_next: Callable[[], int | None] | None = None
+        self._deadline = 0.0
+
+    def start(self, until_next: Callable[[], int | None]) -> None:
+        """The timer was just created: ``until_next`` (its ns until the next call) is read."""
+        self._until_next = until_next
+        self._deadline = self._next_deadline(self._clock())
+
+    def on_tick(self) -> bool:
+        """A tick begins: keep its lateness; whether it came more than a period late."""
+        now = self._clock()
+        late, self._deadline = now - self._deadline, self._next_deadline(now)
+        self.lateness.append(late)
+        if late <= self.period:
+            return False
+        self.overruns += 1
+        return True
+
+    def _next_deadline(self, now: float) -> float:
+        if self._until_next is None:
+            raise RuntimeError("TickDeadlines.start(timer) was not called before a tick")
+        until = self._until_next()
+        if until is None:  # a cancelled timer calls no more: the grid it had
+            return self._deadline + self.period
+        return now + until * 1e-9
+
+
 class LockstepPacing:
     """Lockstep: sample k+1 goes out once sample k has its command (and its ack).
 
@@ -424,14 +476,22 @@ class RealtimePacing:
         self._wait_for_driver = wait_for_driver
         self.limp = LimpHome(LimpHomeConfig(sample_time=engine.plant.sample_time))
         self.stale_episodes = 0
-        self.overruns = 0
         self.late = LateCommands()
         self._diagnostics = Diagnostics(engine, round(1.0 / engine.plant.sample_time))
-        self.tick_lateness: deque[float] = deque(maxlen=1_000_000)  # s per tick
+        self.deadlines = TickDeadlines(engine.plant.sample_time)
         self._steady = Clock(clock_type=ClockType.STEADY_TIME)
-        self._next_deadline = 0.0
         self._sent_zero_at: float | None = None
         self._waiting = engine.create_timer(0.01, self.on_waiting, clock=self._steady)
+
+    @property
+    def overruns(self) -> int:
+        """Ticks more than one period late (:class:`TickDeadlines`)."""
+        return self.deadlines.overruns
+
+    @property
+    def tick_lateness(self) -> deque[float]:
+        """Wall s each tick came after its deadline, the timer's own (:class:`TickDeadlines`)."""
+        return self.deadlines.lateness
 
     def on_command(self, source_ns: int | None = None) -> None:
         """The first command starts the timer; later ones wait for the next tick."""
@@ -475,27 +535,20 @@ class RealtimePacing:
         ts = engine.plant.sample_time
         if resend:
             engine.publish_sample(engine.output)
-        engine.create_timer(ts, self.on_tick, clock=self._steady)
-        self._next_deadline = time.monotonic() + ts  # the timer's own grid starts now
+        timer = engine.create_timer(ts, self.on_tick, clock=self._steady)
+        self.deadlines.start(timer.time_until_next_call)  # the timer's own grid, from now
         engine.get_logger().info(f"realtime loop started: sample 0 sent, one every {ts} s")
 
     def on_tick(self) -> None:
         """Advance one sample per timer period, holding the last command.
 
         The lateness of each tick is kept (``tick_lateness``) for the realtime benchmark;
-        a tick more than one period late counts as an overrun.
+        a tick more than one period late counts as an overrun (:class:`TickDeadlines`).
         """
         engine = self._engine
-        ts = engine.plant.sample_time
-        late = time.monotonic() - self._next_deadline
-        self.tick_lateness.append(late)
-        if late > ts:
-            # Missed at least one period: rcl skips the missed calls, so follow its grid.
-            self.overruns += 1
-            self._next_deadline += ts * (late // ts)
+        if self.deadlines.on_tick():
             engine.get_logger().warning(f"realtime overrun ({self.overruns} so far)",
                                         throttle_duration_sec=2.0)
-        self._next_deadline += ts
         if not engine.finished:
             command = self._watchdog_command()
             self.late.on_tick()
