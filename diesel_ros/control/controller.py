@@ -261,7 +261,8 @@ class NeuralController:
         self._history.clear()
         self._k = 0
         self._grad_prev = np.zeros(self.net.n_weights)
-        self._sat_prev = 0  #: +1 / -1 when T(k-1) was clipped at the upper / lower limit
+        #: U(k-1) - T(k-1): > 0 / < 0 when T(k-1) was clipped at the upper / lower limit
+        self._sat_prev = 0.0
 
     def snapshot_config(self) -> ControllerConfig:
         """The configuration with the live eta_Op and learning switch."""
@@ -395,7 +396,7 @@ class NeuralController:
         elif status == NOT_FINITE:
             self.skipped_updates += 1
         saturated = command != u_raw
-        self._sat_prev = 0 if not saturated else (1 if u_raw > command else -1)
+        self._sat_prev = u_raw - command if saturated else 0.0
         self._k = k + 1
         diag = StepDiagnostics(
             k, command, u_raw, saturated, updated, e_y * e_y, self._eta_op * e_z * e_z,
@@ -486,7 +487,7 @@ class NeuralController:
         g = self._grad_prev  # dU(k-1)/dW
         # Psi_y = c_y g with c_y = -dR(k)/dT(k-1); Psi_z = c_z g, c_z = -dOp_hat/dT(k-1)
         result = update_eq21_along(self.net.w, self._S, g, e_y, c_y, e_z, c_z, 1.0,
-                                   self._eta_op, self.config.learning)
+                                   self._eta_op, self.config.learning, self._sat_prev)
         update_norm, updated = self._apply(result, g)
         return _Learning(d_speed, e_y * e_y, self._eta_op * e_z * e_z, update_norm, updated)
 
@@ -523,7 +524,7 @@ class NeuralController:
         command = min(max(u_raw, cfg.pump_min), cfg.pump_max)
         saturated = command != u_raw
         self._grad_prev = grad
-        self._sat_prev = 0 if not saturated else (1 if u_raw > command else -1)
+        self._sat_prev = u_raw - command if saturated else 0.0
         hist.push("pump_position", k, command)
         return command, u_raw, saturated
 

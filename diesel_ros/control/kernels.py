@@ -95,18 +95,19 @@ def command_kernel(w: np.ndarray, hidden: int, raw: np.ndarray, centre: np.ndarr
 @_compile
 def eq21_kernel(w: np.ndarray, S: np.ndarray, S_new: np.ndarray, g: np.ndarray,
                 work: np.ndarray, e_y: float, c_y: float, e_z: float, c_z: float,
-                eta_y: float, eta_z: float, law: np.ndarray, sat_prev: int,
+                eta_y: float, eta_z: float, law: np.ndarray, sat_prev: float,
                 out: np.ndarray) -> int:
     """One eq. (21) update along g (Psi_y = c_y g, Psi_z = c_z g), in place on ``w``.
 
     The arithmetic of :func:`~diesel_ros.control.learning.update_eq21_along`: forgetting
     on S, one Potter downdate, the step P_{t-1} g gamma / den (shrunk into the robust
     law's trust regions), the step bound, the trace bound, the finiteness check. Then the
-    controller's saturation rule: after a T(k-1) clipped at the upper (``sat_prev`` = 1)
-    or lower (-1) limit, an update is kept only if it moves U(k-1) back into the range.
+    controller's saturation rule: after a T(k-1) clipped at the upper (``sat_prev`` =
+    U(k-1) - T(k-1) > 0) or lower (< 0) limit, an update is kept only if it moves U(k-1)
+    back into the range.
 
     ``law``: [robust (0/1), weighted Hessian (0/1), forgetting, step_max, trace_max,
-    output_step_max, trust_radius]. ``work``: (3, n) scratch. ``S`` is read only; S_t is
+    output_step_max, trust_radius, project_saturated (0/1)]. ``work``: (3, n) scratch. ``S`` is read only; S_t is
     written to ``S_new`` (the caller swaps the two when the update is installed).
 
     Returns:
@@ -129,7 +130,7 @@ def eq21_kernel(w: np.ndarray, S: np.ndarray, S_new: np.ndarray, g: np.ndarray,
     trace = _potter(src, S_new, h, Ph, a)
     scale = gamma / den
     if robust:
-        scale *= _trust_region(scale, hh, Ph, w, law[5], law[6])
+        scale *= _trust_region(scale, hh, Ph, w, law[5], law[6], law[7] != 0.0, sat_prev)
     for i in range(n):
         step[i] = Ph[i] * scale
     _bound_step(step, law[3])
@@ -247,7 +248,7 @@ def _all_finite(v: np.ndarray) -> bool:
 
 
 @_compile
-def _install(w: np.ndarray, step: np.ndarray, g: np.ndarray, sat_prev: int, trace: float,
+def _install(w: np.ndarray, step: np.ndarray, g: np.ndarray, sat_prev: float, trace: float,
              out: np.ndarray) -> int:
     """W^t = W^{t-1} - step unless the saturation rule refuses it (eq21_kernel)."""
     n = w.shape[0]
@@ -258,7 +259,7 @@ def _install(w: np.ndarray, step: np.ndarray, g: np.ndarray, sat_prev: int, trac
         dw = (w[i] - step[i]) - w[i]
         moved += g[i] * dw
         dw2 += dw * dw
-    if sat_prev != 0 and sat_prev * moved >= 0.0:
+    if sat_prev != 0.0 and sat_prev * moved >= 0.0:
         return REFUSED
     for i in range(n):
         w[i] = w[i] - step[i]
@@ -289,11 +290,14 @@ def _dot(u: np.ndarray, v: np.ndarray, n: int) -> float:
 
 @_compile
 def _trust_region(scale: float, hh: float, Ph: np.ndarray, w: np.ndarray,
-                  output_step_max: float, trust_radius: float) -> float:
-    """The robust law's step factor (<= 1): :func:`.learning._trust_region`, compiled."""
+                  output_step_max: float, trust_radius: float, project: bool,
+                  saturation: float) -> float:
+    """The robust law's step factor: :func:`.learning._trust_region`, compiled."""
     factor = 1.0
     du = abs(scale) * hh
-    if du > output_step_max:
+    if project and saturation * scale > 0.0 and du > 0.0:
+        factor = (abs(saturation) + min(du, output_step_max)) / du
+    elif du > output_step_max:
         factor = output_step_max / du
     pp = _dot(Ph, Ph, Ph.shape[0])
     ww = _dot(w, w, w.shape[0])
@@ -307,7 +311,7 @@ def _trust_region(scale: float, hh: float, Ph: np.ndarray, w: np.ndarray,
 @_compile
 def learn_and_command(learn: bool, w: np.ndarray, S: np.ndarray, S_new: np.ndarray,
                       g: np.ndarray, work: np.ndarray, e_y: float, c_y: float, e_z: float,
-                      c_z: float, eta_z: float, law: np.ndarray, sat_prev: int,
+                      c_z: float, eta_z: float, law: np.ndarray, sat_prev: float,
                       out: np.ndarray, hidden: int, raw: np.ndarray, centre: np.ndarray,
                       inv_scale: np.ndarray, x: np.ndarray) -> tuple[int, float]:
     """One controller sample's maths: eq. (21) for T(k-1) (when ``learn``), then NN_U.
@@ -332,16 +336,18 @@ def law_vector(config: Any) -> np.ndarray:
     return np.array([1.0 if config.law == "robust" else 0.0,
                      1.0 if config.weighted_hessian else 0.0, config.forgetting,
                      config.step_max, config.trace_max, config.output_step_max,
-                     config.trust_radius])
+                     config.trust_radius, 1.0 if config.project_saturated else 0.0])
 
 
 def eq21_along(w: np.ndarray, S: np.ndarray, g: np.ndarray, e_y: float, c_y: float,
                e_z: float, c_z: float, eta_y: float, eta_z: float,
-               config: Any) -> tuple[np.ndarray, np.ndarray, float] | None:
+               config: Any, saturation: float = 0.0
+               ) -> tuple[np.ndarray, np.ndarray, float] | None:
     """:func:`eq21_kernel` with the interface of ``update_eq21_along`` (for tests).
 
     Allocates fresh arrays (the controller does not use this); ``w`` and ``S`` are not
-    modified.
+    modified. With ``saturation`` != 0 the kernel's saturation rule also applies: an
+    update that does not move U(k-1) back toward the range gives None.
     """
     w_new = np.array(w, dtype=float)
     S_new = np.empty_like(np.asarray(S, dtype=float))
@@ -349,7 +355,7 @@ def eq21_along(w: np.ndarray, S: np.ndarray, g: np.ndarray, e_y: float, c_y: flo
     status = eq21_kernel(w_new, np.ascontiguousarray(S, dtype=float), S_new,
                          np.ascontiguousarray(g, dtype=float), np.empty((3, w_new.shape[0])),
                          float(e_y), float(c_y), float(e_z), float(c_z), float(eta_y),
-                         float(eta_z), law_vector(config), 0, out)
+                         float(eta_z), law_vector(config), float(saturation), out)
     if status != INSTALLED:
         return None
     return w_new, S_new, float(out[0])

@@ -373,7 +373,7 @@ def sample_kernel(values: np.ndarray, last: np.ndarray, count: np.ndarray, k: in
                   horizon: np.ndarray, delay: int, mscr: np.ndarray, pred: np.ndarray,
                   now: np.ndarray, learning: bool, r_speed: float, r_speed_next: float,
                   r_opacity: float, r_opacity_next: float, eta_z: float, consts: np.ndarray,
-                  law: np.ndarray, sat_prev: int, w: np.ndarray, S: np.ndarray,
+                  law: np.ndarray, sat_prev: float, w: np.ndarray, S: np.ndarray,
                   S_new: np.ndarray, g: np.ndarray, work: np.ndarray, out: np.ndarray,
                   hidden: int, rawx: np.ndarray, centre: np.ndarray, inv_scale: np.ndarray,
                   ) -> tuple[int, float, float, float, float, float, float, float, int]:

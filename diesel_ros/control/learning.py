@@ -79,6 +79,13 @@ class LearningConfig:
     output_step_max: float = 0.1
     #: robust law: bound on ||W^t - W^{t-1}|| relative to max(||W^{t-1}||, 1)
     trust_radius: float = 0.1
+    #: robust law, after a saturated T(k-1): True bounds only the part of the output's move
+    #: the plant feels (inside the pump range) by ``output_step_max`` and steps from the
+    #: limit, as if the output sat on it (:func:`_trust_region`); False (default) bounds the
+    #: whole move, the part beyond the limit included. docs/COMPARE.md has both measured:
+    #: True gains on the neural plant's front but makes the physics front's medians
+    #: non-monotone in eta_Op.
+    project_saturated: bool = False
 
     def __post_init__(self) -> None:
         if not (math.isfinite(self.p0) and self.p0 > 0):
@@ -204,6 +211,7 @@ def update_eq21_along(
     eta_y: float = 1.0,
     eta_z: float = 0.0,
     config: LearningConfig | None = None,
+    saturation: float = 0.0,
 ) -> tuple[np.ndarray, np.ndarray, float] | None:
     """:func:`update_eq21` for Psi_y = c_y g and Psi_z = c_z g, the controller's case.
 
@@ -217,7 +225,8 @@ def update_eq21_along(
 
     With ``config.law == "robust"`` the Hessian is the weighted one (``weighted_hessian``)
     and the step is shrunk into the trust regions of :func:`_trust_region`; P itself is
-    updated as eq. (21) says.
+    updated as eq. (21) says. ``saturation`` is U(k-1) - T(k-1), how far the network's
+    output lay beyond the pump limit it was clipped to (0 when it was not).
 
     Returns:
         (w, S, trace(P_t)), or None when the update is not finite.
@@ -241,7 +250,7 @@ def update_eq21_along(
             S -= (a * Ph)[:, None] * h[None, :]  # Potter: S (I - a' h h^T)
         scale = gamma / den  # step = P_t g gamma = P_{t-1} g gamma / den
         if robust:
-            scale *= _trust_region(scale, hh, Ph, w, cfg)
+            scale *= _trust_region(scale, hh, Ph, w, cfg, saturation)
         step = Ph * scale
         trace = float(np.einsum("ij,ij->", S, S))  # trace(P_t) = ||S||_F^2
     bounded = _guard(step, S, trace, cfg, den)
@@ -251,8 +260,8 @@ def update_eq21_along(
 
 
 def _trust_region(scale: float, hh: float, Ph: np.ndarray, w: np.ndarray,
-                  cfg: LearningConfig) -> float:
-    """The factor (<= 1) that keeps a robust-law step inside its two trust regions.
+                  cfg: LearningConfig, saturation: float = 0.0) -> float:
+    """The factor that keeps a robust-law step inside its two trust regions.
 
     The step is ``scale * P g``. To first order it moves the output U(k-1) by
     g . step = scale * g^T P g = scale * hh, the only change of the command the learning
@@ -260,10 +269,22 @@ def _trust_region(scale: float, hh: float, Ph: np.ndarray, w: np.ndarray,
     bounded relative to the weights by ``trust_radius``, so that one sample can never
     throw the network far from where the Jacobians were taken (a Gauss-Newton step of
     the one-sample linearisation can, at any eta_Op once P is large).
+
+    After a saturated T(k-1) (``saturation`` = U(k-1) - T(k-1) != 0) whose step moves the
+    output back toward the pump range, with ``project_saturated``: the errors and
+    Jacobians were taken at the clipped T(k-1), so the Gauss-Newton move speaks about the
+    command from the limit on. The output first covers the ``|saturation|`` the plant
+    never felt, then at most ``output_step_max`` inside the range: the factor can exceed 1.
+    Bounding the whole move instead spends the bound beyond the limit, where the plant
+    feels nothing; a network far past the pump limit at a reference step (T = 1 for one
+    sample, the opacity peak of the sweep) then needs many passes to come back. The
+    weight radius still applies.
     """
     factor = 1.0
     du = abs(scale) * hh
-    if du > cfg.output_step_max:
+    if cfg.project_saturated and saturation * scale > 0.0 and du > 0.0:
+        factor = (abs(saturation) + min(du, cfg.output_step_max)) / du
+    elif du > cfg.output_step_max:
         factor = cfg.output_step_max / du
     norm = abs(scale) * factor * math.sqrt(float(np.einsum("i,i->", Ph, Ph)))
     radius = cfg.trust_radius * max(math.sqrt(float(np.einsum("i,i->", w, w))), 1.0)

@@ -75,7 +75,7 @@ def test_eq21_kernel_refuses_what_the_reference_refuses(bad):
         assert kernels.eq21_along(w, S, g, e_y, 0.5, 0.1, 0.2, 1.0, 0.5, cfg) is None
 
 
-@pytest.mark.parametrize("sat_prev", [1, -1])
+@pytest.mark.parametrize("sat_prev", [1.0, -1.0])
 def test_eq21_kernel_saturation_rule_keeps_only_updates_back_into_range(sat_prev):
     rng = np.random.default_rng(2)
     n = 20
@@ -270,3 +270,23 @@ def test_compiled_step_refuses_a_history_pushed_out_of_order():
     fast.history.push("speed", 1, 1500.0)  # the next sample's speed, pushed behind its back
     with pytest.raises(ValueError, match="not 0"):
         fast.step(1500.0, 0.2, 2.0, REFS)
+
+
+@pytest.mark.parametrize("project", [True, False])
+def test_eq21_kernel_projected_saturated_step_is_the_reference(project):
+    rng = np.random.default_rng(7)
+    n = 16
+    cfg = LearningConfig(law="robust", output_step_max=0.05, project_saturated=project)
+    installed = 0
+    for _ in range(60):
+        w, g, S = rng.normal(size=n), rng.normal(size=n), _well_conditioned_factor(rng, n)
+        e_y, c_y, e_z, c_z = rng.normal(size=4)
+        s = float(rng.choice([-1.0, 1.0]) * rng.uniform(0.01, 0.8))
+        ref = update_eq21_along(w, S, g, e_y, c_y, e_z, c_z, 1.0, 0.7, cfg, s)
+        got = kernels.eq21_along(w, S, g, e_y, c_y, e_z, c_z, 1.0, 0.7, cfg, s)
+        if s * float(g @ (ref[0] - w)) >= 0.0:
+            assert got is None  # the saturation rule refuses a step further out
+            continue
+        installed += 1
+        assert _close(got[0], ref[0]) and _close(got[1], ref[1])
+    assert installed > 10

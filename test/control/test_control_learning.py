@@ -233,3 +233,39 @@ def test_robust_law_keeps_p_of_the_weighted_hessian_and_bounds_the_step():
         w_r = w_new
     np.testing.assert_allclose(p_from_factor(S_r), p_from_factor(S_w), rtol=1e-9, atol=1e-15)
     assert bound_hit > 100  # the bounds did act in this test
+
+
+@pytest.mark.parametrize("side", [1.0, -1.0])
+def test_robust_law_after_a_saturated_command_steps_from_the_limit(side):
+    """Past a pump limit by s, a step back moves the output by s + (the bound, at most).
+
+    Without ``project_saturated`` the whole move, the part beyond the limit included, is
+    bounded by ``output_step_max``; a step that would push further out is not enlarged.
+    """
+    rng = np.random.default_rng(11)
+    n, bound = 12, 0.05
+    projected = LearningConfig(law="robust", output_step_max=bound, trust_radius=1e9,
+                               project_saturated=True)
+    bounded = LearningConfig(law="robust", output_step_max=bound, trust_radius=1e9,
+                             project_saturated=False)
+    seen = {"back": 0, "out": 0}
+    for _ in range(200):
+        w, g = rng.normal(size=n), rng.normal(size=n)
+        S = initial_factor(n, projected)
+        e_y, c_y = rng.normal(size=2)
+        s = side * float(rng.uniform(0.01, 0.5))
+        w_p, _, _ = update_eq21_along(w, S, g, e_y, c_y, 0.0, 0.0, 1.0, 0.0, projected, s)
+        w_b, _, _ = update_eq21_along(w, S, g, e_y, c_y, 0.0, 0.0, 1.0, 0.0, bounded, s)
+        w_0, _, _ = update_eq21_along(w, S, g, e_y, c_y, 0.0, 0.0, 1.0, 0.0, projected)
+        assert not LearningConfig().project_saturated  # the default bounds the whole move
+        moved, moved_b = float(g @ (w_p - w)), float(g @ (w_b - w))
+        assert abs(moved_b) <= bound * (1 + 1e-9)
+        np.testing.assert_array_equal(w_b, w_0)  # unsaturated: the option changes nothing
+        if s * moved < 0.0:  # back toward the range: the limit's gap, then the bound
+            seen["back"] += 1
+            full = abs(float(g @ (w_0 - w))) / min(1.0, bound / abs(float(g @ (w_0 - w))))
+            assert abs(moved) == pytest.approx(abs(s) + min(full, bound), rel=1e-9)
+        else:
+            seen["out"] += 1
+            np.testing.assert_array_equal(w_p, w_b)
+    assert seen["back"] > 20 and seen["out"] > 20
