@@ -107,8 +107,9 @@ def eq21_kernel(w: np.ndarray, S: np.ndarray, S_new: np.ndarray, g: np.ndarray,
     back into the range.
 
     ``law``: [robust (0/1), weighted Hessian (0/1), forgetting, step_max, trace_max,
-    output_step_max, trust_radius, project_saturated (0/1)]. ``work``: (3, n) scratch. ``S`` is read only; S_t is
-    written to ``S_new`` (the caller swaps the two when the update is installed).
+    output_step_max, trust_radius, project_saturated (0/1)]. ``work``: (3, n) scratch.
+    ``S`` is read only; S_t is written to ``S_new`` (the caller swaps the two when the
+    update is installed).
 
     Returns:
         INSTALLED (``w`` updated; out[0] = trace(P_t), out[1] = ||W^t - W^{t-1}||),
