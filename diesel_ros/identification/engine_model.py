@@ -29,18 +29,14 @@ PUMP = "pump_position"
 SIGNALS = ("pump_position", "speed", "intake_pressure", "airflow", "fuel_flow", "opacity")
 #: Cylinders the pump map's fuel per cycle and cylinder is counted over: the engine's.
 N_CYL = EngineParams().n_cyl
-#: What each output can physically be: opacity is the share of the opacimeter's light the
-#: smoke blocks (0 to 100 %), the rest are magnitudes that cannot be negative. The clips of
-#: :meth:`DieselEngineModel.output_limits` never reach beyond these. Without them a
-#: recurrent opacity network may run below 0 %: the shipped model's did, and it fell into a
-#: period-2 cycle between -6 % and +23 % at every steady speed from 1 170 to 1 240 rpm,
-#: where clipping at 0 % leaves it at 0 to 0.2 %.
-PHYSICAL_RANGES: dict[str, tuple[float, float]] = {
-    "opacity": (0.0, 100.0),
-    "speed": (0.0, np.inf),
-    "intake_pressure": (0.0, np.inf),
-    "airflow": (0.0, np.inf),
-}
+#: What an output can physically be, whatever the data: opacity is the share of the
+#: opacimeter's light the smoke blocks, 0 to 100 %. The clips of
+#: :meth:`DieselEngineModel.output_limits` never reach beyond it. Without it a recurrent
+#: opacity network may run below 0 %: the shipped model's did, and it fell into a period-2
+#: cycle between -6 % and +23 % at every steady speed from 1 170 to 1 240 rpm, where
+#: clipping at 0 % leaves it at 0 to 0.2 %. Speed, pressure and airflow have no such entry:
+#: a model may hold them in other units or as deviations from an operating point.
+PHYSICAL_RANGES: dict[str, tuple[float, float]] = {"opacity": (0.0, 100.0)}
 
 
 def engine_default_u_f_max_mg() -> float:

@@ -187,15 +187,20 @@ def _step_run(model, weight: float = 3.0, **config):
     return run["pump_position"], ctrl
 
 
-@pytest.mark.parametrize(("weight", "atol"), [(0.0, 1e-5), (3.0, 5e-3)])
-def test_the_sqp_and_ipopt_routes_find_the_same_plans(model, weight, atol):
-    """The same problem, two solvers: the same closed loop, to the solvers' tolerances
-    (at w_Op = 3 IPOPT runs out of iterations once at the step and keeps its iterate)."""
+@pytest.mark.parametrize(("weight", "max_iter"), [(0.0, 50), (3.0, 300)])
+def test_the_sqp_and_ipopt_routes_find_the_same_plans(model, weight, max_iter):
+    """The same problem, two solvers: the same closed loop, to the solvers' tolerances.
+
+    At w_Op = 3 IPOPT needs more than its default 50 iterations at the step; with 50 it
+    keeps an unconverged iterate, and which plan that is follows the model's last bits
+    (0.107 pump units from the SQP's after the model was regenerated with weights equal
+    to round-off, within 5e-3 before). Converged, the two agree to 1e-5.
+    """
     sqp, a = _step_run(model, weight, solver="sqp", codegen=False)
-    ipopt, b = _step_run(model, weight, solver="ipopt", codegen=False)
+    ipopt, b = _step_run(model, weight, solver="ipopt", codegen=False, max_iter=max_iter)
     assert a.route == "sqp-daqp-sx" and b.route == "ipopt-sx"
     assert a.failures + b.failures == 0 and a.inexact == 0
-    np.testing.assert_allclose(sqp, ipopt, rtol=0, atol=atol)
+    np.testing.assert_allclose(sqp, ipopt, rtol=0, atol=1e-5)
 
 
 def test_compiled_functions_give_the_sx_results(model):

@@ -67,7 +67,7 @@ def test_limits_never_reach_beyond_what_the_outputs_can_physically_be():
                              signal_ranges={**model.signal_ranges, "opacity": (0.0, 99.0)})
     limits = wide.output_limits(0.1)
     assert limits["opacity"] == (0.0, 100.0)  # the 10 % margin is cut on both sides
-    assert limits["speed"][0] >= 0.0
+    assert limits["speed"] == model.output_limits(0.1)["speed"]  # no physical entry
     assert model.output_limits(0.1)["opacity"][0] == max(lo - 0.1 * (hi - lo), 0.0)
 
 
