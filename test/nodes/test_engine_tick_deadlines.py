@@ -79,25 +79,22 @@ def test_on_time_ticks_read_their_small_lateness() -> None:
     assert max(deadlines.lateness) < 1e-3
 
 
-def test_after_a_late_tick_rcl_has_not_skipped_the_ticks_are_on_time_again() -> None:
-    """rcl runs tick 5 9.9 ms late (no period missed by its reading), its callback begins
-    10.1 ms late (an overrun by the node's): the ticks after read 0.5 ms, not -9.5 ms."""
-    deadlines, truth = _run([RCL_DELAY_NS] * 5 + [9_900_000] + [RCL_DELAY_NS] * 10)
+@pytest.mark.parametrize(("before", "rcl_late", "late_tick"), [
+    # rcl runs tick 5 9.9 ms late (no period missed by its reading) and its callback
+    # begins 10.1 ms late (an overrun by the node's): the old rule then read -9.5 ms
+    (5, 9_900_000, 10.1e-3),
+    # rcl skips the two missed calls and keeps its phase; so does the bookkeeping
+    (3, 25_000_000, 25.2e-3),
+])
+def test_after_a_late_tick_the_ticks_are_on_time_again(before: int, rcl_late: int,
+                                                        late_tick: float) -> None:
+    """One late tick is one overrun; the ticks after it read 0.5 ms again, as the timer."""
+    deadlines, truth = _run([RCL_DELAY_NS] * before + [rcl_late] + [RCL_DELAY_NS] * 10)
     lateness = list(deadlines.lateness)
     assert lateness == pytest.approx([t * 1e-9 for t in truth], abs=1e-9)
-    assert lateness[5] == pytest.approx(10.1e-3, abs=1e-9)
+    assert lateness[before] == pytest.approx(late_tick, abs=1e-9)
     assert deadlines.overruns == 1
-    assert lateness[6:] == pytest.approx([0.5e-3] * 10, abs=1e-9)
-
-
-def test_after_a_call_rcl_ran_two_periods_late_the_ticks_are_on_time_again() -> None:
-    """rcl skips the two missed calls and keeps its phase; so does the bookkeeping."""
-    deadlines, truth = _run([RCL_DELAY_NS] * 3 + [25_000_000] + [RCL_DELAY_NS] * 10)
-    lateness = list(deadlines.lateness)
-    assert lateness == pytest.approx([t * 1e-9 for t in truth], abs=1e-9)
-    assert lateness[3] == pytest.approx(25.2e-3, abs=1e-9)
-    assert deadlines.overruns == 1
-    assert lateness[4:] == pytest.approx([0.5e-3] * 10, abs=1e-9)
+    assert lateness[before + 1:] == pytest.approx([0.5e-3] * 10, abs=1e-9)
 
 
 def test_a_tick_before_start_is_refused() -> None:
