@@ -63,7 +63,7 @@ class PackedChunk:
     Built by :func:`packed_chunk`. ``stream`` is the file the writer writes to.
     """
 
-    def __init__(self, mcap: McapWriter, stream: BinaryIO, compression: CompressionType,
+    def __init__(self, stream: BinaryIO, compression: CompressionType,
                  internals: tuple[Any, Any, list[ChunkIndex], Callable[[], None]]) -> None:
         self._stream = stream
         self._builder, self._stats, self._chunk_indexes, self._flush_records = internals
@@ -161,4 +161,4 @@ def packed_chunk(mcap: McapWriter, stream: BinaryIO,
                               io.BytesIO)
             or getattr(builder, "num_messages", None) != 0):
         return None
-    return PackedChunk(mcap, stream, compression, (builder, stats, indexes, flush))
+    return PackedChunk(stream, compression, (builder, stats, indexes, flush))

@@ -260,13 +260,17 @@ class BagWriter:
                 self._steps.append(log_time_ns - last)
             self._last_time[connection_id] = log_time_ns
 
+    def _end_chunk(self) -> None:
+        """Write the open chunk (packed by hand or by ``mcap``) and what precedes it."""
+        if self.packed:
+            assert self._chunk is not None
+            self._chunk.close()
+        self._mcap.flush()
+
     def _close_chunk(self) -> None:
         """Finish the open chunk and hand it to the OS so a SIGKILL cannot lose it."""
         try:
-            if self.packed:
-                assert self._chunk is not None
-                self._chunk.close()
-            self._mcap.flush()
+            self._end_chunk()
             if self._fsync:
                 os.fsync(self._stream.fileno())
         except OSError as exc:
@@ -296,10 +300,7 @@ class BagWriter:
             self.file_name, topics, self._start_ns, self._end_ns, self._custom
         )
         try:
-            if self.packed:
-                assert self._chunk is not None
-                self._chunk.close()
-            self._mcap.flush()
+            self._end_chunk()
             self._mcap.add_metadata(
                 "rosbag2",
                 {"serialized_metadata": md.dump(info), "ros_distro": md.ros_distro()},

@@ -418,9 +418,9 @@ def _select(segments: Sequence[Segment], space: SearchSpace, say: Report) -> Sel
     """:func:`select_nnoe` with its defaults resolved."""
     started = time.perf_counter()
     clock = _Clock(space.budget, started)
-    _warm_up(segments[0][0].shape[1])
-    folds = search_folds(segments, space)
     n_u = segments[0][0].shape[1]
+    _warm_up(n_u)
+    folds = search_folds(segments, space)
     skip = max_candidate_lag(space, n_u)
     delays, delay_rows = _delays(folds, space, n_u, skip)
     say(f"nnoe delays (linear ARX, held-out): nk={list(delays)}; {clock.elapsed():.0f} s")

@@ -400,20 +400,16 @@ class LockstepPacing:
             self._engine.apply(self._engine.command)
         self._try_advance()
 
-    def on_ack(self, msg: Int64) -> None:
-        """The recorder holds every output of the sample at ``msg.data`` ns."""
-        self._acked(int(msg.data))
-
     def on_ack_raw(self, raw: bytes) -> None:
-        """:meth:`on_ack` from the serialized message (a malformed one is ignored)."""
+        """The recorder holds every output of the sample at the ack's sim ns.
+
+        Read raw (the ack is on every sample's path); a malformed ack is logged and ignored.
+        """
         try:
             sim_ns = decode_int64(raw)
         except ValueError:
             self._engine.get_logger().warning(f"ignoring a malformed {topics.RECORDER_ACK}")
             return
-        self._acked(sim_ns)
-
-    def _acked(self, sim_ns: int) -> None:
         if sim_ns > self.acked_ns:
             self.acked_ns = sim_ns
         self._try_advance()

@@ -173,15 +173,11 @@ class Recorder(Node):
             return None
         self._readers.remove(topic)
         self._types[topic] = msgtype
-        ids, write = self._ids, self._writer.write
+        write = self._write
 
         def on_message(raw: bytes) -> None:
             self.received += 1
-            cid = ids.get(topic, -1)
-            if cid == -1:
-                cid = ids[topic] = self._add_connection(topic)
-            if cid is not None:
-                write(cid, self._sim_ns, raw)
+            write(topic, self._sim_ns, raw)
         return on_message
 
     def _ack_publisher(self) -> Callable[[int], None]:
