@@ -44,7 +44,7 @@ from diesel_ros.fixed_order import dot
 
 from .direct_model import DirectModel
 from .errors import ControlConfigError, ControlInputError
-from .history import SignalHistory
+from .history import SIGNALS, SignalHistory
 from .kernels import (
     COMPILED,
     INSTALLED,
@@ -62,8 +62,12 @@ from .kernels_model import (
     C_PRESSURE_CENTRE,
     C_PUMP_MAX,
     C_PUMP_MIN,
+    I_DELAY,
+    I_HIDDEN,
     OUT_OF_ORDER,
+    ModelPack,
     RingHistory,
+    SampleArena,
     pack_direct_model,
     sample_kernel,
 )
@@ -210,7 +214,6 @@ class NeuralController:
         self._eta_op = self.config.eta_op
         self.learning = self.config.learning_enabled
         self._required = frozenset(getattr(direct_model, "required_signals", ()))
-        self._history: SignalHistory = RingHistory(int(direct_model.history_depth) + 2)
         self._inv_speed = 1.0 / self.config.network.speed_scale
         self._inv_opacity = 1.0 / self.config.network.opacity_scale
         self._excess_only = self.config.opacity_penalty == "excess"
@@ -260,7 +263,7 @@ class NeuralController:
         """Start a new run: forget the histories, keep the learned weights and P."""
         self._history.clear()
         self._k = 0
-        self._grad_prev = np.zeros(self.net.n_weights)
+        self._grad_prev[:] = 0.0  # in place: it lives in the kernels' arena
         #: U(k-1) - T(k-1): > 0 / < 0 when T(k-1) was clipped at the upper / lower limit
         self._sat_prev = 0.0
 
@@ -322,29 +325,46 @@ class NeuralController:
         :meth:`.ControllerNetwork.output_and_gradient`, the direct model's own methods).
         Both give the same commands to round-off (test_control_kernels.py); it may be
         switched between samples.
+
+        Every array of a sample but NN_U's weights lives in one :class:`SampleArena`
+        (the fused kernel takes three arrays, not thirty): the history, the packed
+        direct model, S and its spare, dU/dW, the scratch. Both routes update these
+        arrays in place, never rebind them, so the kernel always reads the live ones.
         """
-        n = self.net.n_weights
+        n, n_in = self.net.n_weights, self.net.n_inputs
         self.compiled: bool = COMPILED
-        self._S = np.ascontiguousarray(self._S)
-        self._S_spare = np.empty_like(self._S)  # S_t goes here; swapped in when installed
-        self._work = np.empty((3, n))
-        self._out = np.zeros(2)
-        self._law = law_vector(self.config.learning)
-        self._rawx = np.empty((2, self.net.n_inputs))  # NN_U's inputs: raw, normalised
+        self._pack = pack = pack_direct_model(self.model)
+        depth = int(self.model.history_depth) + 2
+        arena = SampleArena(_arena_shapes(pack, depth, n, n_in))
+        self._floats, self._ints = arena.floats, arena.ints
+        self._history: SignalHistory = RingHistory(
+            depth, storage=(arena.view("values"), arena.view("ring")))
+        S_pair = arena.view("S")
+        S_pair[0] = self._S
+        # S_t goes to the spare; the two are swapped (with _slot) when it is installed
+        self._S, self._S_spare, self._slot = S_pair[0], S_pair[1], 0
+        self._grad_prev = arena.view("grad")
+        self._work = arena.view("work")
+        self._out = arena.view("out")
+        self._law = arena.view("law")
+        self._law[:] = law_vector(self.config.learning)
+        self._rawx = arena.view("rawx")  # NN_U's inputs: raw, normalised
         self._raw, self._x = self._rawx[0], self._rawx[1]
         c = self.config.network
-        self._consts = np.zeros(8)
+        self._consts = arena.view("consts")
         self._consts[[C_INV_SPEED, C_INV_OPACITY, C_EXCESS, C_EXTENDED, C_INIT_COMMAND,
                       C_PRESSURE_CENTRE, C_PUMP_MIN, C_PUMP_MAX]] = (
             self._inv_speed, self._inv_opacity, float(self._excess_only),
             float(self._extended), c.init_command, c.pressure_centre,
             self.config.pump_min, self.config.pump_max)
-        self._centre, self._inv_scale = self.net.scaling
+        self._centre, self._inv_scale = arena.view("centre"), arena.view("inv_scale")
+        self._centre[:], self._inv_scale[:] = self.net.scaling
         self._hidden = self.config.network.hidden
-        ring = self._history
-        assert isinstance(ring, RingHistory)
-        self._ring = ring
-        self._pack = pack_direct_model(self.model)
+        self._ints[I_HIDDEN] = self._hidden
+        if pack is not None:
+            for name in ("A", "b", "v", "alin", "c", "sizes", "plans", "horizon"):
+                arena.view(name)[...] = getattr(pack, name)
+            self._ints[I_DELAY] = pack.delay
         if self.compiled:  # the trace as the kernel sums it: a reloaded S gives the same bits
             self._trace_p = float(frobenius2(self._S))
 
@@ -390,7 +410,7 @@ class NeuralController:
         """
         update_norm, updated = 0.0, False
         if status == INSTALLED:
-            self._S, self._S_spare = self._S_spare, self._S
+            self._S, self._S_spare, self._slot = self._S_spare, self._S, 1 - self._slot
             self._trace_p = float(self._out[0])
             update_norm, updated = float(self._out[1]), True
         elif status == NOT_FINITE:
@@ -427,20 +447,14 @@ class NeuralController:
                     intake_pressure: float | None) -> tuple[float, StepDiagnostics]:
         """The whole sample in :func:`.kernels_model.sample_kernel` (a packed direct model)."""
         k = self._k
-        ring, pack = self._ring, self._pack
-        assert pack is not None
         # every scalar as the type the kernel was compiled for: an int where a float is
         # expected would compile a second signature, seconds, in the middle of a run
         status, u_raw, command, op_hat, d_op, d_speed, e_y, e_z, faults = sample_kernel(
-            ring.values, ring.last, ring.count, k, float(speed), float(airflow),
+            self._floats, self._ints, self.net.w, k, float(speed), float(airflow),
             float(opacity), 0.0 if intake_pressure is None else float(intake_pressure),
-            intake_pressure is not None, pack.A, pack.b, pack.v, pack.alin, pack.c,
-            pack.sizes, pack.plans, pack.horizon, pack.delay, pack.scratch, pack.pred,
-            pack.now, bool(self.learning) and k > 0, float(refs.speed),
+            intake_pressure is not None, bool(self.learning) and k > 0, float(refs.speed),
             float(refs.speed_next), float(refs.opacity), float(refs.opacity_next),
-            self._eta_op, self._consts, self._law, self._sat_prev, self.net.w, self._S,
-            self._S_spare, self._grad_prev, self._work, self._out, self._hidden, self._rawx,
-            self._centre, self._inv_scale)
+            self._eta_op, self._sat_prev, self._slot)
         if status == OUT_OF_ORDER:
             raise ValueError(f"sample {k}: the history's newest samples are not {k - 1}")
         if faults:
@@ -505,7 +519,8 @@ class NeuralController:
         if result is None:
             self.skipped_updates += 1
             return 0.0, False
-        w_new, self._S, self._trace_p = result
+        w_new, S_new, self._trace_p = result
+        self._S[:] = S_new  # in place: S lives in the kernels' arena
         dw = w_new - self.net.w
         self.net.w[:] = w_new
         return math.sqrt(dot(dw, dw)), True
@@ -523,7 +538,7 @@ class NeuralController:
         cfg = self.config
         command = min(max(u_raw, cfg.pump_min), cfg.pump_max)
         saturated = command != u_raw
-        self._grad_prev = grad
+        self._grad_prev[:] = grad  # in place: dU/dW lives in the kernels' arena
         self._sat_prev = u_raw - command if saturated else 0.0
         hist.push("pump_position", k, command)
         return command, u_raw, saturated
@@ -594,6 +609,27 @@ class NeuralController:
         command, _ = self.step(output.speed, output.airflow, output.opacity, refs,
                                output.intake_pressure)
         return command
+
+
+def _arena_shapes(pack: ModelPack | None, depth: int, n: int,
+                  n_inputs: int) -> dict[str, tuple[int, ...]]:
+    """The shape of each :class:`SampleArena` field (the model's fields 1-sized unpacked)."""
+    shapes: dict[str, tuple[int, ...]] = {
+        "values": (len(SIGNALS), depth), "ring": (2, len(SIGNALS)), "consts": (8,),
+        "law": (len(law_vector(LearningConfig())),), "S": (2, n, n), "grad": (n,),
+        "work": (3, n), "out": (2,), "rawx": (2, n_inputs), "centre": (n_inputs,),
+        "inv_scale": (n_inputs,)}
+    model_fields = ("A", "b", "v", "alin", "c", "sizes", "plans", "horizon", "scratch",
+                    "pred", "now")
+    for name in model_fields:
+        shapes[name] = getattr(pack, name).shape if pack is not None else \
+            (1,) * _MODEL_FIELD_DIMS[name]
+    return shapes
+
+
+#: dimensions of the packed model's fields (for the stand-ins of an unpacked model)
+_MODEL_FIELD_DIMS = {"A": 3, "b": 2, "v": 2, "alin": 2, "c": 1, "sizes": 2, "plans": 3,
+                     "horizon": 3, "scratch": 2, "pred": 2, "now": 1}
 
 
 class _Learning(NamedTuple):

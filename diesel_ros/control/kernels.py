@@ -169,33 +169,66 @@ def _st_times(S: np.ndarray, g: np.ndarray, h: np.ndarray) -> None:
 @_compile
 def _potter(src: np.ndarray, S_new: np.ndarray, h: np.ndarray, Ph: np.ndarray,
             a: float) -> float:
-    """S_new = src (I - a h h^T) and Ph = src h, row by row; returns ||S_new||_F^2.
+    """S_new = src (I - a h h^T) and Ph = src h; returns ||S_new||_F^2.
 
-    Row i needs (S h)_i only, so the product, Potter's downdate S - a (S h) h^T and the
-    trace(P_t) = ||S_t||_F^2 take one pass over S (``src`` may be ``S_new`` itself).
-    With a = 0 (no downdate) the subtraction of 0 * h leaves S as it is.
+    Three steps, each in the order of the one loop this once was (the same bits): Ph
+    whole (:func:`_rows_dot`, ``src`` may be ``S_new`` itself: every row is read before
+    any is written), then per row Potter's downdate S - a (S h) h^T, a plain loop the
+    compiler turns into vector instructions, and the row's squares into the four running
+    sums of trace(P_t) = ||S_t||_F^2. Row by row in one loop, the CPU waited on the dot
+    product's and the trace's chains of additions in turn: 5.1 us on the 71-weight NN_U
+    against 3.5 us so split (one process, alternating). With a = 0 (no downdate) the
+    subtraction of 0 * h leaves S as it is.
     """
     n = src.shape[0]
     t0 = t1 = t2 = t3 = 0.0
     m4 = n - n % 4
+    _rows_dot(src, h, Ph)
     for i in range(n):
-        Ph[i] = _dot(src[i], h, n)
         aph = a * Ph[i]
+        src_row, row = src[i], S_new[i]
+        for j in range(n):
+            row[j] = src_row[j] - aph * h[j]
         for j in range(0, m4, 4):
-            s0 = src[i, j] - aph * h[j]
-            s1 = src[i, j + 1] - aph * h[j + 1]
-            s2 = src[i, j + 2] - aph * h[j + 2]
-            s3 = src[i, j + 3] - aph * h[j + 3]
-            S_new[i, j], S_new[i, j + 1], S_new[i, j + 2], S_new[i, j + 3] = s0, s1, s2, s3
-            t0 += s0 * s0
-            t1 += s1 * s1
-            t2 += s2 * s2
-            t3 += s3 * s3
+            t0 += row[j] * row[j]
+            t1 += row[j + 1] * row[j + 1]
+            t2 += row[j + 2] * row[j + 2]
+            t3 += row[j + 3] * row[j + 3]
         for j in range(m4, n):
-            s0 = src[i, j] - aph * h[j]
-            S_new[i, j] = s0
-            t0 += s0 * s0
+            t0 += row[j] * row[j]
     return (t0 + t1) + (t2 + t3)
+
+
+@_compile
+def _rows_dot(src: np.ndarray, h: np.ndarray, Ph: np.ndarray) -> None:
+    """Ph[i] = _dot(src[i], h, n) for every row, two rows at a time.
+
+    Each row's four sums are added in exactly :func:`_dot`'s order (the same bits); two
+    rows in one loop give the CPU eight independent sums to overlap instead of four.
+    """
+    n = src.shape[0]
+    m4 = n - n % 4
+    i = 0
+    while i + 1 < n:
+        a0 = a1 = a2 = a3 = 0.0
+        b0 = b1 = b2 = b3 = 0.0
+        for j in range(0, m4, 4):
+            a0 += src[i, j] * h[j]
+            a1 += src[i, j + 1] * h[j + 1]
+            a2 += src[i, j + 2] * h[j + 2]
+            a3 += src[i, j + 3] * h[j + 3]
+            b0 += src[i + 1, j] * h[j]
+            b1 += src[i + 1, j + 1] * h[j + 1]
+            b2 += src[i + 1, j + 2] * h[j + 2]
+            b3 += src[i + 1, j + 3] * h[j + 3]
+        for j in range(m4, n):
+            a0 += src[i, j] * h[j]
+            b0 += src[i + 1, j] * h[j]
+        Ph[i] = (a0 + a1) + (a2 + a3)
+        Ph[i + 1] = (b0 + b1) + (b2 + b3)
+        i += 2
+    if i < n:
+        Ph[i] = _dot(src[i], h, n)
 
 
 @_compile

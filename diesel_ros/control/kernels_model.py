@@ -50,17 +50,31 @@ class RingHistory(SignalHistory):
     stay empty): a value older than the window reads as the oldest kept, a value from
     the future raises. The controller's compiled step pushes a sample inside its kernel,
     checking the order as :meth:`push` does; everything else goes through the methods.
+
+    ``storage``: the arrays to keep the values in, (values of shape (signals, depth),
+    int64 [last; count] of shape (2, signals)), zeroed here: the controller passes views
+    of its :class:`SampleArena` so that the fused kernel finds the history there.
     """
 
-    def __init__(self, depth: int, signals: tuple[str, ...] = SIGNALS):
+    def __init__(self, depth: int, signals: tuple[str, ...] = SIGNALS, *,
+                 storage: tuple[np.ndarray, np.ndarray] | None = None):
         super().__init__(depth, signals)
         unknown = [name for name in signals if name not in _INDEX]
         if unknown:
             raise ValueError(f"RingHistory keeps only {SIGNALS}, not {unknown}")
         self._names = frozenset(signals)
-        self.values = np.zeros((len(SIGNALS), depth))
-        self.last = np.zeros(len(SIGNALS), dtype=np.int64)
-        self.count = np.zeros(len(SIGNALS), dtype=np.int64)
+        n_sig = len(SIGNALS)
+        if storage is None:
+            storage = np.zeros((n_sig, depth)), np.zeros((2, n_sig), dtype=np.int64)
+        values, ints = storage
+        if values.shape != (n_sig, depth) or values.dtype != np.float64 \
+                or ints.shape != (2, n_sig) or ints.dtype != np.int64:
+            raise ValueError(f"RingHistory storage must be float64 ({n_sig}, {depth}) and "
+                             f"int64 (2, {n_sig})")
+        values[:] = 0.0
+        ints[:] = 0
+        self.values = values
+        self.last, self.count = ints[0], ints[1]
 
     def _index(self, name: str) -> int:
         if name not in self._names:
@@ -365,26 +379,106 @@ def _in_order(last: np.ndarray, count: np.ndarray, s: int, t: int) -> bool:
     return bool(count[s] == 0 or last[s] + 1 == t)
 
 
+# The arena: every array of the fused sample in one float64 and one int64 buffer. A numba
+# dispatcher spends some 0.1 us unboxing each array argument: sample_kernel once took 30
+# arrays (3 us of a 12 us sample); it now takes the two buffers and NN_U's weights, and
+# takes its views back out of them from the header, which costs nothing compiled.
+
+#: the float64 fields of a :class:`SampleArena`, in the order of their header entries
+FLOAT_FIELDS = ("values", "A", "b", "v", "alin", "c", "scratch", "pred", "now", "consts",
+                "law", "S", "grad", "work", "out", "rawx", "centre", "inv_scale")
+#: the int64 fields (the ring's newest sample and count: ``ring`` = [last; count])
+INT_FIELDS = ("ring", "sizes", "plans", "horizon")
+(_F_VALUES, _F_A, _F_B, _F_V, _F_ALIN, _F_C, _F_SCRATCH, _F_PRED, _F_NOW, _F_CONSTS, _F_LAW,
+ _F_S, _F_GRAD, _F_WORK, _F_OUT, _F_RAWX, _F_CENTRE, _F_INV_SCALE) = range(len(FLOAT_FIELDS))
+(_I_RING, _I_SIZES, _I_PLANS, _I_HORIZON) = range(len(FLOAT_FIELDS),
+                                                  len(FLOAT_FIELDS) + len(INT_FIELDS))
+_ENTRY = 4  # header entry per field: offset, then up to three dimensions
+#: int scalars after the header: the opacity delay d and NN_U's hidden units
+I_DELAY = _ENTRY * (len(FLOAT_FIELDS) + len(INT_FIELDS))
+I_HIDDEN = I_DELAY + 1
+_HEADER = I_HIDDEN + 1
+
+
+class SampleArena:
+    """The two buffers :func:`sample_kernel` reads its arrays from, and views into them.
+
+    ``shapes`` gives each field of :data:`FLOAT_FIELDS` and :data:`INT_FIELDS` its
+    shape (at most three dimensions); the buffers are laid out once, the header of the
+    int buffer holding each field's offset and dimensions, and ``view(name)`` is the
+    field as a numpy array sharing the buffer (the controller keeps these views, so what
+    it writes is what the kernel reads).
+    """
+
+    def __init__(self, shapes: dict[str, tuple[int, ...]]):
+        missing = set(FLOAT_FIELDS + INT_FIELDS) - set(shapes)
+        if missing:
+            raise ValueError(f"SampleArena needs the shapes of {sorted(missing)}")
+        self._shapes = shapes
+        f_size = sum(math.prod(shapes[name]) for name in FLOAT_FIELDS)
+        i_size = _HEADER + sum(math.prod(shapes[name]) for name in INT_FIELDS)
+        self.floats = np.zeros(f_size)
+        self.ints = np.zeros(i_size, dtype=np.int64)
+        self._offsets: dict[str, int] = {}
+        offset = 0
+        for slot, name in enumerate(FLOAT_FIELDS):
+            offset = self._lay_out(slot, name, offset)
+        offset = _HEADER
+        for slot, name in enumerate(INT_FIELDS, start=len(FLOAT_FIELDS)):
+            offset = self._lay_out(slot, name, offset)
+
+    def _lay_out(self, slot: int, name: str, offset: int) -> int:
+        shape = self._shapes[name]
+        if not 1 <= len(shape) <= 3:
+            raise ValueError(f"{name}: shape {shape} is not of 1 to 3 dimensions")
+        self.ints[_ENTRY * slot] = offset
+        self.ints[_ENTRY * slot + 1:_ENTRY * slot + 1 + len(shape)] = shape
+        self._offsets[name] = offset
+        return offset + math.prod(shape)
+
+    def view(self, name: str) -> np.ndarray:
+        """Field ``name`` as an array of its shape, sharing the arena's buffer."""
+        shape = self._shapes[name]
+        buf = self.floats if name in FLOAT_FIELDS else self.ints
+        offset = self._offsets[name]
+        return buf[offset:offset + math.prod(shape)].reshape(shape)
+
+
 @_compile
-def sample_kernel(values: np.ndarray, last: np.ndarray, count: np.ndarray, k: int,
+def _v1(buf: np.ndarray, ints: np.ndarray, slot: int) -> np.ndarray:
+    o = ints[_ENTRY * slot]
+    return buf[o:o + ints[_ENTRY * slot + 1]]
+
+
+@_compile
+def _v2(buf: np.ndarray, ints: np.ndarray, slot: int) -> np.ndarray:
+    o, d0, d1 = ints[_ENTRY * slot], ints[_ENTRY * slot + 1], ints[_ENTRY * slot + 2]
+    return buf[o:o + d0 * d1].reshape((d0, d1))
+
+
+@_compile
+def _v3(buf: np.ndarray, ints: np.ndarray, slot: int) -> np.ndarray:
+    e = _ENTRY * slot
+    o, d0, d1, d2 = ints[e], ints[e + 1], ints[e + 2], ints[e + 3]
+    return buf[o:o + d0 * d1 * d2].reshape((d0, d1, d2))
+
+
+@_compile
+def sample_kernel(floats: np.ndarray, ints: np.ndarray, w: np.ndarray, k: int,
                   speed: float, airflow: float, opacity: float, pressure: float,
-                  has_pressure: bool, A: np.ndarray, b: np.ndarray, v: np.ndarray,
-                  alin: np.ndarray, c: np.ndarray, sizes: np.ndarray, plans: np.ndarray,
-                  horizon: np.ndarray, delay: int, mscr: np.ndarray, pred: np.ndarray,
-                  now: np.ndarray, learning: bool, r_speed: float, r_speed_next: float,
-                  r_opacity: float, r_opacity_next: float, eta_z: float, consts: np.ndarray,
-                  law: np.ndarray, sat_prev: float, w: np.ndarray, S: np.ndarray,
-                  S_new: np.ndarray, g: np.ndarray, work: np.ndarray, out: np.ndarray,
-                  hidden: int, rawx: np.ndarray, centre: np.ndarray, inv_scale: np.ndarray,
-                  ) -> tuple[int, float, float, float, float, float, float, float, int]:
+                  has_pressure: bool, learning: bool, r_speed: float, r_speed_next: float,
+                  r_opacity: float, r_opacity_next: float, eta_z: float, sat_prev: float,
+                  slot: int) -> tuple[int, float, float, float, float, float, float, float, int]:
     """One whole controller sample k (NeuralController.step after its input checks).
 
-    Records the measurements in the ring history, asks the direct model
-    (:func:`model_kernel`), forms the errors and Jacobians of eq. (19) (normalised by the
-    network's scales, the excess-only opacity penalty), runs eq. (21) with the
+    Every array but NN_U's weights ``w`` comes out of the :class:`SampleArena` buffers
+    ``floats``/``ints``. Records the measurements in the ring history, asks the direct
+    model (:func:`model_kernel`), forms the errors and Jacobians of eq. (19) (normalised
+    by the network's scales, the excess-only opacity penalty), runs eq. (21) with the
     saturation rule and NN_U (:func:`.kernels.learn_and_command`), all as the
     controller's numpy reference does, and records T(k), the output clipped to the pump
-    range.
+    range. The field ``S`` holds two factors: S = S[slot] is read, S_t written to
+    S[1 - slot], which the caller makes the current one when the update is installed.
 
     Returns:
         (status, U(k) unsaturated, T(k), Op_hat(k+d-1), dOp_hat/dT(k-1), dR(k)/dT(k-1),
@@ -392,15 +486,23 @@ def sample_kernel(values: np.ndarray, last: np.ndarray, count: np.ndarray, k: in
         nothing was learned, or OUT_OF_ORDER (nothing changed) when a signal's newest
         sample is not k-1.
     """
+    values = _v2(floats, ints, _F_VALUES)
+    ring_ints = _v2(ints, ints, _I_RING)
+    last, count = ring_ints[0], ring_ints[1]
     ring = (values, last, count)
     if not _record(ring, k, speed, airflow, opacity, pressure, has_pressure):
         return OUT_OF_ORDER, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0
+    consts = _v1(floats, ints, _F_CONSTS)
     op_hat, d_op, d_speed = opacity, 0.0, 0.0
     faults = 0
     if k > 0:
-        op_hat, d_op, d_speed = model_kernel(values, last, count, A, b, v, alin, c, sizes,
-                                             plans, horizon, delay, mscr[0], mscr[1],
-                                             mscr[2], pred, now)
+        mscr = _v2(floats, ints, _F_SCRATCH)
+        op_hat, d_op, d_speed = model_kernel(
+            values, last, count, _v3(floats, ints, _F_A), _v2(floats, ints, _F_B),
+            _v2(floats, ints, _F_V), _v2(floats, ints, _F_ALIN), _v1(floats, ints, _F_C),
+            _v2(ints, ints, _I_SIZES), _v3(ints, ints, _I_PLANS),
+            _v3(ints, ints, _I_HORIZON), ints[I_DELAY], mscr[0], mscr[1], mscr[2],
+            _v2(floats, ints, _F_PRED), _v1(floats, ints, _F_NOW))
         if not (math.isfinite(op_hat) and math.isfinite(d_op)):
             faults += 1
             op_hat, d_op = opacity, 0.0
@@ -412,10 +514,15 @@ def sample_kernel(values: np.ndarray, last: np.ndarray, count: np.ndarray, k: in
         e_y, c_y, e_z, c_z = _errors(speed, op_hat, d_speed, d_op, r_speed, r_opacity, consts)
     if not learn or not math.isfinite(d_speed):
         d_speed = 0.0
+    rawx = _v2(floats, ints, _F_RAWX)
     raw = rawx[0]
     _inputs(ring, k, raw, speed, airflow, op_hat, r_speed_next, r_opacity_next, consts)
-    status, u = learn_and_command(learn, w, S, S_new, g, work, e_y, c_y, e_z, c_z, eta_z,
-                                  law, sat_prev, out, hidden, raw, centre, inv_scale, rawx[1])
+    S_pair = _v3(floats, ints, _F_S)
+    status, u = learn_and_command(
+        learn, w, S_pair[slot], S_pair[1 - slot], _v1(floats, ints, _F_GRAD),
+        _v2(floats, ints, _F_WORK), e_y, c_y, e_z, c_z, eta_z, _v1(floats, ints, _F_LAW),
+        sat_prev, _v1(floats, ints, _F_OUT), ints[I_HIDDEN], raw,
+        _v1(floats, ints, _F_CENTRE), _v1(floats, ints, _F_INV_SCALE), rawx[1])
     command = min(max(u, consts[C_PUMP_MIN]), consts[C_PUMP_MAX])
     _push(values, last, count, _PUMP, k, command)  # T(k), held over [k, k+1]
     return status, u, command, op_hat, d_op, d_speed, e_y, e_z, faults

@@ -10,7 +10,14 @@ from diesel_ros.control import kernels
 from diesel_ros.control.controller import ControllerConfig, NeuralController, ReferenceWindow
 from diesel_ros.control.direct_model import NeuralDirectModel
 from diesel_ros.control.history import SignalHistory
-from diesel_ros.control.kernels_model import RingHistory, pack_direct_model, predict
+from diesel_ros.control.kernels_model import (
+    FLOAT_FIELDS,
+    INT_FIELDS,
+    RingHistory,
+    SampleArena,
+    pack_direct_model,
+    predict,
+)
 from diesel_ros.control.learning import LearningConfig, update_eq21_along
 from diesel_ros.control.network import ControllerNetwork, NetworkConfig
 from diesel_ros.control.surrogate import paper_structure_model
@@ -290,3 +297,71 @@ def test_eq21_kernel_projected_saturated_step_is_the_reference(project):
         installed += 1
         assert _close(got[0], ref[0]) and _close(got[1], ref[1])
     assert installed > 10
+
+
+def _potter_one_loop(src, h, a):
+    """_potter as one loop per row (its form before the split), in plain Python floats.
+
+    Python floats are IEEE doubles and the compiled kernels contract no multiply-add,
+    so the split kernel must give exactly these bits.
+    """
+    n = len(src)
+    S_new, Ph = [[0.0] * n for _ in range(n)], [0.0] * n
+    t = [0.0] * 4
+    m4 = n - n % 4
+    for i in range(n):
+        acc = [0.0] * 4
+        for j in range(m4):
+            acc[j % 4] += src[i][j] * h[j]
+        for j in range(m4, n):
+            acc[0] += src[i][j] * h[j]
+        Ph[i] = (acc[0] + acc[1]) + (acc[2] + acc[3])
+        aph = a * Ph[i]
+        for j in range(n):
+            S_new[i][j] = src[i][j] - aph * h[j]
+            t[j % 4 if j < m4 else 0] += S_new[i][j] * S_new[i][j]
+    return np.array(S_new), np.array(Ph), (t[0] + t[1]) + (t[2] + t[3])
+
+
+@pytest.mark.parametrize("n", [71, 7, 6, 1])
+def test_potter_gives_the_bits_of_its_one_loop_form(n):
+    rng = np.random.default_rng(n)
+    src, h = _well_conditioned_factor(rng, n), rng.normal(size=n)
+    a = 0.37
+    want_S, want_Ph, want_trace = _potter_one_loop(src.tolist(), h.tolist(), a)
+    S_new, Ph = np.empty_like(src), np.empty(n)
+    trace = kernels._potter(src, S_new, h, Ph, a)
+    assert np.array_equal(S_new, want_S) and np.array_equal(Ph, want_Ph)
+    assert trace == want_trace
+    in_place = src.copy()  # with forgetting, the source is the output buffer itself
+    assert kernels._potter(in_place, in_place, h, Ph, a) == want_trace
+    assert np.array_equal(in_place, want_S)
+
+
+def test_switching_routes_between_samples_hands_over_the_state():
+    """The fused kernel reads S, dU/dW and the history from the controller's arena: the
+    numpy route must update them in place, so a run switching routes stays on the
+    reference's commands."""
+    direct = NeuralDirectModel(paper_structure_model(seed=2))
+    switching, ref = _twins(direct, ControllerConfig(eta_op=0.6))
+    rng = np.random.default_rng(9)
+    for i in range(120):
+        switching.compiled = (i // 5) % 2 == 0
+        args = (1500 + 60 * rng.normal(), 0.2 + 0.01 * rng.normal(), 2 + rng.random(), REFS)
+        ca, cb = _same_sample(switching, ref, *args)
+        assert abs(ca - cb) <= 1e-12, i
+    assert _close(switching.weights, ref.weights) and _close(switching.factor, ref.factor)
+    switching.compiled = True
+    assert switching.step(*args)[1].updated  # the fused route learns on from there
+
+
+def test_sample_arena_views_share_its_buffers_and_ring_storage_is_checked():
+    arena = SampleArena({name: (2, 3) for name in FLOAT_FIELDS + INT_FIELDS})
+    v, ring = arena.view("values"), arena.view("ring")
+    assert np.shares_memory(v, arena.floats) and np.shares_memory(ring, arena.ints)
+    v[1, 2], ring[0, 1] = 4.5, 7
+    assert 4.5 in arena.floats and 7 in arena.ints
+    with pytest.raises(ValueError, match="storage"):
+        RingHistory(3, storage=(np.zeros((5, 4)), np.zeros((2, 5), dtype=np.int64)))
+    with pytest.raises(ValueError, match="shapes of"):
+        SampleArena({"values": (5, 3)})
