@@ -298,6 +298,8 @@ class NeuralController:
         """
         self._check_inputs(speed, airflow, opacity, refs, intake_pressure)
         if self.compiled:
+            if self._pack is not None:
+                return self._step_fused(speed, airflow, opacity, refs, intake_pressure)
             return self._step_compiled(speed, airflow, opacity, refs, intake_pressure)
         k = self._k
         self._record(k, speed, airflow, opacity, intake_pressure)
@@ -371,9 +373,7 @@ class NeuralController:
     def _step_compiled(self, speed: float, airflow: float, opacity: float,
                        refs: ReferenceWindow,
                        intake_pressure: float | None) -> tuple[float, StepDiagnostics]:
-        """:meth:`step` through the kernels: the same sample, few Python operations."""
-        if self._pack is not None:
-            return self._step_fused(speed, airflow, opacity, refs, intake_pressure)
+        """:meth:`step` through the kernels for a direct model left in Python (no pack)."""
         k = self._k
         self._record(k, speed, airflow, opacity, intake_pressure)
         hist = self._history
