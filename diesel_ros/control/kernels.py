@@ -43,19 +43,36 @@ _F = TypeVar("_F", bound=Callable[..., Any])
 INSTALLED, REFUSED, NOT_FINITE = 1, 0, -1
 
 
-def _compiler() -> tuple[Callable[[_F], _F], bool]:
-    """The decorator ``njit(cache=True, nogil=True)``, or the identity (no compilation)."""
+def _identity(fn: _F) -> _F:
+    """The decorator that compiles nothing (``DIESEL_ROS_JIT=0``, or no numba)."""
+    return fn
+
+
+def _compiler() -> tuple[Callable[[_F], _F], Callable[[_F], _F], bool]:
+    """``njit(cache=True, nogil=True)``, the same inlined at every call site, or identities.
+
+    The second decorator (``inline="always"``: numba copies the function into each
+    compiled caller) is for the small helpers a sample calls many times: called, each
+    history lookup cost some 40-50 ns (its arrays' structs passed, the call made).
+    Inlined here and in :mod:`.kernels_model`, they took NN_U's sample on the shipped
+    model from 0.87-0.90 to 0.74-0.76 of its time before this change set (old and new
+    controllers stepped alternately in one process; same bits: inlining changes no
+    arithmetic). Compiling from scratch takes some 2 s longer (``make install``).
+    """
+    identity = _identity
     if os.environ.get("DIESEL_ROS_JIT", "1") == "0":
-        return (lambda fn: fn), False
+        return identity, identity, False
     try:
         import numba
     except ImportError:  # pragma: no cover - numba is a requirement; keep working without
-        return (lambda fn: fn), False
+        return identity, identity, False
     # a dispatcher calls like the function it compiles; its stubs say Dispatcher[_F]
-    return cast("Callable[[_F], _F]", numba.njit(cache=True, nogil=True)), True
+    return (cast("Callable[[_F], _F]", numba.njit(cache=True, nogil=True)),
+            cast("Callable[[_F], _F]", numba.njit(cache=True, nogil=True, inline="always")),
+            True)
 
 
-compile_kernel, COMPILED = _compiler()
+compile_kernel, compile_inlined, COMPILED = _compiler()
 _compile = compile_kernel
 
 
@@ -141,7 +158,7 @@ def eq21_kernel(w: np.ndarray, S: np.ndarray, S_new: np.ndarray, g: np.ndarray,
     return _install(w, step, g, sat_prev, trace, out)
 
 
-@_compile
+@compile_inlined
 def _forget(S: np.ndarray, S_new: np.ndarray, forgetting: float) -> np.ndarray:
     """S / sqrt(lambda) into S_new (returned), or S itself without forgetting."""
     if forgetting == 1.0:
@@ -248,7 +265,7 @@ def frobenius2(S: np.ndarray) -> float:
     return (t0 + t1) + (t2 + t3)
 
 
-@_compile
+@compile_inlined
 def _bound_step(step: np.ndarray, step_max: float) -> None:
     """Scale ``step`` down to norm ``step_max`` when it is longer (the step bound)."""
     if step_max == math.inf:
@@ -260,7 +277,7 @@ def _bound_step(step: np.ndarray, step_max: float) -> None:
             step[i] *= shrink
 
 
-@_compile
+@compile_inlined
 def _bound_trace(S: np.ndarray, trace: float, trace_max: float) -> float:
     """Scale S so that trace(S S^T) <= trace_max; the trace after it."""
     if not trace > trace_max:
@@ -273,7 +290,7 @@ def _bound_trace(S: np.ndarray, trace: float, trace_max: float) -> float:
     return trace_max
 
 
-@_compile
+@compile_inlined
 def _all_finite(v: np.ndarray) -> bool:
     ok = True
     for i in range(v.shape[0]):
@@ -281,7 +298,7 @@ def _all_finite(v: np.ndarray) -> bool:
     return ok
 
 
-@_compile
+@compile_inlined
 def _install(w: np.ndarray, step: np.ndarray, g: np.ndarray, sat_prev: float, trace: float,
              out: np.ndarray) -> int:
     """W^t = W^{t-1} - step unless the saturation rule refuses it (eq21_kernel)."""
@@ -302,7 +319,7 @@ def _install(w: np.ndarray, step: np.ndarray, g: np.ndarray, sat_prev: float, tr
     return INSTALLED
 
 
-@_compile
+@compile_inlined
 def _dot(u: np.ndarray, v: np.ndarray, n: int) -> float:
     """The dot product u . v of n elements in four interleaved sums (same order on every CPU).
 

@@ -32,6 +32,7 @@ from .direct_model import KIND_PRED as _PRED
 from .direct_model import KIND_PUMP_NOW as _PUMP_NOW
 from .direct_model import PUMP, NeuralDirectModel
 from .history import SIGNALS, SignalHistory
+from .kernels import compile_inlined as _inline
 from .kernels import compile_kernel as _compile
 from .kernels import learn_and_command
 
@@ -222,7 +223,7 @@ _PUMP, _SPEED, _PRESSURE, _AIRFLOW, _OPACITY = (
 # nets as nets = (A, b, v, alin, c, sizes): tuples cost nothing in compiled code.
 
 
-@_compile
+@_inline
 def _value(ring: Any, s: int, back: int) -> float:
     """Signal s, ``back`` samples before its newest; the oldest kept beyond the window."""
     values, last, count = ring
@@ -234,7 +235,7 @@ def _value(ring: Any, s: int, back: int) -> float:
     return float(values[s, (last[s] - count[s] + 1) % depth])
 
 
-@_compile
+@_inline
 def _net(nets: Any, s: int, phi: np.ndarray, want_grad: bool, grad: np.ndarray) -> float:
     """Sub-model s at the raw regressor phi; d y / d phi into ``grad`` when ``want_grad``."""
     A, b, v, alin, c, sizes = nets
@@ -261,7 +262,7 @@ def _net(nets: Any, s: int, phi: np.ndarray, want_grad: bool, grad: np.ndarray) 
     return float(y + lin + c[s])
 
 
-@_compile
+@_inline
 def _one_step(ring: Any, nets: Any, plans: np.ndarray, s: int, phi: np.ndarray,
               grad: np.ndarray) -> float:
     """The sensitivity d s(k) / d T(k-1) through s's sub-model at its measured regressor.
@@ -313,7 +314,7 @@ def model_kernel(values: np.ndarray, last: np.ndarray, count: np.ndarray, A: np.
     return pred[0, delay - 1], pred[1, delay - 1], d_speed
 
 
-@_compile
+@_inline
 def _chain(plan: np.ndarray, pred: np.ndarray, now: np.ndarray, sens: np.ndarray) -> bool:
     """Fill ``sens`` with d regressor / d T(k-1) (chain rule); whether any is non-zero."""
     nonzero = False
@@ -331,7 +332,7 @@ def _chain(plan: np.ndarray, pred: np.ndarray, now: np.ndarray, sens: np.ndarray
     return nonzero
 
 
-@_compile
+@_inline
 def _horizon_step(ring: Any, nets: Any, plans: np.ndarray, plan: np.ndarray, j: int,
                   phi: np.ndarray, grad: np.ndarray, sens: np.ndarray, pred: np.ndarray,
                   now: np.ndarray) -> None:
@@ -364,7 +365,7 @@ _ = _FIXED  # the kind left to the default branch above (a value read from the h
  C_PUMP_MIN, C_PUMP_MAX) = range(8)
 
 
-@_compile
+@_inline
 def _push(values: np.ndarray, last: np.ndarray, count: np.ndarray, s: int, t: int,
           value: float) -> None:
     """RingHistory.push without its order check (the caller checked)."""
@@ -374,7 +375,7 @@ def _push(values: np.ndarray, last: np.ndarray, count: np.ndarray, s: int, t: in
         count[s] += 1
 
 
-@_compile
+@_inline
 def _in_order(last: np.ndarray, count: np.ndarray, s: int, t: int) -> bool:
     return bool(count[s] == 0 or last[s] + 1 == t)
 
@@ -444,19 +445,19 @@ class SampleArena:
         return buf[offset:offset + math.prod(shape)].reshape(shape)
 
 
-@_compile
+@_inline
 def _v1(buf: np.ndarray, ints: np.ndarray, slot: int) -> np.ndarray:
     o = ints[_ENTRY * slot]
     return buf[o:o + ints[_ENTRY * slot + 1]]
 
 
-@_compile
+@_inline
 def _v2(buf: np.ndarray, ints: np.ndarray, slot: int) -> np.ndarray:
     o, d0, d1 = ints[_ENTRY * slot], ints[_ENTRY * slot + 1], ints[_ENTRY * slot + 2]
     return buf[o:o + d0 * d1].reshape((d0, d1))
 
 
-@_compile
+@_inline
 def _v3(buf: np.ndarray, ints: np.ndarray, slot: int) -> np.ndarray:
     e = _ENTRY * slot
     o, d0, d1, d2 = ints[e], ints[e + 1], ints[e + 2], ints[e + 3]
@@ -528,7 +529,7 @@ def sample_kernel(floats: np.ndarray, ints: np.ndarray, w: np.ndarray, k: int,
     return status, u, command, op_hat, d_op, d_speed, e_y, e_z, faults
 
 
-@_compile
+@_inline
 def _record(ring: Any, k: int, speed: float, airflow: float, opacity: float,
             pressure: float, has_pressure: bool) -> bool:
     """Push the measurements of sample k; False (nothing pushed) when k is out of order."""
@@ -546,7 +547,7 @@ def _record(ring: Any, k: int, speed: float, airflow: float, opacity: float,
     return True
 
 
-@_compile
+@_inline
 def _errors(speed: float, op_hat: float, d_speed: float, d_op: float, r_speed: float,
             r_opacity: float, consts: np.ndarray) -> tuple[float, float, float, float]:
     """(e_y, c_y, e_z, c_z): normalised errors and Jacobian factors (Psi = c g), eq. (19).
@@ -562,7 +563,7 @@ def _errors(speed: float, op_hat: float, d_speed: float, d_op: float, r_speed: f
     return e_y, c_y, e_z, -d_op * inv_opacity
 
 
-@_compile
+@_inline
 def _inputs(ring: Any, k: int, raw: np.ndarray, speed: float, airflow: float,
             op_hat: float, r_speed_next: float, r_opacity_next: float,
             consts: np.ndarray) -> None:
