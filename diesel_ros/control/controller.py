@@ -13,7 +13,10 @@ Op(k), airflow(k) (and P(k) when the model reads it); it knows the commands it s
     and opacity scales, so eta_Op weighs one opacity scale against one speed scale.
 (b) Command: T(k) = NN_U(R_ref(k+1), R(k), R(k-1), Op_ref(k+d), Op_hat(k+d-1)), eq. (23),
     saturated to [pump_min, pump_max]; T(k) is held over [k, k+1]. With
-    ``network.inputs == "extended"`` NN_U also reads airflow(k), P(k) and T(k-1).
+    ``network.inputs == "extended"`` NN_U also reads airflow(k), P(k) and T(k-1). With
+    ``network.opacity_smoothing`` a > 0 the fifth input is Op_hat smoothed,
+    x(k) = (1 - a) Op_hat(k+d-1) + a x(k-1) (:meth:`NeuralController._opacity_input`);
+    the learning signal of (a) keeps Op_hat(k+d-1) itself.
 
 P, the inverse Hessian of eq. (21), is held as its square-root factor S (P = S S^T, see
 :mod:`.learning`); ``P`` and ``factor`` give copies.
@@ -59,11 +62,13 @@ from .kernels_model import (
     C_INIT_COMMAND,
     C_INV_OPACITY,
     C_INV_SPEED,
+    C_OPACITY_SMOOTHING,
     C_PRESSURE_CENTRE,
     C_PUMP_MAX,
     C_PUMP_MIN,
     I_DELAY,
     I_HIDDEN,
+    N_CONSTS,
     OUT_OF_ORDER,
     ModelPack,
     RingHistory,
@@ -219,6 +224,7 @@ class NeuralController:
         self._excess_only = self.config.opacity_penalty == "excess"
         self._extended = self.config.network.inputs == "extended"
         self._init_command = self.config.network.init_command
+        self._smoothing = self.config.network.opacity_smoothing
         self._trace_p = float(np.einsum("ij,ij->", self._S, self._S))
         self.skipped_updates = 0
         self.model_faults = 0
@@ -355,10 +361,10 @@ class NeuralController:
         c = self.config.network
         self._consts = arena.view("consts")
         self._consts[[C_INV_SPEED, C_INV_OPACITY, C_EXCESS, C_EXTENDED, C_INIT_COMMAND,
-                      C_PRESSURE_CENTRE, C_PUMP_MIN, C_PUMP_MAX]] = (
+                      C_PRESSURE_CENTRE, C_PUMP_MIN, C_PUMP_MAX, C_OPACITY_SMOOTHING]] = (
             self._inv_speed, self._inv_opacity, float(self._excess_only),
             float(self._extended), c.init_command, c.pressure_centre,
-            self.config.pump_min, self.config.pump_max)
+            self.config.pump_min, self.config.pump_max, c.opacity_smoothing)
         self._centre, self._inv_scale = arena.view("centre"), arena.view("inv_scale")
         self._centre[:], self._inv_scale[:] = self.net.scaling
         self._hidden = self.config.network.hidden
@@ -386,7 +392,8 @@ class NeuralController:
             d_speed, e_y, c_y, e_z, c_z = self._learning_signals(speed, op_hat, d_op, refs)
         raw = self._raw
         raw[0], raw[1], raw[2] = refs.speed_next, speed, hist.value("speed", k - 1)
-        raw[3], raw[4] = refs.opacity_next, op_hat
+        raw[3] = refs.opacity_next
+        self._opacity_input(k, op_hat)  # raw[4]
         if self._extended:
             raw[5], raw[6] = hist.value("airflow", k), self._pressure(k)
             raw[7] = hist.value("pump_position", k - 1) if k > 0 else self._init_command
@@ -530,7 +537,7 @@ class NeuralController:
         """Part (b): T(k) = NN_U(...) of eq. (23), saturated; keeps dU(k)/dW for k+1."""
         hist = self._history
         x: tuple[float, ...] = (refs.speed_next, speed, hist.value("speed", k - 1),
-                                refs.opacity_next, op_hat)
+                                refs.opacity_next, self._opacity_input(k, op_hat))
         if self._extended:
             pump_prev = hist.value("pump_position", k - 1) if k > 0 else self._init_command
             x = (*x, hist.value("airflow", k), self._pressure(k), pump_prev)
@@ -563,13 +570,26 @@ class NeuralController:
             op_hat, _ = self._predicted_opacity(opacity)
         hist = self._history
         x: list[float] = [refs.speed_next, speed, hist.value("speed", k - 1),
-                          refs.opacity_next, op_hat]
+                          refs.opacity_next, self._opacity_input(k, op_hat)]
         if self._extended:
             pump_prev = hist.value("pump_position", k - 1) if k > 0 else self._init_command
             x += [hist.value("airflow", k), self._pressure(k), pump_prev]
         hist.push("pump_position", k, float(applied))
         self._k = k + 1
         return np.array(x)
+
+    def _opacity_input(self, k: int, op_hat: float) -> float:
+        """NN_U's fifth input at sample k: Op_hat(k+d-1), smoothed by ``opacity_smoothing``.
+
+        x(k) = (1 - a) Op_hat(k+d-1) + a x(k-1), and x(0) = Op_hat(0) (the measured
+        opacity). The state x(k-1) is ``_raw[4]``, the slot the compiled kernel keeps it
+        in too (:func:`.kernels_model.sample_kernel`), so both routes, and a switch
+        between them, read the same value. Written there and returned.
+        """
+        a = self._smoothing
+        x = op_hat if k == 0 or a == 0.0 else (1.0 - a) * op_hat + a * float(self._raw[4])
+        self._raw[4] = x
+        return x
 
     def _pressure(self, k: int) -> float:
         """P(k) for the extended inputs; the network's centre when it was not measured."""
@@ -615,7 +635,7 @@ def _arena_shapes(pack: ModelPack | None, depth: int, n: int,
                   n_inputs: int) -> dict[str, tuple[int, ...]]:
     """The shape of each :class:`SampleArena` field (the model's fields 1-sized unpacked)."""
     shapes: dict[str, tuple[int, ...]] = {
-        "values": (len(SIGNALS), depth), "ring": (2, len(SIGNALS)), "consts": (8,),
+        "values": (len(SIGNALS), depth), "ring": (2, len(SIGNALS)), "consts": (N_CONSTS,),
         "law": (len(law_vector(LearningConfig())),), "S": (2, n, n), "grad": (n,),
         "work": (3, n), "out": (2,), "rawx": (2, n_inputs), "centre": (n_inputs,),
         "inv_scale": (n_inputs,)}

@@ -362,7 +362,8 @@ _ = _FIXED  # the kind left to the default branch above (a value read from the h
 
 # consts of sample_kernel, in this order
 (C_INV_SPEED, C_INV_OPACITY, C_EXCESS, C_EXTENDED, C_INIT_COMMAND, C_PRESSURE_CENTRE,
- C_PUMP_MIN, C_PUMP_MAX) = range(8)
+ C_PUMP_MIN, C_PUMP_MAX, C_OPACITY_SMOOTHING) = range(9)
+N_CONSTS = 9  #: length of sample_kernel's consts
 
 
 @_inline
@@ -567,13 +568,18 @@ def _errors(speed: float, op_hat: float, d_speed: float, d_op: float, r_speed: f
 def _inputs(ring: Any, k: int, raw: np.ndarray, speed: float, airflow: float,
             op_hat: float, r_speed_next: float, r_opacity_next: float,
             consts: np.ndarray) -> None:
-    """NN_U's inputs x(k) of eq. (23) in engineering units (and the extended three)."""
+    """NN_U's inputs x(k) of eq. (23) in engineering units (and the extended three).
+
+    raw[4] still holds the last sample's opacity input, the state of its smoothing
+    (NeuralController._opacity_input, the same rule).
+    """
     last, count = ring[1], ring[2]
     raw[0] = r_speed_next
     raw[1] = speed
     raw[2] = _value(ring, _SPEED, 1)  # R(k-1); R(0) itself at k = 0
     raw[3] = r_opacity_next
-    raw[4] = op_hat
+    a = consts[C_OPACITY_SMOOTHING]
+    raw[4] = op_hat if k == 0 or a == 0.0 else (1.0 - a) * op_hat + a * raw[4]
     if consts[C_EXTENDED] != 0.0:
         raw[5] = airflow
         has_p = count[_PRESSURE] > 0 and last[_PRESSURE] == k

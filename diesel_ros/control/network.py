@@ -74,6 +74,13 @@ class NetworkConfig:
     pressure_scale: float = 60.0  #: kPa per normalised unit
     pump_centre: float = 0.4  #: subtracted from T(k-1)
     pump_scale: float = 0.3  #: per normalised unit
+    #: a in [0, 1): NN_U reads the opacity prediction smoothed, x(k) = (1 - a) Op_hat(k+d-1)
+    #: + a x(k-1) (x(0) = Op_hat(0)); 0 is eq. (23)'s Op_hat(k+d-1) itself. Why: Op_hat
+    #: depends on T(k-1), so a network that reacts to it closes a loop T(k-1) -> Op_hat
+    #: -> T(k) whose gain the one-sample learning law never sees; on the engines here it
+    #: reaches -1 at a tip-in and the command alternates sample by sample
+    #: (docs/COMPARE.md). Smoothing lowers that loop's gain at the alternation most.
+    opacity_smoothing: float = 0.0
 
     def __post_init__(self) -> None:
         if not isinstance(self.hidden, int) or self.hidden < 1:
@@ -86,6 +93,9 @@ class NetworkConfig:
             value = getattr(self, name)
             if not np.isfinite(value) or value <= 0:
                 raise ControlConfigError(f"{name} must be finite and > 0, got {value!r}")
+        if not (np.isfinite(self.opacity_smoothing) and 0.0 <= self.opacity_smoothing < 1.0):
+            raise ControlConfigError(
+                f"opacity_smoothing must be in [0, 1), got {self.opacity_smoothing!r}")
         for name in ("speed_centre", "opacity_centre", "init_command", "init_gain",
                      "init_feedforward", "airflow_centre", "pressure_centre", "pump_centre"):
             if not np.isfinite(getattr(self, name)):

@@ -80,6 +80,8 @@ def _build(cls: type[_Config], data: Any, where: str) -> _Config:
     kwargs: dict[str, Any] = {k: (math.inf if v is None else v) for k, v in data.items()}
     if cls is LearningConfig:
         kwargs.setdefault("law", "paper")  # files from before the robust law used the paper's
+    if cls is NetworkConfig:  # files from before the smoothing read Op_hat itself
+        kwargs.setdefault("opacity_smoothing", 0.0)
     defaults = cls()
     for name, value in kwargs.items():
         # the dataclasses trust their callers' types; a file is no such caller

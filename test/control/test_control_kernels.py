@@ -9,6 +9,7 @@ from control_fakes import paper_like_model
 from diesel_ros.control import kernels
 from diesel_ros.control.controller import ControllerConfig, NeuralController, ReferenceWindow
 from diesel_ros.control.direct_model import NeuralDirectModel
+from diesel_ros.control.errors import ControlConfigError
 from diesel_ros.control.history import SignalHistory
 from diesel_ros.control.kernels_model import (
     FLOAT_FIELDS,
@@ -214,10 +215,11 @@ def _same_sample(fast, ref, *args):
 @pytest.mark.parametrize("law", ["robust", "paper"])
 @pytest.mark.parametrize("inputs", ["paper", "extended"])
 @pytest.mark.parametrize("model", ["surrogate", "fake"])
-def test_compiled_step_equals_reference_on_random_samples(law, inputs, model):
+@pytest.mark.parametrize("smoothing", [0.0, 0.65])
+def test_compiled_step_equals_reference_on_random_samples(law, inputs, model, smoothing):
     direct = NeuralDirectModel(paper_structure_model(seed=1) if model == "surrogate"
                                else paper_like_model(delay=3, q=0.05))
-    cfg = ControllerConfig(network=NetworkConfig(inputs=inputs),
+    cfg = ControllerConfig(network=NetworkConfig(inputs=inputs, opacity_smoothing=smoothing),
                            learning=LearningConfig(law=law), eta_op=0.7,
                            opacity_penalty="excess" if inputs == "paper" else "two_sided")
     fast, ref = _twins(direct, cfg)
@@ -343,7 +345,8 @@ def test_switching_routes_between_samples_hands_over_the_state():
     numpy route must update them in place, so a run switching routes stays on the
     reference's commands."""
     direct = NeuralDirectModel(paper_structure_model(seed=2))
-    switching, ref = _twins(direct, ControllerConfig(eta_op=0.6))
+    switching, ref = _twins(direct, ControllerConfig(
+        eta_op=0.6, network=NetworkConfig(opacity_smoothing=0.5)))
     rng = np.random.default_rng(9)
     for i in range(120):
         switching.compiled = (i // 5) % 2 == 0
@@ -353,6 +356,36 @@ def test_switching_routes_between_samples_hands_over_the_state():
     assert _close(switching.weights, ref.weights) and _close(switching.factor, ref.factor)
     switching.compiled = True
     assert switching.step(*args)[1].updated  # the fused route learns on from there
+
+
+@pytest.mark.parametrize("compiled", [True, False])
+@pytest.mark.parametrize("a", [0.0, 0.65])
+def test_nn_u_reads_the_smoothed_opacity_prediction(compiled, a):
+    """network.opacity_smoothing: the fifth input is x(k) = (1 - a) Op_hat(k+d-1) + a x(k-1),
+    x(0) = Op_hat(0); the diagnostics keep Op_hat itself. Learning off, so each command
+    is NN_U of that sample's inputs with the same weights."""
+    direct = NeuralDirectModel(paper_structure_model(seed=3))
+    ctrl = NeuralController(direct, ControllerConfig(
+        eta_op=0.5, learning_enabled=False, network=NetworkConfig(opacity_smoothing=a)))
+    ctrl.compiled = compiled
+    rng = np.random.default_rng(4)
+    x_op, prev_speed, moved = 0.0, 0.0, 0.0
+    for k in range(40):
+        speed = 1500 + 60 * rng.normal()
+        _, diag = ctrl.step(speed, 0.2, 2 + 20 * rng.random(), REFS)
+        op_hat = diag.opacity_predicted
+        x_op = op_hat if k == 0 else (1 - a) * op_hat + a * x_op
+        x = (REFS.speed_next, speed, prev_speed if k else speed, REFS.opacity_next, x_op)
+        assert diag.command_unsaturated == pytest.approx(ctrl.net.output(x), abs=1e-12), k
+        moved = max(moved, abs(x_op - op_hat))
+        prev_speed = speed
+    assert (moved > 1.0) == (a > 0)  # the predictions did move, and the input lagged them
+
+
+def test_opacity_smoothing_outside_zero_to_one_is_refused():
+    for bad in (-0.1, 1.0, float("nan")):
+        with pytest.raises(ControlConfigError, match="opacity_smoothing"):
+            NetworkConfig(opacity_smoothing=bad)
 
 
 def test_sample_arena_views_share_its_buffers_and_ring_storage_is_checked():

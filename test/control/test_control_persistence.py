@@ -13,6 +13,7 @@ from diesel_ros.control.errors import (
     CorruptControllerFileError,
 )
 from diesel_ros.control.learning import LearningConfig
+from diesel_ros.control.network import NetworkConfig
 from diesel_ros.fileformat import FileFormatError
 
 
@@ -47,6 +48,21 @@ def test_round_trip(trained):
     for i in range(5):
         a, b = ctrl.step(1250.0 + i, 0.1, 2.0, refs), back.step(1250.0 + i, 0.1, 2.0, refs)
         assert a == b
+
+
+def test_files_from_before_the_opacity_smoothing_keep_eq23s_input(trained, tmp_path):
+    """A controller trained before ``network.opacity_smoothing`` existed read Op_hat itself;
+    it must load with 0, not with whatever the default is now."""
+    ctrl, model, path = trained
+    cfg = path / "controller.json"
+    meta = json.loads(cfg.read_text())
+    del meta["network"]["opacity_smoothing"]
+    cfg.write_text(json.dumps(meta))
+    assert load_controller(path, model).config.network.opacity_smoothing == 0.0
+    smoothed = NeuralController(model, ControllerConfig(
+        network=NetworkConfig(opacity_smoothing=0.65)))
+    back = load_controller(save_controller(smoothed, tmp_path / "smoothed"), model)
+    assert back.config.network.opacity_smoothing == 0.65
 
 
 def test_files_written_before_the_shared_format_still_load(trained):
