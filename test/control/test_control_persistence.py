@@ -53,7 +53,7 @@ def test_round_trip(trained):
 def test_files_from_before_the_opacity_smoothing_keep_eq23s_input(trained, tmp_path):
     """A controller trained before ``network.opacity_smoothing`` existed read Op_hat itself;
     it must load with 0, not with whatever the default is now."""
-    ctrl, model, path = trained
+    _, model, path = trained
     cfg = path / "controller.json"
     meta = json.loads(cfg.read_text())
     del meta["network"]["opacity_smoothing"]
