@@ -124,6 +124,29 @@ def check_number(name: str, value: float, *, lo: float | None = None,
     return value
 
 
+def add_nn_u_options(parser: argparse.ArgumentParser) -> None:
+    """The options of NN_U's learning law and inputs that ``sweep`` and ``compare`` share."""
+    parser.add_argument("--law", default="", choices=("", "paper", "robust"),
+                        help="NN_U's learning law: paper (eq. (21) as written) or robust "
+                             "(the default)")
+    parser.add_argument("--opacity-smoothing", type=float, default=None, metavar="A",
+                        help="NN_U's network.opacity_smoothing in [0, 1): 0 reads eq. (23)'s "
+                             "opacity prediction itself (default: the controller's, 0.65)")
+
+
+def nn_u_params(args: argparse.Namespace) -> dict[str, object]:
+    """The controller parameters :func:`add_nn_u_options` set, checked (CommandError)."""
+    law = getattr(args, "law", "")  # callers that build their own namespace may omit both
+    params: dict[str, object] = {"learning.law": law} if law else {}
+    a = getattr(args, "opacity_smoothing", None)
+    if a is not None:
+        check_number("--opacity-smoothing", a, lo=0.0, hi=1.0)
+        if a >= 1.0:
+            raise CommandError(f"--opacity-smoothing must be below 1, got {a!r}")
+        params["network.opacity_smoothing"] = float(a)
+    return params
+
+
 def _fmt(v: float) -> str:
     return str(int(v)) if float(v).is_integer() and abs(v) < 1e16 else f"{v:g}"
 

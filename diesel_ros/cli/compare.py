@@ -18,9 +18,11 @@ from diesel_ros.cli._run import (
     CommandError,
     SafeInterrupt,
     add_force,
+    add_nn_u_options,
     check_number,
     check_scheduler,
     guarded,
+    nn_u_params,
     recording_directory,
 )
 
@@ -47,9 +49,7 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
                    help="no measurement noise on the physics plant")
     p.add_argument("--route", default="core", choices=("core", "nodes"),
                    help="run the bulk through the ROS-free core (default) or the nodes")
-    p.add_argument("--law", default="", choices=("", "paper", "robust"),
-                   help="NN_U's learning law: paper (eq. (21) as written) or robust "
-                        "(the default)")
+    add_nn_u_options(p)
     p.add_argument("--pretrain", action="store_true",
                    help="NN_U pre-trained by DAgger on the NMPC (extended inputs, 20 hidden "
                         "units), then online; default: the paper's NN_U, eq. (23)'s five "
@@ -84,6 +84,7 @@ def _config_options(args: argparse.Namespace) -> dict[str, Any]:
         "plants": tuple(args.plants), "workers": args.workers, "scheduler": args.scheduler,
         "noise": not args.no_noise, "profile_dir": args.profile_dir,
         "route": args.route, "cross_check": not args.no_cross_check, "law": args.law,
+        "opacity_smoothing": nn_u_params(args).get("network.opacity_smoothing"),
         "pretrain": args.pretrain, "adapt": not args.frozen,
         "pretrain_cache": None if args.pretrain_cache is None else args.pretrain_cache.absolute()}
     if args.seeds is not None:

@@ -22,9 +22,11 @@ from diesel_ros.cli._run import (
     CommandError,
     SafeInterrupt,
     add_force,
+    add_nn_u_options,
     check_number,
     check_output,
     guarded,
+    nn_u_params,
     recording_directory,
 )
 from diesel_ros.outputs import write_atomic
@@ -50,8 +52,7 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
     p.add_argument("--tol", type=float, default=0.02,
                    help="stop training when the pass criterion changes by less than this")
     p.add_argument("--executor", default="single", choices=("single", "events"))
-    p.add_argument("--law", default="", choices=("", "paper", "robust"),
-                   help="NN_U's learning law: paper (eq. (21) as written) or robust (default)")
+    add_nn_u_options(p)
     add_force(p)
     p.set_defaults(func=guarded(run))
 
@@ -66,6 +67,7 @@ def check_args(args: argparse.Namespace) -> None:
         raise CommandError(f"--min-passes ({args.min_passes}) must not exceed --max-passes "
                            f"({args.max_passes})")
     check_number("--tol", args.tol, lo=0.0)
+    nn_u_params(args)
     check_output(args.out, args.force)
 
 
@@ -109,8 +111,8 @@ def _units(runs: list[dict[str, Any]]) -> dict[str, str]:
 def _spec(args: argparse.Namespace, model: DieselEngineModel, profile: ReferenceProfile,
           plant: str, **kw: Any) -> LoopSpec:
     rest = at_rest(profile, str(kw["controller"]))
-    if kw["controller"] == "neural" and getattr(args, "law", ""):
-        rest["controller_params"] = {**rest["controller_params"], "learning.law": args.law}
+    if kw["controller"] == "neural":
+        rest["controller_params"] = {**rest["controller_params"], **nn_u_params(args)}
     return LoopSpec(n_samples=profile.n_samples, plant=plant, model=args.model,
                     profile_file=args.profile, sample_time=profile.sample_time,
                     delay=int(model.delay), executor=args.executor, **rest, **kw)

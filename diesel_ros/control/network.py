@@ -80,7 +80,7 @@ class NetworkConfig:
     #: -> T(k) whose gain the one-sample learning law never sees; on the engines here it
     #: reaches -1 at a tip-in and the command alternates sample by sample
     #: (docs/COMPARE.md). Smoothing lowers that loop's gain at the alternation most.
-    opacity_smoothing: float = 0.0
+    opacity_smoothing: float = 0.65
 
     def __post_init__(self) -> None:
         if not isinstance(self.hidden, int) or self.hidden < 1:

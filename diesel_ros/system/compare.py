@@ -90,6 +90,8 @@ class CompareConfig:
     profile_dir: Path | None = None
     route: str = "core"  #: the bulk's route: "core" (ROS-free) or "nodes"
     law: str = ""  #: NN_U's learning law ("paper" or "robust"); "" = the controller's default
+    #: NN_U's ``network.opacity_smoothing``; None = the controller's default
+    opacity_smoothing: float | None = None
     cross_check: bool = True  #: one job per (plant, controller) through the nodes too
     #: NN_U pre-trained by DAgger on the NMPC (extended inputs) before its online passes;
     #: False (the default, the better front in docs/COMPARE.md): the paper's NN_U, eq.
@@ -232,8 +234,10 @@ def _jobs(cfg: CompareConfig, base: Job, gains: tuple[float, float]) -> list[Job
 
 
 def _neural_extra(cfg: CompareConfig) -> dict[str, object]:
-    """NN_U's parameters beyond the defaults: the law asked for, the pre-trained inputs."""
+    """NN_U's parameters beyond the defaults: law, smoothing, the pre-trained inputs."""
     extra: dict[str, object] = {"learning.law": cfg.law} if cfg.law else {}
+    if cfg.opacity_smoothing is not None:
+        extra["network.opacity_smoothing"] = float(cfg.opacity_smoothing)
     if cfg.pretrain:
         extra.update({"network.inputs": "extended", "network.hidden": PRETRAIN_HIDDEN})
     return extra
@@ -341,6 +345,7 @@ def run_compare(cfg: CompareConfig) -> dict[str, Any]:
               "starts": cfg.starts,
               "seeds": cfg.seeds, "noise": cfg.noise, "route": cfg.route,
               "law": cfg.law or _default_law(),
+              "opacity_smoothing": _smoothing(cfg),
               "pretrained": cfg.pretrain, "pretraining": pretraining,
               "adapting": cfg.adapt,
               "cross_check": checks}
@@ -349,6 +354,15 @@ def run_compare(cfg: CompareConfig) -> dict[str, Any]:
     result["figures"] = [p.name for p in draw_fronts(result, cfg.out)]
     (cfg.out / "compare.json").write_text(json.dumps(result, indent=2))
     return result
+
+
+def _smoothing(cfg: CompareConfig) -> float:
+    """The opacity smoothing NN_U ran with: the one asked for, else the default."""
+    from diesel_ros.control.network import NetworkConfig
+
+    if cfg.opacity_smoothing is not None:
+        return float(cfg.opacity_smoothing)
+    return NetworkConfig().opacity_smoothing
 
 
 def _default_law() -> str:
