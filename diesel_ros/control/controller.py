@@ -15,8 +15,9 @@ Op(k), airflow(k) (and P(k) when the model reads it); it knows the commands it s
     saturated to [pump_min, pump_max]; T(k) is held over [k, k+1]. With
     ``network.inputs == "extended"`` NN_U also reads airflow(k), P(k) and T(k-1). With
     ``network.opacity_smoothing`` a > 0 the fifth input is Op_hat smoothed,
-    x(k) = (1 - a) Op_hat(k+d-1) + a x(k-1) (:meth:`NeuralController._opacity_input`);
-    the learning signal of (a) keeps Op_hat(k+d-1) itself.
+    x(k) = (1 - a) Op_hat(k+d-1) + a x(k-1), and (a)'s opacity error and Jacobian are
+    those of x(k): e_z = Op_ref(k+d-1) - x(k), dx(k)/dT(k-1) = (1 - a) dOp_hat/dT(k-1)
+    (:meth:`NeuralController._smoothed_opacity`).
 
 P, the inverse Hessian of eq. (21), is held as its square-root factor S (P = S S^T, see
 :mod:`.learning`); ``P`` and ``factor`` give copies.
@@ -444,10 +445,11 @@ class NeuralController:
             self.model_faults += 1
             d_speed = 0.0
         e_y = (refs.speed - speed) * self._inv_speed
-        e_z = (refs.opacity - op_hat) * self._inv_opacity
+        x_op, d_x = self._smoothed_opacity(self._k, op_hat, d_op)
+        e_z = (refs.opacity - x_op) * self._inv_opacity
         if self._excess_only and e_z > 0.0:
             e_z = 0.0
-        return d_speed, e_y, -d_speed * self._inv_speed, e_z, -d_op * self._inv_opacity
+        return d_speed, e_y, -d_speed * self._inv_speed, e_z, -d_x * self._inv_opacity
 
     def _step_fused(self, speed: float, airflow: float, opacity: float,
                     refs: ReferenceWindow,
@@ -578,16 +580,24 @@ class NeuralController:
         self._k = k + 1
         return np.array(x)
 
-    def _opacity_input(self, k: int, op_hat: float) -> float:
-        """NN_U's fifth input at sample k: Op_hat(k+d-1), smoothed by ``opacity_smoothing``.
+    def _smoothed_opacity(self, k: int, op_hat: float, d_op: float) -> tuple[float, float]:
+        """(x(k), dx(k)/dT(k-1)): Op_hat(k+d-1) smoothed by ``opacity_smoothing`` = a.
 
-        x(k) = (1 - a) Op_hat(k+d-1) + a x(k-1), and x(0) = Op_hat(0) (the measured
-        opacity). The state x(k-1) is ``_raw[4]``, the slot the compiled kernel keeps it
-        in too (:func:`.kernels_model.sample_kernel`), so both routes, and a switch
-        between them, read the same value. Written there and returned.
+        x(k) = (1 - a) Op_hat(k+d-1) + a x(k-1), x(0) = Op_hat(0) (the measured opacity);
+        only Op_hat(k+d-1) depends on T(k-1), so dx/dT(k-1) = (1 - a) dOp_hat/dT(k-1).
+        NN_U reads x(k) and the opacity term of (22) is on x(k) (a = 0: Op_hat itself, the
+        paper's). The state x(k-1) is ``_raw[4]``, the slot the compiled kernel keeps it in
+        too (:func:`.kernels_model.sample_kernel`), so both routes, and a switch between
+        them, read the same value; :meth:`_opacity_input` writes it.
         """
         a = self._smoothing
-        x = op_hat if k == 0 or a == 0.0 else (1.0 - a) * op_hat + a * float(self._raw[4])
+        if k == 0 or a == 0.0:
+            return op_hat, d_op
+        return (1.0 - a) * op_hat + a * float(self._raw[4]), (1.0 - a) * d_op
+
+    def _opacity_input(self, k: int, op_hat: float) -> float:
+        """NN_U's fifth input x(k) (:meth:`_smoothed_opacity`), written to ``_raw[4]``."""
+        x = self._smoothed_opacity(k, op_hat, 0.0)[0]
         self._raw[4] = x
         return x
 

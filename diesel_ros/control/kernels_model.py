@@ -509,16 +509,22 @@ def sample_kernel(floats: np.ndarray, ints: np.ndarray, w: np.ndarray, k: int,
             faults += 1
             op_hat, d_op = opacity, 0.0
     learn = learning and k > 0
+    rawx = _v2(floats, ints, _F_RAWX)
+    raw = rawx[0]
+    # x(k), the smoothed prediction NN_U reads and the opacity term is on (raw[4] holds
+    # x(k-1)); NeuralController._smoothed_opacity is the same rule
+    a = consts[C_OPACITY_SMOOTHING]
+    x_op, d_x = op_hat, d_op
+    if k > 0 and a != 0.0:
+        x_op, d_x = (1.0 - a) * op_hat + a * raw[4], (1.0 - a) * d_op
     e_y = e_z = c_y = c_z = 0.0
     if learn:
         if not math.isfinite(d_speed):
             faults += 1
-        e_y, c_y, e_z, c_z = _errors(speed, op_hat, d_speed, d_op, r_speed, r_opacity, consts)
+        e_y, c_y, e_z, c_z = _errors(speed, x_op, d_speed, d_x, r_speed, r_opacity, consts)
     if not learn or not math.isfinite(d_speed):
         d_speed = 0.0
-    rawx = _v2(floats, ints, _F_RAWX)
-    raw = rawx[0]
-    _inputs(ring, k, raw, speed, airflow, op_hat, r_speed_next, r_opacity_next, consts)
+    _inputs(ring, k, raw, speed, airflow, x_op, r_speed_next, r_opacity_next, consts)
     S_pair = _v3(floats, ints, _F_S)
     status, u = learn_and_command(
         learn, w, S_pair[slot], S_pair[1 - slot], _v1(floats, ints, _F_GRAD),
@@ -566,20 +572,19 @@ def _errors(speed: float, op_hat: float, d_speed: float, d_op: float, r_speed: f
 
 @_inline
 def _inputs(ring: Any, k: int, raw: np.ndarray, speed: float, airflow: float,
-            op_hat: float, r_speed_next: float, r_opacity_next: float,
+            x_op: float, r_speed_next: float, r_opacity_next: float,
             consts: np.ndarray) -> None:
     """NN_U's inputs x(k) of eq. (23) in engineering units (and the extended three).
 
-    raw[4] still holds the last sample's opacity input, the state of its smoothing
-    (NeuralController._opacity_input, the same rule).
+    ``x_op`` is the (smoothed) opacity prediction; raw[4] keeps it as the next sample's
+    smoothing state.
     """
     last, count = ring[1], ring[2]
     raw[0] = r_speed_next
     raw[1] = speed
     raw[2] = _value(ring, _SPEED, 1)  # R(k-1); R(0) itself at k = 0
     raw[3] = r_opacity_next
-    a = consts[C_OPACITY_SMOOTHING]
-    raw[4] = op_hat if k == 0 or a == 0.0 else (1.0 - a) * op_hat + a * raw[4]
+    raw[4] = x_op
     if consts[C_EXTENDED] != 0.0:
         raw[5] = airflow
         has_p = count[_PRESSURE] > 0 and last[_PRESSURE] == k

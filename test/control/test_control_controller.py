@@ -20,9 +20,11 @@ from diesel_ros.signals.reference import ReferenceProfile
 REFS = ReferenceWindow(speed=1250.0, speed_next=1260.0, opacity=1.0, opacity_next=1.0)
 
 
-def _controller(eta_op=0.5, fake=None, **kw):
+def _controller(eta_op=0.5, fake=None, smoothing=0.0, **kw):
+    """The tests' controller; eq. (23)'s own opacity input unless ``smoothing`` is given."""
     model = NeuralDirectModel(fake or paper_like_model(delay=4, q=0.05))
-    cfg = ControllerConfig(network=NetworkConfig(init_command=0.3), eta_op=eta_op, **kw)
+    cfg = ControllerConfig(network=NetworkConfig(init_command=0.3, opacity_smoothing=smoothing),
+                           eta_op=eta_op, **kw)
     return NeuralController(model, cfg), model
 
 
@@ -32,17 +34,24 @@ def _drive(ctrl, n, seed=0):
         ctrl.step(1200 + 20 * rng.normal(), 0.1 + 0.01 * rng.normal(), 2 + rng.normal(), REFS)
 
 
-def test_update_uses_psi_equal_to_finite_differences_through_the_model():
+@pytest.mark.parametrize("a", [0.0, 0.65])
+def test_update_uses_psi_equal_to_finite_differences_through_the_model(a):
+    """Eq. (21)'s step equals the one built from finite-difference Psi through NN_U and the
+    direct model; with ``opacity_smoothing`` a the opacity term is on x(k) =
+    (1 - a) Op_hat(k+d-1) + a x(k-1), which NN_U also read at k-1."""
     fake = paper_like_model(delay=4, q=0.05)  # the nets behind the direct model
-    ctrl, model = _controller(fake=fake, learning=LearningConfig(law="paper"))
+    ctrl, model = _controller(fake=fake, smoothing=a, learning=LearningConfig(law="paper"))
     _drive(ctrl, 8)
     # state before sample k: weights, P, the input x(k-1) the last command came from
     hist = ctrl.history
     w0, P0 = ctrl.net.w.copy(), ctrl.P.copy()
     k = ctrl.last_diagnostics.k + 1  # the sample about to come
     assert hist.latest("speed") == k - 1 and hist.latest("pump_position") == k - 1
+    x_op_prev = float(ctrl._raw[4])  # the smoothing's state: NN_U's last opacity input
+    if a == 0.0:
+        assert x_op_prev == ctrl.last_diagnostics.opacity_predicted
     x_prev = (REFS.speed_next, hist.value("speed", k - 1), hist.value("speed", k - 2),
-              REFS.opacity_next, ctrl.last_diagnostics.opacity_predicted)
+              REFS.opacity_next, x_op_prev)
     speed, airflow, opacity = 1210.0, 0.105, 2.5
     sub = fake.submodels["speed"]
 
@@ -55,7 +64,8 @@ def test_update_uses_psi_equal_to_finite_differences_through_the_model():
         h2 = _clone_history(hist, k, speed, airflow, opacity, u)
         op_hat, _ = model.predict_opacity(h2)
         ctrl.net.w[:] = w0
-        return (REFS.speed - r_model) / 500.0, (REFS.opacity - op_hat) / 10.0
+        x_op = (1 - a) * op_hat + a * x_op_prev
+        return (REFS.speed - r_model) / 500.0, (REFS.opacity - x_op) / 10.0
 
     eps = 1e-6
     psi_y, psi_z = np.empty(len(w0)), np.empty(len(w0))
@@ -67,7 +77,8 @@ def test_update_uses_psi_equal_to_finite_differences_through_the_model():
         psi_y[i], psi_z[i] = (yp - ym) / (2 * eps), (zp - zm) / (2 * eps)
     h2 = _clone_history(hist, k, speed, airflow, opacity, hist.value("pump_position", k - 1))
     op_hat, _ = model.predict_opacity(h2)
-    e_y, e_z = (REFS.speed - speed) / 500.0, (REFS.opacity - op_hat) / 10.0
+    x_op = (1 - a) * op_hat + a * x_op_prev
+    e_y, e_z = (REFS.speed - speed) / 500.0, (REFS.opacity - x_op) / 10.0
     expected = update_eq21_covariance(w0, P0, e_y, psi_y, e_z, psi_z, 1.0, ctrl.eta_op)
     _, diag = ctrl.step(speed, airflow, opacity, REFS)
     assert diag.updated

@@ -360,16 +360,17 @@ def test_switching_routes_between_samples_hands_over_the_state():
 
 @pytest.mark.parametrize("compiled", [True, False])
 @pytest.mark.parametrize("a", [0.0, 0.65])
-def test_nn_u_reads_the_smoothed_opacity_prediction(compiled, a):
-    """network.opacity_smoothing: the fifth input is x(k) = (1 - a) Op_hat(k+d-1) + a x(k-1),
-    x(0) = Op_hat(0); the diagnostics keep Op_hat itself. Learning off, so each command
-    is NN_U of that sample's inputs with the same weights."""
+def test_nn_u_reads_and_learns_on_the_smoothed_opacity_prediction(compiled, a):
+    """network.opacity_smoothing: x(k) = (1 - a) Op_hat(k+d-1) + a x(k-1), x(0) = Op_hat(0),
+    is NN_U's fifth input and the opacity error of eq. (21); the diagnostics keep Op_hat.
+    The command of a sample is NN_U of its inputs with the weights after its update."""
     direct = NeuralDirectModel(paper_structure_model(seed=3))
+    eta = 0.5
     ctrl = NeuralController(direct, ControllerConfig(
-        eta_op=0.5, learning_enabled=False, network=NetworkConfig(opacity_smoothing=a)))
+        eta_op=eta, network=NetworkConfig(opacity_smoothing=a)))
     ctrl.compiled = compiled
     rng = np.random.default_rng(4)
-    x_op, prev_speed, moved = 0.0, 0.0, 0.0
+    x_op, prev_speed, moved, updates = 0.0, 0.0, 0.0, 0
     for k in range(40):
         speed = 1500 + 60 * rng.normal()
         _, diag = ctrl.step(speed, 0.2, 2 + 20 * rng.random(), REFS)
@@ -377,8 +378,14 @@ def test_nn_u_reads_the_smoothed_opacity_prediction(compiled, a):
         x_op = op_hat if k == 0 else (1 - a) * op_hat + a * x_op
         x = (REFS.speed_next, speed, prev_speed if k else speed, REFS.opacity_next, x_op)
         assert diag.command_unsaturated == pytest.approx(ctrl.net.output(x), abs=1e-12), k
+        if k > 0:
+            e_z = (REFS.opacity - x_op) / ctrl.config.network.opacity_scale
+            assert diag.opacity_error_sq_weighted == pytest.approx(eta * e_z * e_z,
+                                                                   rel=1e-12), k
+        updates += diag.updated
         moved = max(moved, abs(x_op - op_hat))
         prev_speed = speed
+    assert updates > 10  # it did learn (updates after a saturated command may be refused)
     assert (moved > 1.0) == (a > 0)  # the predictions did move, and the input lagged them
 
 
