@@ -11,6 +11,7 @@ controller:
     stale_periods: 10    # a begun sample missing topics this long: hold T and warn
     network.hidden: 10
     network.inputs: paper  # paper: eq. (23)'s five inputs; extended: also airflow, P, T(k-1)
+    network.opacity_smoothing: 0.65  # a: NN_U reads (and learns on) Op_hat smoothed; 0: eq. (23)'s own
     learning.p0: 10.0    # P0 = p0 * I
     learning.forgetting: 1.0
     learning.law: robust # robust (trust-region step, the default) or paper (eq. (21) as written)

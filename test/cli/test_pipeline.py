@@ -124,10 +124,11 @@ def test_identify_bad_bag(tmp_path: Path, capsys: pytest.CaptureFixture[str]) ->
 
 def test_sweep_reproduces_the_papers_trend(model_dir: Path, tmp_path: Path) -> None:
     out = tmp_path / "sweep"
-    # the paper's literal eq. (21): the figures below are its result (the robust default
-    # law is measured in README.md and docs/COMPARE.md)
+    # the paper's literal eq. (21) on eq. (23)'s own inputs: the figures below are its
+    # result (the robust default law is measured in README.md and docs/COMPARE.md)
     assert main(["sweep", "--model", str(model_dir), "--out", str(out), "--plants", "physics",
-                 "--eta-op", "0", "0.8", "--max-passes", "4", "--law", "paper"]) == 0
+                 "--eta-op", "0", "0.8", "--max-passes", "4", "--law", "paper",
+                 "--opacity-smoothing", "0"]) == 0
     runs = json.loads((out / "metrics.json").read_text())["runs"]
     by = {(r["controller"], r["eta_op"]): r for r in runs}
     assert set(by) == set(SWEEP) and all(r["plant"] == "physics" for r in runs)

@@ -63,6 +63,9 @@ def test_overshoot_ignores_the_fall_after_a_step_down() -> None:
     (["--seeds", "0"], "--seeds must be"),
     (["--scheduler", "localhost:8786"], "--scheduler must look like"),
     (["--profile-dir", "/nonexistent"], "--profile-dir"),
+    (["--opacity-smoothing", "1"], "--opacity-smoothing must be below 1"),
+    (["--opacity-smoothing", "-0.1"], "--opacity-smoothing must be"),
+    (["--opacity-smoothing", "nan"], "--opacity-smoothing must be"),
 ])
 def test_bad_options_are_one_line_errors(tmp_path, capsys, argv, match) -> None:
     code = main(["compare", "--model", str(MODEL), "--out", str(tmp_path / "o"), *argv])
@@ -116,7 +119,8 @@ def test_a_dask_cluster_gives_the_local_results(tmp_path, monkeypatch, capsys) -
     # the bulk ran through the core; one job per controller again through the nodes,
     # with a bag, and the figures agree
     assert {r["route"] for r in runs} == {"core"} and local["route"] == "core"
-    assert local["law"] == "robust"  # NN_U's default learning law
+    assert local["law"] == "robust"  # NN_U's default learning law and opacity smoothing
+    assert local["opacity_smoothing"] == 0.65
     # NN_U pre-trained by DAgger on the NMPC (--pretrain), one data set per eta_Op
     assert local["pretrained"] and [p["eta_op"] for p in local["pretraining"]] == [0.0, 1.0]
     assert all(r["pretrained"] for r in runs if r["controller"] == "neural")
@@ -155,17 +159,19 @@ def test_cross_check_reports_the_largest_difference() -> None:
 
 
 def test_law_option_reaches_only_the_neural_jobs(tmp_path) -> None:
-    """--law paper sets learning.law on NN_U's jobs; the baseline and NMPC get nothing."""
+    """--law paper and --opacity-smoothing set NN_U's parameters on its jobs only; the
+    baseline and NMPC get nothing."""
     from diesel_ros.system.compare import CompareConfig, _base_job, _jobs, cross_check_jobs
 
-    cfg = CompareConfig.quick(MODEL, tmp_path, law="paper", pretrain=True)
+    cfg = CompareConfig.quick(MODEL, tmp_path, law="paper", pretrain=True,
+                              opacity_smoothing=0.0)
     jobs = _jobs(cfg, _base_job(cfg), (1.5e-3, 0.4))
     assert {j.controller for j in jobs} == {"neural", "baseline", "nmpc"}
     pre = {"network.inputs": "extended", "network.hidden": 20}
     for j in jobs:
         assert j.route == "core"
-        assert j.extra == ({"learning.law": "paper", **pre} if j.controller == "neural"
-                           else {})
+        assert j.extra == ({"learning.law": "paper", "network.opacity_smoothing": 0.0, **pre}
+                           if j.controller == "neural" else {})
         assert j.pretrain == (j.controller == "neural")
     # the default: the paper's NN_U, eq. (23)'s five inputs, no pre-training
     cfg = CompareConfig.quick(MODEL, tmp_path)
