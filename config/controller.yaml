@@ -15,3 +15,4 @@ controller:
     learning.p0: 10.0    # P0 = p0 * I
     learning.forgetting: 1.0
     learning.law: robust # robust (trust-region step, the default) or paper (eq. (21) as written)
+    learning.recurrent_cap: 3.0  # robust law: learn along dT/dW through NN_U's opacity input (cap x dU/dW); 0: dU/dW alone

@@ -132,19 +132,27 @@ def add_nn_u_options(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--opacity-smoothing", type=float, default=None, metavar="A",
                         help="NN_U's network.opacity_smoothing in [0, 1): 0 reads eq. (23)'s "
                              "opacity prediction itself (default: the controller's, 0.65)")
+    parser.add_argument("--recurrent-cap", type=float, default=None, metavar="C",
+                        help="NN_U's learning.recurrent_cap: > 0 learns along dT/dW through "
+                             "its own opacity input, capped at C times dU/dW (robust law); "
+                             "0: dU/dW alone (default: the controller's, 0)")
 
 
 def nn_u_params(args: argparse.Namespace) -> dict[str, object]:
     """The controller parameters :func:`add_nn_u_options` set, checked (CommandError)."""
-    law = getattr(args, "law", "")  # callers that build their own namespace may omit both
-    params: dict[str, object] = {"learning.law": law} if law else {}
+    from diesel_ros.control.overrides import nn_u_overrides
+
+    # callers that build their own namespace may omit the options
+    law = getattr(args, "law", "")
     a = getattr(args, "opacity_smoothing", None)
     if a is not None:
         check_number("--opacity-smoothing", a, lo=0.0, hi=1.0)
         if a >= 1.0:
             raise CommandError(f"--opacity-smoothing must be below 1, got {a!r}")
-        params["network.opacity_smoothing"] = float(a)
-    return params
+    cap = getattr(args, "recurrent_cap", None)
+    if cap is not None:
+        check_number("--recurrent-cap", cap, lo=0.0, hi=1e6)
+    return nn_u_overrides(law, a, cap)
 
 
 def _fmt(v: float) -> str:

@@ -85,6 +85,7 @@ def _config_options(args: argparse.Namespace) -> dict[str, Any]:
         "noise": not args.no_noise, "profile_dir": args.profile_dir,
         "route": args.route, "cross_check": not args.no_cross_check, "law": args.law,
         "opacity_smoothing": nn_u_params(args).get("network.opacity_smoothing"),
+        "recurrent_cap": nn_u_params(args).get("learning.recurrent_cap"),
         "pretrain": args.pretrain, "adapt": not args.frozen,
         "pretrain_cache": None if args.pretrain_cache is None else args.pretrain_cache.absolute()}
     if args.seeds is not None:

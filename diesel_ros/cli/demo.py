@@ -6,6 +6,7 @@ import argparse
 import sys
 from pathlib import Path
 
+from diesel_ros.cli import sweep
 from diesel_ros.cli._run import (
     SafeInterrupt,
     add_force,
@@ -22,7 +23,7 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
     p.add_argument("--out", required=True, type=Path, help="output directory to create")
     p.add_argument("--duration", type=float, default=1500.0,
                    help="engine seconds of each identification/validation recording")
-    p.add_argument("--eta-op", type=float, nargs="+", default=[0.0, 0.2, 0.8])
+    p.add_argument("--eta-op", type=float, nargs="+", default=list(sweep.ETA_OP))
     p.add_argument("--quick", action="store_true", help="smaller identification search")
     add_force(p)
     p.set_defaults(func=guarded(run))

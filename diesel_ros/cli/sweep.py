@@ -37,12 +37,16 @@ if TYPE_CHECKING:
     from diesel_ros.signals.reference import ReferenceProfile
 
 
+#: the sweep's eta_Op values: the paper's trend from 0 over 0.2 to 0.8, and 3, where NN_U
+#: cuts the opacity on nearly every network seed (docs/COMPARE.md, "the sweep's grid")
+ETA_OP = (0.0, 0.2, 0.8, 3.0)
+
 def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
     """Add the ``sweep`` sub-command to the ``diesel-ros`` parser."""
     p = sub.add_parser("sweep", help="train and evaluate the neural controller per eta_Op",
                        description=__doc__)
     p.add_argument("--model", required=True, type=Path, help="identified model directory")
-    p.add_argument("--eta-op", type=float, nargs="+", default=[0.0, 0.2, 0.8])
+    p.add_argument("--eta-op", type=float, nargs="+", default=list(ETA_OP))
     p.add_argument("--out", required=True, type=Path, help="output directory")
     p.add_argument("--plants", nargs="+", default=["neural", "physics"],
                    choices=("neural", "physics"))

@@ -85,6 +85,7 @@ from .learning import (
     update_eq21_along,
 )
 from .network import ControllerNetwork, NetworkConfig
+from .recurrence import carry_opacity_path, total_gradient
 
 
 @dataclass(frozen=True)
@@ -226,6 +227,8 @@ class NeuralController:
         self._extended = self.config.network.inputs == "extended"
         self._init_command = self.config.network.init_command
         self._smoothing = self.config.network.opacity_smoothing
+        lc = self.config.learning
+        self._recurrent_cap = lc.recurrent_cap if lc.law == "robust" else 0.0
         self._trace_p = float(np.einsum("ij,ij->", self._S, self._S))
         self.skipped_updates = 0
         self.model_faults = 0
@@ -316,7 +319,7 @@ class NeuralController:
             op_hat, d_op = self._predicted_opacity(opacity)
             if self.learning:
                 learned = self._learn(speed, op_hat, d_op, refs)
-        command, u_raw, saturated = self._command(k, speed, op_hat, refs)
+        command, u_raw, saturated = self._command(k, speed, op_hat, d_op, refs)
         self._k = k + 1
         diag = StepDiagnostics(
             k, command, u_raw, saturated, learned.updated, learned.speed_error_sq,
@@ -352,7 +355,8 @@ class NeuralController:
         S_pair[0] = self._S
         # S_t goes to the spare; the two are swapped (with _slot) when it is installed
         self._S, self._S_spare, self._slot = S_pair[0], S_pair[1], 0
-        self._grad_prev = arena.view("grad")
+        self._grad_prev = arena.view("grad")  # dU(k-1)/dW, or G(k-1) (.recurrence)
+        self._gx = arena.view("recur")  # Gx(k-1) = dx(k-1)/dW (.recurrence)
         self._work = arena.view("work")
         self._out = arena.view("out")
         self._law = arena.view("law")
@@ -394,6 +398,7 @@ class NeuralController:
         raw = self._raw
         raw[0], raw[1], raw[2] = refs.speed_next, speed, hist.value("speed", k - 1)
         raw[3] = refs.opacity_next
+        d_x = self._smoothed_opacity(k, op_hat, d_op)[1]
         self._opacity_input(k, op_hat)  # raw[4]
         if self._extended:
             raw[5], raw[6] = hist.value("airflow", k), self._pressure(k)
@@ -402,7 +407,7 @@ class NeuralController:
             bool(learn), self.net.w, self._S, self._S_spare, self._grad_prev, self._work,
             float(e_y), float(c_y), float(e_z), float(c_z), self._eta_op, self._law,
             self._sat_prev, self._out, self._hidden, raw, self._centre, self._inv_scale,
-            self._x)
+            self._x, self._gx, float(d_x), float(self._smoothing), k == 0)
         cfg = self.config
         command = min(max(u_raw, cfg.pump_min), cfg.pump_max)
         hist.push("pump_position", k, command)
@@ -534,16 +539,27 @@ class NeuralController:
         self.net.w[:] = w_new
         return math.sqrt(dot(dw, dw)), True
 
-    def _command(self, k: int, speed: float, op_hat: float,
+    def _command(self, k: int, speed: float, op_hat: float, d_op: float,
                  refs: ReferenceWindow) -> tuple[float, float, bool]:
-        """Part (b): T(k) = NN_U(...) of eq. (23), saturated; keeps dU(k)/dW for k+1."""
+        """Part (b): T(k) = NN_U(...) of eq. (23), saturated; keeps dU(k)/dW for k+1.
+
+        With the recurrent gradient (``learning.recurrent_cap`` > 0) what is kept is
+        G(k) = dT(k)/dW through NN_U's opacity input (:mod:`.recurrence`).
+        """
         hist = self._history
+        cap = self._recurrent_cap
+        if cap > 0.0:  # Gx(k) from G(k-1), before _grad_prev becomes dU(k)/dW
+            carry_opacity_path(self._gx, self._grad_prev,
+                               self._smoothed_opacity(k, op_hat, d_op)[1], self._smoothing,
+                               k == 0)
         x: tuple[float, ...] = (refs.speed_next, speed, hist.value("speed", k - 1),
                                 refs.opacity_next, self._opacity_input(k, op_hat))
         if self._extended:
             pump_prev = hist.value("pump_position", k - 1) if k > 0 else self._init_command
             x = (*x, hist.value("airflow", k), self._pressure(k), pump_prev)
         u_raw, grad = self.net.output_and_gradient(x)
+        if cap > 0.0:
+            total_gradient(grad, self._gx, self.net.input_sensitivity(grad, 4), cap)
         cfg = self.config
         command = min(max(u_raw, cfg.pump_min), cfg.pump_max)
         saturated = command != u_raw
@@ -648,7 +664,7 @@ def _arena_shapes(pack: ModelPack | None, depth: int, n: int,
         "values": (len(SIGNALS), depth), "ring": (2, len(SIGNALS)), "consts": (N_CONSTS,),
         "law": (len(law_vector(LearningConfig())),), "S": (2, n, n), "grad": (n,),
         "work": (3, n), "out": (2,), "rawx": (2, n_inputs), "centre": (n_inputs,),
-        "inv_scale": (n_inputs,)}
+        "inv_scale": (n_inputs,), "recur": (n,)}
     model_fields = ("A", "b", "v", "alin", "c", "sizes", "plans", "horizon", "scratch",
                     "pred", "now")
     for name in model_fields:

@@ -124,7 +124,8 @@ def eq21_kernel(w: np.ndarray, S: np.ndarray, S_new: np.ndarray, g: np.ndarray,
     back into the range.
 
     ``law``: [robust (0/1), weighted Hessian (0/1), forgetting, step_max, trace_max,
-    output_step_max, trust_radius, project_saturated (0/1)]. ``work``: (3, n) scratch.
+    output_step_max, trust_radius, project_saturated (0/1), recurrent_cap (read by
+    :func:`learn_and_command`; 0 when the law is the paper's)]. ``work``: (3, n) scratch.
     ``S`` is read only; S_t is written to ``S_new`` (the caller swaps the two when the
     update is installed).
 
@@ -364,12 +365,16 @@ def learn_and_command(learn: bool, w: np.ndarray, S: np.ndarray, S_new: np.ndarr
                       g: np.ndarray, work: np.ndarray, e_y: float, c_y: float, e_z: float,
                       c_z: float, eta_z: float, law: np.ndarray, sat_prev: float,
                       out: np.ndarray, hidden: int, raw: np.ndarray, centre: np.ndarray,
-                      inv_scale: np.ndarray, x: np.ndarray) -> tuple[int, float]:
+                      inv_scale: np.ndarray, x: np.ndarray, gx: np.ndarray, d_x: float,
+                      a: float, first: bool) -> tuple[int, float]:
     """One controller sample's maths: eq. (21) for T(k-1) (when ``learn``), then NN_U.
 
     The update (eta_y = 1, :func:`eq21_kernel`) comes first, so the command T(k) is the
     output of the updated network, and dU(k)/dW, written over ``g``, is taken at the new
-    weights, as eq. (21) needs at the next sample.
+    weights, as eq. (21) needs at the next sample. With law[8] = cap > 0 (the recurrent
+    gradient, :mod:`.recurrence`) ``g`` holds G(k) = dT(k)/dW instead: ``gx`` carries
+    dx/dW of NN_U's opacity input (input 4) from sample to sample, ``d_x`` is
+    dx(k)/dT(k-1), ``a`` the smoothing, ``first`` sample 0.
 
     Returns:
         (eq21_kernel's answer, or REFUSED when not ``learn``; the unsaturated output).
@@ -378,7 +383,30 @@ def learn_and_command(learn: bool, w: np.ndarray, S: np.ndarray, S_new: np.ndarr
     if learn:
         status = eq21_kernel(w, S, S_new, g, work, e_y, c_y, e_z, c_z, 1.0, eta_z, law,
                              sat_prev, out)
+    cap = law[8]
+    n = g.shape[0]
+    if cap > 0.0:  # Gx(k) from G(k-1), still in g
+        for i in range(n):
+            gx[i] = 0.0 if first else d_x * g[i] + a * gx[i]
     u = command_kernel(w, hidden, raw, centre, inv_scale, x, g)
+    if cap > 0.0:
+        n_in = raw.shape[0]
+        i1 = hidden * n_in
+        du_dx = 0.0  # dU/dx(raw input 4) = sum_i w2_i (1 - h_i^2) W1[i, 4] / scale_4
+        for i in range(hidden):
+            du_dx += g[i1 + i] * w[i * n_in + 4]
+        du_dx *= inv_scale[4]
+        n_u = 0.0
+        n_t = 0.0
+        for i in range(n):
+            n_u += g[i] * g[i]
+            g[i] += du_dx * gx[i]
+            n_t += g[i] * g[i]
+        n_u, n_t = math.sqrt(n_u), math.sqrt(n_t)
+        if n_t > cap * n_u:
+            shrink = cap * n_u / n_t
+            for i in range(n):
+                g[i] *= shrink
     return status, u
 
 
@@ -387,7 +415,8 @@ def law_vector(config: Any) -> np.ndarray:
     return np.array([1.0 if config.law == "robust" else 0.0,
                      1.0 if config.weighted_hessian else 0.0, config.forgetting,
                      config.step_max, config.trace_max, config.output_step_max,
-                     config.trust_radius, 1.0 if config.project_saturated else 0.0])
+                     config.trust_radius, 1.0 if config.project_saturated else 0.0,
+                     config.recurrent_cap if config.law == "robust" else 0.0])
 
 
 def eq21_along(w: np.ndarray, S: np.ndarray, g: np.ndarray, e_y: float, c_y: float,

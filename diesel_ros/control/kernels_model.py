@@ -388,11 +388,12 @@ def _in_order(last: np.ndarray, count: np.ndarray, s: int, t: int) -> bool:
 
 #: the float64 fields of a :class:`SampleArena`, in the order of their header entries
 FLOAT_FIELDS = ("values", "A", "b", "v", "alin", "c", "scratch", "pred", "now", "consts",
-                "law", "S", "grad", "work", "out", "rawx", "centre", "inv_scale")
+                "law", "S", "grad", "work", "out", "rawx", "centre", "inv_scale", "recur")
 #: the int64 fields (the ring's newest sample and count: ``ring`` = [last; count])
 INT_FIELDS = ("ring", "sizes", "plans", "horizon")
 (_F_VALUES, _F_A, _F_B, _F_V, _F_ALIN, _F_C, _F_SCRATCH, _F_PRED, _F_NOW, _F_CONSTS, _F_LAW,
- _F_S, _F_GRAD, _F_WORK, _F_OUT, _F_RAWX, _F_CENTRE, _F_INV_SCALE) = range(len(FLOAT_FIELDS))
+ _F_S, _F_GRAD, _F_WORK, _F_OUT, _F_RAWX, _F_CENTRE, _F_INV_SCALE, _F_RECUR) = range(
+    len(FLOAT_FIELDS))
 (_I_RING, _I_SIZES, _I_PLANS, _I_HORIZON) = range(len(FLOAT_FIELDS),
                                                   len(FLOAT_FIELDS) + len(INT_FIELDS))
 _ENTRY = 4  # header entry per field: offset, then up to three dimensions
@@ -530,7 +531,8 @@ def sample_kernel(floats: np.ndarray, ints: np.ndarray, w: np.ndarray, k: int,
         learn, w, S_pair[slot], S_pair[1 - slot], _v1(floats, ints, _F_GRAD),
         _v2(floats, ints, _F_WORK), e_y, c_y, e_z, c_z, eta_z, _v1(floats, ints, _F_LAW),
         sat_prev, _v1(floats, ints, _F_OUT), ints[I_HIDDEN], raw,
-        _v1(floats, ints, _F_CENTRE), _v1(floats, ints, _F_INV_SCALE), rawx[1])
+        _v1(floats, ints, _F_CENTRE), _v1(floats, ints, _F_INV_SCALE), rawx[1],
+        _v1(floats, ints, _F_RECUR), d_x, a, k == 0)
     command = min(max(u, consts[C_PUMP_MIN]), consts[C_PUMP_MAX])
     _push(values, last, count, _PUMP, k, command)  # T(k), held over [k, k+1]
     return status, u, command, op_hat, d_op, d_speed, e_y, e_z, faults

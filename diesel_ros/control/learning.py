@@ -54,7 +54,8 @@ class LearningConfig:
     ``law="paper"`` is eq. (21) as the paper writes it, with the optional guards below
     (all off by default: no forgetting, no limits). ``law="robust"`` (the default) is
     the trust-region law of :func:`update_eq21_along`: it does not diverge at large
-    eta_Op, where the paper's law does (docs/COMPARE.md has both measured).
+    eta_Op, where the paper's law does (docs/COMPARE.md has both measured), and it
+    learns along the recurrent gradient (``recurrent_cap``).
 
     ``p0``: P0 = p0 * I, i.e. R_0 = I / p0, the initial inverse Hessian. With normalised
     signals and weights of order one, p0 = 10 lets the first samples move the weights by
@@ -86,6 +87,10 @@ class LearningConfig:
     #: True gains on the neural plant's front but makes the physics front's medians
     #: non-monotone in eta_Op.
     project_saturated: bool = False
+    #: robust law: eq. (21) along the total derivative dT/dW through NN_U's own opacity
+    #: input, its norm capped at this multiple of ||dU/dW|| (:mod:`.recurrence` has the
+    #: rule and why); 0: dU/dW alone, the paper's eq. (19) approximation
+    recurrent_cap: float = 3.0
 
     def __post_init__(self) -> None:
         if not (math.isfinite(self.p0) and self.p0 > 0):
@@ -98,6 +103,9 @@ class LearningConfig:
             raise ControlConfigError(f"step_max must be > 0, got {self.step_max!r}")
         if self.law not in LAWS:
             raise ControlConfigError(f"law must be one of {LAWS}, got {self.law!r}")
+        if not (math.isfinite(self.recurrent_cap) and self.recurrent_cap >= 0.0):
+            raise ControlConfigError(
+                f"recurrent_cap must be finite and >= 0, got {self.recurrent_cap!r}")
         for name in ("output_step_max", "trust_radius"):
             if not getattr(self, name) > 0:
                 raise ControlConfigError(f"{name} must be > 0, got {getattr(self, name)!r}")

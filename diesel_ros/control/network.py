@@ -219,3 +219,14 @@ class ControllerNetwork:
         self._gw2[:] = hid
         self._gb2[0] = 1.0
         return float(np.einsum("i,i->", self._w2, hid) + self._b2[0]), self._grad.copy()
+
+    def input_sensitivity(self, grad: np.ndarray, j: int) -> float:
+        """dU/d(input j) in engineering units, from ``grad`` = dU/dw at the same inputs.
+
+        dU/db1 = w2 (1 - h^2) is the back-propagated signal of the hidden layer, so
+        dU/dx_j = sum_i dU/db1_i W1[i, j], divided by input j's scale (the recurrent
+        gradient of :mod:`.recurrence` needs j = 4, the opacity input).
+        """
+        h, n = self.config.hidden, self.n_inputs
+        gb1 = grad[h * n:h * n + h]
+        return float(np.einsum("i,i->", gb1, self._W1[:, j])) * float(self._inv_scale[j])

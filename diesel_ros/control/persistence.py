@@ -80,6 +80,7 @@ def _build(cls: type[_Config], data: Any, where: str) -> _Config:
     kwargs: dict[str, Any] = {k: (math.inf if v is None else v) for k, v in data.items()}
     if cls is LearningConfig:
         kwargs.setdefault("law", "paper")  # files from before the robust law used the paper's
+        kwargs.setdefault("recurrent_cap", 0.0)  # and before the recurrent gradient, dU/dW
     if cls is NetworkConfig:  # files from before the smoothing read Op_hat itself
         kwargs.setdefault("opacity_smoothing", 0.0)
     defaults = cls()

@@ -45,6 +45,7 @@ from typing import Any
 
 import numpy as np
 
+from diesel_ros.control.overrides import nn_u_overrides, nn_u_settings
 from diesel_ros.progress import Progress, expect
 from diesel_ros.system.compare_jobs import (
     Job,
@@ -92,6 +93,8 @@ class CompareConfig:
     law: str = ""  #: NN_U's learning law ("paper" or "robust"); "" = the controller's default
     #: NN_U's ``network.opacity_smoothing``; None = the controller's default
     opacity_smoothing: float | None = None
+    #: NN_U's ``learning.recurrent_cap``; None = the controller's default
+    recurrent_cap: float | None = None
     cross_check: bool = True  #: one job per (plant, controller) through the nodes too
     #: NN_U pre-trained by DAgger on the NMPC (extended inputs) before its online passes;
     #: False (the default, the better front in docs/COMPARE.md): the paper's NN_U, eq.
@@ -108,6 +111,9 @@ class CompareConfig:
     #: the validation profile is kept. 1: the job's seed alone, no validation run
     starts: int = 5
     report: Callable[[str], None] = field(default_factory=Progress)  #: lines or a bar
+
+    def __post_init__(self) -> None:
+        nn_u_overrides(self.law, self.opacity_smoothing, self.recurrent_cap)  # checks them
 
     @classmethod
     def quick(cls, model: Path, out: Path, **kw: Any) -> CompareConfig:
@@ -234,10 +240,8 @@ def _jobs(cfg: CompareConfig, base: Job, gains: tuple[float, float]) -> list[Job
 
 
 def _neural_extra(cfg: CompareConfig) -> dict[str, object]:
-    """NN_U's parameters beyond the defaults: law, smoothing, the pre-trained inputs."""
-    extra: dict[str, object] = {"learning.law": cfg.law} if cfg.law else {}
-    if cfg.opacity_smoothing is not None:
-        extra["network.opacity_smoothing"] = float(cfg.opacity_smoothing)
+    """NN_U's parameters beyond the defaults: law, smoothing, recurrence, pre-trained inputs."""
+    extra = nn_u_overrides(cfg.law, cfg.opacity_smoothing, cfg.recurrent_cap)
     if cfg.pretrain:
         extra.update({"network.inputs": "extended", "network.hidden": PRETRAIN_HIDDEN})
     return extra
@@ -344,8 +348,8 @@ def run_compare(cfg: CompareConfig) -> dict[str, Any]:
                            "validation": VALIDATION_PROFILE if cfg.starts > 1 else None},
               "starts": cfg.starts,
               "seeds": cfg.seeds, "noise": cfg.noise, "route": cfg.route,
-              "law": cfg.law or _default_law(),
-              "opacity_smoothing": _smoothing(cfg),
+              **nn_u_settings(nn_u_overrides(cfg.law, cfg.opacity_smoothing,
+                                             cfg.recurrent_cap)),
               "pretrained": cfg.pretrain, "pretraining": pretraining,
               "adapting": cfg.adapt,
               "cross_check": checks}
@@ -354,21 +358,6 @@ def run_compare(cfg: CompareConfig) -> dict[str, Any]:
     result["figures"] = [p.name for p in draw_fronts(result, cfg.out)]
     (cfg.out / "compare.json").write_text(json.dumps(result, indent=2))
     return result
-
-
-def _smoothing(cfg: CompareConfig) -> float:
-    """The opacity smoothing NN_U ran with: the one asked for, else the default."""
-    from diesel_ros.control.network import NetworkConfig
-
-    if cfg.opacity_smoothing is not None:
-        return float(cfg.opacity_smoothing)
-    return NetworkConfig().opacity_smoothing
-
-
-def _default_law() -> str:
-    from diesel_ros.control.learning import LearningConfig
-
-    return LearningConfig().law
 
 
 def median_metric(runs: list[dict[str, Any]], key: str) -> float:

@@ -153,6 +153,7 @@ BAGS = Path(__file__).resolve().parents[2] / "bags"
     (["--min-passes", "5", "--max-passes", "2"], "must not exceed --max-passes"),
     (["--eta-op", "0.2", "nan"], "--eta-op"),
     (["--opacity-smoothing", "1.5"], "--opacity-smoothing"),
+    (["--recurrent-cap", "-0.5"], "--recurrent-cap"),
 ])
 def test_sweep_rejects_bad_options(tmp_path: Path, capsys, extra: list[str],
                                    needle: str) -> None:

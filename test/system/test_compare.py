@@ -66,6 +66,8 @@ def test_overshoot_ignores_the_fall_after_a_step_down() -> None:
     (["--opacity-smoothing", "1"], "--opacity-smoothing must be below 1"),
     (["--opacity-smoothing", "-0.1"], "--opacity-smoothing must be"),
     (["--opacity-smoothing", "nan"], "--opacity-smoothing must be"),
+    (["--recurrent-cap", "-1"], "--recurrent-cap must be"),
+    (["--recurrent-cap", "inf"], "--recurrent-cap must be"),
 ])
 def test_bad_options_are_one_line_errors(tmp_path, capsys, argv, match) -> None:
     code = main(["compare", "--model", str(MODEL), "--out", str(tmp_path / "o"), *argv])
@@ -120,7 +122,7 @@ def test_a_dask_cluster_gives_the_local_results(tmp_path, monkeypatch, capsys) -
     # with a bag, and the figures agree
     assert {r["route"] for r in runs} == {"core"} and local["route"] == "core"
     assert local["law"] == "robust"  # NN_U's default learning law and opacity smoothing
-    assert local["opacity_smoothing"] == 0.65
+    assert local["opacity_smoothing"] == 0.65 and local["recurrent_cap"] == 3.0
     # NN_U pre-trained by DAgger on the NMPC (--pretrain), one data set per eta_Op
     assert local["pretrained"] and [p["eta_op"] for p in local["pretraining"]] == [0.0, 1.0]
     assert all(r["pretrained"] for r in runs if r["controller"] == "neural")
@@ -164,13 +166,14 @@ def test_law_option_reaches_only_the_neural_jobs(tmp_path) -> None:
     from diesel_ros.system.compare import CompareConfig, _base_job, _jobs, cross_check_jobs
 
     cfg = CompareConfig.quick(MODEL, tmp_path, law="paper", pretrain=True,
-                              opacity_smoothing=0.0)
+                              opacity_smoothing=0.0, recurrent_cap=0.0)
     jobs = _jobs(cfg, _base_job(cfg), (1.5e-3, 0.4))
     assert {j.controller for j in jobs} == {"neural", "baseline", "nmpc"}
     pre = {"network.inputs": "extended", "network.hidden": 20}
     for j in jobs:
         assert j.route == "core"
-        assert j.extra == ({"learning.law": "paper", "network.opacity_smoothing": 0.0, **pre}
+        assert j.extra == ({"learning.law": "paper", "network.opacity_smoothing": 0.0,
+                            "learning.recurrent_cap": 0.0, **pre}
                            if j.controller == "neural" else {})
         assert j.pretrain == (j.controller == "neural")
     # the default: the paper's NN_U, eq. (23)'s five inputs, no pre-training
@@ -179,6 +182,17 @@ def test_law_option_reaches_only_the_neural_jobs(tmp_path) -> None:
         assert j.extra == {} and not j.pretrain
     checks = cross_check_jobs(jobs, tmp_path / "cc")
     assert len(checks) == 6 and {j.route for j in checks} == {"nodes"}
+
+
+@pytest.mark.parametrize("bad", [{"opacity_smoothing": 1.0}, {"recurrent_cap": -1.0},
+                                 {"law": "fast"}])
+def test_compare_config_refuses_bad_nn_u_options_when_built(tmp_path, bad) -> None:
+    """A programmatic caller hears of a bad NN_U option at once, not from a worker."""
+    from diesel_ros.control import ControlConfigError
+    from diesel_ros.system.compare import CompareConfig
+
+    with pytest.raises(ControlConfigError):
+        CompareConfig.quick(MODEL, tmp_path, **bad)
 
 
 def test_core_route_runs_the_nmpc_settings_a_job_carries() -> None:
