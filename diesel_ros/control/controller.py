@@ -33,7 +33,10 @@ plant cannot feel, are refused: the learning analogue of anti-windup.
 
 dU(k-1)/dW is the gradient computed with the command itself, at the weights W^{k-1} the
 update starts from, as eq. (21) requires; it treats the network inputs (measurements) as
-independent of W, the usual specialized-training approximation (eq. (19)).
+independent of W, the usual specialized-training approximation (eq. (19)). With the robust
+law and ``learning.recurrent_cap`` > 0 (the default) the gradient kept is instead
+G(k-1) = dT(k-1)/dW, which also follows W through NN_U's own opacity input (that input
+follows T(k-2) through Op_hat): :mod:`.recurrence`. Psi_y, Psi_z above then use G(k-1).
 """
 
 from __future__ import annotations

@@ -478,10 +478,11 @@ def sample_kernel(floats: np.ndarray, ints: np.ndarray, w: np.ndarray, k: int,
     ``floats``/``ints``. Records the measurements in the ring history, asks the direct
     model (:func:`model_kernel`), forms the errors and Jacobians of eq. (19) (normalised
     by the network's scales, the excess-only opacity penalty), runs eq. (21) with the
-    saturation rule and NN_U (:func:`.kernels.learn_and_command`), all as the
-    controller's numpy reference does, and records T(k), the output clipped to the pump
-    range. The field ``S`` holds two factors: S = S[slot] is read, S_t written to
-    S[1 - slot], which the caller makes the current one when the update is installed.
+    saturation rule and NN_U (:func:`.kernels.learn_and_command`, which also carries the
+    recurrent gradient in the field ``recur``), all as the controller's numpy reference
+    does, and records T(k), the output clipped to the pump range. The field ``S`` holds
+    two factors: S = S[slot] is read, S_t written to S[1 - slot], which the caller makes
+    the current one when the update is installed.
 
     Returns:
         (status, U(k) unsaturated, T(k), Op_hat(k+d-1), dOp_hat/dT(k-1), dR(k)/dT(k-1),
