@@ -126,16 +126,22 @@ def check_number(name: str, value: float, *, lo: float | None = None,
 
 def add_nn_u_options(parser: argparse.ArgumentParser) -> None:
     """The options of NN_U's learning law and inputs that ``sweep`` and ``compare`` share."""
+    from diesel_ros.control.learning import LearningConfig
+    from diesel_ros.control.network import NetworkConfig
+
+    # the defaults the help names are the configuration classes' own, so they cannot drift
     parser.add_argument("--law", default="", choices=("", "paper", "robust"),
                         help="NN_U's learning law: paper (eq. (21) as written) or robust "
-                             "(the default)")
+                             f"(default: {LearningConfig().law})")
     parser.add_argument("--opacity-smoothing", type=float, default=None, metavar="A",
                         help="NN_U's network.opacity_smoothing in [0, 1): 0 reads eq. (23)'s "
-                             "opacity prediction itself (default: the controller's, 0.65)")
+                             "opacity prediction itself (default: the controller's, "
+                             f"{NetworkConfig().opacity_smoothing:g})")
     parser.add_argument("--recurrent-cap", type=float, default=None, metavar="C",
                         help="NN_U's learning.recurrent_cap: > 0 learns along dT/dW through "
                              "its own opacity input, capped at C times dU/dW (robust law); "
-                             "0: dU/dW alone (default: the controller's, 0)")
+                             "0: dU/dW alone (default: the controller's, "
+                             f"{LearningConfig().recurrent_cap:g})")
 
 
 def nn_u_params(args: argparse.Namespace) -> dict[str, object]:

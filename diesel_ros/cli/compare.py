@@ -78,14 +78,14 @@ def _config_options(args: argparse.Namespace) -> dict[str, Any]:
     if args.seeds is not None:
         check_number("--seeds", args.seeds, lo=1, hi=1000)
     check_scheduler(args.scheduler)
+    nn_u_params(args)  # --law, --opacity-smoothing, --recurrent-cap checked (CommandError)
     if not (args.model / "model.json").is_file():
         raise CommandError(f"--model {args.model} is not a model directory (no model.json)")
     kw: dict[str, Any] = {
         "plants": tuple(args.plants), "workers": args.workers, "scheduler": args.scheduler,
         "noise": not args.no_noise, "profile_dir": args.profile_dir,
         "route": args.route, "cross_check": not args.no_cross_check, "law": args.law,
-        "opacity_smoothing": nn_u_params(args).get("network.opacity_smoothing"),
-        "recurrent_cap": nn_u_params(args).get("learning.recurrent_cap"),
+        "opacity_smoothing": args.opacity_smoothing, "recurrent_cap": args.recurrent_cap,
         "pretrain": args.pretrain, "adapt": not args.frozen,
         "pretrain_cache": None if args.pretrain_cache is None else args.pretrain_cache.absolute()}
     if args.seeds is not None:

@@ -41,6 +41,7 @@ if TYPE_CHECKING:
 #: cuts the opacity on nearly every network seed (docs/COMPARE.md, "the sweep's grid")
 ETA_OP = (0.0, 0.2, 0.8, 3.0)
 
+
 def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
     """Add the ``sweep`` sub-command to the ``diesel-ros`` parser."""
     p = sub.add_parser("sweep", help="train and evaluate the neural controller per eta_Op",
