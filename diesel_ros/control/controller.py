@@ -230,8 +230,7 @@ class NeuralController:
         self._extended = self.config.network.inputs == "extended"
         self._init_command = self.config.network.init_command
         self._smoothing = self.config.network.opacity_smoothing
-        lc = self.config.learning
-        self._recurrent_cap = lc.recurrent_cap if lc.law == "robust" else 0.0
+        self._recurrent_cap = self.config.learning.recurrence_cap
         self._trace_p = float(np.einsum("ij,ij->", self._S, self._S))
         self.skipped_updates = 0
         self.model_faults = 0
@@ -317,12 +316,13 @@ class NeuralController:
         k = self._k
         self._record(k, speed, airflow, opacity, intake_pressure)
         op_hat, d_op = float(opacity), 0.0
-        learned = _NOT_LEARNED
         if k > 0:
             op_hat, d_op = self._predicted_opacity(opacity)
-            if self.learning:
-                learned = self._learn(speed, op_hat, d_op, refs)
-        command, u_raw, saturated = self._command(k, speed, op_hat, d_op, refs)
+        x_op, d_x = self._opacity_input(k, op_hat, d_op)
+        learned = _NOT_LEARNED
+        if k > 0 and self.learning:
+            learned = self._learn(speed, x_op, d_x, refs)
+        command, u_raw, saturated = self._command(k, speed, x_op, d_x, refs)
         self._k = k + 1
         diag = StepDiagnostics(
             k, command, u_raw, saturated, learned.updated, learned.speed_error_sq,
@@ -394,15 +394,14 @@ class NeuralController:
         op_hat, d_op = float(opacity), 0.0
         if k > 0:
             op_hat, d_op = self._predicted_opacity(opacity)
+        x_op, d_x = self._opacity_input(k, op_hat, d_op)  # raw[4]
         learn = self.learning and k > 0
         d_speed = e_y = e_z = c_y = c_z = 0.0
         if learn:
-            d_speed, e_y, c_y, e_z, c_z = self._learning_signals(speed, op_hat, d_op, refs)
+            d_speed, e_y, c_y, e_z, c_z = self._learning_signals(speed, x_op, d_x, refs)
         raw = self._raw
         raw[0], raw[1], raw[2] = refs.speed_next, speed, hist.value("speed", k - 1)
         raw[3] = refs.opacity_next
-        d_x = self._smoothed_opacity(k, op_hat, d_op)[1]
-        self._opacity_input(k, op_hat)  # raw[4]
         if self._extended:
             raw[5], raw[6] = hist.value("airflow", k), self._pressure(k)
             raw[7] = hist.value("pump_position", k - 1) if k > 0 else self._init_command
@@ -441,19 +440,19 @@ class NeuralController:
         self.last_diagnostics = diag
         return command, diag
 
-    def _learning_signals(self, speed: float, op_hat: float, d_op: float,
+    def _learning_signals(self, speed: float, x_op: float, d_x: float,
                           refs: ReferenceWindow) -> tuple[float, float, float, float, float]:
         """(dR/dT(k-1), e_y, c_y, e_z, c_z): eq. (21)'s errors and sensitivities of sample k.
 
-        One place for both routes (:meth:`_learn`, the numpy reference, and the compiled
-        step whose direct model is not packed), so they cannot drift apart.
+        ``x_op``, ``d_x``: x(k) and dx(k)/dT(k-1) (:meth:`_opacity_input`). One place for
+        both routes (:meth:`_learn`, the numpy reference, and the compiled step whose direct
+        model is not packed), so they cannot drift apart.
         """
         d_speed = float(self.model.speed_sensitivity(self._history))
         if not math.isfinite(d_speed):
             self.model_faults += 1
             d_speed = 0.0
         e_y = (refs.speed - speed) * self._inv_speed
-        x_op, d_x = self._smoothed_opacity(self._k, op_hat, d_op)
         e_z = (refs.opacity - x_op) * self._inv_opacity
         if self._excess_only and e_z > 0.0:
             e_z = 0.0
@@ -511,10 +510,10 @@ class NeuralController:
             return float(opacity), 0.0
         return op_hat, d_op
 
-    def _learn(self, speed: float, op_hat: float, d_op: float,
+    def _learn(self, speed: float, x_op: float, d_x: float,
                refs: ReferenceWindow) -> _Learning:
         """Part (a): eq. (21) for T(k-1), with the errors and Jacobians of sample k."""
-        d_speed, e_y, c_y, e_z, c_z = self._learning_signals(speed, op_hat, d_op, refs)
+        d_speed, e_y, c_y, e_z, c_z = self._learning_signals(speed, x_op, d_x, refs)
         g = self._grad_prev  # dU(k-1)/dW
         # Psi_y = c_y g with c_y = -dR(k)/dT(k-1); Psi_z = c_z g, c_z = -dOp_hat/dT(k-1)
         result = update_eq21_along(self.net.w, self._S, g, e_y, c_y, e_z, c_z, 1.0,
@@ -542,7 +541,7 @@ class NeuralController:
         self.net.w[:] = w_new
         return math.sqrt(dot(dw, dw)), True
 
-    def _command(self, k: int, speed: float, op_hat: float, d_op: float,
+    def _command(self, k: int, speed: float, x_op: float, d_x: float,
                  refs: ReferenceWindow) -> tuple[float, float, bool]:
         """Part (b): T(k) = NN_U(...) of eq. (23), saturated; keeps dU(k)/dW for k+1.
 
@@ -552,11 +551,9 @@ class NeuralController:
         hist = self._history
         cap = self._recurrent_cap
         if cap > 0.0:  # Gx(k) from G(k-1), before _grad_prev becomes dU(k)/dW
-            carry_opacity_path(self._gx, self._grad_prev,
-                               self._smoothed_opacity(k, op_hat, d_op)[1], self._smoothing,
-                               k == 0)
+            carry_opacity_path(self._gx, self._grad_prev, d_x, self._smoothing, k == 0)
         x: tuple[float, ...] = (refs.speed_next, speed, hist.value("speed", k - 1),
-                                refs.opacity_next, self._opacity_input(k, op_hat))
+                                refs.opacity_next, x_op)
         if self._extended:
             pump_prev = hist.value("pump_position", k - 1) if k > 0 else self._init_command
             x = (*x, hist.value("airflow", k), self._pressure(k), pump_prev)
@@ -591,7 +588,7 @@ class NeuralController:
             op_hat, _ = self._predicted_opacity(opacity)
         hist = self._history
         x: list[float] = [refs.speed_next, speed, hist.value("speed", k - 1),
-                          refs.opacity_next, self._opacity_input(k, op_hat)]
+                          refs.opacity_next, self._opacity_input(k, op_hat, 0.0)[0]]
         if self._extended:
             pump_prev = hist.value("pump_position", k - 1) if k > 0 else self._init_command
             x += [hist.value("airflow", k), self._pressure(k), pump_prev]
@@ -607,18 +604,22 @@ class NeuralController:
         NN_U reads x(k) and the opacity term of (22) is on x(k) (a = 0: Op_hat itself, the
         paper's). The state x(k-1) is ``_raw[4]``, the slot the compiled kernel keeps it in
         too (:func:`.kernels_model.sample_kernel`), so both routes, and a switch between
-        them, read the same value; :meth:`_opacity_input` writes it.
+        them, read the same value; :meth:`_opacity_input` writes it, once per sample.
         """
         a = self._smoothing
         if k == 0 or a == 0.0:
             return op_hat, d_op
         return (1.0 - a) * op_hat + a * float(self._raw[4]), (1.0 - a) * d_op
 
-    def _opacity_input(self, k: int, op_hat: float) -> float:
-        """NN_U's fifth input x(k) (:meth:`_smoothed_opacity`), written to ``_raw[4]``."""
-        x = self._smoothed_opacity(k, op_hat, 0.0)[0]
+    def _opacity_input(self, k: int, op_hat: float, d_op: float) -> tuple[float, float]:
+        """(x(k), dx(k)/dT(k-1)) of :meth:`_smoothed_opacity`, x(k) written to ``_raw[4]``.
+
+        Called once per sample, before anything reads x(k): the learning's error and
+        Jacobian, NN_U's input and the recurrent gradient all take what it returns.
+        """
+        x, d_x = self._smoothed_opacity(k, op_hat, d_op)
         self._raw[4] = x
-        return x
+        return x, d_x
 
     def _pressure(self, k: int) -> float:
         """P(k) for the extended inputs; the network's centre when it was not measured."""

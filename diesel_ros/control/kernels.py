@@ -416,7 +416,7 @@ def law_vector(config: Any) -> np.ndarray:
                      1.0 if config.weighted_hessian else 0.0, config.forgetting,
                      config.step_max, config.trace_max, config.output_step_max,
                      config.trust_radius, 1.0 if config.project_saturated else 0.0,
-                     config.recurrent_cap if config.law == "robust" else 0.0])
+                     config.recurrence_cap])
 
 
 def eq21_along(w: np.ndarray, S: np.ndarray, g: np.ndarray, e_y: float, c_y: float,

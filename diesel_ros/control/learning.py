@@ -92,6 +92,15 @@ class LearningConfig:
     #: rule and why); 0: dU/dW alone, the paper's eq. (19) approximation
     recurrent_cap: float = 3.0
 
+    @property
+    def recurrence_cap(self) -> float:
+        """The recurrent gradient's cap in force (0: off, dU/dW alone).
+
+        ``recurrent_cap`` under the robust law; 0 under the paper's, whose eq. (21) is kept
+        to the letter.
+        """
+        return self.recurrent_cap if self.law == "robust" else 0.0
+
     def __post_init__(self) -> None:
         if not (math.isfinite(self.p0) and self.p0 > 0):
             raise ControlConfigError(f"p0 must be finite and > 0, got {self.p0!r}")
